@@ -1,0 +1,32 @@
+# The two commands of the README: `make run` and `make test`. Both set up
+# everything they need from a bare clone: a virtualenv at .venv and the package.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test bench install clean lint
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev,postgres]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+run: $(STAMP)
+	$(VENV)/bin/teachd bench sequence --out results/fig3_7.json --plot results/fig3_7.png
+
+test: $(STAMP)
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+bench: $(STAMP)
+	$(VENV)/bin/teachd bench sequence --out results/fig3_7.json --plot results/fig3_7.png
+	$(VENV)/bin/teachd bench estimators --out results/figA_5.json --plot results/figA_5.png
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check server sim clients tests
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

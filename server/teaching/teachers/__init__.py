@@ -1,0 +1,48 @@
+"""Teachers by name, and the presets that the benchmarks and the daemon share."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .adaptive import AdaptiveTeacher
+from .base import ACTIONS, BatchDecision, Decision, Teacher, TeacherConfig
+from .baselines import FinalTeacher, RandomTeacher
+from .incremental import IncrementalTeacher
+from .matiisen import (MatiisenNaiveTeacher, MatiisenOnlineTeacher, MatiisenSamplingTeacher,
+                       MatiisenWindowTeacher)
+
+TEACHERS: dict[str, type[Teacher]] = {
+    cls.name: cls
+    for cls in (IncrementalTeacher, AdaptiveTeacher, MatiisenOnlineTeacher, MatiisenNaiveTeacher,
+                MatiisenWindowTeacher, MatiisenSamplingTeacher, RandomTeacher, FinalTeacher)
+}
+
+#: Benchmark names that are a teacher with a given estimator.
+PRESETS: dict[str, dict[str, Any]] = {
+    "incremental-beta": {"teacher": "incremental", "estimator": "beta"},
+    "incremental-particle": {"teacher": "incremental", "estimator": "particle"},
+}
+
+
+def register(cls: type[Teacher]) -> type[Teacher]:
+    """Add a teacher class to the registry (used by teachers defined in other modules)."""
+    TEACHERS[cls.name] = cls
+    return cls
+
+
+def make_teacher(name: str, params: dict | None = None, estimator: str | None = None,
+                 estimator_params: dict | None = None) -> Teacher:
+    """A teacher by registry or preset name; a bad name or parameter raises ValueError naming it."""
+    preset = PRESETS.get(name)
+    if preset is not None:
+        name, estimator = preset["teacher"], estimator or preset["estimator"]
+    try:
+        cls = TEACHERS[name]
+    except KeyError:
+        known = ", ".join(sorted([*TEACHERS, *PRESETS]))
+        raise ValueError(f"unknown teacher {name!r}; known: {known}") from None
+    return cls(params, estimator=estimator, estimator_params=estimator_params)
+
+
+__all__ = ["ACTIONS", "BatchDecision", "Decision", "PRESETS", "TEACHERS", "Teacher", "TeacherConfig",
+           "make_teacher", "register"]

@@ -1,0 +1,189 @@
+"""The one contract every teacher follows.
+
+A teacher picks the next level from the student's transcript alone. It is
+configured once (a pydantic model: a bad parameter is refused with a message
+naming it) and is otherwise stateless: everything that changes lives in an
+explicit state that the caller keeps.
+
+* ``init(curriculum, seed) -> state``: the state before any trial; its ``level``
+  is the first assignment.
+* ``step(state, outcomes) -> (decision, state)``: one block of outcomes
+  (1 = success) observed on the assigned level, the decision, the new state.
+* ``override(state, level) -> state``: a trainer set the level; the teacher
+  continues from there.
+
+Decisions are a pure function of (config, seed, transcript): randomness comes
+from ``rng`` keyed by (seed, step), never from a hidden generator, so a stored
+transcript replayed gives the same decisions. State round-trips through JSON
+(``state.to_json`` / ``from_json``) without changing any later decision.
+
+The logic is written once, over a batch of students (``init_batch`` /
+``step_batch`` on ``BatchState`` arrays); the single-student methods are that
+code on a batch of one. The daemon uses the latter, the benchmarks the former.
+
+Graduation: a student graduates the first time the teacher judges the final
+level mastered. Teachers with an estimator ask it (``mastered(graduate_tau)``);
+the others keep an EMA of the outcomes seen on the final level. Graduating keeps
+the student on the final level; ``graduated`` then stays true.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from .. import state as state_codec
+from ..curriculum import DiscreteCurriculum
+from ..estimators import Estimator, make_estimator
+from ..state import BatchState
+
+DECREMENT, STAY, INCREMENT, GRADUATE = 0, 1, 2, 3
+ACTIONS = ("decrement", "stay", "increment", "graduate")
+_EST = "est."
+
+
+class TeacherConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    graduate_tau: float = Field(0.95, gt=0.0, lt=1.0,
+                                description="success estimate on the final level at which the student graduates")
+
+
+@dataclass(frozen=True)
+class Decision:
+    action: str
+    level: int
+    estimate: dict[str, Any] = field(default_factory=dict)
+    graduated: bool = False
+
+
+@dataclass
+class BatchDecision:
+    action: np.ndarray  # (B,) codes into ACTIONS
+    level: np.ndarray  # (B,) next level, 1-based
+    estimate: dict[str, np.ndarray]
+
+
+class Teacher(ABC):
+    """Base of all teachers; subclasses implement ``_init`` and ``_step`` over batches."""
+
+    name: ClassVar[str]
+    Config: ClassVar[type[TeacherConfig]] = TeacherConfig
+    #: Name of the estimator used when none is given; None: the teacher takes none.
+    default_estimator: ClassVar[str | None] = None
+    final_discount: ClassVar[float] = 0.8
+
+    def __init__(self, params: TeacherConfig | dict | None = None, estimator: Estimator | str | None = None,
+                 estimator_params: dict | None = None):
+        self.config = params if isinstance(params, self.Config) else self.Config.model_validate(params or {})
+        if self.default_estimator is None:
+            if estimator is not None:
+                raise ValueError(f"teacher {self.name!r} takes no estimator")
+            self.estimator = None
+        elif isinstance(estimator, Estimator):
+            self.estimator = estimator
+        else:
+            self.estimator = make_estimator(estimator or self.default_estimator, estimator_params)
+
+    # -- what subclasses provide ------------------------------------------------
+    @abstractmethod
+    def _init(self, n_levels: np.ndarray, seeds: np.ndarray) -> BatchState:
+        """Teacher fields of the initial state; must include ``level``."""
+
+    @abstractmethod
+    def _step(self, state: BatchState, est: BatchState | None, outcomes: np.ndarray
+              ) -> tuple[np.ndarray, dict[str, np.ndarray], BatchState]:
+        """Return (next level, estimate, updated teacher fields)."""
+
+    def describe(self, estimate: dict[str, Any]) -> dict[str, Any]:
+        """Turn one student's numeric estimate into its public form."""
+        return estimate
+
+    # -- batched contract -------------------------------------------------------
+    def init_batch(self, n_levels, seeds) -> BatchState:
+        n_levels = np.asarray(n_levels, dtype=np.int64)
+        seeds = np.asarray(seeds, dtype=np.int64)
+        if n_levels.ndim != 1 or np.any(n_levels < 1) or seeds.shape != n_levels.shape:
+            raise ValueError("n_levels must be positive and match seeds in shape")
+        b = len(n_levels)
+        state: BatchState = {"levels": n_levels.copy(), "seed": seeds.copy(), "step": np.zeros(b, dtype=np.int64),
+                             "graduated": np.zeros(b, dtype=bool), "final_avg": np.zeros(b)}
+        state.update(self._init(n_levels, seeds))
+        if self.estimator is not None:
+            for k, v in self.estimator.init_batch(n_levels, seeds).items():
+                state[_EST + k] = v
+        return state
+
+    def estimator_state(self, state: BatchState) -> BatchState | None:
+        if self.estimator is None:
+            return None
+        return {k[len(_EST):]: v for k, v in state.items() if k.startswith(_EST)}
+
+    def step_batch(self, state: BatchState, outcomes) -> tuple[BatchDecision, BatchState]:
+        outcomes = np.asarray(outcomes)
+        if outcomes.ndim != 2 or outcomes.shape[0] != len(state["level"]) or outcomes.shape[1] < 1:
+            raise ValueError("outcomes must have shape (students, trials) with at least one trial")
+        level, n = state["level"], state["levels"]
+        est = self.estimator_state(state)
+        if est is not None:
+            est = self.estimator.update_batch(est, level, outcomes, state["step"])
+        next_level, estimate, fields = self._step(state, est, outcomes)
+        next_level = np.clip(np.asarray(next_level, dtype=np.int64), 1, n)
+
+        on_final = level == n
+        final_avg = state["final_avg"]
+        if est is not None:
+            final_mastered = self.estimator.mastered(est, self.config.graduate_tau)
+        else:
+            d = self.final_discount
+            for x in outcomes.T.astype(np.float64):
+                final_avg = np.where(on_final, (1 - d) * x + d * final_avg, final_avg)
+            final_mastered = final_avg > self.config.graduate_tau
+        graduate_now = on_final & final_mastered & ~state["graduated"]
+        next_level = np.where(graduate_now, n, next_level)
+        action = np.sign(next_level - level).astype(np.int8) + 1
+        action = np.where(graduate_now, GRADUATE, action).astype(np.int8)
+
+        new_state = dict(state)
+        new_state.update(fields)
+        if est is not None:
+            new_state.update({_EST + k: v for k, v in est.items()})
+        new_state.update({"level": next_level, "step": state["step"] + 1, "final_avg": final_avg,
+                          "graduated": state["graduated"] | graduate_now})
+        return BatchDecision(action=action, level=next_level, estimate=estimate), new_state
+
+    def override_batch(self, state: BatchState, level) -> BatchState:
+        new_state = dict(state)
+        new_state["level"] = np.clip(np.asarray(level, dtype=np.int64), 1, state["levels"])
+        return new_state
+
+    # -- single student (JSON state) --------------------------------------------
+    def init(self, curriculum: DiscreteCurriculum | int, seed: int) -> dict[str, Any]:
+        n = curriculum if isinstance(curriculum, int) else curriculum.levels
+        return state_codec.to_json(self.init_batch(np.array([n]), np.array([seed])))
+
+    def step(self, state: dict[str, Any], outcomes) -> tuple[Decision, dict[str, Any]]:
+        row = np.asarray(list(outcomes), dtype=np.int64)
+        if row.ndim != 1 or row.size == 0 or np.any((row != 0) & (row != 1)):
+            raise ValueError("outcomes must be a non-empty sequence of 0 (failure) and 1 (success)")
+        decision, new_state = self.step_batch(state_codec.from_json(state), row[None, :])
+        estimate = {k: _scalar(v[0]) for k, v in decision.estimate.items()}
+        return (Decision(action=ACTIONS[int(decision.action[0])], level=int(decision.level[0]),
+                         estimate=self.describe(estimate), graduated=bool(new_state["graduated"][0])),
+                state_codec.to_json(new_state))
+
+    def override(self, state: dict[str, Any], level: int) -> dict[str, Any]:
+        return state_codec.to_json(self.override_batch(state_codec.from_json(state), np.array([level])))
+
+    @staticmethod
+    def level(state: dict[str, Any]) -> int:
+        return int(state["fields"]["level"])
+
+
+def _scalar(v):
+    v = np.asarray(v)
+    return v.item() if v.ndim == 0 else v.tolist()
