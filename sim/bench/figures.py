@@ -1,0 +1,91 @@
+"""``teachd bench sequence`` (thesis Figure 3.7) and ``teachd bench estimators`` (Figure A.5)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+from tqdm import tqdm
+
+from . import report
+from .sequence import run_teacher
+
+FIG_3_7_TEACHERS = ["adaptive", "incremental", "incremental-beta", "matiisen-online", "matiisen-naive",
+                    "matiisen-window", "matiisen-sampling", "random", "final"]
+FIG_A_5_TEACHERS = ["incremental", "incremental-beta", "incremental-particle", "random", "final"]
+
+
+def _csv(kind):
+    return lambda s: [kind(x) for x in s.split(",") if x.strip()]
+
+
+def _one(args):
+    name, levels, eps, repeats, cap_factor, cap, sigma = args
+    t0 = time.perf_counter()
+    cells = run_teacher(name, levels, eps, repeats, cap_factor=cap_factor, cap=cap, sigma=sigma)
+    return name, [c.as_dict() for c in cells], time.perf_counter() - t0
+
+
+def run_grid(teachers, levels, eps, repeats, cap_factor=100, cap=None, sigma=None, workers=2, progress=True):
+    """Every teacher over the grid, teachers spread over a process pool. Returns the JSON document."""
+    t0 = time.perf_counter()
+    jobs = [(t, levels, eps, repeats, cap_factor, cap, sigma) for t in teachers]
+    by_teacher, per_teacher_s = {}, {}
+    bar = tqdm(total=len(jobs), desc="teachers", unit="teacher", file=sys.stderr, disable=not progress)
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            # Slow teachers first so the pool stays busy to the end.
+            for name, cells, secs in pool.map(_one, sorted(jobs, key=_cost, reverse=True)):
+                by_teacher[name], per_teacher_s[name] = cells, secs
+                bar.update()
+    else:
+        for job in jobs:
+            name, cells, secs = _one(job)
+            by_teacher[name], per_teacher_s[name] = cells, secs
+            bar.update()
+    bar.close()
+    results = [c for t in teachers for c in by_teacher[t]]
+    return {"wall_s": time.perf_counter() - t0, "teacher_s": per_teacher_s, "results": results}
+
+
+def _cost(job) -> int:
+    return {"incremental-particle": 3, "pomcp": 4, "oracle": 4}.get(job[0], 1)
+
+
+def _run(args, default_teachers, title):
+    teachers = args.teachers or default_teachers
+    doc = run_grid(teachers, args.levels, args.eps, args.repeats, cap_factor=args.cap_factor, cap=args.cap,
+                   sigma=args.sigma, workers=args.workers, progress=not args.quiet)
+    doc["config"] = {"teachers": teachers, "levels": args.levels, "eps": args.eps, "repeats": args.repeats,
+                     "cap": args.cap or f"{args.cap_factor}*N", "sigma": args.sigma}
+    print(report.table(doc["results"]))
+    print(f"wall_s = {doc['wall_s']:.2f}")
+    if args.out:
+        report.write_json(args.out, doc)
+    if args.plot:
+        report.bar_chart(doc["results"], args.plot, title)
+    return 0
+
+
+def _add_common(p, levels, eps, cap):
+    p.add_argument("--teachers", type=_csv(str), default=None, help="comma-separated teacher names")
+    p.add_argument("--levels", type=_csv(int), default=levels, help="task lengths N")
+    p.add_argument("--eps", type=_csv(float), default=eps, help="student biases")
+    p.add_argument("--repeats", type=int, default=10)
+    p.add_argument("--cap-factor", type=int, default=100, help="cap = factor * N interactions")
+    p.add_argument("--cap", type=int, default=cap, help="a fixed cap instead of factor * N")
+    p.add_argument("--sigma", type=float, default=None, help="heterogeneous eps: one per step from N(eps, sigma)")
+    p.add_argument("--workers", type=int, default=2, help="processes")
+    p.add_argument("--out", help="write the results as JSON here")
+    p.add_argument("--plot", help="write a bar chart (PNG) here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sequence", help="Figure 3.7: interactions to proficiency on the sequence task")
+    _add_common(p, [3, 5, 10], [-2, -1, 0, 1, 2], None)
+    p.set_defaults(func=lambda a: _run(a, FIG_3_7_TEACHERS, "Sequence task (thesis Figure 3.7)"))
+    p = sub.add_parser("estimators", help="Figure A.5: Incremental with EMA / Beta / particle filter")
+    _add_common(p, [10], [-1, 0, 1], 1000)
+    p.set_defaults(func=lambda a: _run(a, FIG_A_5_TEACHERS, "Estimators (thesis Figure A.5)"))

@@ -1,0 +1,74 @@
+"""Tables, JSON and bar charts shared by the sequence benchmarks."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+
+def cell_text(interactions, capped) -> str:
+    x = np.asarray(interactions, dtype=float)
+    s = f"{x.mean():.0f}±{x.std(ddof=1) if len(x) > 1 else 0.0:.0f}"
+    n_cap = int(np.sum(capped))
+    return s + (f" ({n_cap}/{len(x)} cap)" if n_cap else "")
+
+
+def table(results: list[dict]) -> str:
+    """Markdown: one table per N, a row per teacher, a column per eps."""
+    out = []
+    for n in sorted({r["N"] for r in results}):
+        rows = [r for r in results if r["N"] == n]
+        eps = sorted({r["eps"] for r in rows})
+        teachers = list(dict.fromkeys(r["teacher"] for r in rows))
+        cap = max(max(r["interactions"]) for r in rows)
+        out.append(f"**N = {n}**\n")
+        out.append("| teacher | " + " | ".join(f"ε={e:g}" for e in eps) + " |")
+        out.append("|---|" + "---|" * len(eps))
+        for t in teachers:
+            cells = {r["eps"]: r for r in rows if r["teacher"] == t}
+            out.append(f"| {t} | " + " | ".join(
+                cell_text(cells[e]["interactions"], cells[e]["capped"]) if e in cells else "" for e in eps) + " |")
+        out.append("")
+        del cap
+    return "\n".join(out)
+
+
+def write_json(path: str | Path, doc: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1))
+
+
+def bar_chart(results: list[dict], path: str | Path, title: str) -> None:
+    """Grouped bars like thesis Figure 3.7: a panel per N, eps on x, a bar per teacher, ±1 sd."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = sorted({r["N"] for r in results})
+    teachers = list(dict.fromkeys(r["teacher"] for r in results))
+    fig, axes = plt.subplots(1, len(ns), figsize=(5.5 * len(ns), 4), squeeze=False)
+    width = 0.8 / len(teachers)
+    for ax, n in zip(axes[0], ns):
+        rows = [r for r in results if r["N"] == n]
+        eps = sorted({r["eps"] for r in rows})
+        for j, t in enumerate(teachers):
+            cells = {r["eps"]: r for r in rows if r["teacher"] == t}
+            means = [np.mean(cells[e]["interactions"]) if e in cells else math.nan for e in eps]
+            sds = [np.std(cells[e]["interactions"]) if e in cells else 0 for e in eps]
+            ax.bar(np.arange(len(eps)) + (j - (len(teachers) - 1) / 2) * width, means, width, yerr=sds,
+                   label=t, capsize=1.5)
+        ax.set_xticks(np.arange(len(eps)), [f"{e:g}" for e in eps])
+        ax.set_xlabel("ε")
+        ax.set_title(f"N = {n}")
+        ax.set_ylabel("interactions to proficiency")
+    axes[0][-1].legend(fontsize=7, loc="upper right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

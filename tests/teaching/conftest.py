@@ -1,0 +1,5 @@
+"""Shared fixtures for the teaching tests."""
+
+# Parameters that keep a teacher fast enough for the shared suite (e.g. a small
+# simulation budget). Teachers not listed run with their defaults.
+FAST_PARAMS: dict[str, dict] = {}
