@@ -8,7 +8,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 from tqdm import tqdm
 
-from . import report
+from . import reference, report
 from .sequence import run_teacher
 
 FIG_3_7_TEACHERS = ["adaptive", "incremental", "incremental-beta", "matiisen-online", "matiisen-naive",
@@ -61,6 +61,10 @@ def _run(args, default_teachers, title):
                      "cap": args.cap or f"{args.cap_factor}*N", "sigma": args.sigma}
     print(report.table(doc["results"]))
     print(f"wall_s = {doc['wall_s']:.2f}")
+    if args.compare_reference:
+        text, ok = reference.compare(doc["results"])
+        print("\nAgreement with the reference re-run (spec 7.3):\n" + text)
+        print(f"all compared cells agree: {ok}")
     if args.out:
         report.write_json(args.out, doc)
     if args.plot:
@@ -80,6 +84,8 @@ def _add_common(p, levels, eps, cap):
     p.add_argument("--out", help="write the results as JSON here")
     p.add_argument("--plot", help="write a bar chart (PNG) here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--compare-reference", action="store_true",
+                   help="also print agreement with the reference re-run (spec 7.3)")
 
 
 def register(sub) -> None:
