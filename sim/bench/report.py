@@ -23,7 +23,6 @@ def table(results: list[dict]) -> str:
         rows = [r for r in results if r["N"] == n]
         eps = sorted({r["eps"] for r in rows})
         teachers = list(dict.fromkeys(r["teacher"] for r in rows))
-        cap = max(max(r["interactions"]) for r in rows)
         out.append(f"**N = {n}**\n")
         out.append("| teacher | " + " | ".join(f"ε={e:g}" for e in eps) + " |")
         out.append("|---|" + "---|" * len(eps))
@@ -32,7 +31,6 @@ def table(results: list[dict]) -> str:
             out.append(f"| {t} | " + " | ".join(
                 cell_text(cells[e]["interactions"], cells[e]["capped"]) if e in cells else "" for e in eps) + " |")
         out.append("")
-        del cap
     return "\n".join(out)
 
 
@@ -43,7 +41,7 @@ def write_json(path: str | Path, doc: dict) -> None:
 
 
 def bar_chart(results: list[dict], path: str | Path, title: str) -> None:
-    """Grouped bars like thesis Figure 3.7: a panel per N, eps on x, a bar per teacher, ±1 sd."""
+    """Grouped bars like thesis Figure 3.7: a panel per N, eps on x, a bar per teacher, ±1 standard error."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -59,13 +57,15 @@ def bar_chart(results: list[dict], path: str | Path, title: str) -> None:
         for j, t in enumerate(teachers):
             cells = {r["eps"]: r for r in rows if r["teacher"] == t}
             means = [np.mean(cells[e]["interactions"]) if e in cells else math.nan for e in eps]
-            sds = [np.std(cells[e]["interactions"]) if e in cells else 0 for e in eps]
+            # Standard errors, as error bars of means should be; sd would cross zero for skewed cells.
+            sds = [np.std(cells[e]["interactions"], ddof=1) / np.sqrt(len(cells[e]["interactions"]))
+                   if e in cells and len(cells[e]["interactions"]) > 1 else 0 for e in eps]
             ax.bar(np.arange(len(eps)) + (j - (len(teachers) - 1) / 2) * width, means, width, yerr=sds,
                    label=t, capsize=1.5)
         ax.set_xticks(np.arange(len(eps)), [f"{e:g}" for e in eps])
         ax.set_xlabel("ε")
         ax.set_title(f"N = {n}")
-        ax.set_ylabel("interactions to proficiency")
+        ax.set_ylabel("interactions to proficiency (mean ± s.e.)")
     axes[0][-1].legend(fontsize=7, loc="upper right")
     fig.suptitle(title)
     fig.tight_layout()
