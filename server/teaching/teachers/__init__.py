@@ -10,11 +10,13 @@ from .baselines import FinalTeacher, RandomTeacher
 from .incremental import IncrementalTeacher
 from .matiisen import (MatiisenNaiveTeacher, MatiisenOnlineTeacher, MatiisenSamplingTeacher,
                        MatiisenWindowTeacher)
+from .pomcp import PomcpTeacher
 
 TEACHERS: dict[str, type[Teacher]] = {
     cls.name: cls
     for cls in (IncrementalTeacher, AdaptiveTeacher, MatiisenOnlineTeacher, MatiisenNaiveTeacher,
-                MatiisenWindowTeacher, MatiisenSamplingTeacher, RandomTeacher, FinalTeacher)
+                MatiisenWindowTeacher, MatiisenSamplingTeacher, RandomTeacher, FinalTeacher,
+                PomcpTeacher)
 }
 
 #: Benchmark names that are a teacher with a given estimator.

@@ -1,0 +1,325 @@
+"""POMCP over the thesis learner, compiled with numba (thesis 3.4 and B.3; reference 3.5).
+
+Two kernels, both pure functions of their arrays and a seed:
+
+``search``
+    Monte-Carlo tree search from a particle belief (Silver & Veness 2010, the
+    algorithm the thesis uses). One simulation samples a root particle, jitters
+    its eps by N(0, jitter), then walks the tree with UCB1
+    (``value + explore * sqrt(ln N(h) / N(h, a))``, unvisited actions first),
+    expands one node, and finishes with the rollout policy until ``gamma^depth``
+    falls to the horizon threshold. Every step is one block of ``episodes``
+    simulated episodes of the learner at the new level; the block is terminal
+    with reward ``R`` when the level is the goal ``N`` and the success
+    probability there exceeds ``exp(log_threshold)``. Returns are backed up as
+    incremental means of the discounted return on each action node.
+
+``belief_update``
+    One particle-filter step on a real block: each particle is jittered (eps),
+    propagated through the block *conditioned on the observed outcomes* and
+    weighted by the exact probability of that transcript; then resampled.
+
+Both simulate the learner the same way as ``learner_model`` (expected SARSA,
+gamma = 1, no update on a halt), with the per-level success probabilities
+``p[i] = sigma(q[i] + eps + off[i])`` cached and refreshed only where an update
+changed ``q[i]``. An episode draws one uniform ``u`` and halts at the first step
+``i`` where ``u >= prod_{k<=i} p[k]``: the inverse CDF of the halting step, the
+same distribution as one Bernoulli per step at a third of the random numbers.
+
+The tree lives in flat, preallocated arrays (node ``h`` owns action nodes
+``3h .. 3h + 2``; ``child[3h + a, o]`` is the node reached by observation
+``o``), and a simulation allocates nothing. Randomness is a SplitMix64 stream
+whose state is one ``uint64`` the caller seeds, so results do not depend on
+numba's global generator or on the thread that runs them.
+
+Departures from the reference implementation (all deliberate, all in the
+teacher's docstring too):
+
+* the belief is updated by the filter above, not taken from the tree's node
+  particles, so no tree survives a decision and an observation the search never
+  simulated needs no special case;
+* the first move of a simulation at the root counts a vote for the rollout
+  policy's action; the teacher uses the votes when no simulation found a reward
+  (the reference raises "no values converged" there).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+OBS_TRANSCRIPT = 0
+OBS_BINNED = 1
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S11, _S27, _S30, _S31 = np.uint64(11), np.uint64(27), np.uint64(30), np.uint64(31)
+_TO_UNIT = 2.0**-53
+_UNVISITED = 999.0  # UCB score of an untried action (reference); returns are at most R = 10
+
+
+# -- random numbers -------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _next_u64(st):
+    z = st[0] + _GOLDEN
+    st[0] = z
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@njit(cache=True, inline="always")
+def _uniform(st):
+    return np.float64(_next_u64(st) >> _S11) * _TO_UNIT
+
+
+@njit(cache=True, inline="always")
+def _normal(st):
+    u1 = 1.0 - _uniform(st)  # (0, 1]: the log is finite
+    u2 = _uniform(st)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+# -- the learner -----------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _sigmoid(x):
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+@njit(cache=True, inline="always")
+def _episode(q, p, eps, off, lr, n, reward, u):
+    """One episode on a task of length ``n``; updates ``q`` and ``p`` in place; True on success.
+
+    Reading ``p[i + 1] * q[i + 1]`` before step ``i + 1`` updates it gives the same
+    result as the vectorised update from pre-episode values.
+    """
+    c = 1.0
+    for i in range(n):
+        c *= p[i]
+        if u >= c:
+            return False
+        if i + 1 < n:
+            target = p[i + 1] * q[i + 1]
+        else:
+            target = reward
+        q[i] += lr * (target - q[i])
+        p[i] = _sigmoid(q[i] + eps + off[i])
+    return True
+
+
+@njit(cache=True, inline="always")
+def _block(q, p, eps, off, lr, n, episodes, reward, st):
+    """``episodes`` episodes at level ``n``; the transcript as bits (bit e = episode e succeeded)."""
+    bits = 0
+    for e in range(episodes):
+        if _episode(q, p, eps, off, lr, n, reward, _uniform(st)):
+            bits |= 1 << e
+    return bits
+
+
+@njit(cache=True, inline="always")
+def _first_unmastered(p, n_goal, threshold):
+    """The first level (1-based) whose success probability is at most ``threshold``; ``n_goal + 1`` if none."""
+    c = 1.0
+    for i in range(n_goal):
+        c *= p[i]
+        if c <= threshold:
+            return i + 1
+    return n_goal + 1
+
+
+@njit(cache=True, inline="always")
+def _toward(level, first_unmastered, n_goal):
+    """Rollout policy (reference ``_sample_inc_policy``): the action that moves toward the first unmastered level."""
+    target = min(first_unmastered, n_goal)
+    if level > target:
+        return 0
+    if level < target:
+        return 2
+    return 1
+
+
+@njit(cache=True, inline="always")
+def _bin(p, level, bins):
+    """Thesis eq. 3.6 observation: the success logit on ``level``, binned on [-2, 2] into ``bins + 1`` values."""
+    s = 1.0
+    for i in range(level):
+        s *= p[i]
+    if s <= 0.0:
+        return 0
+    logit = math.log(s) - math.log(1.0 - s + 1e-8)
+    b = math.floor((logit + 2.0) / 4.0 * bins + 0.5)
+    return int(min(max(b, 0.0), float(bins)))
+
+
+# -- search ---------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _ucb(h, a_visits, a_value, h_visits, explore):
+    base = 3 * h
+    ln_n = math.log(h_visits[h]) if h_visits[h] > 0 else 0.0
+    best, best_a = -math.inf, 0
+    for a in range(3):
+        n = a_visits[base + a]
+        s = _UNVISITED if n == 0 else a_value[base + a] + explore * math.sqrt(ln_n / n)
+        if s > best:
+            best, best_a = s, a
+    return best_a
+
+
+@njit(cache=True, inline="always")
+def _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, threshold, gamma, max_depth, st):
+    """Discounted return of the rollout policy from (level, depth); ``fu`` is the current first unmastered level."""
+    disc = 1.0
+    while depth < max_depth:
+        level = min(max(level + _toward(level, fu, n_goal) - 1, 1), n_goal)
+        _block(q, p, eps, off, lr, level, episodes, reward, st)
+        fu = _first_unmastered(p, n_goal, threshold)
+        depth += 1
+        if level == n_goal and fu > n_goal:
+            return disc * reward
+        disc *= gamma
+    return 0.0
+
+
+@njit(cache=True)
+def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, reward, threshold, gamma,
+           max_depth, explore, obs_mode, bins, a_visits, a_value, h_visits, child, counters, votes,
+           q, p, path_a, path_r, st):
+    """Run ``n_sims`` simulations into the tree arrays (which may already hold earlier ones).
+
+    ``counters[0]`` is the number of nodes in use (the root is node 0) and
+    ``counters[1]`` the simulations run so far; ``q``, ``p`` (length >= n_goal),
+    ``path_a`` and ``path_r`` (length >= max_depth) are scratch.
+    """
+    m = bq.shape[0]
+    capacity = h_visits.shape[0]
+    for _ in range(n_sims):
+        j = min(int(_uniform(st) * m), m - 1)
+        eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
+        lr = np.float64(blr[j])
+        for i in range(n_goal):
+            q[i] = bq[j, i]
+            p[i] = _sigmoid(q[i] + eps + off[i])
+        level = root_level
+        fu = _first_unmastered(p, n_goal, threshold)
+        votes[_toward(level, fu, n_goal)] += 1
+
+        h, depth, n_path, tail = 0, 0, 0, 0.0
+        while depth < max_depth:
+            a = _ucb(h, a_visits, a_value, h_visits, explore)
+            node = 3 * h + a
+            level = min(max(level + a - 1, 1), n_goal)
+            bits = _block(q, p, eps, off, lr, level, episodes, reward, st)
+            fu = _first_unmastered(p, n_goal, threshold)
+            depth += 1
+            path_a[n_path] = node
+            if level == n_goal and fu > n_goal:
+                path_r[n_path] = reward
+                n_path += 1
+                break
+            path_r[n_path] = 0.0
+            n_path += 1
+            o = bits if obs_mode == OBS_TRANSCRIPT else _bin(p, level, bins)
+            c = child[node, o]
+            if c < 0:
+                if counters[0] < capacity:
+                    c = counters[0]
+                    counters[0] += 1
+                    child[node, o] = c
+                    h_visits[c] += 1
+                tail = _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, threshold,
+                                gamma, max_depth, st)
+                break
+            h = c
+
+        g = tail
+        for k in range(n_path - 1, -1, -1):
+            g = path_r[k] + gamma * g
+            node = path_a[k]
+            a_visits[node] += 1
+            a_value[node] += (g - a_value[node]) / a_visits[node]
+            h_visits[node // 3] += 1
+        counters[1] += 1
+
+
+# -- belief update ----------------------------------------------------------------
+@njit(cache=True)
+def belief_update(bq, beps, blr, off, level, outcomes, jitter, reward, st, out_q, out_eps, out_lr):
+    """One filter step for a block of ``outcomes`` observed at ``level``; writes the new belief to ``out_*``.
+
+    Each particle's eps is jittered (thesis B.3 reinvigoration, before the block as
+    the reference's root jitter is), then each episode is simulated conditioned on
+    its observed outcome: the halting uniform is drawn from ``[0, S)`` for a success
+    and from ``[S, 1)`` for a failure, ``S`` being the particle's success
+    probability before the episode, and the particle's log-weight gains ``log S``
+    or ``log(1 - S)``. The propagated particles are resampled systematically by
+    weight. Returns ``(ess, degenerate)``: the effective sample size as a fraction
+    of the particles, and 1 when every weight was zero (then all particles are
+    kept with equal weight).
+    """
+    m, n_max = bq.shape
+    t = outcomes.shape[0]
+    prop_q = np.empty((m, n_max))
+    prop_eps = np.empty(m)
+    logw = np.empty(m)
+    q = np.empty(n_max)
+    p = np.empty(n_max)
+    for j in range(m):
+        eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
+        lr = np.float64(blr[j])
+        for i in range(n_max):
+            q[i] = bq[j, i]
+        for i in range(level):
+            p[i] = _sigmoid(q[i] + eps + off[i])
+        ll = 0.0
+        for e in range(t):
+            s = 1.0
+            for i in range(level):
+                s *= p[i]
+            u = _uniform(st)
+            if outcomes[e] != 0:
+                ll += math.log(s) if s > 0.0 else -math.inf
+                u = u * s
+            else:
+                ll += math.log1p(-s) if s < 1.0 else -math.inf
+                u = s + u * (1.0 - s)
+            _episode(q, p, eps, off, lr, level, reward, u)
+        for i in range(n_max):
+            prop_q[j, i] = q[i]
+        prop_eps[j] = eps
+        logw[j] = ll
+
+    top = -math.inf
+    for j in range(m):
+        top = max(top, logw[j])
+    degenerate = 0
+    w = np.empty(m)
+    if top == -math.inf:
+        degenerate = 1
+        w[:] = 1.0
+    else:
+        for j in range(m):
+            w[j] = math.exp(logw[j] - top)
+    total, total_sq = 0.0, 0.0
+    for j in range(m):
+        total += w[j]
+        total_sq += w[j] * w[j]
+    ess = total * total / total_sq / m
+
+    # Systematic resampling: one uniform offset, m evenly spaced positions.
+    u0 = _uniform(st)
+    cum = w[0]
+    k = 0
+    for j in range(m):
+        target = (u0 + j) / m * total
+        while cum <= target and k < m - 1:
+            k += 1
+            cum += w[k]
+        for i in range(n_max):
+            out_q[j, i] = prop_q[k, i]
+        out_eps[j] = prop_eps[k]
+        out_lr[j] = blr[k]
+    return ess, degenerate

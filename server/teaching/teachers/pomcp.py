@@ -1,0 +1,240 @@
+"""POMCP teacher: the thesis's approximately optimal teacher (thesis 3.4, appendix B.3; reference 3.5).
+
+The teacher treats curriculum choice as a POMDP over the learner's hidden
+state ``(q_r per level, eps, lr)`` (thesis 3.4) and plans with POMCP (Silver &
+Veness 2010): from a particle belief it runs ``simulations`` Monte-Carlo
+simulations of the thesis learner through a search tree, then moves by the
+action with the highest mean discounted return.
+
+Model (as the reference's ``TeacherPomcpAgentClean`` at HEAD unless listed
+under departures):
+
+* Belief: ``particles`` particles ``(q_r, eps, lr)``; prior ``q_r = 0``,
+  ``eps ~ U(eps_prior)`` = U(-5, 5), ``lr ~ U(lr_prior)`` = U(0, 1); the
+  learning rate is inferred, the student reward R = 10 is assumed.
+* Actions: decrement, stay, increment (clipped to ``1..N``). A step simulates
+  ``episodes`` = 3 episodes of the learner at the new level.
+* Reward R = 10, terminal, on reaching level N with log success probability
+  above ``log_threshold`` = -0.05. Discount ``gamma`` = 0.95 (B.3: 0.9-0.95);
+  simulations go as deep as ``gamma^depth > horizon_threshold`` (0.01: 90 steps
+  at 0.95, 44 at 0.9).
+* UCB1 with exploration constant ``explore`` = 1 over raw returns; unvisited
+  actions first. Rollout policy: move toward the first level the simulated
+  student has not mastered.
+* Root particles get eps jitter N(0, ``eps_jitter``) = N(0, 0.5) (B.3:
+  reinvigoration probability 1, scale 0.5).
+* Observation in the tree: the raw block transcript (reference HEAD, 2^T
+  values) or, with ``observation="binned"``, the thesis's eq. 3.6 observation:
+  the success logit on the current level binned on [-2, 2] into ``bins`` + 1
+  values (the thesis-era code's ``clip(round((logit + 2) / 4 * 10), 0, 10)``).
+
+Departures from the thesis and the reference:
+
+* **Belief update.** The reference takes the new belief from the particles
+  that reached the real (action, observation) node of the last search and
+  raises when there are none; its runner then records the run as never
+  trained. Here the belief is a fixed number of particles kept in the state,
+  and each real block updates it by one particle-filter step on the
+  transcript likelihood: jitter eps (the same N(0, 0.5) as the root jitter),
+  propagate each particle through the block conditioned on the observed
+  outcomes, weight by the transcript's probability, resample. That is the
+  distribution the reference's node particles sample (root particles,
+  jittered, propagated, kept when the observation matches) without the
+  rejection, so a decision never fails whatever was observed, including
+  blocks of any length and observations the search never simulated.
+* **No tree between decisions.** Every decision searches afresh from the
+  stored belief. The state is the belief alone (float32 arrays plus a format
+  version), so a decision is a pure function of (config, seed, transcript).
+  The reference re-roots and reuses its tree; that only reuses statistics.
+* **Binned observation** is used inside the search only; the real belief
+  update always uses the transcript, because a teacher that sees transcripts
+  has no true success logit to bin (the thesis-era code read the true one
+  from the environment).
+* **No reward found.** When no simulation reached a reward (all root values
+  0, the reference's "no values converged" exception) the teacher takes the
+  rollout policy's action by majority over the root samples.
+* **Budget.** ``time_budget_ms`` optionally stops the search early
+  (whichever of it and ``simulations`` ends first). A decision stopped by
+  the clock is not reproducible; with the simulation count binding it is.
+* Graduation, as for every teacher without an estimator, is the base class's
+  EMA of outcomes on the final level.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import ClassVar, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from .. import learner_model as lm
+from .. import rng
+from ..planning import pomcp_kernels as kernels
+from ..state import BatchState, StateFormatError
+from .base import Teacher, TeacherConfig
+
+log = logging.getLogger(__name__)
+
+BELIEF_FORMAT = 1
+_CHUNK = 64  # simulations between clock checks when a time budget is set
+
+
+class PomcpConfig(TeacherConfig):
+    simulations: int = Field(5000, ge=1, le=1_000_000,
+                             description="simulations per decision (thesis B.3 'particles M' = 5000)")
+    time_budget_ms: float | None = Field(None, gt=0.0,
+                                         description="optional wall-clock budget per decision; whichever of it "
+                                                     "and simulations ends first")
+    gamma: float = Field(0.95, ge=0.5, le=0.99, description="planning discount (thesis B.3: 0.9-0.95)")
+    explore: float = Field(1.0, ge=0.0, le=100.0, description="UCB1 exploration constant")
+    horizon_threshold: float = Field(0.01, gt=0.0, lt=1.0,
+                                     description="simulate while gamma**depth exceeds this (MCTS stop threshold)")
+    particles: int = Field(1000, ge=1, le=100_000, description="particles in the belief kept between decisions")
+    eps_jitter: float = Field(0.5, ge=0.0, le=5.0,
+                              description="sd of the N(0, sd) eps jitter of root samples and belief updates")
+    observation: Literal["transcript", "binned"] = Field(
+        "transcript", description="observation model in the search tree: raw block transcript or binned logit")
+    bins: int = Field(10, ge=1, le=1000, description="bins of the success logit when observation='binned'")
+    eps_prior: tuple[float, float] = Field((-5.0, 5.0), description="uniform prior on eps (low, high)")
+    lr_prior: tuple[float, float] = Field((0.0, 1.0), description="uniform prior on the learning rate (low, high)")
+    episodes: int = Field(lm.EPISODES_PER_INTERACTION, ge=1, le=8,
+                          description="episodes per simulated block (T); the transcript observation has 2**T values")
+    reward: float = Field(lm.REWARD, gt=0.0, description="student reward R assumed by the model (also the "
+                                                         "teacher's reward)")
+    log_threshold: float = Field(lm.TRAINED_LOG_SUCCESS, lt=0.0,
+                                 description="goal: log success probability on level N above this")
+
+    @model_validator(mode="after")
+    def _check_priors(self):
+        for name in ("eps_prior", "lr_prior"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ValueError(f"{name}: low {lo} must be below high {hi}")
+        lo, hi = self.lr_prior
+        if lo < 0.0 or hi > 1.0:
+            raise ValueError(f"lr_prior: learning rates must lie in [0, 1], got ({lo}, {hi})")
+        return self
+
+    @property
+    def max_depth(self) -> int:
+        d = 0
+        while self.gamma**d > self.horizon_threshold:
+            d += 1
+        return d
+
+
+class PomcpTeacher(Teacher):
+    """POMCP over a particle belief; see the module docstring for the model and the departures."""
+
+    name = "pomcp"
+    Config = PomcpConfig
+    default_estimator = None
+    needs_student_state: ClassVar[bool] = False
+
+    # -- state -----------------------------------------------------------------
+    def _init(self, n_levels, seeds):
+        cfg = self.config
+        b, m, n_max = len(n_levels), cfg.particles, int(np.max(n_levels))
+        (e_lo, e_hi), (l_lo, l_hi) = cfg.eps_prior, cfg.lr_prior
+        eps = e_lo + (e_hi - e_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -1), (m,))
+        lr = l_lo + (l_hi - l_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -2), (m,))
+        return {"level": np.ones(b, dtype=np.int64), "belief_format": np.full(b, BELIEF_FORMAT, dtype=np.int64),
+                "q": np.zeros((b, m, n_max), dtype=np.float32), "eps": eps.astype(np.float32),
+                "lr": lr.astype(np.float32), "degenerate": np.zeros(b, dtype=np.int64)}
+
+    def _eps_offset(self, state: BatchState, i: int) -> np.ndarray:
+        """Per-level eps added to every particle's eps; zero for POMCP (the oracle sets it)."""
+        return np.zeros(state["q"].shape[2])
+
+    def _update_belief(self, state: BatchState, i: int, level: int, row: np.ndarray, key: int):
+        """Belief after the block ``row`` at ``level``: (q, eps, lr, ess, degenerate)."""
+        q, eps, lr = state["q"][i], state["eps"][i], state["lr"][i]
+        out_q, out_eps, out_lr = np.empty_like(q), np.empty_like(eps), np.empty_like(lr)
+        ess, degenerate = kernels.belief_update(q, eps, lr, self._eps_offset(state, i), level, row,
+                                                self.config.eps_jitter, self.config.reward,
+                                                np.array([key], dtype=np.uint64), out_q, out_eps, out_lr)
+        return out_q, out_eps, out_lr, ess, degenerate
+
+    # -- decision --------------------------------------------------------------
+    def _step(self, state, est, outcomes):
+        fmt = state.get("belief_format")
+        if fmt is None or np.any(fmt != BELIEF_FORMAT):
+            raise StateFormatError(f"{self.name} belief format {fmt!r} is not {BELIEF_FORMAT}")
+        b = len(state["level"])
+        outcomes = np.ascontiguousarray(outcomes, dtype=np.int8)
+        new_q, new_eps, new_lr = (np.empty_like(state[k]) for k in ("q", "eps", "lr"))
+        degenerate = state["degenerate"].copy()
+        next_level = np.empty(b, dtype=np.int64)
+        names = ("success", "eps_mean", "eps_sd", "lr_mean", "ess", "value_decrement", "value_stay",
+                 "value_increment", "simulations", "no_reward_found")
+        estimate = {k: np.zeros(b) for k in names}
+        for i in range(b):
+            t0 = time.perf_counter()
+            level, n_goal = int(state["level"][i]), int(state["levels"][i])
+            seed, step = state["seed"][i], state["step"][i]
+            pf_key = int(rng.key(seed, rng.STREAM_PLANNER, step, 0))
+            q, eps, lr, ess, degen = self._update_belief(state, i, level, outcomes[i], pf_key)
+            if degen:
+                log.warning("%s: every particle gave the observed block probability 0; kept them unweighted",
+                            self.name)
+            degenerate[i] += degen
+            new_q[i], new_eps[i], new_lr[i] = q, eps, lr
+            values, sims, fallback, action = self._search(
+                q, eps, lr, self._eps_offset(state, i), level, n_goal,
+                int(rng.key(seed, rng.STREAM_PLANNER, step, 1)), t0)
+            next_level[i] = min(max(level + action - 1, 1), n_goal)
+            s = lm.success_prob(q.astype(np.float64), eps.astype(np.float64)[:, None]
+                                + self._eps_offset(state, i)[None, :], level)
+            e64 = eps.astype(np.float64)
+            estimate["success"][i] = s.mean()
+            estimate["eps_mean"][i], estimate["eps_sd"][i] = e64.mean(), e64.std()
+            estimate["lr_mean"][i] = lr.astype(np.float64).mean()
+            estimate["ess"][i] = ess
+            for a, k in enumerate(("value_decrement", "value_stay", "value_increment")):
+                estimate[k][i] = values[a]
+            estimate["simulations"][i] = sims
+            estimate["no_reward_found"][i] = float(fallback)
+        fields = {"q": new_q, "eps": new_eps, "lr": new_lr, "degenerate": degenerate}
+        return next_level, estimate, fields
+
+    def _search(self, q, eps, lr, off, level, n_goal, key, t0):
+        """Search from the belief; returns (root action values, simulations run, no reward found, action)."""
+        cfg = self.config
+        max_depth = cfg.max_depth
+        cap = cfg.simulations + 1
+        n_obs = 2**cfg.episodes if cfg.observation == "transcript" else cfg.bins + 1
+        obs_mode = kernels.OBS_TRANSCRIPT if cfg.observation == "transcript" else kernels.OBS_BINNED
+        a_visits = np.zeros(3 * cap, dtype=np.int64)
+        a_value = np.zeros(3 * cap)
+        h_visits = np.zeros(cap, dtype=np.int64)
+        child = np.full((3 * cap, n_obs), -1, dtype=np.int64)
+        counters = np.array([1, 0], dtype=np.int64)
+        votes = np.zeros(3, dtype=np.int64)
+        n_max = q.shape[1]
+        scratch = (np.empty(n_max), np.empty(n_max), np.empty(max_depth, dtype=np.int64), np.empty(max_depth))
+        st = np.array([key], dtype=np.uint64)
+        args = (level, n_goal, q, eps, lr, off, cfg.eps_jitter, cfg.episodes, cfg.reward,
+                math.exp(cfg.log_threshold), cfg.gamma, max_depth, cfg.explore, obs_mode, cfg.bins,
+                a_visits, a_value, h_visits, child, counters, votes, *scratch, st)
+        if cfg.time_budget_ms is None:
+            kernels.search(cfg.simulations, *args)
+        else:
+            deadline = t0 + cfg.time_budget_ms / 1000.0
+            while counters[1] < cfg.simulations:
+                kernels.search(min(_CHUNK, cfg.simulations - int(counters[1])), *args)
+                if time.perf_counter() >= deadline:
+                    break
+        values = a_value[:3].copy()
+        if values.max() > 0.0:
+            return values, int(counters[1]), False, int(np.argmax(values))
+        return values, int(counters[1]), True, int(np.argmax(votes))
+
+    def describe(self, estimate):
+        out = {k: v for k, v in estimate.items() if not k.startswith("value_")}
+        out["values"] = {a: estimate[f"value_{a}"] for a in ("decrement", "stay", "increment")}
+        out["simulations"] = int(out["simulations"])
+        out["no_reward_found"] = bool(out["no_reward_found"])
+        return out
