@@ -1,4 +1,4 @@
-"""Simulated sequence-learning students (thesis 3.1), many at once.
+"""Simulated sequence-learning students (thesis 3.1, 5.1), many at once.
 
 ``SequenceStudents`` holds B thesis learners, each with its own bias (one eps,
 or one per step, possibly drawn from N(mu, sigma) per step) and its own seed. A
@@ -17,7 +17,7 @@ from server.teaching import rng
 
 class SequenceStudents:
     def __init__(self, eps, n_max: int, seeds, lr: float = lm.LEARNING_RATE, reward: float = lm.REWARD,
-                 episodes: int = lm.EPISODES_PER_INTERACTION):
+                 episodes: int = lm.EPISODES_PER_INTERACTION, k_step: int = 1):
         seeds = np.asarray(seeds, dtype=np.int64)
         eps = np.asarray(eps, dtype=np.float64)
         if eps.ndim == 1:
@@ -27,7 +27,13 @@ class SequenceStudents:
         self.eps, self.seeds = eps, seeds
         self.q = np.zeros_like(eps)
         self.blocks = np.zeros(len(seeds), dtype=np.int64)
-        self.lr, self.reward, self.episodes = lr, reward, episodes
+        self.lr, self.reward, self.episodes, self.k_step = lr, reward, episodes, k_step
+
+    @classmethod
+    def continuous(cls, eps, effective_length: int, seeds, resolution: float = 0.01, **kw) -> SequenceStudents:
+        """The K-step student of thesis 5.1: ``length / dx`` steps of bias ``eps_dx``, ``K = 1 / dx``."""
+        steps = int(round(effective_length / resolution))
+        return cls(lm.continuous_eps(eps, resolution), steps, seeds, k_step=int(round(1 / resolution)), **kw)
 
     @classmethod
     def heterogeneous(cls, mu, sigma, n_max: int, seeds, **kw) -> SequenceStudents:
@@ -44,7 +50,7 @@ class SequenceStudents:
         """One block of ``episodes`` episodes per student at ``levels``; returns outcomes (B, T) as int8."""
         levels = np.asarray(levels, dtype=np.int64)
         u = rng.uniform(rng.key(self.seeds, rng.STREAM_STUDENT, self.blocks), (self.episodes, self.q.shape[1]))
-        outcomes, self.q = lm.run_block(self.q, self.eps, levels, u, self.lr, self.reward)
+        outcomes, self.q = lm.run_block(self.q, self.eps, levels, u, self.lr, self.reward, self.k_step)
         self.blocks += 1
         return outcomes.astype(np.int8)
 

@@ -46,11 +46,21 @@ def success_prob(q_r: np.ndarray, eps: np.ndarray, level) -> np.ndarray:
     return np.exp(log_success(q_r, eps, level))
 
 
-def run_episode(q_r, eps, level, u, lr=LEARNING_RATE, reward=REWARD):
+def run_episode(q_r, eps, level, u, lr=LEARNING_RATE, reward=REWARD, k_step: int = 1):
     """One episode for every learner at once.
 
     ``q_r``, ``eps`` and ``u`` (uniforms in [0, 1)) have shape ``(..., L)``;
     ``level`` has the leading shape. Returns ``(success, new_q_r)``.
+
+    ``k_step = K > 1`` is the K-step expected SARSA of the continuous student
+    (thesis 5.1.1, eq. 5.2; reference 2.2): a visited state is updated toward
+    the expected value ``K`` states ahead; at the end of the episode the states
+    still in the K-long buffer are updated toward the terminal reward, R on
+    success and 0 on failure (after dropping the oldest when the buffer is
+    full). So a failure depresses the last K - 1 values, the halting state
+    included: the "secondary extinction wave". ``K = 1`` is the discrete rule
+    of the module docstring. Every update still reads pre-episode values, so
+    the episode is one vectorised step.
     """
     n_max = q_r.shape[-1]
     level = np.asarray(level)
@@ -64,15 +74,26 @@ def run_episode(q_r, eps, level, u, lr=LEARNING_RATE, reward=REWARD):
     moves = np.minimum(moves, level)
     success = moves >= level
 
-    nxt = np.concatenate([(p * q_r)[..., 1:], np.zeros_like(q_r[..., :1])], axis=-1)
+    k = int(k_step)
+    ahead = p * q_r  # expected value of each state under the policy (halt is worth 0)
+    if k < n_max:
+        ahead_k = np.concatenate([ahead[..., k:], np.zeros_like(q_r[..., :k])], axis=-1)
+    else:
+        ahead_k = np.zeros_like(q_r)
+    # Bootstrapped states j < boot_end, terminal states in [term_start, term_end).
+    boot_end = np.maximum(np.where(success, level - k, moves - k + 1), 0)
+    term_start = np.maximum(np.where(success, level - k, moves - k + 2), 0)
+    term_end = np.where(success, level, moves + 1)
+    terminal_value = np.where(success, reward, 0.0)[..., None]
     idx = np.arange(n_max)
-    target = np.where(idx == (level[..., None] - 1), reward, nxt)
-    moved = idx < moves[..., None]
-    new_q = np.where(moved, q_r + lr * (target - q_r), q_r)
+    boot = idx < boot_end[..., None]
+    term = (idx >= term_start[..., None]) & (idx < term_end[..., None])
+    target = np.where(boot, ahead_k, terminal_value)
+    new_q = np.where(boot | term, q_r + lr * (target - q_r), q_r)
     return success, new_q
 
 
-def run_block(q_r, eps, level, u, lr=LEARNING_RATE, reward=REWARD):
+def run_block(q_r, eps, level, u, lr=LEARNING_RATE, reward=REWARD, k_step: int = 1):
     """``T`` consecutive episodes on one level; ``u`` has shape ``(..., T, L)``.
 
     Returns ``(outcomes (..., T) bool, new_q_r)``.
@@ -80,5 +101,17 @@ def run_block(q_r, eps, level, u, lr=LEARNING_RATE, reward=REWARD):
     n_episodes = u.shape[-2]
     outcomes = np.empty(u.shape[:-1], dtype=bool)
     for e in range(n_episodes):
-        outcomes[..., e], q_r = run_episode(q_r, eps, level, u[..., e, :], lr, reward)
+        outcomes[..., e], q_r = run_episode(q_r, eps, level, u[..., e, :], lr, reward, k_step)
     return outcomes, q_r
+
+
+def continuous_eps(eps, resolution: float = 0.01):
+    """Per-step bias of the continuous student (thesis eq. 5.1; reference ``to_cont``).
+
+    ``eps_dx = logit(sigma(eps) ** dx)``: ``1/dx`` steps of it succeed together
+    with probability ``sigma(eps)``, as one discrete step does. (The thesis
+    typesets the exponent as ``1/dx``; the reference and its numbers, e.g.
+    eps = 0 -> 4.969 at dx = 0.01, use ``dx``.)
+    """
+    log_p = log_expit(np.asarray(eps, dtype=np.float64)) * resolution
+    return log_p - np.log(-np.expm1(log_p))

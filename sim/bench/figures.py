@@ -1,4 +1,4 @@
-"""``teachd bench sequence`` (thesis Figure 3.7) and ``teachd bench estimators`` (Figure A.5)."""
+"""``teachd bench sequence`` (thesis Figure 3.7), ``estimators`` (Figure A.5), ``continuous`` (Figure 5.3)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from .sequence import run_teacher
 FIG_3_7_TEACHERS = ["adaptive", "incremental", "incremental-beta", "matiisen-online", "matiisen-naive",
                     "matiisen-window", "matiisen-sampling", "random", "final"]
 FIG_A_5_TEACHERS = ["incremental", "incremental-beta", "incremental-particle", "random", "final"]
+FIG_5_3_TEACHERS = ["adaptive-cont", "incremental-cont", "adaptive-cont-thesis"]
 
 
 def _csv(kind):
@@ -50,7 +51,7 @@ def run_grid(teachers, levels, eps, repeats, cap_factor=100, cap=None, sigma=Non
 
 
 def _cost(job) -> int:
-    return {"incremental-particle": 3, "pomcp": 4, "oracle": 4}.get(job[0], 1)
+    return {"incremental-particle": 3, "pomcp": 4, "oracle": 4, "adaptive-cont-thesis": 2}.get(job[0], 1)
 
 
 def _run(args, default_teachers, title):
@@ -95,3 +96,6 @@ def register(sub) -> None:
     p = sub.add_parser("estimators", help="Figure A.5: Incremental with EMA / Beta / particle filter")
     _add_common(p, [10], [-1, 0, 1], 1000)
     p.set_defaults(func=lambda a: _run(a, FIG_A_5_TEACHERS, "Estimators (thesis Figure A.5)"))
+    p = sub.add_parser("continuous", help="Figure 5.3: continuous curriculum (dx = 0.01, K = 100)")
+    _add_common(p, [3, 5, 10], [-2, -1, 0, 1, 2], None)
+    p.set_defaults(func=lambda a: _run(a, FIG_5_3_TEACHERS, "Continuous sequence task (thesis Figure 5.3)"))

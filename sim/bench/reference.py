@@ -47,7 +47,20 @@ REFERENCE: dict[str, dict[int, list[tuple[float, float, int]]]] = {
         10: [(1001, 0, 10), (1001, 0, 10), (1001, 0, 10), (124, 18, 0), (44, 2, 0)],
     },
 }
-OFFSET = {"adaptive": 1, "incremental": 1, "random": 1, "final": 1, "incremental-beta": 0}
+# Continuous K-step table of spec 7.3 (dx = 0.01, K = 100, initial step 100). Its runners start
+# their trajectory with the initial level, as run_adp does, so len(traj) = interactions + 1 [infer].
+REFERENCE["adaptive-cont"] = {
+    3: [(35, 8, 0), (18, 5, 0), (12, 2, 0), (8, 1, 0), (6, 1, 0)],
+    5: [(65, 25, 0), (37, 8, 0), (23, 3, 0), (13, 2, 0), (10, 1, 0)],
+    10: [(155, 52, 0), (86, 13, 0), (52, 12, 0), (33, 4, 0), (25, 3, 0)],
+}
+REFERENCE["incremental-cont"] = {
+    3: [(49, 56, 0), (19, 3, 0), (13, 1, 0), (10, 1, 0), (8, 1, 0)],
+    5: [(163, 176, 2), (41, 37, 0), (22, 2, 0), (17, 2, 0), (13, 3, 0)],
+    10: [(630, 390, 5), (82, 16, 0), (50, 5, 0), (35, 3, 0), (24, 2, 0)],
+}
+OFFSET = {"adaptive": 1, "incremental": 1, "random": 1, "final": 1, "incremental-beta": 0,
+          "adaptive-cont": 1, "incremental-cont": 1}
 
 
 def compare(results: list[dict]) -> tuple[str, bool]:

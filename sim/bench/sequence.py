@@ -45,7 +45,7 @@ def run_seed(n: int, i_eps: int, repeat: int, base_seed: int = 0) -> int:
 
 def run_teacher(name: str, levels, eps_values, repeats: int, cap_factor: int = 100, cap: int | None = None,
                 base_seed: int = 0, teacher_params: dict | None = None, sigma: float | None = None,
-                on_block=None) -> list[CellResult]:
+                resolution: float = 0.01, on_block=None) -> list[CellResult]:
     """Run every (N, eps, repeat) of one teacher as one batch; returns one CellResult per cell."""
     cells = list(itertools.product(levels, range(len(eps_values))))
     runs = [(n, ie, r) for n, ie in cells for r in range(repeats)]
@@ -55,12 +55,20 @@ def run_teacher(name: str, levels, eps_values, repeats: int, cap_factor: int = 1
     caps = np.array([cap if cap is not None else cap_factor * n for n, _, _ in runs], dtype=np.int64)
     n_max = int(n_arr.max())
 
-    if sigma is None:
-        students = SequenceStudents(eps_arr, n_max, seeds)
-    else:
-        students = SequenceStudents.heterogeneous(eps_arr, sigma, n_max, seeds)
     teacher = make_teacher(name, teacher_params)
-    state = teacher.init_batch(n_arr, seeds)
+    if teacher.curriculum_kind == "continuous":
+        # Thesis 5.1: effective length N on a grid of dx, start and increment one effective unit.
+        steps = int(round(1 / resolution))
+        students = SequenceStudents.continuous(eps_arr, n_max, seeds, resolution=resolution)
+        n_arr = n_arr * steps
+        state = teacher.init_batch(n_arr, seeds, start=np.full(len(runs), float(steps)),
+                                   increment=np.full(len(runs), float(steps)))
+    else:
+        if sigma is None:
+            students = SequenceStudents(eps_arr, n_max, seeds)
+        else:
+            students = SequenceStudents.heterogeneous(eps_arr, sigma, n_max, seeds)
+        state = teacher.init_batch(n_arr, seeds)
     alive = np.arange(len(runs))  # original indices of the runs still in the batch
     result_n = np.zeros(len(runs), dtype=np.int64)
     result_capped = np.zeros(len(runs), dtype=bool)

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from server.teaching.curriculum import DiscreteCurriculum
+from server.teaching.curriculum import ContinuousCurriculum, DiscreteCurriculum
 from server.teaching.teachers import ACTIONS, PRESETS, TEACHERS, make_teacher
 from sim.sequence import SequenceStudents
 
@@ -19,14 +19,31 @@ def teacher(name):
     return make_teacher(name, FAST_PARAMS.get(name))
 
 
+def curriculum(t):
+    """N levels, or an effective length N on a grid of 0.1 for continuous teachers (50 steps)."""
+    if t.curriculum_kind == "continuous":
+        return ContinuousCurriculum(high=N, resolution=0.1, increment=1.0)
+    return DiscreteCurriculum(levels=N)
+
+
+def n_levels(t):
+    return curriculum(t).steps if t.curriculum_kind == "continuous" else N
+
+
+def student(t, eps, seeds):
+    if t.curriculum_kind == "continuous":
+        return SequenceStudents.continuous(np.asarray(eps, dtype=float), N, seeds, resolution=0.1)
+    return SequenceStudents(np.asarray(eps, dtype=float), N, seeds)
+
+
 def drive(t, seed, blocks, roundtrip=False, eps=0.0):
     """Decisions of teacher ``t`` on a simulated student, optionally through JSON every step."""
-    student = SequenceStudents(np.array([eps]), N, np.array([seed]))
-    state = t.init(DiscreteCurriculum(levels=N), seed)
+    student_ = student(t, [eps], np.array([seed]))
+    state = t.init(curriculum(t), seed)
     levels = [t.level(state)]
     decisions = []
     for _ in range(blocks):
-        out = student.train(np.array([t.level(state)]))[0]
+        out = student_.train(np.array([t.level(state)]))[0]
         d, state = t.step(state, out.tolist())
         if roundtrip:
             state = json.loads(json.dumps(state))
@@ -37,10 +54,11 @@ def drive(t, seed, blocks, roundtrip=False, eps=0.0):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_decisions_are_well_formed(name):
-    decisions, state = drive(teacher(name), seed=1, blocks=40, eps=1.0)
+    t = teacher(name)
+    decisions, state = drive(t, seed=1, blocks=40, eps=1.0)
     for action, level, _ in decisions:
         assert action in ACTIONS
-        assert 1 <= level <= N
+        assert 1 <= level <= n_levels(t)
     json.dumps(state)  # plain JSON, no numpy objects
 
 
@@ -64,10 +82,12 @@ def test_same_seed_same_decisions(name):
 def test_a_student_is_taught_the_same_alone_or_in_a_batch(name):
     t = teacher(name)
     seeds = np.array([10, 11, 12])
-    n_levels = np.array([3, N, 4])
-    students = SequenceStudents(np.array([-1.0, 0.0, 1.0]), N, seeds)
-    batch = t.init_batch(n_levels, seeds)
-    single = t.init(DiscreteCurriculum(levels=N), 11)
+    n = n_levels(t)
+    students = student(t, [-1.0, 0.0, 1.0], seeds)
+    batch = t.init_batch(np.array([3, n, 4]), seeds)
+    single = t.init(curriculum(t), 11)
+    if t.curriculum_kind == "continuous":  # same start and increment as the single student
+        batch = t.init_batch(np.array([3, n, 4]), seeds, start=np.full(3, 10.0), increment=np.full(3, 10.0))
     for _ in range(15):
         out = students.train(batch["level"])
         assert t.level(single) == batch["level"][1]
@@ -91,7 +111,7 @@ def test_out_of_range_parameter_is_refused_by_name(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_outcomes_must_be_zeros_and_ones(name):
     t = teacher(name)
-    state = t.init(DiscreteCurriculum(levels=N), 0)
+    state = t.init(curriculum(t), 0)
     for bad in ([], [2], [1, -1]):
         with pytest.raises(ValueError, match="outcomes"):
             t.step(state, bad)
@@ -100,10 +120,10 @@ def test_outcomes_must_be_zeros_and_ones(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_override_moves_the_student_and_teaching_continues(name):
     t = teacher(name)
-    state = t.override(t.init(DiscreteCurriculum(levels=N), 0), 4)
+    state = t.override(t.init(curriculum(t), 0), 4)
     assert t.level(state) == 4
     d, state = t.step(state, [1, 1, 1])
-    assert 1 <= d.level <= N
+    assert 1 <= d.level <= n_levels(t)
 
 
 def test_unknown_teacher_names_the_known_ones():
@@ -114,3 +134,10 @@ def test_unknown_teacher_names_the_known_ones():
 def test_a_teacher_without_an_estimator_refuses_one():
     with pytest.raises(ValueError, match="takes no estimator"):
         make_teacher("random", estimator="beta")
+
+
+def test_a_teacher_refuses_the_other_kind_of_curriculum():
+    with pytest.raises(ValueError, match="continuous"):
+        make_teacher("adaptive").init(ContinuousCurriculum(high=3), 0)
+    with pytest.raises(ValueError, match="discrete"):
+        make_teacher("adaptive-cont").init(DiscreteCurriculum(levels=3), 0)

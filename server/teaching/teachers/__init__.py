@@ -7,6 +7,7 @@ from typing import Any
 from .adaptive import AdaptiveTeacher
 from .base import ACTIONS, BatchDecision, Decision, Teacher, TeacherConfig
 from .baselines import FinalTeacher, RandomTeacher
+from .continuous import THESIS_TREE, AdaptiveContinuousTeacher, IncrementalContinuousTeacher
 from .incremental import IncrementalTeacher
 from .matiisen import (MatiisenNaiveTeacher, MatiisenOnlineTeacher, MatiisenSamplingTeacher,
                        MatiisenWindowTeacher)
@@ -16,13 +17,14 @@ TEACHERS: dict[str, type[Teacher]] = {
     cls.name: cls
     for cls in (IncrementalTeacher, AdaptiveTeacher, MatiisenOnlineTeacher, MatiisenNaiveTeacher,
                 MatiisenWindowTeacher, MatiisenSamplingTeacher, RandomTeacher, FinalTeacher,
-                PomcpTeacher)
+                IncrementalContinuousTeacher, AdaptiveContinuousTeacher, PomcpTeacher)
 }
 
 #: Benchmark names that are a teacher with a given estimator.
 PRESETS: dict[str, dict[str, Any]] = {
     "incremental-beta": {"teacher": "incremental", "estimator": "beta"},
     "incremental-particle": {"teacher": "incremental", "estimator": "particle"},
+    "adaptive-cont-thesis": {"teacher": "adaptive-cont", "params": THESIS_TREE},
 }
 
 
@@ -37,7 +39,8 @@ def make_teacher(name: str, params: dict | None = None, estimator: str | None = 
     """A teacher by registry or preset name; a bad name or parameter raises ValueError naming it."""
     preset = PRESETS.get(name)
     if preset is not None:
-        name, estimator = preset["teacher"], estimator or preset["estimator"]
+        name, estimator = preset["teacher"], estimator or preset.get("estimator")
+        params = {**preset.get("params", {}), **(params or {})}
     try:
         cls = TEACHERS[name]
     except KeyError:

@@ -37,7 +37,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from .. import state as state_codec
-from ..curriculum import DiscreteCurriculum
+from ..curriculum import ContinuousCurriculum, DiscreteCurriculum
 from ..estimators import Estimator, make_estimator
 from ..state import BatchState
 
@@ -59,6 +59,9 @@ class Decision:
     level: int
     estimate: dict[str, Any] = field(default_factory=dict)
     graduated: bool = False
+    #: Continuous curricula only: ``low + level * resolution`` and the current increment.
+    difficulty: float | None = None
+    increment: float | None = None
 
 
 @dataclass
@@ -75,6 +78,8 @@ class Teacher(ABC):
     Config: ClassVar[type[TeacherConfig]] = TeacherConfig
     #: Name of the estimator used when none is given; None: the teacher takes none.
     default_estimator: ClassVar[str | None] = None
+    #: The curriculum kind the teacher works on.
+    curriculum_kind: ClassVar[str] = "discrete"
     final_discount: ClassVar[float] = 0.8
 
     def __init__(self, params: TeacherConfig | dict | None = None, estimator: Estimator | str | None = None,
@@ -162,9 +167,21 @@ class Teacher(ABC):
         return new_state
 
     # -- single student (JSON state) --------------------------------------------
-    def init(self, curriculum: DiscreteCurriculum | int, seed: int) -> dict[str, Any]:
-        n = curriculum if isinstance(curriculum, int) else curriculum.levels
-        return state_codec.to_json(self.init_batch(np.array([n]), np.array([seed])))
+    def init(self, curriculum: DiscreteCurriculum | ContinuousCurriculum | int, seed: int) -> dict[str, Any]:
+        if isinstance(curriculum, int):
+            curriculum = DiscreteCurriculum(levels=curriculum)
+        if curriculum.kind != self.curriculum_kind:
+            raise ValueError(f"teacher {self.name!r} teaches {self.curriculum_kind} curricula, "
+                             f"not {curriculum.kind} ones")
+        if isinstance(curriculum, ContinuousCurriculum):
+            state = self.init_batch(np.array([curriculum.steps]), np.array([seed]),
+                                    start=np.array([curriculum.start_steps]),
+                                    increment=np.array([curriculum.increment_steps]))
+            state["low"] = np.array([curriculum.low])
+            state["resolution"] = np.array([curriculum.resolution])
+        else:
+            state = self.init_batch(np.array([curriculum.levels]), np.array([seed]))
+        return state_codec.to_json(state)
 
     def step(self, state: dict[str, Any], outcomes) -> tuple[Decision, dict[str, Any]]:
         row = np.asarray(list(outcomes), dtype=np.int64)
@@ -172,8 +189,14 @@ class Teacher(ABC):
             raise ValueError("outcomes must be a non-empty sequence of 0 (failure) and 1 (success)")
         decision, new_state = self.step_batch(state_codec.from_json(state), row[None, :])
         estimate = {k: _scalar(v[0]) for k, v in decision.estimate.items()}
-        return (Decision(action=ACTIONS[int(decision.action[0])], level=int(decision.level[0]),
-                         estimate=self.describe(estimate), graduated=bool(new_state["graduated"][0])),
+        level = int(decision.level[0])
+        continuous = {}
+        if "resolution" in new_state:
+            res = float(new_state["resolution"][0])
+            continuous = {"difficulty": float(new_state["low"][0]) + level * res,
+                          "increment": float(new_state["inc"][0]) * res}
+        return (Decision(action=ACTIONS[int(decision.action[0])], level=level, estimate=self.describe(estimate),
+                         graduated=bool(new_state["graduated"][0]), **continuous),
                 state_codec.to_json(new_state))
 
     def override(self, state: dict[str, Any], level: int) -> dict[str, Any]:

@@ -1,0 +1,134 @@
+"""Teachers of continuous curricula (thesis chapter 5, 5.2, B.4; reference 3.3).
+
+They move a real-valued position ``x`` on the curriculum's grid (in grid steps,
+``1 <= x <= steps``) by an increment ``inc`` (in grid steps) that the Adaptive
+teacher grows and shrinks; the assigned ``level`` is ``round(x)`` and the
+difficulty ``low + level * resolution``. The benchmark (Figure 5.3) uses
+``resolution = 0.01``, an effective length ``N`` (``100 N`` steps), and a start
+and initial increment of one effective unit (100 steps), as the reference.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from .base import DECREMENT, INCREMENT, STAY, Teacher, TeacherConfig
+from .incremental import IncrementalConfig
+
+Move = Literal["decrement", "stay", "increment"]
+StepChange = Literal["keep", "shrink", "grow"]
+_MOVES = {"decrement": DECREMENT - 1, "stay": STAY - 1, "increment": INCREMENT - 1}
+
+
+class ContinuousTeacher(Teacher):
+    curriculum_kind = "continuous"
+
+    def init_batch(self, n_levels, seeds, start=None, increment=None):
+        state = super().init_batch(n_levels, seeds)
+        n = state["levels"].astype(np.float64)
+        inc = np.broadcast_to(np.asarray(increment if increment is not None else 1.0, dtype=np.float64), n.shape)
+        x = np.asarray(start, dtype=np.float64) if start is not None else inc.copy()
+        x = np.clip(np.broadcast_to(x, n.shape), 1.0, n)
+        state.update({"x": x.copy(), "inc": inc.copy(), "level": self._level(x, state["levels"])})
+        return state
+
+    def _init(self, n_levels, seeds):
+        return {"level": np.ones(len(n_levels), dtype=np.int64)}
+
+    @staticmethod
+    def _level(x, n_levels):
+        return np.clip(np.rint(x).astype(np.int64), 1, n_levels)
+
+    def override_batch(self, state, level):
+        new_state = super().override_batch(state, level)
+        new_state["x"] = new_state["level"].astype(np.float64)
+        return new_state
+
+
+class IncrementalContinuousTeacher(ContinuousTeacher):
+    """Incremental on a continuous curriculum (thesis 5.2): advance by the fixed increment when mastered."""
+
+    name = "incremental-cont"
+    Config = IncrementalConfig
+    default_estimator = "ema"
+
+    def _step(self, state, est, outcomes):
+        advance = self.estimator.mastered(est, self.config.tau)
+        x = np.minimum(state["x"] + advance * state["inc"], state["levels"])
+        estimate = dict(self.estimator.summary(est))
+        estimate["mastered"] = advance.astype(np.float64)
+        return self._level(x, state["levels"]), estimate, {"x": x}
+
+
+class Leaf(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    move: Move
+    step: StepChange = "keep"
+
+
+#: The reference code's tree (``run_adp_cont``): it made the thesis figures.
+REFERENCE_TREE = {"splits": (0.7, 0.0), "shrink_factor": 0.65, "grow_factor": 1.5,
+                  "leaves": ({"move": "decrement", "step": "shrink"}, {"move": "stay", "step": "grow"},
+                             {"move": "decrement", "step": "keep"}, {"move": "increment", "step": "keep"})}
+#: Thesis B.4 as written: shrink to 60% on (s > 0.7, ds < 0), grow by 50% on (s > 0.7, ds > 0).
+THESIS_TREE = {"splits": (0.7, 0.0), "shrink_factor": 0.6, "grow_factor": 1.5,
+               "leaves": ({"move": "decrement", "step": "keep"}, {"move": "stay", "step": "keep"},
+                          {"move": "decrement", "step": "shrink"}, {"move": "increment", "step": "grow"})}
+
+
+class AdaptiveContinuousConfig(TeacherConfig):
+    splits: tuple[float, float] = Field(REFERENCE_TREE["splits"], description="thresholds on s and on ds")
+    leaves: tuple[Leaf, Leaf, Leaf, Leaf] = Field(
+        tuple(Leaf(**leaf) for leaf in REFERENCE_TREE["leaves"]),
+        description="move and increment change for (s<=a, ds<=b), (s<=a, ds>b), (s>a, ds<=b), (s>a, ds>b)")
+    shrink_factor: float = Field(REFERENCE_TREE["shrink_factor"], gt=0.0, lt=1.0)
+    grow_factor: float = Field(REFERENCE_TREE["grow_factor"], gt=1.0, le=100.0)
+
+
+class AdaptiveContinuousTeacher(ContinuousTeacher):
+    """Adaptive on a continuous curriculum: nine actions, a move times a change of increment (thesis 5.2.1).
+
+    Same features and leaf index as the discrete tree (``adaptive``). A leaf
+    first changes the increment (keep, ``x shrink_factor``, ``x grow_factor``)
+    and then moves by the new increment, as the reference does ("shrink, then
+    decrement by the new step").
+
+    Two specifications exist. The default is the reference code's tree, which
+    produced the figures: split 0.7; (s <= 0.7, ds <= 0) shrinks x 0.65 and
+    decrements; (s <= 0.7, ds > 0) grows x 1.5 and stays; (s > 0.7, ds <= 0)
+    decrements; (s > 0.7, ds > 0) increments. Thesis B.4 instead puts the
+    shrink (to 60%) on (s > 0.7, ds < 0) and the grow (by 50%) on (s > 0.7,
+    ds > 0); it is the preset ``adaptive-cont-thesis`` (``THESIS_TREE``).
+    """
+
+    name = "adaptive-cont"
+    Config = AdaptiveContinuousConfig
+    default_estimator = "ema"
+
+    def _init(self, n_levels, seeds):
+        b = len(n_levels)
+        return {"level": np.ones(b, dtype=np.int64), "last_s": np.zeros(b)}
+
+    def _step(self, state, est, outcomes):
+        cfg = self.config
+        s = self.estimator.success(est)
+        ds = s - state["last_s"]
+        leaf = 2 * (s > cfg.splits[0]) + (ds > cfg.splits[1])
+        moves = np.array([_MOVES[lf.move] for lf in cfg.leaves], dtype=np.float64)
+        factors = np.array([{"keep": 1.0, "shrink": cfg.shrink_factor, "grow": cfg.grow_factor}[lf.step]
+                            for lf in cfg.leaves])
+        n = state["levels"].astype(np.float64)
+        inc = np.minimum(state["inc"] * factors[leaf], n)
+        x = np.clip(state["x"] + moves[leaf] * inc, 1.0, n)
+        estimate = {"success": s, "delta": ds, "leaf": leaf.astype(np.float64)}
+        return self._level(x, state["levels"]), estimate, {"x": x, "inc": inc, "last_s": s.astype(np.float64)}
+
+    def describe(self, estimate):
+        a, b = self.config.splits
+        leaf = int(estimate.pop("leaf"))
+        estimate["branch"] = f"s {'>' if leaf >= 2 else '<='} {a:g}, ds {'>' if leaf % 2 else '<='} {b:g}"
+        return estimate
