@@ -23,6 +23,7 @@ import numpy as np
 
 from server.teaching import state as state_codec
 from server.teaching.teachers import make_teacher
+from sim import oracle as _oracle  # noqa: F401  (registers the simulation-only "oracle" teacher)
 from sim.sequence import SequenceStudents
 
 
@@ -90,6 +91,8 @@ def run_teacher(name: str, levels, eps_values, repeats: int, cap_factor: int = 1
             state = state_codec.take(state, keep)
             outcomes = outcomes[keep]
         if len(alive):
+            if getattr(teacher, "needs_student_state", False):  # the oracle: true hidden state
+                state = teacher.observe_students(state, students.q, students.eps, students.lr)
             _, state = teacher.step_batch(state, outcomes)
         if on_block is not None:
             on_block(t, len(alive))
