@@ -1,0 +1,47 @@
+"""What the store refuses, by kind. Each message says what was wrong and what to do.
+
+The API turns each kind into one HTTP status (``server.api.problems``); the
+store knows nothing of HTTP.
+"""
+
+from __future__ import annotations
+
+
+class StoreError(Exception):
+    """Base of the store's refusals. ``code`` is a stable slug for clients and problem types."""
+
+    code = "store-error"
+
+    def __init__(self, message: str, code: str | None = None):
+        super().__init__(message)
+        self.message = message
+        if code is not None:
+            self.code = code
+
+
+class NotFound(StoreError):
+    code = "not-found"
+
+
+class Conflict(StoreError):
+    """The request contradicts what is stored (another body under the same id, an archived student)."""
+
+    code = "conflict"
+
+
+class InvalidInput(StoreError):
+    """Well-formed but impossible for this student (a level beyond its curriculum, a bad teacher parameter)."""
+
+    code = "invalid-input"
+
+
+class Unavailable(StoreError):
+    """The database is busy or unreachable: nothing was written; retry later."""
+
+    code = "database-unavailable"
+
+
+class SchemaMismatch(StoreError):
+    """The database schema is not the one this code needs; the message names the command to run."""
+
+    code = "schema-mismatch"

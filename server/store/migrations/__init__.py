@@ -1,0 +1,1 @@
+"""Alembic migrations of the teachd schema, shipped in the package (run them with ``teachd migrate``)."""

@@ -1,0 +1,135 @@
+"""The tables. The transcript (``trials`` plus the override rows of ``decisions``) is the truth;
+``student_states`` is a cache of it that ``teachd replay`` can rebuild.
+
+Invariants the store keeps:
+
+* ``trials`` is append-only. Within a student ``seq`` runs 1, 2, 3... in the
+  order the trials were applied, and ``trial_id`` (the client's) is unique.
+* ``decisions`` is append-only; ``seq`` runs 0 (the first assignment), 1, 2...
+  ``trial_count`` is the number of trials in the transcript when it was made.
+* ``student_states.version`` grows by one with every committed change to a
+  student; ``state`` is the engine state after exactly the stored transcript.
+* Nothing is ever deleted: archiving a student sets ``archived_at``.
+
+Integer keys are 64-bit on PostgreSQL and SQLite's rowid alias there.
+Timestamps are UTC; JSON columns hold strict JSON (no NaN).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import JSON, BigInteger, Boolean, Float, ForeignKey, Index, Integer, MetaData, String, Text, UniqueConstraint
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+from .types import Id, UTCDateTime
+
+NAMING = {"ix": "ix_%(column_0_label)s", "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+          "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s", "pk": "pk_%(table_name)s"}
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING)
+    type_annotation_map = {dict[str, Any]: JSON, datetime: UTCDateTime}
+
+
+class Tenant(Base):
+    __tablename__ = "tenants"
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime]
+
+
+class ApiKey(Base):
+    """A key is ``tdk_<key_id>_<secret>``; only sha256(secret) is stored."""
+
+    __tablename__ = "api_keys"
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True)
+    key_id: Mapped[str] = mapped_column(String(32), unique=True)
+    tenant_id: Mapped[int] = mapped_column(ForeignKey("tenants.id"), index=True)
+    secret_sha256: Mapped[str] = mapped_column(String(64))
+    label: Mapped[str | None] = mapped_column(String(128))
+    created_at: Mapped[datetime]
+    revoked_at: Mapped[datetime | None]
+
+
+class Student(Base):
+    __tablename__ = "students"
+    __table_args__ = (UniqueConstraint("tenant_id", "student_id"),)
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True)
+    tenant_id: Mapped[int] = mapped_column(ForeignKey("tenants.id"))
+    student_id: Mapped[str] = mapped_column(String(128))
+    #: The resolved ``StudentConfig`` (every default explicit).
+    config: Mapped[dict[str, Any]]
+    config_sha256: Mapped[str] = mapped_column(String(64))
+    metadata_: Mapped[dict[str, Any]] = mapped_column("metadata")
+    created_at: Mapped[datetime]
+    archived_at: Mapped[datetime | None]
+
+
+class StudentState(Base):
+    """The snapshot: one row per student, rewritten (never appended) on every change."""
+
+    __tablename__ = "student_states"
+
+    student_pk: Mapped[int] = mapped_column(ForeignKey("students.id"), primary_key=True)
+    version: Mapped[int] = mapped_column(BigInteger)
+    #: The engine state as JSON text: stored byte for byte, so replay can compare it exactly.
+    state: Mapped[str] = mapped_column(Text)
+    level: Mapped[int] = mapped_column(Integer)
+    decision_seq: Mapped[int] = mapped_column(Integer)
+    trial_count: Mapped[int] = mapped_column(Integer)
+    graduated: Mapped[bool] = mapped_column(Boolean)
+    updated_at: Mapped[datetime]
+
+
+class Trial(Base):
+    __tablename__ = "trials"
+    __table_args__ = (UniqueConstraint("student_pk", "trial_id"), UniqueConstraint("student_pk", "seq"))
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True)
+    student_pk: Mapped[int] = mapped_column(ForeignKey("students.id"))
+    seq: Mapped[int] = mapped_column(Integer)
+    trial_id: Mapped[str] = mapped_column(String(128))
+    #: sha256 of the trial's canonical body: a repeated id with another body is refused.
+    body_sha256: Mapped[str] = mapped_column(String(64))
+    level: Mapped[int] = mapped_column(Integer)
+    outcome: Mapped[str] = mapped_column(String(16))
+    verdict: Mapped[str] = mapped_column(String(16))
+    assigned_level: Mapped[int] = mapped_column(Integer)
+    started_at: Mapped[datetime | None]
+    ended_at: Mapped[datetime | None]
+    response_time_s: Mapped[float | None] = mapped_column(Float)
+    rig_id: Mapped[str | None] = mapped_column(String(128))
+    params: Mapped[dict[str, Any] | None]
+    received_at: Mapped[datetime]
+
+
+class Decision(Base):
+    __tablename__ = "decisions"
+    __table_args__ = (UniqueConstraint("student_pk", "seq"), UniqueConstraint("student_pk", "request_id"))
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True)
+    student_pk: Mapped[int] = mapped_column(ForeignKey("students.id"))
+    seq: Mapped[int] = mapped_column(Integer)
+    action: Mapped[str] = mapped_column(String(16))
+    level: Mapped[int] = mapped_column(Integer)
+    previous_level: Mapped[int] = mapped_column(Integer)
+    estimate: Mapped[dict[str, Any]]
+    graduated: Mapped[bool] = mapped_column(Boolean)
+    trial_count: Mapped[int] = mapped_column(Integer)
+    reason: Mapped[str | None] = mapped_column(Text)
+    difficulty: Mapped[float | None] = mapped_column(Float)
+    increment: Mapped[float | None] = mapped_column(Float)
+    #: The client's id of an override request, so a retried override is applied once.
+    request_id: Mapped[str | None] = mapped_column(String(128))
+    created_at: Mapped[datetime]
+
+
+Index("ix_students_tenant_archived", Student.tenant_id, Student.archived_at)
+
+TABLES = Base.metadata.tables

@@ -1,0 +1,165 @@
+"""What the store takes and returns: plain frozen dataclasses, never live ORM rows.
+
+A record returned by the store never changes afterwards (it is a copy), so
+callers may cache or share it across threads.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any, Generic, TypeVar
+
+T = TypeVar("T")
+
+
+def canonical_json(value: Any) -> str:
+    """One text per JSON value (sorted keys, no spaces): for hashes and exact comparisons."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+
+
+def sha256_of(value: Any) -> str:
+    return hashlib.sha256(canonical_json(value).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Principal:
+    """Who a request acts for: a tenant, through one key (None in --dev mode)."""
+
+    tenant_id: int
+    tenant: str
+    key_id: str | None = None
+
+
+@dataclass(frozen=True)
+class KeyInfo:
+    key_id: str
+    tenant: str
+    label: str | None
+    created_at: datetime
+    revoked_at: datetime | None
+
+
+@dataclass(frozen=True)
+class CreatedKey:
+    key: str  # shown once, never stored
+    info: KeyInfo
+
+
+@dataclass(frozen=True)
+class NewTrial:
+    """A trial as a client reports it. ``outcome`` is one of ``engine.OUTCOMES``."""
+
+    trial_id: str
+    level: int
+    outcome: str
+    started_at: datetime | None = None
+    ended_at: datetime | None = None
+    response_time_s: float | None = None
+    rig_id: str | None = None
+    params: dict[str, Any] | None = None
+
+    def body_sha256(self) -> str:
+        """Hash of everything the client sent: the same id with another body is a conflict."""
+        return sha256_of({
+            "trial_id": self.trial_id, "level": self.level, "outcome": self.outcome,
+            "started_at": _iso(self.started_at), "ended_at": _iso(self.ended_at),
+            "response_time_s": self.response_time_s, "rig_id": self.rig_id, "params": self.params})
+
+
+def _iso(value: datetime | None) -> str | None:
+    return None if value is None else value.isoformat()
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """The decision in force: ``level`` is what the student should be given next."""
+
+    level: int
+    decision: str
+    previous_level: int
+    estimate: dict[str, Any]
+    seq: int
+    graduated: bool
+    trial_count: int
+    reason: str | None = None
+    difficulty: float | None = None
+    increment: float | None = None
+
+
+@dataclass(frozen=True)
+class StudentRecord:
+    student_id: str
+    config: dict[str, Any]  # the resolved StudentConfig, JSON form
+    config_sha256: str
+    metadata: dict[str, Any]
+    created_at: datetime
+    archived_at: datetime | None
+    trial_count: int
+    version: int
+    assignment: Assignment
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    seq: int
+    trial_id: str
+    level: int
+    outcome: str
+    verdict: str
+    assigned_level: int
+    started_at: datetime | None
+    ended_at: datetime | None
+    response_time_s: float | None
+    rig_id: str | None
+    params: dict[str, Any] | None
+    received_at: datetime
+
+
+@dataclass(frozen=True)
+class DecisionEntry:
+    seq: int
+    action: str
+    level: int
+    previous_level: int
+    estimate: dict[str, Any]
+    graduated: bool
+    trial_count: int
+    reason: str | None
+    difficulty: float | None
+    increment: float | None
+    created_at: datetime
+
+
+@dataclass(frozen=True)
+class TrialsPosted:
+    accepted: int
+    duplicates: int
+    counted: int
+    decisions: list[DecisionEntry]
+    assignment: Assignment
+
+
+@dataclass(frozen=True)
+class Page(Generic[T]):
+    """Items oldest first; ``next_after`` is the cursor of the next page (None on the last)."""
+
+    items: list[T]
+    count: int
+    next_after: Any = None
+
+
+@dataclass(frozen=True)
+class ReplayReport:
+    student_id: str
+    tenant: str
+    trials: int
+    decisions: int
+    mismatches: list[str] = field(default_factory=list)
+    rebuilt: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return not self.mismatches
