@@ -132,7 +132,7 @@ def build_teacher(config: StudentConfig) -> Teacher:
         except ValidationError as exc:
             raise ConfigError(f"estimator.params: {_short(exc)} (see GET /v1/teachers for {est_name!r})") from None
     try:
-        return make_teacher(spec.name, params, est_name, est.params if est else None)
+        return make_teacher(spec.name, params.model_dump(), est_name, est.params if est else None)
     except (ValidationError, ValueError) as exc:  # a constraint across parameters
         raise ConfigError(f"teacher: {exc}") from None
 
