@@ -10,6 +10,7 @@ import importlib
 
 _MODULES = [
     "sim.bench.figures",
+    "sim.bench.latency",
 ]
 
 
