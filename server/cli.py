@@ -15,7 +15,7 @@ import logging
 import sys
 from importlib.metadata import entry_points
 
-_BUILTIN: list[str] = []
+_BUILTIN: list[str] = ["server.commands.serve", "server.commands.admin"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,10 +26,12 @@ def build_parser() -> argparse.ArgumentParser:
         importlib.import_module(module).register(sub)
     for ep in sorted(entry_points(group="teachd.commands"), key=lambda e: e.name):
         try:
-            ep.load()(sub)
+            registrar = ep.load()
         except ImportError as exc:  # an optional extra is missing: say so only if that command is asked for
             p = sub.add_parser(ep.name, help=f"(unavailable: {exc})")
             p.set_defaults(func=lambda args, exc=exc: _unavailable(args, exc))
+            continue
+        registrar(sub)
     return parser
 
 

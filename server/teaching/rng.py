@@ -54,13 +54,37 @@ def key(seed, *counters) -> np.ndarray:
     return k
 
 
+_AXIS_BITS = 20
+_MAX_AXES = 3
+
+
+def _position(shape: tuple[int, ...]) -> np.ndarray:
+    """A code per position of ``shape`` that does not depend on the extent of the axes.
+
+    Position ``(i, j, l)`` gets ``1 + i * 2^40 + j * 2^20 + l`` whatever ``shape`` is,
+    so the number drawn for, say, step ``l`` of episode ``j`` is the same for a
+    learner with 10 steps or 1000: a student draws the same numbers alone, in a
+    batch padded to a longer curriculum, or replayed.
+    """
+    if len(shape) > _MAX_AXES or any(d >= 1 << _AXIS_BITS for d in shape):
+        raise ValueError(f"draw shapes have at most {_MAX_AXES} axes of fewer than 2^{_AXIS_BITS}")
+    code = np.ones(shape, dtype=np.uint64)
+    for axis, extent in enumerate(shape):
+        stride = np.uint64(1 << (_AXIS_BITS * (len(shape) - 1 - axis)))
+        code = code + (np.arange(extent, dtype=np.uint64) * stride).reshape(
+            (extent,) + (1,) * (len(shape) - 1 - axis))
+    return code
+
+
 def uniform(k: np.ndarray, shape: tuple[int, ...] = ()) -> np.ndarray:
-    """Uniform numbers in [0, 1), of shape ``k.shape + shape``: index j of key k is mix(k, j)."""
+    """Uniform numbers in [0, 1), of shape ``k.shape + shape``.
+
+    The number at a position depends only on the key and the position's index
+    (``_position``), not on ``shape``: a prefix of a larger draw equals a smaller draw.
+    """
     k = np.asarray(k, dtype=np.uint64)
-    n = int(np.prod(shape, dtype=np.int64)) if shape else 1
     with np.errstate(over="ignore"):
-        idx = (np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN).reshape(shape if shape else ())
-        z = _mix(k.reshape(k.shape + (1,) * len(shape)) ^ idx)
+        z = _mix(k.reshape(k.shape + (1,) * len(shape)) ^ (_position(tuple(shape)) * _GOLDEN))
     return (z >> _S11).astype(np.float64) * _TO_UNIT
 
 

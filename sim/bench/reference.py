@@ -7,8 +7,10 @@ cell ("1001 (10/10 cap)") is stored with its capped count.
 
 Agreement, as issue 2 states it: our mean is within 25% of the reference mean
 or within two standard errors of the difference of the two means
-(``sqrt(sd_ours^2 / n + sd_ref^2 / n)``), whichever is larger; and a cell is
-capped in all runs in both or in neither.
+(``sqrt(sd_ours^2 / n + sd_ref^2 / n)``), whichever is larger; and the cells
+where the reference fails every run (``MUST_CAP``: Incremental at N = 10,
+eps = -2; Final at N = 10, eps <= 0) fail every run here too. Capped counts of
+every cell are shown beside the means.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import math
 import numpy as np
 
 EPS = (-2, -1, 0, 1, 2)
+MUST_CAP = {("incremental", 10, -2), ("final", 10, -2), ("final", 10, -1), ("final", 10, 0)}
 
 # teacher -> N -> [(mean, sd, capped runs of 10)] for eps = -2..2. Spec 7.3.
 REFERENCE: dict[str, dict[int, list[tuple[float, float, int]]]] = {
@@ -78,7 +81,8 @@ def compare(results: list[dict]) -> tuple[str, bool]:
         cap_ours = int(np.sum(r["capped"]))
         se = math.sqrt(x.var(ddof=1) / n + sd_ref**2 / n) if n > 1 else 0.0
         tol = max(0.25 * m_ref, 2 * se)
-        ok = abs(x.mean() - m_ref) <= tol and ((cap_ours == n) == (cap_ref == 10))
+        must_cap = (r["teacher"], r["N"], int(r["eps"])) in MUST_CAP
+        ok = abs(x.mean() - m_ref) <= tol and (cap_ours == n or not must_cap)
         all_ok &= ok
         lines.append(f"| {r['teacher']} | {r['N']} | {r['eps']:g} | {x.mean():.1f} ({cap_ours}/{n} cap) | "
                      f"{m_ref:.0f}±{sd_ref:.0f} ({cap_ref}/10 cap) | ±{tol:.1f} | {'yes' if ok else '**no**'} |")

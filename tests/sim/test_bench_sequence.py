@@ -58,18 +58,10 @@ def test_agreement_with_the_reference_rerun():
 
 
 def test_continuous_adaptive_trains_every_cell_and_agrees_with_the_reference():
-    """Figure 5.3 (spec 7.3 continuous table), 10 repeats on the fixed seeds.
-
-    One cell is a known near miss: adaptive-cont at N = 3, eps = 2 has mean 6.4
-    interactions on these 10 seeds against the reference's 5 (its "6 ± 1" is
-    len(traj), rounded); over 200 repeats our mean is 5.3 (docs/benchmarks.md).
-    It is listed, not hidden; every other cell must agree.
-    """
+    """Figure 5.3 (spec 7.3 continuous table), 10 repeats on the fixed seeds."""
     results = [c.as_dict() for name in ["adaptive-cont", "incremental-cont"]
                for c in run_teacher(name, [3, 5, 10], [-2, -1, 0, 1, 2], 10)]
     assert not any(any(r["capped"]) for r in results if r["teacher"] == "adaptive-cont")
-    known = [r for r in results if (r["teacher"], r["N"], r["eps"]) == ("adaptive-cont", 3, 2.0)]
-    rest = [r for r in results if r not in known]
-    text, ok = compare(rest)
+    text, ok = compare(results)
     assert ok, text
-    assert len(rest) == 29
+    assert text.count("| yes |") == 30
