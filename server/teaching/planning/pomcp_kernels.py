@@ -26,11 +26,12 @@ changed ``q[i]``. An episode draws one uniform ``u`` and halts at the first step
 ``i`` where ``u >= prod_{k<=i} p[k]``: the inverse CDF of the halting step, the
 same distribution as one Bernoulli per step at a third of the random numbers.
 
-The tree lives in flat, preallocated arrays (node ``h`` owns action nodes
+The tree lives in flat arrays allocated once per decision (node ``h`` owns action nodes
 ``3h .. 3h + 2``; ``child[3h + a, o]`` is the node reached by observation
 ``o``), and a simulation allocates nothing. Randomness is a SplitMix64 stream
 whose state is one ``uint64`` the caller seeds, so results do not depend on
-numba's global generator or on the thread that runs them.
+numba's global generator or on the thread that runs them; both kernels release
+the GIL, so decisions for different students can run on different threads.
 
 Departures from the reference implementation (all deliberate, all in the
 teacher's docstring too):
@@ -157,6 +158,17 @@ def _bin(p, level, bins):
 
 # -- search ---------------------------------------------------------------------
 @njit(cache=True, inline="always")
+def _clear_node(h, a_visits, a_value, h_visits, child):
+    """Nodes are initialised when created, so the tree arrays can be allocated uninitialised."""
+    h_visits[h] = 0
+    for a in range(3 * h, 3 * h + 3):
+        a_visits[a] = 0
+        a_value[a] = 0.0
+        for o in range(child.shape[1]):
+            child[a, o] = -1
+
+
+@njit(cache=True, inline="always")
 def _ucb(h, a_visits, a_value, h_visits, explore):
     base = 3 * h
     ln_n = math.log(h_visits[h]) if h_visits[h] > 0 else 0.0
@@ -184,18 +196,23 @@ def _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, thr
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, reward, threshold, gamma,
            max_depth, explore, obs_mode, bins, a_visits, a_value, h_visits, child, counters, votes,
            q, p, path_a, path_r, st):
     """Run ``n_sims`` simulations into the tree arrays (which may already hold earlier ones).
 
     ``counters[0]`` is the number of nodes in use (the root is node 0) and
-    ``counters[1]`` the simulations run so far; ``q``, ``p`` (length >= n_goal),
-    ``path_a`` and ``path_r`` (length >= max_depth) are scratch.
+    ``counters[1]`` the simulations run so far; a call with ``counters[0] == 0``
+    creates the root, so the tree arrays may come uninitialised. When the tree is
+    full, simulations still run but expand nothing. ``q``, ``p`` (length >=
+    n_goal), ``path_a`` and ``path_r`` (length >= max_depth) are scratch.
     """
     m = bq.shape[0]
     capacity = h_visits.shape[0]
+    if counters[0] == 0:
+        _clear_node(0, a_visits, a_value, h_visits, child)
+        counters[0] = 1
     for _ in range(n_sims):
         j = min(int(_uniform(st) * m), m - 1)
         eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
@@ -229,7 +246,8 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, rew
                     c = counters[0]
                     counters[0] += 1
                     child[node, o] = c
-                    h_visits[c] += 1
+                    _clear_node(c, a_visits, a_value, h_visits, child)
+                    h_visits[c] = 1
                 tail = _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, threshold,
                                 gamma, max_depth, st)
                 break
@@ -246,7 +264,7 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, rew
 
 
 # -- belief update ----------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def belief_update(bq, beps, blr, off, level, outcomes, jitter, reward, st, out_q, out_eps, out_lr):
     """One filter step for a block of ``outcomes`` observed at ``level``; writes the new belief to ``out_*``.
 

@@ -80,6 +80,7 @@ log = logging.getLogger(__name__)
 
 BELIEF_FORMAT = 1
 _CHUNK = 64  # simulations between clock checks when a time budget is set
+_MAX_NODES = 1 << 20  # beyond this a search keeps simulating but stops growing its tree
 
 
 class PomcpConfig(TeacherConfig):
@@ -204,14 +205,15 @@ class PomcpTeacher(Teacher):
         """Search from the belief; returns (root action values, simulations run, no reward found, action)."""
         cfg = self.config
         max_depth = cfg.max_depth
-        cap = cfg.simulations + 1
+        cap = min(cfg.simulations, _MAX_NODES) + 1  # one node per simulation at most
         n_obs = 2**cfg.episodes if cfg.observation == "transcript" else cfg.bins + 1
         obs_mode = kernels.OBS_TRANSCRIPT if cfg.observation == "transcript" else kernels.OBS_BINNED
-        a_visits = np.zeros(3 * cap, dtype=np.int64)
-        a_value = np.zeros(3 * cap)
-        h_visits = np.zeros(cap, dtype=np.int64)
-        child = np.full((3 * cap, n_obs), -1, dtype=np.int64)
-        counters = np.array([1, 0], dtype=np.int64)
+        # Uninitialised: the kernel clears each node as it creates it, so only the pages used are touched.
+        a_visits = np.empty(3 * cap, dtype=np.int32)
+        a_value = np.empty(3 * cap)
+        h_visits = np.empty(cap, dtype=np.int32)
+        child = np.empty((3 * cap, n_obs), dtype=np.int32)
+        counters = np.zeros(2, dtype=np.int64)
         votes = np.zeros(3, dtype=np.int64)
         n_max = q.shape[1]
         scratch = (np.empty(n_max), np.empty(n_max), np.empty(max_depth, dtype=np.int64), np.empty(max_depth))
