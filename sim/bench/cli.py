@@ -10,7 +10,9 @@ import importlib
 
 _MODULES = [
     "sim.bench.figures",
+    "sim.bench.trajectory",
     "sim.bench.latency",
+    "sim.bench.tracking",
 ]
 
 

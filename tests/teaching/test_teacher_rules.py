@@ -96,3 +96,17 @@ def test_final_teacher_stays_on_the_final_level():
     decisions, _ = run(make_teacher("final"), [[0, 0, 0]] * 3 + [[1, 1, 1]] * 10, levels=7)
     assert all(d.level == 7 for d in decisions)
     assert any(d.action == "graduate" for d in decisions)
+
+
+def test_a_graduated_student_is_held_on_the_final_level_until_an_override():
+    t = make_teacher("adaptive")
+    state = t.override(t.init(DiscreteCurriculum(levels=3), 0), 3)
+    decisions = []
+    for _ in range(80):  # the EMA saturates at exactly 1.0: ds == 0 would read as "worsening"
+        d, state = t.step(state, [1, 1, 1])
+        decisions.append(d)
+    assert [d.action for d in decisions].count("graduate") == 1
+    assert all(d.level == 3 for d in decisions) and decisions[-1].graduated
+    state = t.override(state, 1)
+    d, state = t.step(state, [1, 1, 1])
+    assert not d.graduated and d.level in (1, 2)

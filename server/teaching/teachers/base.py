@@ -23,8 +23,12 @@ code on a batch of one. The daemon uses the latter, the benchmarks the former.
 
 Graduation: a student graduates the first time the teacher judges the final
 level mastered. Teachers with an estimator ask it (``mastered(graduate_tau)``);
-the others keep an EMA of the outcomes seen on the final level. Graduating keeps
-the student on the final level; ``graduated`` then stays true.
+the others keep an EMA of the outcomes seen on the final level. A graduated
+student is held on the final level (the teacher keeps estimating but no longer
+moves it; e.g. the reference Adaptive tree would otherwise walk a saturated
+student back down, reading ``ds == 0`` at an EMA of exactly 1.0 as worsening).
+An override ends the hold: the teacher takes over from the trainer's level
+and may graduate the student again.
 """
 
 from __future__ import annotations
@@ -149,7 +153,7 @@ class Teacher(ABC):
                 final_avg = np.where(on_final, (1 - d) * x + d * final_avg, final_avg)
             final_mastered = final_avg > self.config.graduate_tau
         graduate_now = on_final & final_mastered & ~state["graduated"]
-        next_level = np.where(graduate_now, n, next_level)
+        next_level = np.where(graduate_now | state["graduated"], n, next_level)
         action = np.sign(next_level - level).astype(np.int8) + 1
         action = np.where(graduate_now, GRADUATE, action).astype(np.int8)
 
@@ -164,6 +168,7 @@ class Teacher(ABC):
     def override_batch(self, state: BatchState, level) -> BatchState:
         new_state = dict(state)
         new_state["level"] = np.clip(np.asarray(level, dtype=np.int64), 1, state["levels"])
+        new_state["graduated"] = np.zeros_like(state["graduated"])
         return new_state
 
     # -- single student (JSON state) --------------------------------------------
