@@ -83,7 +83,8 @@ def _mapper(workers: int, ray_address: str | None):
     if ray_address:
         from ray.util.multiprocessing import Pool  # optional extra: teachd[ray]
 
-        pool = Pool(ray_address=ray_address)
+        # "local" starts a single-machine Ray for this run; anything else is a cluster address.
+        pool = Pool(ray_address=None if ray_address == "local" else ray_address)
         return pool, pool.map
     if workers <= 1:
         return None, map
@@ -129,7 +130,7 @@ def fit(family: Family, rounds: int = 4, de_maxiter: int = 10, de_popsize: int =
         if pool is not None and hasattr(pool, "shutdown"):
             pool.shutdown()
         elif pool is not None:
-            pool.close()
+            pool.terminate()
     held_out = {"found": score(params, family, base_seed=HELD_OUT_SEED, repeats=max(20, family.repeats)),
                 "start": score(start, family, base_seed=HELD_OUT_SEED, repeats=max(20, family.repeats))}
     return {"teacher": {"name": family.teacher, "params": params}, "objective": best,
@@ -166,7 +167,9 @@ def register(sub) -> None:
     p.add_argument("--de-maxiter", type=int, default=10)
     p.add_argument("--de-popsize", type=int, default=10)
     p.add_argument("--workers", type=int, default=2, help="local processes (ignored with --ray)")
-    p.add_argument("--ray", metavar="ADDRESS", help="run evaluations on this Ray cluster ('auto' for local)")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="run evaluations on this Ray cluster ('auto': the one this machine belongs to; "
+                        "'local': start one for this run)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="write the result JSON (its 'teacher' is what PUT /v1/students accepts)")
     p.set_defaults(func=_run)

@@ -28,3 +28,15 @@ def test_cli_writes_the_result(tmp_path):
                  "--de-maxiter", "1", "--de-popsize", "2", "--workers", "1", "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert set(doc) >= {"teacher", "objective", "start", "held_out", "history", "wall_s"}
+
+
+def test_fit_runs_on_a_ray_cluster_and_agrees_with_the_local_pool():
+    """The same search distributed by Ray (a local single-node cluster) gives the same tree."""
+    import pytest
+
+    pytest.importorskip("ray", reason="the ray extra is not installed (pip install 'teachd[ray]')")
+    family = Family(levels=[3], eps=[-1.0], repeats=2, cap=60)
+    local = fit(family, rounds=1, de_maxiter=1, de_popsize=2, workers=1)
+    on_ray = fit(family, rounds=1, de_maxiter=1, de_popsize=2, ray_address="local")
+    assert on_ray["teacher"] == local["teacher"]
+    assert on_ray["objective"] == local["objective"]
