@@ -116,21 +116,23 @@ class TrackingEnv(gym.Env):
         a = int(action)
         if not 0 <= a <= 2:
             raise ValueError(f"action must be 0 (left), 1 (straight) or 2 (right), got {action!r}")
-        self._k = (self._k + a - 1) % 8
-        fx, fy = HEADINGS[self._k]
+        k = self._k = (self._k + a - 1) % 8
+        fx, fy = HEADINGS[k]
         x0, y0 = self._x, self._y
-        self._x, self._y = x0 + self.step_size * fx, y0 + self.step_size * fy
+        x, y = self._x, self._y = x0 + self.step_size * fx, y0 + self.step_size * fy
         self._t += 1
-        self.path.append((self._x, self._y))
+        self.path.append((x, y))
         sx, sy = self._start
-        self._renderer.move(x0 - sx, y0 - sy, self._x - sx, self._y - sy)
-        self._renderer.sniff(self._x - sx, self._y - sy, green_value(self._odour(self._x, self._y)))
-        obs = self._observe()
-        dx, dy = self._x - self._target[0], self._y - self._target[1]
+        renderer = self._renderer
+        renderer.move(x0 - sx, y0 - sy, x - sx, y - sy)
+        renderer.sniff(x - sx, y - sy, green_value(self._odour(x, y)))
+        obs = renderer.observe(x - sx, y - sy, k)
+        dx, dy = x - self._target[0], y - self._target[1]
+        r = self.target_radius
         if self.target_shape == "box":
-            success = abs(dx) <= self.target_radius and abs(dy) <= self.target_radius
+            success = -r <= dx <= r and -r <= dy <= r
         else:
-            success = dx * dx + dy * dy <= self.target_radius**2
+            success = dx * dx + dy * dy <= r * r
         truncated = not success and self._t >= self.max_steps
         return (obs, self.success_reward if success else 0.0, success, truncated,
                 {"is_success": success, "steps": self._t})

@@ -6,8 +6,10 @@ episode started, a one-unit-wide line. Green: every odour sample it took, a
 3 x 3-unit patch of value ``255 * odour``, later samples over earlier ones.
 Blue: unused. Defaults: the reference's 160 x 160 from an 80 x 80 view. Like
 the reference, the agent sits ``behind_shift * view / 2`` units above the
-centre (12 at the defaults, so it sees 52 units behind it and 28 ahead;
-``behind_shift=0`` centres it exactly).
+centre (12 at the defaults: it sees 52 units behind it and 27 ahead, at output
+rows 54-55, columns 80-81; ``behind_shift=0`` puts it at the centre). (Spec 4.2
+says the shift lets it see "more ahead"; the reference code shifts the agent
+up, so it sees more of its past.)
 
 How it is drawn, and why it is fast. Both renderers below define the same image
 through one rule: the path and the patches are rasterised once into a *world*
@@ -99,13 +101,29 @@ class ViewGeometry:
         return self.size // self.block
 
     @cached_property
+    def agent_sample(self) -> tuple[int, int]:
+        """(row, column) of the sample that shows the agent's own cell.
+
+        As the reference: column ``m // 2``; row ``m - 1 - (m // 2 + int(behind_shift * m / 2))``
+        (27 of 80 at the defaults, i.e. output rows 54-55 and columns 80-81).
+        """
+        m = self.grid
+        return m - 1 - (m // 2 + int(self.behind_shift * m / 2)), m // 2
+
+    @property
+    def agent_pixel(self) -> tuple[int, int]:
+        """Top-left output pixel of the agent's block."""
+        r, c = self.agent_sample
+        return r * self.block, c * self.block
+
+    @cached_property
     def offsets(self) -> np.ndarray:
         """(8, grid, grid, 2) int64: (dx, dy) cell offsets from the agent's cell, per heading."""
         m = self.grid
-        s = m / self.view
-        idx = (np.arange(m) + 0.5) / s
-        right = idx - self.view / 2.0  # x' across the image, left to right
-        ahead = self.view / 2.0 * (1.0 - self.behind_shift) - idx  # y' down the image, top = ahead
+        s = m / self.view  # samples per unit
+        ra, ca = self.agent_sample
+        right = (np.arange(m) - ca) / s  # x' across the image, left to right
+        ahead = (ra - np.arange(m)) / s  # y' down the image: the top is ahead
         xr, ya = np.meshgrid(right, ahead)  # [row, col]
         out = np.empty((8, m, m, 2), dtype=np.int64)
         for k, (fx, fy) in enumerate(HEADINGS):
@@ -175,10 +193,10 @@ class IncrementalRenderer:
         if self._grid is None or side > self._grid.side:
             self._extent = extent
             self._grid = _Grid(self.geometry, side)
-            self._bytes = self._grid.cells.reshape(-1)
+            # A memoryview takes scalar byte writes several times faster than a numpy array does.
+            self._bytes = memoryview(self._grid.cells.reshape(-1))
             self._green = self._grid.cells[..., 1::3]
-            # Byte offsets of a cell's red copies, for writing a whole segment in one call.
-            self._red_at = np.arange(self._grid.k) * 3
+            self._red_at = tuple(range(0, 3 * self._grid.k, 3))  # byte offsets of a cell's red copies
         elif self._bbox is not None:
             x0, x1, y0, y1 = self._bbox
             self._grid.cells[y0:y1 + 1, x0:x1 + 1] = 0
@@ -195,9 +213,11 @@ class IncrementalRenderer:
         b[3] = max(b[3], gy + PATCH)
 
     def move(self, x0: float, y0: float, x1: float, y1: float) -> None:
-        e, side, width = self._extent, self._grid.side, 3 * self._grid.k
-        cells = [((cy + e) * side + cx + e) * width for cx, cy in segment_cells(x0, y0, x1, y1)]
-        self._bytes[(np.array(cells)[:, None] + self._red_at).ravel()] = 255
+        e, side, width, buf, red_at = self._extent, self._grid.side, 3 * self._grid.k, self._bytes, self._red_at
+        for cx, cy in segment_cells(x0, y0, x1, y1):
+            at = ((cy + e) * side + cx + e) * width
+            for j in red_at:
+                buf[at + j] = 255
         self._touch(math.floor(x1) + e, math.floor(y1) + e)
 
     def sniff(self, x: float, y: float, green: int) -> None:

@@ -1,0 +1,73 @@
+"""``TeacherCallback``: the SB3 side of the tracker (reference ``CurriculumCallback``, spec 5.1).
+
+At training start it applies the teacher's first level to every env. At each
+``VecEnv.step`` it takes the finished episodes' outcomes from ``infos`` (the
+``CurriculumWrapper`` puts them there), hands them to the ``OutcomePoster``
+with stable trial ids ``{run}.{segment}.{env}.{episode}``, and, when the
+poster holds a newer assignment, queues its level on all envs (they switch at
+their next reset). Nothing here waits on the network.
+
+Departure from the reference: the reference asks its teacher for a new level
+every 3 x 1024 vector steps and evaluates the student on 20 deterministic
+episodes for it; here the teacher sees every training episode, as the daemon
+sees every trial of an animal, and decides every ``decide_every`` of them.
+Evaluation on the target task is the harness's business (``sim.bench.tracking``).
+
+``stop_on_graduation``: end ``learn`` once the teacher graduates the student.
+``trajectory`` records ``(num_timesteps, level, seq, decision)`` for every
+assignment applied.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from .poster import OutcomePoster
+
+log = logging.getLogger(__name__)
+
+
+class TeacherCallback(BaseCallback):
+    def __init__(self, poster: OutcomePoster, *, run_id: str = "run", segment: int = 0,
+                 stop_on_graduation: bool = False, verbose: int = 0):
+        super().__init__(verbose=verbose)
+        self.poster, self.run_id, self.segment = poster, run_id, segment
+        self.stop_on_graduation = stop_on_graduation
+        self.applied_seq: int | None = None
+        self.level: int | None = None
+        self.trajectory: list[tuple[int, int, int, str]] = []
+        self.outcomes_submitted = 0
+
+    def _on_training_start(self) -> None:
+        a = self.poster.latest
+        if a is None:
+            a = self.poster.start()
+        self._apply(a)
+
+    def _apply(self, a) -> None:
+        if a.level != self.level:
+            self.training_env.env_method("queue_level", a.level)
+        if a.seq != self.applied_seq:
+            self.trajectory.append((int(self.num_timesteps), a.level, a.seq, a.decision))
+        self.level, self.applied_seq = a.level, a.seq
+        self.logger.record("curriculum/level", a.level)
+        log.debug("assignment seq %d: level %d (%s)", a.seq, a.level, a.decision)
+
+    def _on_step(self) -> bool:
+        for i, info in enumerate(self.locals.get("infos", ())):
+            out = info.get("curriculum_outcome")
+            if out is None:
+                continue
+            self.poster.submit({"trial_id": f"{self.run_id}.{self.segment}.{i}.{out['episode']}",
+                                "level": out["level"], "outcome": "success" if out["success"] else "failure"})
+            self.outcomes_submitted += 1
+        a = self.poster.latest
+        if a is not None and a.seq != self.applied_seq:
+            self._apply(a)
+        return not (self.stop_on_graduation and a is not None and a.graduated)
+
+    def _on_training_end(self) -> None:
+        if not self.poster.flush():
+            log.warning("some outcomes were not posted before training ended")

@@ -1,0 +1,56 @@
+"""Daemon student specs for the tracking curricula: the reference's deep-RL teacher settings (spec 5.3).
+
+The reference's deep-RL teachers keep an EMA with discount 0.975 over
+``trans_avg``, the per-episode-index mean of the 8 training envs' outcomes, so
+one EMA update covers 8 episodes. The daemon's EMA updates once per outcome;
+``0.975 ** (1 / n_envs)`` per outcome gives the same memory (about 40 x n_envs
+episodes). Its thresholds, as parameters of the daemon's existing teachers:
+
+* ``incremental``: advance when the estimate exceeds ``tau=0.7`` (the
+  reference's ``decision_point``).
+* ``adaptive``: the reference's deep-RL tree increments when ``s > 0.70`` and
+  ``s`` did not fall, stays when ``s > 0.70`` and it fell, decrements when
+  ``s < 0.65`` and it fell, stays otherwise (split 0.675 +- 0.025). The
+  daemon's Adaptive tree has one split on ``s``; the preset puts it at 0.675
+  with leaves (decrement, stay, stay, increment). Difference: for ``s`` in
+  (0.65, 0.675] and falling, this decrements where the reference stays; for
+  ``s`` in (0.675, 0.70] it may increment or stay where the reference stays.
+  An exact port needs a dead zone in the Adaptive tree (a teaching-core change,
+  not made here).
+* every teacher: ``graduate_tau`` = the curriculum's ``tau`` (0.95 trail, 0.9
+  plume), judged by the daemon on the training episodes (the reference judges
+  20 deterministic evaluation episodes instead; the harness reports both).
+
+Other teachers (random, final, matiisen-*, ...) run with their defaults plus
+``graduate_tau``. ``params`` and ``estimator`` override any of this.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+EMA_DISCOUNT = 0.975
+DECIDE_EVERY = 64
+
+TEACHER_PARAMS: dict[str, dict[str, Any]] = {
+    "adaptive": {"splits": [0.675, 0.0], "leaves": ["decrement", "stay", "stay", "increment"]},
+    "incremental": {"tau": 0.7},
+}
+#: Teachers whose default estimator is the EMA, which the preset tunes.
+EMA_TEACHERS = ("adaptive", "incremental")
+
+
+def ema_discount(n_envs: int) -> float:
+    return EMA_DISCOUNT ** (1.0 / max(1, n_envs))
+
+
+def student_spec(teacher: str, curriculum, *, n_envs: int = 8, decide_every: int = DECIDE_EVERY, seed: int = 0,
+                 params: dict[str, Any] | None = None, estimator: dict[str, Any] | None = None,
+                 metadata: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The ``PUT /v1/students/{id}`` body for a tracker taught by ``teacher`` on ``curriculum``."""
+    p = {**TEACHER_PARAMS.get(teacher, {}), "graduate_tau": curriculum.tau, **(params or {})}
+    if estimator is None and teacher in EMA_TEACHERS:
+        estimator = {"name": "ema", "params": {"discount": ema_discount(n_envs)}}
+    return {"curriculum": {"kind": "discrete", "levels": curriculum.n_levels},
+            "teacher": {"name": teacher, "params": p}, "estimator": estimator, "decide_every": int(decide_every),
+            "seed": int(seed), "metadata": {"curriculum": curriculum.name, "n_envs": n_envs, **(metadata or {})}}
