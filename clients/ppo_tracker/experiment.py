@@ -185,7 +185,7 @@ def plot_paths(model, cfg: ExperimentConfig, cur, level: int, path: Path, n: int
     import matplotlib.pyplot as plt
 
     env = world_env_class(cfg.world)(params=cur.params(level), obs_size=cfg.obs_size, render_mode="rgb_array")
-    fig, axs = plt.subplots(1, n, figsize=(3.2 * n, 3.4))
+    fig, axs = plt.subplots(1, n, figsize=(3.2 * n, 3.8))
     for i, ax in enumerate(np.atleast_1d(axs)):
         obs, _ = env.reset(seed=777 + i)
         while True:
