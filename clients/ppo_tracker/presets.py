@@ -21,8 +21,9 @@ episodes). Its thresholds, as parameters of the daemon's existing teachers:
   plume), judged by the daemon on the training episodes (the reference judges
   20 deterministic evaluation episodes instead; the harness reports both).
 
-Other teachers (random, final, matiisen-*, ...) run with their defaults plus
-``graduate_tau``. ``params`` and ``estimator`` override any of this.
+Other teachers (random, final, matiisen-*, the continuous ``*-cont`` on a
+``ContinuousGrid``, ...) run with their defaults plus ``graduate_tau``.
+``params`` and ``estimator`` override any of this.
 """
 
 from __future__ import annotations
@@ -51,6 +52,6 @@ def student_spec(teacher: str, curriculum, *, n_envs: int = 8, decide_every: int
     p = {**TEACHER_PARAMS.get(teacher, {}), "graduate_tau": curriculum.tau, **(params or {})}
     if estimator is None and teacher in EMA_TEACHERS:
         estimator = {"name": "ema", "params": {"discount": ema_discount(n_envs)}}
-    return {"curriculum": {"kind": "discrete", "levels": curriculum.n_levels},
+    return {"curriculum": curriculum.daemon_curriculum(),
             "teacher": {"name": teacher, "params": p}, "estimator": estimator, "decide_every": int(decide_every),
             "seed": int(seed), "metadata": {"curriculum": curriculum.name, "n_envs": n_envs, **(metadata or {})}}

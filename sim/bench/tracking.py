@@ -69,7 +69,8 @@ def register(sub) -> None:
     p.add_argument("--world", choices=["trail", "plume"], default="trail")
     p.add_argument("--teacher", default="adaptive", help="any daemon teacher name (see GET /v1/teachers)")
     p.add_argument("--teacher-params", help="JSON object of teacher parameters over the tracking preset")
-    p.add_argument("--schedule", choices=["thesis", "reference"], default="thesis")
+    p.add_argument("--schedule", choices=["thesis", "reference", "continuous"], default="thesis",
+                   help="continuous: difficulty on the daemon's continuous grid, for the *-cont teachers")
     p.add_argument("--url", help="teachd URL; without it the teacher runs in this process")
     p.add_argument("--key", help="API key for --url")
     p.add_argument("--student-id", help="student id at the daemon (default: tracker-WORLD-TEACHER-sSEED)")

@@ -20,6 +20,11 @@ Plume (difficulty = the start's detection rate; lower is farther and harder):
 
 The reference's success thresholds go with the worlds: 0.95 for trails, 0.9
 for plumes (spec 5.3), as ``Curriculum.tau``.
+
+``ContinuousGrid`` puts a curriculum's continuous difficulty on the daemon's
+continuous grid (curriculum kind "continuous", thesis chapter 5): level ``l``
+of ``1 / resolution`` is difficulty ``x = l * resolution``, so continuous
+teachers (``adaptive-cont``, ``incremental-cont``) can teach a tracker too.
 """
 
 from __future__ import annotations
@@ -58,10 +63,61 @@ class Curriculum:
         return self.continuous(float(x))
 
     def describe(self, level: int) -> str:
-        p = self.params(level)
-        if self.world == "trail":
-            return f"length {p.length:g}, breaks {list(p.breaks)}"
-        return f"start rate {p.start_rate:.3f}"
+        return _describe(self.world, self.params(level))
+
+    def daemon_curriculum(self) -> dict:
+        """This curriculum as the daemon's ``curriculum`` field."""
+        return {"kind": "discrete", "levels": self.n_levels}
+
+
+def _describe(world, p) -> str:
+    if world == "trail":
+        return f"length {p.length:g}, breaks {list(p.breaks)}"
+    return f"start rate {p.start_rate:.3f}"
+
+
+@dataclass(frozen=True)
+class ContinuousGrid:
+    """``base``'s continuous difficulty on a grid of ``resolution``: level ``l`` is ``x = l * resolution``."""
+
+    base: Curriculum
+    resolution: float = 0.01
+    increment: float = 0.1  # the daemon's initial increment, in difficulty units
+    start: float | None = None  # first difficulty (default: the increment)
+
+    @property
+    def name(self) -> str:
+        return f"{self.base.name}-continuous"
+
+    @property
+    def world(self) -> str:
+        return self.base.world
+
+    @property
+    def tau(self) -> float:
+        return self.base.tau
+
+    @property
+    def n_levels(self) -> int:
+        return round(1.0 / self.resolution)
+
+    def difficulty(self, level: int) -> float:
+        if not 1 <= int(level) <= self.n_levels:
+            raise ValueError(f"level must be in 1..{self.n_levels}, got {level}")
+        return min(1.0, int(level) * self.resolution)
+
+    def params(self, level: int):
+        return self.base.at(self.difficulty(level))
+
+    def describe(self, level: int) -> str:
+        return f"x = {self.difficulty(level):.2f}: " + _describe(self.world, self.params(level))
+
+    def daemon_curriculum(self) -> dict:
+        doc = {"kind": "continuous", "low": 0.0, "high": 1.0, "resolution": self.resolution,
+               "increment": self.increment}
+        if self.start is not None:
+            doc["start"] = self.start
+        return doc
 
 
 def _trail_cont(base: TrailParams):
@@ -104,7 +160,10 @@ def plume_curriculum(schedule: str = "thesis", base: PlumeParams | None = None) 
     return Curriculum(f"plume-{schedule}", "plume", levels, _plume_cont(base), tau=0.9)
 
 
-def make_curriculum(world: str, schedule: str = "thesis") -> Curriculum:
+def make_curriculum(world: str, schedule: str = "thesis"):
+    """A world's curriculum by schedule name: "thesis", "reference", or "continuous" (a ``ContinuousGrid``)."""
+    if schedule == "continuous":
+        return ContinuousGrid(make_curriculum(world, "thesis"))
     if world == "trail":
         return trail_curriculum(schedule)
     if world == "plume":

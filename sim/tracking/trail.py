@@ -82,8 +82,9 @@ class Trail:
 
     def __post_init__(self):
         self.cutoff = math.sqrt(_ODOUR_CUTOFF * self.width)
-        self._buckets = _neighbourhoods(self.emitting, self.cutoff)
-        self._tree = cKDTree(self.emitting) if len(self.emitting) else None
+        self._own = _buckets(self.emitting, self.cutoff)
+        self._near: dict[tuple[int, int], np.ndarray | None] = {}  # filled as the agent visits buckets
+        self._tree: cKDTree | None = None
 
     @property
     def start(self) -> np.ndarray:
@@ -96,7 +97,11 @@ class Trail:
     def odour(self, x: float, y: float) -> float:
         """Odour concentration in [0, 1] at one point."""
         c = self.cutoff
-        cand = self._buckets.get((math.floor(x / c), math.floor(y / c)))
+        key = (math.floor(x / c), math.floor(y / c))
+        try:
+            cand = self._near[key]
+        except KeyError:
+            cand = self._near[key] = _neighbourhood(self._own, key)
         if cand is None:
             return 0.0
         dx = cand[0] - x
@@ -107,29 +112,33 @@ class Trail:
     def odour_field(self, xy: np.ndarray) -> np.ndarray:
         """Odour at many points, shape ``xy.shape[:-1]`` (for pictures and tests)."""
         flat = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        if self._tree is None:
+        if len(self.emitting) == 0:
             return np.zeros(np.shape(xy)[:-1])
+        if self._tree is None:
+            self._tree = cKDTree(self.emitting)
         d, _ = self._tree.query(flat, distance_upper_bound=self.cutoff)
         out = np.where(np.isinf(d), 0.0, np.exp(-np.minimum(d, 1e9) ** 2 / self.width))
         return out.reshape(np.shape(xy)[:-1])
 
 
-def _neighbourhoods(points: np.ndarray, size: float) -> dict[tuple[int, int], np.ndarray]:
-    """Bucket key -> (2, k) coordinates of the points in the bucket's 3 x 3 neighbourhood."""
+def _buckets(points: np.ndarray, size: float) -> dict[tuple[int, int], np.ndarray]:
+    """Bucket key -> (k, 2) the points in that square bucket of side ``size``."""
     if len(points) == 0:
         return {}
     keys = np.floor(points / size).astype(np.int64)
-    order = np.lexsort((keys[:, 1], keys[:, 0]))
-    keys, pts = keys[order], points[order]
-    uniq, start = np.unique(keys, axis=0, return_index=True)
-    stop = np.append(start[1:], len(keys))
-    own = {(int(kx), int(ky)): pts[a:b] for (kx, ky), a, b in zip(uniq, start, stop)}
-    out: dict[tuple[int, int], np.ndarray] = {}
-    wanted = {(kx + i, ky + j) for kx, ky in own for i in (-1, 0, 1) for j in (-1, 0, 1)}
-    for kx, ky in wanted:
-        parts = [own[(kx + i, ky + j)] for i in (-1, 0, 1) for j in (-1, 0, 1) if (kx + i, ky + j) in own]
-        out[(kx, ky)] = np.ascontiguousarray(np.concatenate(parts).T)
-    return out
+    code = keys[:, 0] * (1 << 32) + keys[:, 1]  # one sortable integer per bucket
+    order = np.argsort(code, kind="stable")
+    code, keys, pts = code[order], keys[order], points[order]
+    start = np.flatnonzero(np.diff(code, prepend=code[0] - 1))
+    stop = np.append(start[1:], len(code))
+    return {(int(keys[a, 0]), int(keys[a, 1])): pts[a:b] for a, b in zip(start, stop, strict=True)}
+
+
+def _neighbourhood(own: dict, key: tuple[int, int]) -> np.ndarray | None:
+    """(2, k) coordinates of the points in the 3 x 3 buckets around ``key``; None if there are none."""
+    kx, ky = key
+    parts = [own[(kx + i, ky + j)] for i in (-1, 0, 1) for j in (-1, 0, 1) if (kx + i, ky + j) in own]
+    return np.ascontiguousarray(np.concatenate(parts).T) if parts else None
 
 
 def sample_trail(params: TrailParams, rng: np.random.Generator) -> Trail:

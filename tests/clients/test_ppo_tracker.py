@@ -61,6 +61,13 @@ def test_student_spec_resolves_for_every_daemon_teacher():
         spec = _spec(name)
         resolved = resolve_config(StudentConfig(**{k: v for k, v in spec.items() if k != "metadata"}))
         assert resolved.teacher.params["graduate_tau"] == 0.95
+    from sim.tracking.curricula import ContinuousGrid
+
+    grid = ContinuousGrid(trail_curriculum())
+    for name in ("adaptive-cont", "incremental-cont", "adaptive-cont-thesis"):
+        spec = student_spec(name, grid, n_envs=2)
+        resolved = resolve_config(StudentConfig(**{k: v for k, v in spec.items() if k != "metadata"}))
+        assert resolved.curriculum.kind == "continuous"
     adp = _spec("adaptive")
     assert adp["teacher"]["params"]["splits"] == [0.675, 0.0]
     assert adp["estimator"] == {"name": "ema", "params": {"discount": pytest.approx(0.975 ** 0.5)}}
@@ -197,3 +204,20 @@ def test_ppo_smoke_through_the_daemon():
             _check_plumbing(tracker, posted, decisions)
         finally:
             tracker.close()
+
+
+def test_a_continuous_teacher_drives_the_wrapper_through_the_grid():
+    from sim.tracking.curricula import make_curriculum
+
+    grid = make_curriculum("trail", "continuous")
+    link = InProcessLink(student_spec("incremental-cont", grid, n_envs=1, decide_every=3))
+    a = link.open()
+    env = CurriculumWrapper(TrailEnv(), grid, level=a.level)
+    env.reset(seed=0)
+    assert env.unwrapped.params.length == pytest.approx(10 + 80 * a.level * grid.resolution)
+    for i in range(30):
+        a = link.post([{"trial_id": f"c{i}", "level": a.level, "outcome": "success"}])
+    assert a.level > 1  # all successes: the continuous Incremental teacher moved up the grid
+    env.queue_level(a.level)
+    env.reset()
+    assert env.unwrapped.params.length == pytest.approx(10 + 80 * a.level * grid.resolution)

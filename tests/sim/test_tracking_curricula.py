@@ -49,3 +49,15 @@ def test_bad_levels_and_names_are_refused():
         make_curriculum("maze")
     with pytest.raises(ValueError):
         trail_curriculum("nope")
+
+
+def test_continuous_grid_maps_daemon_levels_to_difficulty():
+    from sim.tracking.curricula import ContinuousGrid
+
+    grid = ContinuousGrid(trail_curriculum(), resolution=0.01, increment=0.1)
+    assert grid.n_levels == 100 and grid.tau == 0.95
+    assert grid.params(100).length == 90 and grid.params(50).length == 50
+    assert grid.daemon_curriculum() == {"kind": "continuous", "low": 0.0, "high": 1.0, "resolution": 0.01,
+                                        "increment": 0.1}
+    with pytest.raises(ValueError):
+        grid.params(101)
