@@ -94,8 +94,13 @@ def grid_runs(teachers, levels, eps_values, repeats: int, cap_factor: int = 100,
     return runs
 
 
-async def drive(api: AsyncApi, run: Run) -> RunResult:
-    """One run, through the daemon (module docstring)."""
+async def drive(api: AsyncApi, run: Run,
+                on_block: Callable[[Run, int, int, SequenceStudents], None] | None = None) -> RunResult:
+    """One run, through the daemon (module docstring).
+
+    ``on_block(run, t, level, student)`` is called after each block is trained (progress, plots of the
+    simulated student's true state).
+    """
     doc = await api.put_student(run.student_id, run.body())
     level = int(doc["assignment"]["level"])
     student = SequenceStudents(np.array([run.eps]), run.n, np.array([run.seed], dtype=np.int64))
@@ -106,6 +111,8 @@ async def drive(api: AsyncApi, run: Run) -> RunResult:
         t += 1
         outcomes = student.train(np.array([level]))[0]
         result.levels.append(level)
+        if on_block is not None:
+            on_block(run, t, level, student)
         if level == run.n and bool(student.trained(goal)[0]):
             break
         if t >= run.cap:
@@ -138,14 +145,15 @@ class HttpGrid:
 
 
 async def run_runs(url: str, key: str | None, runs: list[Run], concurrency: int = 32,
-                   on_done: Callable[[RunResult], None] | None = None) -> HttpGrid:
+                   on_done: Callable[[RunResult], None] | None = None,
+                   on_block: Callable[[Run, int, int, SequenceStudents], None] | None = None) -> HttpGrid:
     """Drive every run, at most ``concurrency`` at a time, over one connection pool."""
     t0 = time.perf_counter()
     gate = asyncio.Semaphore(concurrency)
     async with AsyncApi(url, key, max_connections=concurrency) as api:
         async def one(run: Run) -> RunResult:
             async with gate:
-                result = await drive(api, run)
+                result = await drive(api, run, on_block)
             if on_done is not None:
                 on_done(result)
             return result

@@ -56,8 +56,13 @@ def _cost(job) -> int:
 
 def _run(args, default_teachers, title):
     teachers = args.teachers or default_teachers
-    doc = run_grid(teachers, args.levels, args.eps, args.repeats, cap_factor=args.cap_factor, cap=args.cap,
-                   sigma=args.sigma, workers=args.workers, progress=not args.quiet)
+    if getattr(args, "via_http", None):
+        doc = _via_http(args, teachers)
+        if doc is None:
+            return 2
+    else:
+        doc = run_grid(teachers, args.levels, args.eps, args.repeats, cap_factor=args.cap_factor, cap=args.cap,
+                       sigma=args.sigma, workers=args.workers, progress=not args.quiet)
     doc["config"] = {"teachers": teachers, "levels": args.levels, "eps": args.eps, "repeats": args.repeats,
                      "cap": args.cap or f"{args.cap_factor}*N", "sigma": args.sigma}
     print(report.table(doc["results"]))
@@ -71,6 +76,28 @@ def _run(args, default_teachers, title):
     if args.plot:
         report.bar_chart(doc["results"], args.plot, title)
     return 0
+
+
+def _via_http(args, teachers):
+    """The same grid, each run a student of the daemon at ``--via-http`` (clients/sequence_student).
+
+    Imported here only: sim's benchmarks never need clients/, this option just reuses the command.
+    """
+    if args.sigma is not None or "oracle" in teachers:
+        print("teachd bench sequence --via-http: the daemon teaches from transcripts alone; drop --sigma and the "
+              "oracle teacher", file=sys.stderr)
+        return None
+    import os
+
+    from clients.sequence_student.driver import run_grid_via_http
+
+    doc = run_grid_via_http(args.via_http, args.key or os.environ.get("TEACHD_KEY"), teachers, args.levels, args.eps, args.repeats,
+                            cap_factor=args.cap_factor, cap=args.cap, concurrency=args.concurrency,
+                            progress=not args.quiet)
+    h = doc["http"]
+    print(f"via {args.via_http}: {h['interactions']:.0f} interactions ({h['trials_per_s']:.0f} trials/s), "
+          f"{h['interactions_per_s']:.0f} interactions/s at concurrency {args.concurrency}", file=sys.stderr)
+    return doc
 
 
 def _add_common(p, levels, eps, cap):
@@ -92,6 +119,10 @@ def _add_common(p, levels, eps, cap):
 def register(sub) -> None:
     p = sub.add_parser("sequence", help="Figure 3.7: interactions to proficiency on the sequence task")
     _add_common(p, [3, 5, 10], [-2, -1, 0, 1, 2], None)
+    p.add_argument("--via-http", metavar="URL", default=None,
+                   help="run every student through the daemon at URL (same seeds, same decisions)")
+    p.add_argument("--key", default=None, help="API key for --via-http (default $TEACHD_KEY)")
+    p.add_argument("--concurrency", type=int, default=32, help="--via-http: students in flight at once")
     p.set_defaults(func=lambda a: _run(a, FIG_3_7_TEACHERS, "Sequence task (thesis Figure 3.7)"))
     p = sub.add_parser("estimators", help="Figure A.5: Incremental with EMA / Beta / particle filter")
     _add_common(p, [10], [-1, 0, 1], 1000)
