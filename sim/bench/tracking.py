@@ -14,6 +14,7 @@ the other bench commands work without it.
 from __future__ import annotations
 
 import json
+import logging
 import sys
 from pathlib import Path
 
@@ -39,6 +40,7 @@ def _envs(args) -> int:
 def _tracking(args) -> int:
     from clients.ppo_tracker.experiment import ExperimentConfig, run
 
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per POST would drown the checkpoints
     cfg = ExperimentConfig(world=args.world, teacher=args.teacher, schedule=args.schedule, out=args.out,
                            url=args.url, key=args.key, student_id=args.student_id, n_envs=args.n_envs,
                            decide_every=args.decide_every, timesteps=args.timesteps,

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import socket
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 
@@ -170,14 +175,51 @@ def test_ppo_smoke_in_process():
         tracker.close()
 
 
+@contextlib.contextmanager
+def _daemon():
+    """A real daemon on loopback: ``clients.testing.local_server()`` (issue 4), else ``teachd serve --dev``."""
+    try:
+        from clients.testing import local_server
+    except ImportError:
+        local_server = None
+    if local_server is not None:
+        with local_server() as (url, key):
+            yield url, key
+        return
+    pytest.importorskip("server.commands.serve", reason="the daemon (issue 4) is not here")
+    import httpx
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--dev", "--port", str(port),
+                                 "--db", f"sqlite:///{tmp}/t.db"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        url = f"http://127.0.0.1:{port}"
+        try:
+            for _ in range(300):
+                try:
+                    if httpx.get(f"{url}/readyz", timeout=1).status_code == 200:
+                        break
+                except httpx.TransportError:
+                    pass
+                if proc.poll() is not None:
+                    pytest.fail("teachd serve exited at start")
+                time.sleep(0.1)
+            yield url, None
+        finally:
+            proc.terminate()
+            proc.wait(30)
+
+
 def test_ppo_smoke_through_the_daemon():
     """PPO on the trail world with 2 envs for a few thousand steps, taught by a real daemon on loopback."""
-    testing = pytest.importorskip("clients.testing", reason="the daemon's test server (issue 4) is not here yet")
     import httpx
 
     from clients.ppo_tracker import HttpLink, Tracker
 
-    with testing.local_server() as (url, key):
+    with _daemon() as (url, key):
         spec = student_spec("random", SMOKE_CURRICULUM, n_envs=2, decide_every=2, seed=9)
         link = HttpLink(url, key, "ppo-smoke", spec)
         posted: list[dict] = []
@@ -188,7 +230,7 @@ def test_ppo_smoke_through_the_daemon():
         try:
             tracker.learn(2048)
             assert tracker.poster.flush(60)
-            headers = {"Authorization": f"Bearer {key}"}
+            headers = {"Authorization": f"Bearer {key}"} if key else {}
             with httpx.Client(base_url=url, headers=headers, timeout=30) as http:
                 student = http.get("/v1/students/ppo-smoke").json()
                 assert student["trial_count"] == tracker.callback.outcomes_submitted == len(posted)
