@@ -3,10 +3,13 @@
 Two things differ, and both live here:
 
 * **Connection set-up.** SQLite runs in WAL mode (readers never block the
-  writer) with a busy timeout and foreign keys on; ``synchronous`` is FULL by
-  default (an acknowledged trial survives power loss, not only a crash) and
-  NORMAL on request (survives a crash of the process or OS-level kill; the last
-  commits may be lost on power loss). pysqlite's own transaction handling is
+  writer) with a busy timeout and foreign keys on. ``synchronous`` is NORMAL by
+  default: a commit is in the WAL (in the OS's page cache) before the call
+  returns, so an acknowledged trial survives any crash or kill of teachd
+  (tested with SIGKILL); a power cut or kernel crash may lose the last commits
+  before a checkpoint, never the file's consistency. FULL adds an fsync per
+  commit and survives power loss too, at about 2 ms per write on a VM disk
+  (``TEACHD_SQLITE_SYNCHRONOUS=full``). pysqlite's own transaction handling is
   switched off so that the store's ``BEGIN`` is the one that runs.
 * **Write locking.** A write transaction must hold the student it changes.
   PostgreSQL: ``SELECT ... FOR UPDATE`` on the student's rows, so writers for
@@ -53,7 +56,7 @@ def display_url(url: str | URL) -> str:
 @dataclass(frozen=True)
 class DatabaseOptions:
     sqlite_busy_timeout_s: float = 5.0
-    sqlite_synchronous: Synchronous = "full"
+    sqlite_synchronous: Synchronous = "normal"
     pool_size: int = 16
     max_overflow: int = 16
     pool_timeout_s: float = 10.0
@@ -126,4 +129,5 @@ def _configure_sqlite(engine: Engine, options: DatabaseOptions) -> None:
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn):
-        conn.exec_driver_sql(conn.get_execution_options().get("sqlite_begin", "BEGIN"))
+        # Straight to the driver: this runs once per transaction, on the hot path.
+        conn.connection.driver_connection.execute(conn.get_execution_options().get("sqlite_begin", "BEGIN"))

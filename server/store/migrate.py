@@ -13,9 +13,8 @@ from pathlib import Path
 
 from alembic import command
 from alembic.config import Config
-from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import Connection, inspect
+from sqlalchemy import Connection, inspect, text
 
 from .database import Database, display_url
 from .errors import SchemaMismatch
@@ -35,7 +34,14 @@ def head_revision() -> str:
 
 
 def current_revision(conn: Connection) -> str | None:
-    return MigrationContext.configure(conn).get_current_revision()
+    """The revision stamped in the database; None when it has none (read directly: no Alembic context, no log)."""
+    if not inspect(conn).has_table("alembic_version"):
+        return None
+    revisions = [r[0] for r in conn.execute(text("SELECT version_num FROM alembic_version"))]
+    if len(revisions) > 1:
+        raise SchemaMismatch(f"the database has several schema heads ({', '.join(revisions)}); "
+                             "it was migrated by a branch of teachd that this one does not know")
+    return revisions[0] if revisions else None
 
 
 def is_empty(conn: Connection) -> bool:

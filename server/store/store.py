@@ -33,9 +33,9 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from threading import Lock
-from typing import Any
+from typing import Any, NamedTuple, TypeVar
 
-from sqlalchemy import Connection, Row, and_, func, insert, select, update
+from sqlalchemy import Connection, Row, and_, bindparam, func, insert, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
@@ -48,6 +48,8 @@ from . import migrate
 from .database import Database, DatabaseOptions
 from .errors import Conflict, InvalidInput, NotFound, StoreError, Unavailable
 from .models import ApiKey, Decision, Student, StudentState, Tenant, Trial
+from .prepared import Prepared
+from .writer import Tx, writer_for
 from .records import (Assignment, CreatedKey, DecisionEntry, KeyInfo, NewTrial, Page, Principal, ReplayReport,
                       StudentRecord, TrialRecord, TrialsPosted, canonical_json, sha256_of)
 
@@ -56,6 +58,7 @@ log = logging.getLogger(__name__)
 S, ST, T, D = Student.__table__, StudentState.__table__, Trial.__table__, Decision.__table__
 MAX_PAGE = 1000
 _ENGINE_CACHE_SIZE = 1024
+R = TypeVar("R")
 
 
 def _now() -> datetime:
@@ -67,6 +70,8 @@ class Store:
 
     def __init__(self, url: str, options: DatabaseOptions = DatabaseOptions()):
         self.db = Database(url, options)
+        self.writer = writer_for(self.db)
+        self._hot = _HotPath(self.db.engine.dialect, self.db.locks_rows)
         self._engines: OrderedDict[str, Engine] = OrderedDict()
         self._engines_lock = Lock()
 
@@ -75,7 +80,19 @@ class Store:
         return self.db.dialect
 
     def close(self) -> None:
+        self.writer.close()
         self.db.dispose()
+
+    # -- running writes ----------------------------------------------------------
+    def write(self, tx: Tx[R]) -> R:
+        """Run a transaction function (``*_tx`` methods build them) and return its result once committed."""
+        with self._guard():
+            return self.writer.run(tx)
+
+    async def write_async(self, tx: Tx[R]) -> R:
+        """``write`` for the event loop: never blocks it (SQLite: the writer thread; PostgreSQL: a pool thread)."""
+        with self._guard():
+            return await self.writer.run_async(tx)
 
     # -- schema -----------------------------------------------------------------
     def check_schema(self) -> str:
@@ -100,8 +117,7 @@ class Store:
         """The tenant's id, creating it if new."""
         if not name or len(name) > 64:
             raise InvalidInput("a tenant name has 1 to 64 characters")
-        with self._guard(), self.db.write() as conn:
-            return self._tenant_id(conn, name, create=True)
+        return self.write(lambda conn: self._tenant_id(conn, name, create=True))
 
     def _tenant_id(self, conn: Connection, name: str, create: bool) -> int:
         tid = conn.execute(select(Tenant.id).where(Tenant.name == name)).scalar()
@@ -115,10 +131,12 @@ class Store:
         """A new key for ``tenant`` (created if new). The full key is in the result only."""
         key_id, secret, full = keyring.new_key()
         now = _now()
-        with self._guard(), self.db.write() as conn:
+
+        def tx(conn: Connection) -> None:
             tid = self._tenant_id(conn, tenant, create=True)
             conn.execute(insert(ApiKey).values(key_id=key_id, tenant_id=tid, secret_sha256=keyring.hash_secret(secret),
                                                label=label, created_at=now))
+        self.write(tx)
         log.info("key created", extra={"key_id": key_id, "tenant": tenant})
         return CreatedKey(key=full, info=KeyInfo(key_id, tenant, label, now, None))
 
@@ -131,12 +149,14 @@ class Store:
             return [KeyInfo(*row) for row in conn.execute(q)]
 
     def revoke_key(self, key_id: str) -> KeyInfo:
-        with self._guard(), self.db.write() as conn:
+
+        def tx(conn: Connection) -> None:
             row = conn.execute(select(ApiKey.id, ApiKey.revoked_at).where(ApiKey.key_id == key_id)).first()
             if row is None:
                 raise NotFound(f"no key {key_id!r}; `teachd keys list` shows them")
             if row.revoked_at is None:
                 conn.execute(update(ApiKey).where(ApiKey.id == row.id).values(revoked_at=_now()))
+        self.write(tx)
         log.info("key revoked", extra={"key_id": key_id})
         return next(k for k in self.list_keys() if k.key_id == key_id)
 
@@ -163,6 +183,11 @@ class Store:
         another config or metadata, or is archived; ``InvalidInput`` when the
         config cannot run (the message names the field).
         """
+        return self.write(self.put_student_tx(tenant_id, student_id, config, metadata))
+
+    def put_student_tx(self, tenant_id: int, student_id: str, config: StudentConfig, metadata: dict[str, Any]
+                       ) -> Tx[tuple[StudentRecord, bool]]:
+        """``put_student`` as a transaction function (the config is resolved now, in the caller's thread)."""
         try:
             resolved = resolve_config(config)
         except ConfigError as exc:
@@ -173,7 +198,8 @@ class Store:
             metadata = json.loads(canonical_json(metadata))  # strict JSON: a copy, and no NaN
         except (TypeError, ValueError) as exc:
             raise InvalidInput(f"metadata: not strict JSON ({exc})") from None
-        with self._guard(), self.db.write() as conn:
+
+        def tx(conn: Connection) -> tuple[StudentRecord, bool]:
             existing = self._student_row(conn, tenant_id, student_id)
             if existing is None:
                 engine = self._engine(sha, cfg)
@@ -194,6 +220,7 @@ class Store:
                 existing = self._student_row(conn, tenant_id, student_id)  # created by a concurrent request
             _confirm_same(existing, student_id, cfg, metadata)
             return self._record(existing), False
+        return tx
 
     def get_student(self, tenant_id: int, student_id: str) -> StudentRecord:
         with self._guard(), self.db.read() as conn:
@@ -208,7 +235,7 @@ class Store:
             where.append(S.c.archived_at.is_(None))
         with self._guard(), self.db.read() as conn:
             count = conn.execute(select(func.count()).select_from(S).where(*where)).scalar_one()
-            q = self._student_query().where(*where)
+            q = _student_query(False).where(*where)
             if after is not None:
                 q = q.where(S.c.student_id > after)
             rows = conn.execute(q.order_by(S.c.student_id).limit(limit + 1)).all()
@@ -217,7 +244,10 @@ class Store:
 
     def archive_student(self, tenant_id: int, student_id: str) -> StudentRecord:
         """Archive (idempotent): it stays readable with all its data and takes no more trials."""
-        with self._guard(), self.db.write() as conn:
+        return self.write(self.archive_student_tx(tenant_id, student_id))
+
+    def archive_student_tx(self, tenant_id: int, student_id: str) -> Tx[StudentRecord]:
+        def tx(conn: Connection) -> StudentRecord:
             row = self._require(conn, tenant_id, student_id, lock=True)
             if row.archived_at is None:
                 conn.execute(update(S).where(S.c.id == row.id).values(archived_at=_now()))
@@ -225,27 +255,35 @@ class Store:
                 row = self._require(conn, tenant_id, student_id)
                 log.info("student archived", extra={"tenant_id": tenant_id, "student_id": student_id})
             return self._record(row)
+        return tx
 
     # -- teaching -------------------------------------------------------------------
     def post_trials(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial]) -> TrialsPosted:
         """Append new trials in order, run the engine on them, store its decisions and state."""
+        return self.write(self.post_trials_tx(tenant_id, student_id, trials))
+
+    def post_trials_tx(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial]) -> Tx[TrialsPosted]:
+        """``post_trials`` as a transaction function (the batch is checked for repeats now)."""
         if not trials:
             raise InvalidInput("trials: send at least one trial")
         batch = _dedupe_batch(trials)
-        started = time.perf_counter()
-        with self._guard(), self.db.write() as conn:
-            row = self._require(conn, tenant_id, student_id, lock=True, with_state=True)
-            metrics.LOCK_WAIT_SECONDS.observe(time.perf_counter() - started)
+        submitted = time.perf_counter()
+
+        def tx(conn: Connection) -> TrialsPosted:
+            row = self._lock(conn, tenant_id, student_id)
+            metrics.LOCK_WAIT_SECONDS.observe(time.perf_counter() - submitted)
             if row.archived_at is not None:
                 raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
-            engine = self._engine(row.config_sha256, row.config)
+            engine = self._engine_for(conn, row)
             for i, (trial, _) in enumerate(batch):
                 if not 1 <= trial.level <= engine.levels:
                     raise InvalidInput(f"trials[{i}].level: {trial.level} is outside this student's levels "
                                        f"1..{engine.levels}")
-            stored = dict(conn.execute(
-                select(T.c.trial_id, T.c.body_sha256)
-                .where(T.c.student_pk == row.id, T.c.trial_id.in_([t.trial_id for t, _ in batch]))).all())
+            if len(batch) == 1:  # the common case; an expanding IN is compiled afresh on every call
+                stored = dict(self._hot.known_trial.all(conn, {"pk": row.id, "trial_id": batch[0][0].trial_id}))
+            else:
+                stored = dict(conn.execute(_SELECT_KNOWN_TRIALS,
+                                           {"pk": row.id, "ids": [t.trial_id for t, _ in batch]}).all())
             fresh: list[tuple[NewTrial, str]] = []
             for trial, digest in batch:
                 known = stored.get(trial.trial_id)
@@ -264,21 +302,23 @@ class Store:
             metrics.ENGINE_SECONDS.labels(engine.config.teacher.name).observe(time.perf_counter() - t0)
             now = _now()
             base = state["trial_count"]
-            conn.execute(insert(T), [
+            rows = [
                 {"student_pk": row.id, "seq": base + i + 1, "trial_id": t.trial_id,
                  "body_sha256": digest, "level": t.level, "outcome": t.outcome,
                  "verdict": v.verdict, "assigned_level": v.assigned_level, "started_at": t.started_at,
                  "ended_at": t.ended_at, "response_time_s": t.response_time_s, "rig_id": t.rig_id,
                  "params": t.params, "received_at": now}
-                for i, ((t, digest), v) in enumerate(zip(fresh, observed.verdicts))])
+                for i, ((t, digest), v) in enumerate(zip(fresh, observed.verdicts))]
+            self._hot.insert_trial.executemany(conn, rows)
             if observed.decisions:
-                conn.execute(insert(D), [_decision_row(row.id, d, now) for d in observed.decisions])
+                self._hot.insert_decision.executemany(conn, [_decision_row(row.id, d, now) for d in observed.decisions])
             self._write_state(conn, row, observed.state, now)
-        self._count(len(fresh), len(trials) - len(fresh), observed.decisions)
-        return TrialsPosted(accepted=len(fresh), duplicates=len(trials) - len(fresh),
-                            counted=sum(v.counted for v in observed.verdicts),
-                            decisions=[_entry(d, now) for d in observed.decisions],
-                            assignment=_assignment(observed.state["last"]))
+            self._count(len(fresh), len(trials) - len(fresh), observed.decisions)
+            return TrialsPosted(accepted=len(fresh), duplicates=len(trials) - len(fresh),
+                                counted=sum(v.counted for v in observed.verdicts),
+                                decisions=[_entry(d, now) for d in observed.decisions],
+                                assignment=_assignment(observed.state["last"]))
+        return tx
 
     def get_assignment(self, tenant_id: int, student_id: str) -> Assignment:
         return self.get_student(tenant_id, student_id).assignment
@@ -286,8 +326,12 @@ class Store:
     def override(self, tenant_id: int, student_id: str, level: int, reason: str,
                  request_id: str | None = None) -> Assignment:
         """A trainer sets the level; recorded as a decision; a repeated ``request_id`` is applied once."""
-        with self._guard(), self.db.write() as conn:
-            row = self._require(conn, tenant_id, student_id, lock=True, with_state=True)
+        return self.write(self.override_tx(tenant_id, student_id, level, reason, request_id))
+
+    def override_tx(self, tenant_id: int, student_id: str, level: int, reason: str,
+                    request_id: str | None = None) -> Tx[Assignment]:
+        def tx(conn: Connection) -> Assignment:
+            row = self._lock(conn, tenant_id, student_id)
             if row.archived_at is not None:
                 raise Conflict(f"student {student_id!r} is archived: it takes no overrides", code="archived")
             state = json.loads(row.state)
@@ -296,7 +340,7 @@ class Store:
                                                           D.c.request_id == request_id)).first()
                 if done is not None:
                     return _assignment(state["last"])
-            engine = self._engine(row.config_sha256, row.config)
+            engine = self._engine_for(conn, row)
             try:
                 decision, state = engine.override(state, level, reason)
             except StateError as exc:
@@ -304,11 +348,12 @@ class Store:
             except ValueError as exc:
                 raise InvalidInput(f"level: {exc}") from None
             now = _now()
-            conn.execute(insert(D).values(_decision_row(row.id, decision, now, request_id)))
+            self._hot.insert_decision.executemany(conn, [_decision_row(row.id, decision, now, request_id)])
             self._write_state(conn, row, state, now)
-        log.info("override", extra={"tenant_id": tenant_id, "student_id": student_id, "level": level})
-        self._count(0, 0, [decision])
-        return _assignment(state["last"])
+            log.info("override", extra={"tenant_id": tenant_id, "student_id": student_id, "level": level})
+            self._count(0, 0, [decision])
+            return _assignment(state["last"])
+        return tx
 
     def list_trials(self, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100
                     ) -> Page[TrialRecord]:
@@ -358,6 +403,14 @@ class Store:
         with self._guard(), self.db.read() as conn:
             return [(r[0], r[1]) for r in conn.execute(q)]
 
+    def all_students(self, tenant: str | None = None) -> list[tuple[int, str]]:
+        """(tenant id, student id) of every student, archived too (in ``tenant`` if given)."""
+        q = select(S.c.tenant_id, S.c.student_id).order_by(S.c.tenant_id, S.c.student_id)
+        if tenant is not None:
+            q = q.join(Tenant, Tenant.id == S.c.tenant_id).where(Tenant.name == tenant)
+        with self._guard(), self.db.read() as conn:
+            return [(r[0], r[1]) for r in conn.execute(q)]
+
     def replay(self, tenant_id: int, student_id: str, rebuild: bool = False) -> ReplayReport:
         """Recompute every decision and the snapshot from the stored transcript; compare.
 
@@ -379,11 +432,12 @@ class Store:
         mismatches = _compare(stored, decisions, trials, verdicts, row.state, state)
         rebuilt = False
         if rebuild and any(m.startswith("snapshot") for m in mismatches):
-            with self._guard(), self.db.write() as conn:
-                locked = self._require(conn, tenant_id, student_id, lock=True, with_state=True)
+            def tx(conn: Connection) -> None:
+                locked = self._lock(conn, tenant_id, student_id)
                 if locked.version != row.version:
                     raise Conflict("the student changed during replay; run it again", code="changed")
                 self._write_state(conn, locked, state, _now())
+            self.write(tx)
             rebuilt = True
             log.warning("snapshot rebuilt", extra={"tenant_id": tenant_id, "student_id": student_id})
         return ReplayReport(student_id=student_id, tenant=tenant, trials=len(trials), decisions=len(stored),
@@ -419,20 +473,26 @@ class Store:
                 self._engines.popitem(last=False)
         return engine
 
-    def _student_query(self, with_state: bool = False):
-        cols = [S.c.id, S.c.student_id, S.c.config, S.c.config_sha256, S.c.metadata, S.c.created_at,
-                S.c.archived_at, ST.c.version, ST.c.trial_count, ST.c.decision_seq, *_ASSIGNMENT_COLUMNS]
-        if with_state:
-            cols.append(ST.c.state)
-        return (select(*cols).join(ST, ST.c.student_pk == S.c.id)
-                .join(D, and_(D.c.student_pk == S.c.id, D.c.seq == ST.c.decision_seq)))
-
     def _student_row(self, conn: Connection, tenant_id: int, student_id: str, lock: bool = False,
                      with_state: bool = False) -> Row | None:
-        q = self._student_query(with_state).where(S.c.tenant_id == tenant_id, S.c.student_id == student_id)
-        if lock and self.db.locks_rows:
-            q = q.with_for_update(of=[S, ST])
-        return conn.execute(q).first()
+        q = _SELECT_STUDENT[(lock and self.db.locks_rows, with_state)]
+        return conn.execute(q, {"tenant_id": tenant_id, "student_id": student_id}).first()
+
+    def _lock(self, conn: Connection, tenant_id: int, student_id: str) -> _WriteRow:
+        """The student's write row (id, config hash, archived_at, version, state), locked for this transaction."""
+        row = self._hot.lock.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
+        if row is None:
+            raise NotFound(f"no student {student_id!r}: create it with PUT /v1/students/{student_id}")
+        return _WriteRow(*row)
+
+    def _engine_for(self, conn: Connection, row: Row) -> Engine:
+        """The row's engine; its config is read only when this process has not built that engine yet."""
+        with self._engines_lock:
+            engine = self._engines.get(row.config_sha256)
+        if engine is not None:
+            return engine
+        config = conn.execute(select(S.c.config).where(S.c.id == row.id)).scalar_one()
+        return self._engine(row.config_sha256, config)
 
     def _require(self, conn: Connection, tenant_id: int, student_id: str, lock: bool = False,
                  with_state: bool = False) -> Row:
@@ -449,10 +509,11 @@ class Store:
                                                    row.a_seq, row.a_graduated, row.a_trial_count, row.a_reason,
                                                    row.a_difficulty, row.a_increment))
 
-    def _write_state(self, conn: Connection, row: Row, state: dict[str, Any], now: datetime) -> None:
-        conn.execute(update(ST).where(ST.c.student_pk == row.id).values(
-            version=row.version + 1, state=_dump_state(state), level=state["level"], decision_seq=state["seq"],
-            trial_count=state["trial_count"], graduated=state["graduated"], updated_at=now))
+    def _write_state(self, conn: Connection, row: _WriteRow, state: dict[str, Any], now: datetime) -> None:
+        self._hot.update_state.execute(conn, {
+            "pk": row.id, "version": row.version + 1, "state": _dump_state(state), "level": state["level"],
+            "decision_seq": state["seq"], "trial_count": state["trial_count"], "graduated": state["graduated"],
+            "updated_at": now}).close()
 
     @staticmethod
     def _count(accepted: int, duplicates: int, decisions: Sequence[DecisionRecord]) -> None:
@@ -473,6 +534,57 @@ _TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.level, T.c.outcome, T.c.verdict, T.
                   T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params, T.c.received_at]
 _DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
                      D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at]
+
+
+# Statements of the hot path, built once: building a statement costs more than executing a cached one.
+def _student_query(with_state: bool):
+    cols = [S.c.id, S.c.student_id, S.c.config, S.c.config_sha256, S.c.metadata, S.c.created_at,
+            S.c.archived_at, ST.c.version, ST.c.trial_count, ST.c.decision_seq, *_ASSIGNMENT_COLUMNS]
+    if with_state:
+        cols.append(ST.c.state)
+    return (select(*cols).join(ST, ST.c.student_pk == S.c.id)
+            .join(D, and_(D.c.student_pk == S.c.id, D.c.seq == ST.c.decision_seq)))
+
+
+def _select_student(lock: bool, with_state: bool):
+    q = _student_query(with_state).where(S.c.tenant_id == bindparam("tenant_id"),
+                                         S.c.student_id == bindparam("student_id"))
+    return q.with_for_update(of=[S, ST]) if lock else q
+
+
+_SELECT_STUDENT = {(lock, st): _select_student(lock, st) for lock in (False, True) for st in (False, True)}
+_LOCK_STUDENT = {
+    rows: (lambda q: q.with_for_update(of=[S, ST]) if rows else q)(
+        select(S.c.id, S.c.config_sha256, S.c.archived_at, ST.c.version, ST.c.state)
+        .join(ST, ST.c.student_pk == S.c.id)
+        .where(S.c.tenant_id == bindparam("tenant_id"), S.c.student_id == bindparam("student_id")))
+    for rows in (False, True)}
+_SELECT_KNOWN_TRIALS = select(T.c.trial_id, T.c.body_sha256).where(
+    T.c.student_pk == bindparam("pk"), T.c.trial_id.in_(bindparam("ids", expanding=True)))
+_SELECT_KNOWN_TRIAL = select(T.c.trial_id, T.c.body_sha256).where(T.c.student_pk == bindparam("pk"),
+                                                                  T.c.trial_id == bindparam("trial_id"))
+_SELECT_KNOWN_TRIALS = select(T.c.trial_id, T.c.body_sha256).where(
+    T.c.student_pk == bindparam("pk"), T.c.trial_id.in_(bindparam("ids", expanding=True)))
+_STATE_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "graduated", "updated_at")
+
+
+class _WriteRow(NamedTuple):
+    id: int
+    config_sha256: str
+    archived_at: Any
+    version: int
+    state: str
+
+
+class _HotPath:
+    """The statements of posting a trial and of an override, prepared for this store's dialect."""
+
+    def __init__(self, dialect, locks_rows: bool):
+        self.lock = Prepared(_LOCK_STUDENT[locks_rows], dialect)
+        self.known_trial = Prepared(_SELECT_KNOWN_TRIAL, dialect)
+        self.insert_trial = Prepared(insert(T), dialect, [c.name for c in T.c if c.name != "id"])
+        self.insert_decision = Prepared(insert(D), dialect, [c.name for c in D.c if c.name != "id"])
+        self.update_state = Prepared(update(ST).where(ST.c.student_pk == bindparam("pk")), dialect, _STATE_KEYS)
 
 
 def _insert_ignore(dialect: str, table):

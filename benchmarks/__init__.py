@@ -1,0 +1,1 @@
+"""Benchmarks of the daemon (loopback only, bounded in count and time)."""

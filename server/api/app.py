@@ -1,0 +1,76 @@
+"""The FastAPI application: ``create_app(settings)``; uvicorn runs it as a factory.
+
+Startup (lifespan) opens the store and refuses to serve a database whose
+schema is not this version's (the message says to run ``teachd migrate``).
+Endpoints that touch the database or run a teacher are sync functions, so they
+run in the thread pool and a slow decision (POMCP) never blocks the event loop.
+"""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+
+import anyio.to_thread
+from fastapi import FastAPI
+from starlette.concurrency import run_in_threadpool
+
+from importlib.metadata import version as _package_version
+from ..config import Settings
+from ..store import DatabaseOptions, Principal, Store, display_url
+from . import problems
+from .auth import Authenticator
+from .middleware import BodyLimit, Metrics
+from .openapi import install_openapi
+from .routers import decisions, health, students, teachers, trials
+
+log = logging.getLogger(__name__)
+
+DEV_BANNER = ("\n" + "!" * 78 + "\n!!  teachd --dev: NO AUTHENTICATION. Every request acts for tenant {tenant!r}.\n"
+              "!!  Loopback only; never expose this server. Run without --dev and use `teachd keys`.\n" + "!" * 78)
+
+
+def store_for(settings: Settings) -> Store:
+    return Store(settings.db_url, DatabaseOptions(
+        sqlite_busy_timeout_s=settings.sqlite_busy_timeout_s, sqlite_synchronous=settings.sqlite_synchronous,
+        pool_size=settings.db_pool_size, max_overflow=settings.db_max_overflow))
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI):
+    settings: Settings = app.state.settings
+    store = app.state.store or store_for(settings)
+    owns_store = app.state.store is None
+    revision = await run_in_threadpool(store.check_schema)
+    dev_principal = None
+    if settings.dev:
+        tenant_id = await run_in_threadpool(store.ensure_tenant, settings.dev_tenant)
+        dev_principal = Principal(tenant_id=tenant_id, tenant=settings.dev_tenant)
+        log.warning(DEV_BANNER.format(tenant=settings.dev_tenant))
+    anyio.to_thread.current_default_thread_limiter().total_tokens = settings.threads
+    app.state.store = store
+    app.state.auth = Authenticator(store, settings.key_cache_s, dev_principal)
+    log.info("ready", extra={"db": display_url(store.db.url), "schema_revision": revision, "dev": settings.dev})
+    try:
+        yield
+    finally:
+        if owns_store:
+            store.close()
+
+
+def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
+    """The app. ``store``: use this one (tests) instead of opening ``settings.db_url``."""
+    settings = settings or Settings()
+    app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan,
+                  summary="Teacher-as-a-service: report trial outcomes, get the next level.",
+                  description="Errors are RFC 9457 problem details (application/problem+json). "
+                  "Every /v1 call needs `Authorization: Bearer <key>`.")
+    app.state.settings = settings
+    app.state.store = store
+    problems.install(app)
+    for router in (students.router, trials.router, decisions.router, teachers.router, health.router):
+        app.include_router(router)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(Metrics)
+    install_openapi(app)
+    return app

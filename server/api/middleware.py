@@ -1,0 +1,104 @@
+"""Pure ASGI middleware (no per-request task or copy beyond what each needs).
+
+* ``BodyLimit``: a request body over the limit gets 413 before any endpoint
+  runs. The body (at most the limit) is read whole and handed on in one piece.
+* ``Metrics``: counts and times every request by method, route template and
+  status (``server.metrics``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+from .. import metrics
+from .problems import MEDIA_TYPE
+
+_BODY_METHODS = {b"POST", b"PUT", b"PATCH"}
+_METHODS = {"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"}
+
+
+class BodyLimit:
+    def __init__(self, app, max_bytes: int):
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"].encode() not in _BODY_METHODS:
+            return await self.app(scope, receive, send)
+        for name, value in scope["headers"]:
+            if name == b"content-length":
+                try:
+                    declared = int(value)
+                except ValueError:
+                    return await _too_large(scope, send, "Content-Length is not a number", 400, "bad-request")
+                if declared > self.max_bytes:
+                    return await _too_large(scope, send, self._detail(declared))
+        chunks, size = [], 0
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                return await _too_large(scope, send, self._detail(size))
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        sent = False
+
+        async def replay():
+            nonlocal sent
+            if sent:
+                return await receive()
+            sent = True
+            return {"type": "http.request", "body": body, "more_body": False}
+
+        return await self.app(scope, replay, send)
+
+    def _detail(self, size: int) -> str:
+        return (f"the request body ({size} bytes or more) exceeds the limit of {self.max_bytes} bytes: "
+                "send fewer trials per request")
+
+
+async def _too_large(scope, send, detail: str, status: int = 413, code: str = "body-too-large") -> None:
+    body = json.dumps({"type": f"/problems/{code}", "title": "Content Too Large" if status == 413 else "Bad Request",
+                       "status": status, "detail": detail, "code": code, "instance": scope.get("path")}).encode()
+    await send({"type": "http.response.start", "status": status,
+                "headers": [(b"content-type", MEDIA_TYPE.encode()), (b"content-length", str(len(body)).encode()),
+                            (b"connection", b"close")]})
+    await send({"type": "http.response.body", "body": body})
+
+
+class Metrics:
+    def __init__(self, app):
+        self.app = app
+        # prometheus_client's labels() costs more than the observation; keep the children per label set.
+        self._children: dict[tuple[str, str, str], tuple] = {}
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        start = time.perf_counter()
+        status = 500
+
+        async def send_and_note(message):
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_and_note)
+        finally:
+            route = scope.get("route")
+            method = scope["method"] if scope["method"] in _METHODS else "OTHER"  # bounded label values
+            key = (method, getattr(route, "path", None) or "unmatched", str(status))
+            children = self._children.get(key)
+            if children is None:
+                children = (metrics.HTTP_REQUESTS.labels(*key), metrics.HTTP_LATENCY.labels(*key[:2]))
+                self._children[key] = children
+            children[0].inc()
+            children[1].observe(time.perf_counter() - start)

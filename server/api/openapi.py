@@ -1,0 +1,86 @@
+"""The OpenAPI document: FastAPI's, with every error response as problem+json.
+
+``openapi.yaml`` at the repository root is ``render_yaml(create_app())``; a test
+keeps them equal and ``make openapi`` regenerates the file.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import yaml
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from .deps import BEARER_SCHEME
+from .problems import MEDIA_TYPE
+from .schemas.common import Problem
+
+_PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
+_DESCRIPTIONS = {
+    "400": "the body is not parseable", "401": "no key, or an unknown or revoked one",
+    "404": "no such student for this key's tenant", "409": "contradicts what is stored",
+    "413": "the body is too large", "422": "invalid input: the problem's errors name each field",
+    "503": "the database is busy or unreachable: nothing was written; retry",
+}
+
+
+def _errors_for(path: str, method: str, secured: bool) -> list[str]:
+    codes = ["422", "503"] if path.startswith("/v1/") else []
+    if secured:
+        codes.append("401")
+    if "{student_id}" in path:
+        codes.append("404")
+    if method in ("put", "post", "delete") and "{student_id}" in path:
+        codes.append("409")
+    if method in ("put", "post", "patch"):
+        codes += ["400", "413"]
+    return sorted(set(codes))
+
+
+def build(app: FastAPI) -> dict[str, Any]:
+    doc = get_openapi(title=app.title, version=app.version, summary=app.summary, description=app.description,
+                      routes=app.routes)
+    components = doc.setdefault("components", {})
+    components["securitySchemes"] = {BEARER_SCHEME: {
+        "type": "http", "scheme": "bearer", "description": "an API key: `teachd keys create --tenant NAME`"}}
+    schemas = components.setdefault("schemas", {})
+    schemas.pop("HTTPValidationError", None)
+    schemas.pop("ValidationError", None)
+    schemas["Problem"] = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
+    for path, item in doc.get("paths", {}).items():
+        for method, op in item.items():
+            responses = op.setdefault("responses", {})
+            secured = path.startswith("/v1/")
+            if secured:
+                op["security"] = [{BEARER_SCHEME: []}]
+            for code in _errors_for(path, method, secured):
+                responses[code] = {"description": _DESCRIPTIONS[code],
+                                   "content": {MEDIA_TYPE: {"schema": _PROBLEM_REF}}}
+            for code, response in responses.items():
+                if code.startswith(("4", "5")):
+                    response["content"] = {MEDIA_TYPE: {"schema": _PROBLEM_REF}}
+    return doc
+
+
+def install_openapi(app: FastAPI) -> None:
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = build(app)
+        return app.openapi_schema
+    app.openapi = openapi
+
+
+def render_yaml(app: FastAPI) -> str:
+    return yaml.safe_dump(app.openapi(), sort_keys=False, allow_unicode=True, width=120)
+
+
+def main() -> None:
+    """``python -m server.api.openapi > openapi.yaml`` (what ``make openapi`` runs)."""
+    from .app import create_app
+    import sys
+    sys.stdout.write(render_yaml(create_app()))
+
+
+if __name__ == "__main__":
+    main()

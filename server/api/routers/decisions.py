@@ -1,0 +1,48 @@
+"""/v1/students/{id}/assignment, /override and /decisions."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response
+
+from ...store import DecisionEntry
+from ..responses import json_response
+from ..deps import CallerDep, Limit, StudentId
+from ..schemas.assignment import AssignmentPublic, DecisionList, DecisionPublic, OverrideCreate
+from .exports import Format, export_content, stream
+
+router = APIRouter(prefix="/v1/students/{student_id}", tags=["decisions"])
+
+
+@router.get("/assignment", operation_id="get_assignment", response_model=AssignmentPublic)
+def get_assignment(student_id: StudentId, caller: CallerDep) -> Response:
+    """The level to run next, the decision that set it, and what it rested on."""
+    return json_response(AssignmentPublic.of(caller.store.get_assignment(caller.tenant_id, student_id)))
+
+
+@router.post("/override", operation_id="post_override", response_model=AssignmentPublic)
+def post_override(student_id: StudentId, body: OverrideCreate, caller: CallerDep
+                  ) -> Response:
+    """A trainer sets the level, with a reason. Recorded as a decision; the teacher continues from it; outcomes
+    pending on the old level are dropped. A repeated override_id is applied once."""
+    return json_response(AssignmentPublic.of(caller.store.override(caller.tenant_id, student_id, body.level,
+                                                            body.reason, body.override_id)))
+
+
+@router.get("/decisions", operation_id="list_decisions", response_model=DecisionList,
+            responses={200: {"content": export_content(DecisionList)}})
+def list_decisions(student_id: StudentId, caller: CallerDep,
+                   after: Annotated[int | None, Query(ge=0, le=2**31, description="last seq of the previous "
+                                                      "page; omit to start at decision 0")] = None,
+                   limit: Limit = 100,
+                   format: Annotated[Format, Query(description="json: one page; jsonl or csv: every decision "
+                                                   "after `after`, streamed")] = "json"):
+    """Every decision, oldest first: 0 is the first assignment."""
+    start = -1 if after is None else after
+    if format != "json":
+        pages = caller.store.iter_pages(caller.store.list_decisions, caller.tenant_id, student_id, start)
+        return stream(pages, DecisionEntry, format, f"{student_id}-decisions")
+    page = caller.store.list_decisions(caller.tenant_id, student_id, after=start, limit=limit)
+    return json_response(DecisionList(items=[DecisionPublic.of(d) for d in page.items], count=page.count,
+                                      next_after=page.next_after))

@@ -1,0 +1,63 @@
+"""``?format=jsonl|csv``: a whole transcript, streamed page by page (each page its own short read)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, fields
+from datetime import datetime
+from typing import Any, Literal
+
+from fastapi.responses import StreamingResponse
+
+Format = Literal["json", "jsonl", "csv"]
+MEDIA = {"jsonl": "application/x-ndjson", "csv": "text/csv; charset=utf-8"}
+
+
+def export_content(json_model: type) -> dict[str, Any]:
+    """The 200 response's content in the OpenAPI document: JSON page, JSON lines, or CSV."""
+    return {"application/json": {"schema": {"$ref": f"#/components/schemas/{json_model.__name__}"}},
+            "application/x-ndjson": {"schema": {"type": "string"}, "description": "one JSON object per line"},
+            "text/csv": {"schema": {"type": "string"}, "description": "a header row, then one row each"}}
+
+
+def stream(pages: Iterator[list], record_type: type, fmt: str, filename: str,
+           to_public: Callable[[Any], Any] | None = None) -> StreamingResponse:
+    names = [f.name for f in fields(record_type)]
+    encode = _jsonl if fmt == "jsonl" else _csv(names)
+
+    def body() -> Iterator[bytes]:
+        if fmt == "csv":
+            yield _csv_row(names)
+        for items in pages:
+            yield b"".join(encode(asdict(item)) for item in items)
+
+    return StreamingResponse(body(), media_type=MEDIA[fmt],
+                             headers={"Content-Disposition": f'attachment; filename="{filename}.{fmt}"'})
+
+
+def _plain(value: Any) -> Any:
+    return value.isoformat() if isinstance(value, datetime) else value
+
+
+def _jsonl(row: dict[str, Any]) -> bytes:
+    return (json.dumps({k: _plain(v) for k, v in row.items()}, separators=(",", ":")) + "\n").encode()
+
+
+def _csv(names: list[str]) -> Callable[[dict[str, Any]], bytes]:
+    def encode(row: dict[str, Any]) -> bytes:
+        cells = []
+        for name in names:
+            v = row[name]
+            cells.append(json.dumps(v, separators=(",", ":")) if isinstance(v, (dict, list)) else
+                         "" if v is None else _plain(v))
+        return _csv_row(cells)
+    return encode
+
+
+def _csv_row(cells: list[Any]) -> bytes:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(cells)
+    return buf.getvalue().encode()

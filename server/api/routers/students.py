@@ -1,0 +1,48 @@
+"""/v1/students: create or confirm, read, list, archive."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response
+
+from ..responses import json_response
+from ..deps import CallerDep, Limit, StudentId
+from ..schemas.common import ID_PATTERN
+from ..schemas.students import StudentCreate, StudentList, StudentPublic
+
+router = APIRouter(prefix="/v1/students", tags=["students"])
+
+
+@router.put("/{student_id}", operation_id="put_student", response_model=StudentPublic,
+            responses={201: {"model": StudentPublic, "description": "created"},
+                       200: {"description": "already there with the same body: nothing changed"}})
+def put_student(student_id: StudentId, body: StudentCreate, caller: CallerDep) -> Response:
+    """Create the student, or confirm it: the same body again is a no-op (200), another body is 409."""
+    record, created = caller.store.put_student(caller.tenant_id, student_id, body.config(student_id), body.metadata)
+    return json_response(StudentPublic.of(record), 201 if created else 200)
+
+
+@router.get("/{student_id}", operation_id="get_student", response_model=StudentPublic)
+def get_student(student_id: StudentId, caller: CallerDep) -> Response:
+    """The student, its config (every default explicit) and its current assignment."""
+    return json_response(StudentPublic.of(caller.store.get_student(caller.tenant_id, student_id)))
+
+
+@router.get("", operation_id="list_students", response_model=StudentList)
+def list_students(caller: CallerDep,
+                  after: Annotated[str | None, Query(pattern=ID_PATTERN, description="last student_id of the "
+                                                     "previous page")] = None,
+                  limit: Limit = 100,
+                  archived: Annotated[bool, Query(description="include archived students")] = False
+                  ) -> Response:
+    """The tenant's students, by id."""
+    page = caller.store.list_students(caller.tenant_id, after=after, limit=limit, include_archived=archived)
+    return json_response(StudentList(items=[StudentPublic.of(r) for r in page.items], count=page.count,
+                                     next_after=page.next_after))
+
+
+@router.delete("/{student_id}", operation_id="archive_student", response_model=StudentPublic)
+def archive_student(student_id: StudentId, caller: CallerDep) -> Response:
+    """Archive the student: its data stays readable; it takes no more trials; its id is not reused."""
+    return json_response(StudentPublic.of(caller.store.archive_student(caller.tenant_id, student_id)))

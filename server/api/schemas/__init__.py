@@ -1,0 +1,1 @@
+"""Request and response bodies, one module per entity (Create / Public / List, as the FastAPI template)."""

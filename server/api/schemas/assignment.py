@@ -1,0 +1,74 @@
+"""The assignment (the decision in force), decisions, and overrides."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ...store import Assignment, DecisionEntry
+from ...teaching.engine import DECISION_ACTIONS
+from .common import ClientId, Text
+
+Action = Literal[DECISION_ACTIONS]  # type: ignore[valid-type]
+
+
+class AssignmentPublic(BaseModel):
+    """What the student should be given next, and why."""
+
+    level: int = Field(..., description="the level to run next (1-based)")
+    decision: Action = Field(..., description="how the level was reached: init (the first assignment), increment, "
+                             "stay, decrement, graduate, or override (a trainer's)")
+    previous_level: int
+    estimate: dict[str, Any] = Field(..., description="what the decision rested on: the success-rate estimate, "
+                                     "the tree branch, the belief summary (teacher-specific)")
+    seq: int = Field(..., description="decision number: 0 is the first assignment, +1 per decision")
+    graduated: bool = Field(..., description="the teacher judged the final level mastered (stays true)")
+    trial_count: int = Field(..., description="trials in the transcript when the decision was made")
+    reason: str | None = Field(None, description="an override's reason")
+    difficulty: float | None = Field(None, description="continuous curricula: the difficulty of level")
+    increment: float | None = Field(None, description="continuous curricula: the current increment")
+
+    @classmethod
+    def of(cls, a: Assignment) -> AssignmentPublic:
+        return cls(level=a.level, decision=a.decision, previous_level=a.previous_level, estimate=a.estimate,
+                   seq=a.seq, graduated=a.graduated, trial_count=a.trial_count, reason=a.reason,
+                   difficulty=a.difficulty, increment=a.increment)
+
+
+class DecisionPublic(BaseModel):
+    seq: int
+    action: Action
+    level: int
+    previous_level: int
+    estimate: dict[str, Any]
+    graduated: bool
+    trial_count: int = Field(..., description="trials in the transcript when the decision was made")
+    reason: str | None = None
+    difficulty: float | None = None
+    increment: float | None = None
+    created_at: datetime
+
+    @classmethod
+    def of(cls, d: DecisionEntry) -> DecisionPublic:
+        return cls(seq=d.seq, action=d.action, level=d.level, previous_level=d.previous_level, estimate=d.estimate,
+                   graduated=d.graduated, trial_count=d.trial_count, reason=d.reason, difficulty=d.difficulty,
+                   increment=d.increment, created_at=d.created_at)
+
+
+class DecisionList(BaseModel):
+    items: list[DecisionPublic]
+    count: int = Field(..., description="decisions the student has in all")
+    next_after: int | None = Field(None, description="pass as ?after= for the next page; null on the last page")
+
+
+class OverrideCreate(BaseModel):
+    """A trainer sets the level. Recorded as a decision; the teacher continues from it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    level: int = Field(..., ge=1, le=100_000, description="the level to set (within the curriculum)")
+    reason: Text = Field(..., min_length=1, max_length=2000, description="why, for the record")
+    override_id: ClientId | None = Field(None, description="the client's id of this override: a retry with the "
+                                         "same id is applied once")

@@ -1,0 +1,77 @@
+"""Students: create-or-confirm body, public form, list."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from ...store import StudentRecord
+from ...teaching.curriculum import Curriculum
+from ...teaching.engine import MAX_DECIDE_EVERY, EstimatorSpec, StudentConfig, TeacherSpec, default_seed
+from .assignment import AssignmentPublic
+from .common import JsonObject, strict_json
+
+
+class StudentCreate(BaseModel):
+    """PUT body. Repeating the same body is a no-op; another body for an existing id is 409."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    curriculum: Curriculum
+    teacher: TeacherSpec
+    estimator: EstimatorSpec | None = Field(None, description="for teachers that take one; null: its default")
+    decide_every: int = Field(3, ge=1, le=MAX_DECIDE_EVERY, description="counted trials per decision")
+    count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
+    count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
+    seed: int | None = Field(None, ge=0, le=2**62, description="all teacher randomness derives from it; "
+                             "default: derived from the student id")
+    metadata: JsonObject = Field(default_factory=dict, description="free JSON object, stored verbatim")
+
+    @model_validator(mode="after")
+    def _params_are_json(self):
+        strict_json(self.teacher.params)
+        if self.estimator is not None:
+            strict_json(self.estimator.params)
+        return self
+
+    def config(self, student_id: str) -> StudentConfig:
+        return StudentConfig(curriculum=self.curriculum, teacher=self.teacher, estimator=self.estimator,
+                             decide_every=self.decide_every, count_omission=self.count_omission,
+                             count_abort=self.count_abort,
+                             seed=self.seed if self.seed is not None else default_seed(student_id))
+
+
+class StudentPublic(BaseModel):
+    student_id: str
+    curriculum: Curriculum
+    teacher: TeacherSpec = Field(..., description="with every parameter explicit")
+    estimator: EstimatorSpec | None
+    decide_every: int
+    count_omission: bool
+    count_abort: bool
+    seed: int
+    metadata: dict
+    config_sha256: str = Field(..., description="hash of the resolved config: check it on resume")
+    created_at: datetime
+    archived: bool
+    archived_at: datetime | None
+    trial_count: int
+    version: int = Field(..., description="grows by one with every change to the student")
+    assignment: AssignmentPublic
+
+    @classmethod
+    def of(cls, r: StudentRecord) -> StudentPublic:
+        c = r.config
+        return cls(student_id=r.student_id, curriculum=c["curriculum"], teacher=c["teacher"],
+                   estimator=c["estimator"], decide_every=c["decide_every"], count_omission=c["count_omission"],
+                   count_abort=c["count_abort"], seed=c["seed"], metadata=r.metadata,
+                   config_sha256=r.config_sha256, created_at=r.created_at, archived=r.archived_at is not None,
+                   archived_at=r.archived_at, trial_count=r.trial_count, version=r.version,
+                   assignment=AssignmentPublic.of(r.assignment))
+
+
+class StudentList(BaseModel):
+    items: list[StudentPublic]
+    count: int = Field(..., description="students matching, in all")
+    next_after: str | None = Field(None, description="pass as ?after= for the next page; null on the last page")

@@ -1,0 +1,29 @@
+"""The catalogue of teachers and estimators."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field
+
+
+class EstimatorInfo(BaseModel):
+    name: str
+    description: str
+    params_schema: dict[str, Any] = Field(..., description="JSON Schema of the parameters")
+    defaults: dict[str, Any]
+
+
+class TeacherInfo(BaseModel):
+    name: str
+    kind: Literal["teacher", "preset"] = Field(..., description="preset: a teacher with a fixed estimator or params")
+    curriculum: str = Field(..., description="the curriculum kind it works on")
+    description: str
+    estimator: str | None = Field(..., description="the estimator used when none is given; null: takes none")
+    params_schema: dict[str, Any] = Field(..., description="JSON Schema of the parameters")
+    defaults: dict[str, Any]
+
+
+class Catalogue(BaseModel):
+    teachers: list[TeacherInfo]
+    estimators: list[EstimatorInfo]

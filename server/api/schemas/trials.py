@@ -1,0 +1,86 @@
+"""Trial records: a posted batch, the answer to it, the stored form."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ...store import NewTrial, TrialRecord, TrialsPosted
+from ...teaching.engine import OUTCOMES, VERDICTS
+from .assignment import AssignmentPublic, DecisionPublic
+from .common import ClientId, JsonObject, Text, UtcDatetime
+
+MAX_BATCH = 1000
+Outcome = Literal[OUTCOMES]  # type: ignore[valid-type]
+Verdict = Literal[VERDICTS]  # type: ignore[valid-type]
+
+
+class TrialCreate(BaseModel):
+    """One trial as the rig ran it. Put any other field the rig records under ``params``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    trial_id: ClientId = Field(..., description="the client's id: a repeat is acknowledged, never applied twice")
+    level: int = Field(..., ge=1, le=100_000, description="the level actually delivered")
+    outcome: Outcome = Field(..., description="success, failure, omission (no response) or abort; the student's "
+                             "config says whether omission and abort count as failures")
+    started_at: UtcDatetime | None = Field(None, description="ISO 8601; without a zone, UTC")
+    ended_at: UtcDatetime | None = None
+    response_time_s: float | None = Field(None, ge=0.0, le=1e7, allow_inf_nan=False)
+    rig_id: Text | None = Field(None, min_length=1, max_length=128)
+    params: JsonObject | None = Field(None, description="free JSON object (stimulus, reward, ...), stored verbatim")
+
+    def record(self) -> NewTrial:
+        return NewTrial(trial_id=self.trial_id, level=self.level, outcome=self.outcome, started_at=self.started_at,
+                        ended_at=self.ended_at, response_time_s=self.response_time_s, rig_id=self.rig_id,
+                        params=self.params)
+
+
+class TrialBatch(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    trials: list[TrialCreate] = Field(..., min_length=1, max_length=MAX_BATCH,
+                                      description=f"applied in order; 1 to {MAX_BATCH}")
+
+
+class TrialsPostedPublic(BaseModel):
+    accepted: int = Field(..., description="trials new to the transcript")
+    duplicates: int = Field(..., description="trials whose id was already stored (acknowledged, not applied)")
+    counted: int = Field(..., description="accepted trials that counted toward a block")
+    decisions: list[DecisionPublic] = Field(..., description="decisions these trials led to, in order")
+    assignment: AssignmentPublic
+
+    @classmethod
+    def of(cls, r: TrialsPosted) -> TrialsPostedPublic:
+        return cls(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
+                   decisions=[DecisionPublic.of(d) for d in r.decisions], assignment=AssignmentPublic.of(r.assignment))
+
+
+class TrialPublic(BaseModel):
+    seq: int = Field(..., description="position in the transcript, from 1")
+    trial_id: str
+    level: int
+    outcome: Outcome
+    verdict: Verdict = Field(..., description="counted; off_level (run at a level other than the assignment); "
+                             "not_counted (an omission or abort the config does not count)")
+    assigned_level: int = Field(..., description="the assignment in force when the trial was applied")
+    started_at: datetime | None
+    ended_at: datetime | None
+    response_time_s: float | None
+    rig_id: str | None
+    params: dict | None
+    received_at: datetime
+
+    @classmethod
+    def of(cls, t: TrialRecord) -> TrialPublic:
+        return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, outcome=t.outcome, verdict=t.verdict,
+                   assigned_level=t.assigned_level, started_at=t.started_at, ended_at=t.ended_at,
+                   response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at)
+
+
+class TrialList(BaseModel):
+    items: list[TrialPublic]
+    count: int = Field(..., description="trials the student has in all")
+    next_after: int | None = Field(None, description="pass as ?after= for the next page; null on the last page")

@@ -1,0 +1,39 @@
+"""Settings of the daemon, from ``TEACHD_*`` environment variables (pydantic-settings).
+
+``teachd serve`` flags override the environment; the worker processes of
+``--workers N`` read the same variables, which the serve command sets.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_PORT = 8470
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="TEACHD_", extra="ignore")
+
+    db_url: str = Field("sqlite:///teachd.db", description="sqlite:///PATH (default, a file in the working "
+                        "directory) or postgresql://USER@HOST/DB")
+    host: str = "127.0.0.1"
+    port: int = Field(DEFAULT_PORT, ge=0, le=65535)
+    workers: int = Field(1, ge=1, le=256, description="worker processes (PostgreSQL: scale freely; SQLite: keep 1)")
+    dev: bool = Field(False, description="no keys: every request acts for the dev tenant; loopback only")
+    dev_tenant: str = "dev"
+    max_body_bytes: int = Field(1_048_576, ge=1024, le=64 * 1_048_576,
+                                description="largest request body accepted; larger gets 413")
+    key_cache_s: float = Field(5.0, ge=0.0, le=300.0,
+                               description="how long a verified key is trusted before it is checked again "
+                               "(a revoked key stops working within this time)")
+    db_pool_size: int = Field(16, ge=1, le=512)
+    db_max_overflow: int = Field(16, ge=0, le=512)
+    sqlite_busy_timeout_s: float = Field(5.0, ge=0.0, le=600.0)
+    sqlite_synchronous: Literal["full", "normal"] = Field(
+        "normal", description="normal: acknowledged writes survive a crash of teachd; full: a power cut too (slower)")
+    threads: int = Field(40, ge=1, le=1024, description="threads for blocking work (database, teacher steps)")
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
+    access_log: bool = False

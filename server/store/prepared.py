@@ -1,0 +1,59 @@
+"""Hot-path statements, compiled once per dialect and run straight on the driver's cursor.
+
+Posting a trial runs four or five small statements. Through SQLAlchemy each
+execution builds a cache key, an execution context and a result wrapper,
+which together cost several times what SQLite spends on the statement itself.
+``Prepared`` keeps what SQLAlchemy would send, compiled once: the SQL text
+(the dialect's own, casts and locking clause included) and the bind
+processors of each parameter's type, so a value is stored exactly as
+SQLAlchemy stores it and every other query reads it back unchanged.
+
+Only for statements whose results need no type processing (integers, text,
+NULL checks). Everything else goes through SQLAlchemy as usual.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from sqlalchemy import Connection
+from sqlalchemy.engine import Dialect
+from sqlalchemy.sql import ClauseElement
+
+
+class Prepared:
+    def __init__(self, statement: ClauseElement, dialect: Dialect, column_keys: Sequence[str] | None = None):
+        compiled = statement.compile(dialect=dialect, column_keys=list(column_keys) if column_keys else None)
+        self.sql = compiled.string
+        self.positional = bool(compiled.positional)
+        self.names = list(compiled.positiontup) if self.positional else list(compiled.binds)
+        self.processors = [(name, compiled.binds[name].type.bind_processor(dialect)) for name in self.names]
+
+    def _params(self, values: dict[str, Any]):
+        if self.positional:
+            return tuple(p(values[n]) if p else values[n] for n, p in self.processors)
+        return {n: (p(values[n]) if p else values[n]) for n, p in self.processors}
+
+    def execute(self, conn: Connection, values: dict[str, Any]):
+        """Run once; returns the driver's cursor (fetch from it)."""
+        cursor = conn.connection.driver_connection.cursor()
+        cursor.execute(self.sql, self._params(values))
+        return cursor
+
+    def executemany(self, conn: Connection, rows: Sequence[dict[str, Any]]) -> None:
+        cursor = conn.connection.driver_connection.cursor()
+        cursor.executemany(self.sql, [self._params(r) for r in rows])
+        cursor.close()
+
+    def first(self, conn: Connection, values: dict[str, Any]) -> tuple | None:
+        cursor = self.execute(conn, values)
+        row = cursor.fetchone()
+        cursor.close()
+        return row
+
+    def all(self, conn: Connection, values: dict[str, Any]) -> list[tuple]:
+        cursor = self.execute(conn, values)
+        rows = cursor.fetchall()
+        cursor.close()
+        return rows

@@ -1,0 +1,203 @@
+"""Where a write transaction runs: ``Writer``.
+
+A write is a *transaction function* ``tx(conn) -> result``: it reads what it
+needs under the student's lock, decides, writes, and returns. Where it runs
+differs by backend:
+
+* **PostgreSQL** (``DirectWriter``): in the calling thread, in its own
+  transaction; the student's rows are locked with ``FOR UPDATE``, so writers
+  for different students, in any process on any host, run in parallel.
+* **SQLite** (``GroupCommitWriter``): SQLite has one writer per database, so
+  every process runs its writes on one thread, which takes them in batches:
+  ``BEGIN IMMEDIATE``, each transaction function inside its own ``SAVEPOINT``
+  (a refusal or failure rolls back that one alone), one ``COMMIT`` for the
+  batch. Results are handed back only after the COMMIT, so an answer never
+  acknowledges a write that is not in the database. Batching spreads the cost
+  of BEGIN/COMMIT (and of the fsync, with ``synchronous=FULL``) and of thread
+  hand-offs over every request waiting at that moment; with one waiting, a
+  batch is one request. Transaction functions of one batch run one after the
+  other on one connection, so each sees the writes of those before it: the
+  same serial order as one transaction each.
+
+Either way a transaction function must not start another write (that would
+wait for itself on SQLite).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import queue
+import threading
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+from sqlalchemy import Connection
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
+
+from .. import metrics
+from .database import Database
+from .errors import StoreError, Unavailable
+
+log = logging.getLogger(__name__)
+R = TypeVar("R")
+Tx = Callable[[Connection], R]
+MAX_BATCH = 64
+_STOP = object()
+
+
+class DirectWriter:
+    """PostgreSQL: each transaction function in the caller's thread, in its own transaction."""
+
+    def __init__(self, db: Database):
+        self.db = db
+
+    def run(self, tx: Tx[R]) -> R:
+        with self.db.write() as conn:
+            return tx(conn)
+
+    async def run_async(self, tx: Tx[R]) -> R:
+        import anyio.to_thread
+        return await anyio.to_thread.run_sync(self.run, tx)
+
+    def close(self) -> None:
+        pass
+
+
+class GroupCommitWriter:
+    """SQLite: one thread runs every write of this process, in batches with one COMMIT each."""
+
+    def __init__(self, db: Database, max_batch: int = MAX_BATCH):
+        self.db = db
+        self.max_batch = max_batch
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="teachd-sqlite-writer", daemon=True)
+        self._started = False
+        self._start_lock = threading.Lock()
+
+    def submit(self, tx: Tx[R], deliver: Callable[[bool, Any], None]) -> None:
+        """Queue ``tx``; the writer calls ``deliver(ok, result or exception)`` after the batch's COMMIT."""
+        if threading.current_thread() is self._thread:
+            raise RuntimeError("a transaction function started another write; it would wait for itself")
+        self._ensure_started()
+        self._queue.put((tx, deliver))
+
+    def run(self, tx: Tx[R]) -> R:
+        # A bare lock as the hand-off: cheaper than a Future (whose Condition costs more than the wait).
+        done = threading.Lock()
+        done.acquire()
+        box: list = []
+
+        def deliver(ok: bool, value: Any) -> None:
+            box.append((ok, value))
+            done.release()
+
+        self.submit(tx, deliver)
+        done.acquire()
+        ok, value = box[0]
+        if ok:
+            return value
+        raise value
+
+    async def run_async(self, tx: Tx[R]) -> R:
+        loop = asyncio.get_running_loop()
+        future = loop.create_future()
+
+        def deliver(ok: bool, value: Any) -> None:
+            loop.call_soon_threadsafe(_resolve, future, ok, value)
+
+        self.submit(tx, deliver)
+        return await future
+
+    def close(self) -> None:
+        if self._started:
+            self._queue.put(_STOP)
+            self._thread.join(timeout=30)
+
+    def _ensure_started(self) -> None:
+        if not self._started:
+            with self._start_lock:
+                if not self._started:
+                    self._thread.start()
+                    self._started = True
+
+    def _loop(self) -> None:
+        conn: Connection | None = None
+        while True:
+            first = self._queue.get()
+            if first is _STOP:
+                break
+            batch = [first]
+            stop = False
+            while len(batch) < self.max_batch:
+                try:
+                    item = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if item is _STOP:
+                    stop = True
+                    break
+                batch.append(item)
+            try:
+                if conn is None:
+                    conn = self.db.engine.connect().execution_options(sqlite_begin="BEGIN IMMEDIATE")
+                self._run_batch(conn, batch)
+            except BaseException as exc:  # BEGIN or COMMIT failed: nothing of the batch is in the database
+                failure = _as_unavailable(exc)
+                for _, deliver in batch:
+                    deliver(False, failure)
+                if conn is not None:
+                    try:
+                        conn.close()
+                    except Exception:  # noqa: BLE001 - the connection is being discarded anyway
+                        pass
+                    conn = None
+            if stop:
+                break
+        if conn is not None:
+            conn.close()
+
+    def _run_batch(self, conn: Connection, batch: list[tuple[Tx, Callable]]) -> None:
+        metrics.WRITE_BATCH.observe(len(batch))
+        outcomes: list[tuple[Callable, bool, Any]] = []
+        with conn.begin():
+            # Savepoints straight through the driver: SQLAlchemy's begin_nested costs ~10x more, and
+            # transaction functions never manage transactions themselves.
+            driver = conn.connection.driver_connection
+            for tx, deliver in batch:
+                driver.execute("SAVEPOINT tx")
+                try:
+                    result = tx(conn)
+                except BaseException as exc:  # noqa: BLE001 - handed to the caller, the batch goes on
+                    driver.execute("ROLLBACK TO tx")
+                    driver.execute("RELEASE tx")
+                    outcomes.append((deliver, False, exc))
+                else:
+                    driver.execute("RELEASE tx")
+                    outcomes.append((deliver, True, result))
+        for deliver, ok, value in outcomes:  # after COMMIT: only now is a write acknowledged
+            deliver(ok, value)
+
+
+def _resolve(future: asyncio.Future, ok: bool, value: Any) -> None:
+    if future.cancelled():  # the client went away; the write stands
+        return
+    if ok:
+        future.set_result(value)
+    else:
+        future.set_exception(value)
+
+
+def _as_unavailable(exc: BaseException) -> BaseException:
+    if isinstance(exc, StoreError):
+        return exc
+    if isinstance(exc, (OperationalError, PoolTimeout)):
+        log.warning("sqlite write batch failed", extra={"error": str(exc).splitlines()[0]})
+        return Unavailable("the database is busy or unreachable; nothing was written: retry shortly")
+    log.error("sqlite write batch failed", exc_info=exc)
+    return exc
+
+
+def writer_for(db: Database) -> DirectWriter | GroupCommitWriter:
+    return GroupCommitWriter(db) if db.dialect == "sqlite" else DirectWriter(db)
