@@ -23,11 +23,16 @@ def _envs(args) -> int:
     from sim.tracking.speed import measure
 
     doc = measure(steps=args.steps, baseline_steps=args.baseline_steps, episode_steps=args.episode_steps,
-                  obs_size=args.size, repeats=args.repeats)
-    print(f"{'world':8} {'incremental steps/s':>20} {'redraw steps/s':>16} {'speedup':>8}")
+                  obs_size=args.size, repeats=args.repeats, reference_steps=args.reference_steps)
+    ref = args.reference_steps > 0
+    print(f"{'world':8} {'incremental steps/s':>20} {'redraw steps/s':>16} {'speedup':>8}"
+          + (f" {'reference-style steps/s':>24} {'speedup':>8}" if ref else ""))
     for w in ("trail", "plume"):
         r = doc[w]
-        print(f"{w:8} {r['steps_per_s']:20.0f} {r['baseline_steps_per_s']:16.0f} {r['speedup']:7.1f}x")
+        line = f"{w:8} {r['steps_per_s']:20.0f} {r['baseline_steps_per_s']:16.0f} {r['speedup']:7.1f}x"
+        if ref:
+            line += f" {r['reference_style_steps_per_s']:24.0f} {r['speedup_vs_reference_style']:7.0f}x"
+        print(line)
     m = doc["machine"]
     print(f"obs {args.size}x{args.size}x3, episodes <= {args.episode_steps} steps, one thread; "
           f"{m['cpus']} CPUs, load average {m['load_avg']}")
@@ -65,6 +70,8 @@ def register(sub) -> None:
     p.add_argument("--episode-steps", type=int, default=200, help="episode length limit")
     p.add_argument("--size", type=int, default=160, help="observation side in pixels")
     p.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    p.add_argument("--reference-steps", type=int, default=400,
+                   help="steps timed with the reference's algorithm, for context (0: skip)")
     p.set_defaults(func=_envs)
 
     p = sub.add_parser("tracking", help="Figures 4.2/4.4: a PPO tracker taught by a teachd teacher (hours)")

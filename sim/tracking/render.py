@@ -278,7 +278,69 @@ class RedrawRenderer:
         return grid.view_at(w * side + w, heading)
 
 
-RENDERERS = {"incremental": IncrementalRenderer, "redraw": RedrawRenderer}
+class ReferenceStyleRenderer:
+    """For timing only: the reference's own rendering algorithm (spec 4.2, 9), written as it does it.
+
+    Every step, the whole history is rotated into the agent's frame with
+    numpy, the path is drawn point by point with per-pixel numpy rounding
+    (``2 (|dx| + |dy|)`` Manhattan steps per segment), every sniff as a 3 x 3
+    patch, into a fresh ``view x view`` canvas, which is then flipped and
+    upscaled. Two liberties, both in its favour: the x2 upscale is a pixel
+    repeat rather than skimage's bilinear ``rescale``, and it draws both
+    channels in one pass. Its image is close to, not equal to, the others'
+    (it rasterises in the rotated frame); it is not an observation we serve.
+    """
+
+    def __init__(self, geometry: ViewGeometry):
+        self.geometry = geometry
+        self._n = round(geometry.view)
+        self._shift = int(geometry.behind_shift * self._n / 2)
+        self._k = max(1, geometry.size // self._n)
+
+    def reset(self, max_steps: int, step: float = 3.0) -> None:
+        self._pos: list[tuple[float, float]] = []
+        self._sniffs: list[tuple[float, float, int]] = []
+
+    def move(self, x0, y0, x1, y1) -> None:
+        if not self._pos:
+            self._pos.append((x0, y0))
+        self._pos.append((x1, y1))
+
+    def sniff(self, x, y, green) -> None:
+        self._sniffs.append((x, y, green))
+
+    def observe(self, x: float, y: float, heading: int) -> np.ndarray:
+        n, half = self._n, self._n // 2
+        h = heading * math.pi / 4
+        rot = np.array([[math.cos(h), -math.sin(h)], [math.sin(h), math.cos(h)]])
+        img = np.zeros((2, n, n))
+        pos = np.array(self._pos if self._pos else [(x, y)])
+        ego = (pos - np.array([x, y])) @ rot.T + half
+        ego[:, 1] += self._shift
+        for i in range(len(ego) - 1):
+            p, d = ego[i], ego[i + 1] - ego[i]
+            steps = int(2 * np.sum(np.abs(d)))
+            for j in range(steps):
+                px = np.round(p[0] + j * d[0] / steps).astype(int)
+                py = np.round(p[1] + j * d[1] / steps).astype(int)
+                if 0 <= px < n and 0 <= py < n:
+                    img[0, px, py] = 255
+        sn = np.array([(sx, sy) for sx, sy, _ in self._sniffs]) if self._sniffs else np.zeros((0, 2))
+        ego = (sn - np.array([x, y])) @ rot.T + half
+        ego[:, 1] += self._shift
+        for (ex, ey), (_, _, g) in zip(ego, self._sniffs, strict=True):
+            for px in range(int(ex) - PATCH, int(ex) + PATCH + 1):
+                for py in range(int(ey) - PATCH, int(ey) + PATCH + 1):
+                    if 0 <= px < n - 1 and 0 <= py < n - 1:
+                        img[1, np.round(px).astype(int), np.round(py).astype(int)] = g
+        k = self._k
+        out = np.zeros((n * k, n * k, 3), dtype=np.uint8)
+        for c in range(2):
+            out[..., c] = np.repeat(np.repeat(np.flip(img[c].T, axis=0), k, axis=0), k, axis=1)
+        return out
+
+
+RENDERERS = {"incremental": IncrementalRenderer, "redraw": RedrawRenderer, "reference": ReferenceStyleRenderer}
 
 
 def make_renderer(name: str, geometry: ViewGeometry):

@@ -107,3 +107,20 @@ def test_rgb_array_render_draws_the_world(cls):
     assert (pic == 0).all(axis=-1).any()  # the black path
     assert len(np.unique(pic.reshape(-1, 3), axis=0)) > 10  # an odour field, not a flat picture
     assert cls().render() is None  # no render mode, no picture
+
+
+def test_reference_style_renderer_draws_nearly_the_same_path():
+    from scipy.ndimage import distance_transform_edt
+
+    ref, inc = TrailEnv(renderer="reference"), TrailEnv(renderer="incremental")
+    ref.reset(seed=1)
+    inc.reset(seed=1)
+    for a in np.random.default_rng(0).integers(0, 3, 40):
+        r, i = ref.step(a)[0] > 0, inc.step(a)[0] > 0
+        # The reference rasterises in the rotated frame at the agent's exact position; we rasterise in
+        # world cells and snap the agent to its cell's centre (<= 0.71 unit), and either rounding moves a
+        # pixel by up to a unit: every lit pixel of one is within 2.5 units (5 px) of one of the other.
+        for c in (0, 1):
+            if r[..., c].any() or i[..., c].any():
+                assert distance_transform_edt(~i[..., c])[r[..., c]].max(initial=0) <= 5.0
+                assert distance_transform_edt(~r[..., c])[i[..., c]].max(initial=0) <= 5.0
