@@ -18,7 +18,8 @@ def register(sub) -> None:
 
     keys = sub.add_parser("keys", help="create, list and revoke API keys")
     ksub = keys.add_subparsers(dest="keys_command", metavar="ACTION", required=True)
-    c = ksub.add_parser("create", help="a new key for a tenant (created if new); prints the key once")
+    c = ksub.add_parser("create", help="a new key for a tenant (created if new); prints the key once",
+                        description="A new SQLite file is created and migrated first, as `teachd serve` does.")
     c.add_argument("--tenant", required=True, help="tenant name: a key sees only its tenant's students")
     c.add_argument("--label", default=None, help="what the key is for (a rig, a trainer)")
     add_db_option(c)
@@ -64,6 +65,8 @@ def migrate(args: argparse.Namespace) -> int:
 def keys_create(args: argparse.Namespace) -> int:
     store = _store(args)
     try:
+        if store.dialect == "sqlite" and store.is_empty():  # as `teachd serve` does: a new file is set up
+            store.migrate()
         store.check_schema()
         created = store.create_key(args.tenant, args.label)
     finally:

@@ -1,0 +1,21 @@
+"""HTTP clients of teachd: ``TeachdClient`` (blocking) and ``AsyncTeachdClient`` (asyncio), over httpx.
+
+Talks to the daemon over HTTP only (never imports ``server``). Retries
+connection errors, timeouts, 429 and 5xx with the same request, which is safe
+because every request is idempotent: trials carry ids fixed before the first
+attempt, overrides an ``override_id``, and PUT / DELETE are idempotent.
+
+    with TeachdClient(url, key) as c:
+        c.put_student("mouse-7", curriculum=10, teacher="adaptive")
+        answer = c.post_trial("mouse-7", level=1, outcome="success")
+        next_level = answer.assignment.level
+"""
+
+from .client import AsyncTeachdClient, TeachdClient
+from .errors import ApiError, Conflict, NotFound, TeachdError, Unavailable
+from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
+from .retry import NO_RETRY, RetryPolicy
+
+__all__ = ["ApiError", "Assignment", "AsyncTeachdClient", "Conflict", "Decision", "NO_RETRY", "NotFound", "Page",
+           "RetryPolicy", "Student", "TeachdClient", "TeachdError", "Trial", "TrialRecord", "TrialsPosted",
+           "Unavailable"]

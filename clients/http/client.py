@@ -1,0 +1,363 @@
+"""``TeachdClient`` and ``AsyncTeachdClient``: the daemon's API over httpx, typed, retrying safely.
+
+Both build the same requests (``_Requests``) and parse the same answers; they
+differ only in how they send and sleep. Retries (connection errors, timeouts,
+429 and 5xx) resend the *same* request: trial ids and override ids are fixed
+before the first attempt, so a retry of a request that did reach the daemon is
+acknowledged as a duplicate, never applied twice.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+import uuid
+from collections.abc import AsyncIterator, Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import httpx
+
+from .errors import ApiError, Conflict, NotFound, Unavailable
+from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
+from .retry import RetryPolicy, retryable_error, retryable_status
+
+TrialLike = Trial | dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _Call:
+    method: str
+    path: str
+    parse: Callable[[httpx.Response], Any]
+    json: Any = None
+    params: dict[str, Any] | None = None
+    #: Statuses handed to ``parse`` as they are (no retry, no error).
+    accept: tuple[int, ...] = ()
+
+
+def _json(r: httpx.Response) -> Any:
+    return r.json()
+
+
+def _text(r: httpx.Response) -> str:
+    return r.text
+
+
+def _page(item: Callable[[dict], Any]) -> Callable[[httpx.Response], Page]:
+    def parse(r: httpx.Response) -> Page:
+        doc = r.json()
+        return Page(items=[item(x) for x in doc["items"]], count=doc["count"], next_after=doc.get("next_after"))
+    return parse
+
+
+def _trial_json(trial: TrialLike) -> dict[str, Any]:
+    if isinstance(trial, Trial):
+        return trial.to_json()
+    doc = dict(trial)
+    doc.setdefault("trial_id", uuid.uuid4().hex)  # fixed now: every retry resends this id
+    return doc
+
+
+class _Requests:
+    """Every call of the API as a request description (one place for paths and bodies)."""
+
+    @staticmethod
+    def put_student(student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any], *,
+                    teacher_params: dict[str, Any] | None = None, estimator: str | dict[str, Any] | None = None,
+                    decide_every: int = 3, count_omission: bool = False, count_abort: bool = False,
+                    seed: int | None = None, metadata: dict[str, Any] | None = None) -> _Call:
+        if isinstance(curriculum, int):
+            curriculum = {"kind": "discrete", "levels": curriculum}
+        if isinstance(teacher, str):
+            teacher = {"name": teacher, "params": teacher_params or {}}
+        if isinstance(estimator, str):
+            estimator = {"name": estimator, "params": {}}
+        body = {"curriculum": curriculum, "teacher": teacher, "estimator": estimator, "decide_every": decide_every,
+                "count_omission": count_omission, "count_abort": count_abort, "seed": seed,
+                "metadata": metadata or {}}
+        return _Call("PUT", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()), json=body)
+
+    @staticmethod
+    def get_student(student_id: str) -> _Call:
+        return _Call("GET", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()))
+
+    @staticmethod
+    def list_students(after: str | None = None, limit: int = 100, archived: bool = False) -> _Call:
+        params: dict[str, Any] = {"limit": limit, "archived": str(archived).lower()}
+        if after is not None:
+            params["after"] = after
+        return _Call("GET", "/v1/students", _page(Student.from_json), params=params)
+
+    @staticmethod
+    def archive_student(student_id: str) -> _Call:
+        return _Call("DELETE", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()))
+
+    @staticmethod
+    def post_trials(student_id: str, trials: Iterable[TrialLike]) -> _Call:
+        body = {"trials": [_trial_json(t) for t in trials]}
+        return _Call("POST", f"/v1/students/{student_id}/trials", lambda r: TrialsPosted.from_json(r.json()),
+                     json=body)
+
+    @staticmethod
+    def get_assignment(student_id: str) -> _Call:
+        return _Call("GET", f"/v1/students/{student_id}/assignment", lambda r: Assignment.from_json(r.json()))
+
+    @staticmethod
+    def override(student_id: str, level: int, reason: str, override_id: str | None = None) -> _Call:
+        body = {"level": level, "reason": reason, "override_id": override_id or uuid.uuid4().hex}
+        return _Call("POST", f"/v1/students/{student_id}/override", lambda r: Assignment.from_json(r.json()),
+                     json=body)
+
+    @staticmethod
+    def list_trials(student_id: str, after: int = 0, limit: int = 100) -> _Call:
+        return _Call("GET", f"/v1/students/{student_id}/trials", _page(TrialRecord.from_json),
+                     params={"after": after, "limit": limit})
+
+    @staticmethod
+    def list_decisions(student_id: str, after: int | None = None, limit: int = 100) -> _Call:
+        params: dict[str, Any] = {"limit": limit}
+        if after is not None:
+            params["after"] = after
+        return _Call("GET", f"/v1/students/{student_id}/decisions", _page(Decision.from_json), params=params)
+
+    @staticmethod
+    def export(student_id: str, what: str = "trials", format: str = "jsonl") -> _Call:
+        if what not in ("trials", "decisions") or format not in ("jsonl", "csv"):
+            raise ValueError("export what='trials'|'decisions', format='jsonl'|'csv'")
+        return _Call("GET", f"/v1/students/{student_id}/{what}", _text, params={"format": format})
+
+    @staticmethod
+    def teachers() -> _Call:
+        return _Call("GET", "/v1/teachers", _json)
+
+    @staticmethod
+    def ready() -> _Call:
+        return _Call("GET", "/readyz", lambda r: r.status_code == 200, accept=(200, 503))
+
+
+def _raise_for(r: httpx.Response) -> None:
+    try:
+        problem = r.json()
+        detail, code = str(problem.get("detail", r.text)), problem.get("code")
+    except ValueError:
+        problem, detail, code = None, r.text[:500], None
+    cls = NotFound if r.status_code == 404 else Conflict if r.status_code == 409 else ApiError
+    raise cls(r.status_code, detail, code, problem)
+
+
+class _Base:
+    def __init__(self, url: str, key: str | None, timeout_s: float, retry: RetryPolicy):
+        self.url = url.rstrip("/")
+        self.retry = retry
+        self._headers = {"Authorization": f"Bearer {key}"} if key else {}
+        self._timeout = timeout_s
+
+    def _finish(self, call: _Call, r: httpx.Response) -> Any:
+        if r.status_code in call.accept:
+            return call.parse(r)
+        if r.status_code >= 400:
+            _raise_for(r)
+        return call.parse(r)
+
+    def _give_up(self, call: _Call, last: Exception | httpx.Response) -> Exception:
+        what = f"HTTP {last.status_code}" if isinstance(last, httpx.Response) else f"{type(last).__name__}: {last}"
+        return Unavailable(f"{call.method} {self.url}{call.path}: no answer after {self.retry.attempts} "
+                           f"attempts (last: {what})")
+
+
+class TeachdClient(_Base):
+    """Blocking client. Use as a context manager, or call ``close()``."""
+
+    def __init__(self, url: str, key: str | None = None, *, timeout_s: float = 10.0,
+                 retry: RetryPolicy = RetryPolicy(), http: httpx.Client | None = None):
+        super().__init__(url, key, timeout_s, retry)
+        self.http = http or httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout_s)
+
+    def __enter__(self) -> TeachdClient:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.http.close()
+
+    def _run(self, call: _Call) -> Any:
+        last: Exception | httpx.Response | None = None
+        for attempt in range(1, self.retry.attempts + 1):
+            try:
+                r = self.http.request(call.method, call.path, json=call.json, params=call.params)
+            except Exception as exc:  # noqa: BLE001 - sorted by retryable_error
+                if not retryable_error(exc):
+                    raise
+                last, retry_after = exc, None
+            else:
+                if r.status_code in call.accept or not retryable_status(r.status_code):
+                    return self._finish(call, r)
+                last, retry_after = r, r.headers.get("retry-after")
+            if attempt < self.retry.attempts:
+                time.sleep(self.retry.delay(attempt, retry_after))
+        raise self._give_up(call, last)
+
+    # -- the API ---------------------------------------------------------------------
+    def put_student(self, student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any],
+                    **config: Any) -> Student:
+        """Create or confirm a student. ``curriculum``: a dict, or N for discrete levels 1..N. ``config``:
+        teacher_params, estimator, decide_every, count_omission, count_abort, seed, metadata."""
+        return self._run(_Requests.put_student(student_id, curriculum, teacher, **config))
+
+    def get_student(self, student_id: str) -> Student:
+        return self._run(_Requests.get_student(student_id))
+
+    def list_students(self, after: str | None = None, limit: int = 100, archived: bool = False) -> Page[Student]:
+        return self._run(_Requests.list_students(after, limit, archived))
+
+    def iter_students(self, archived: bool = False) -> Iterator[Student]:
+        after = None
+        while True:
+            page = self.list_students(after, 1000, archived)
+            yield from page.items
+            if page.next_after is None:
+                return
+            after = page.next_after
+
+    def archive_student(self, student_id: str) -> Student:
+        return self._run(_Requests.archive_student(student_id))
+
+    def post_trials(self, student_id: str, trials: Iterable[TrialLike]) -> TrialsPosted:
+        """Post trials in order; ids missing from dicts are made now, so retries resend the same ones."""
+        return self._run(_Requests.post_trials(student_id, trials))
+
+    def post_trial(self, student_id: str, level: int, outcome: str, **fields: Any) -> TrialsPosted:
+        return self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
+
+    def get_assignment(self, student_id: str) -> Assignment:
+        return self._run(_Requests.get_assignment(student_id))
+
+    def override(self, student_id: str, level: int, reason: str, override_id: str | None = None) -> Assignment:
+        return self._run(_Requests.override(student_id, level, reason, override_id))
+
+    def list_trials(self, student_id: str, after: int = 0, limit: int = 100) -> Page[TrialRecord]:
+        return self._run(_Requests.list_trials(student_id, after, limit))
+
+    def iter_trials(self, student_id: str) -> Iterator[TrialRecord]:
+        after = 0
+        while True:
+            page = self.list_trials(student_id, after, 1000)
+            yield from page.items
+            if page.next_after is None:
+                return
+            after = page.next_after
+
+    def list_decisions(self, student_id: str, after: int | None = None, limit: int = 100) -> Page[Decision]:
+        return self._run(_Requests.list_decisions(student_id, after, limit))
+
+    def iter_decisions(self, student_id: str) -> Iterator[Decision]:
+        after = None
+        while True:
+            page = self.list_decisions(student_id, after, 1000)
+            yield from page.items
+            if page.next_after is None:
+                return
+            after = page.next_after
+
+    def export(self, student_id: str, what: str = "trials", format: str = "jsonl") -> str:
+        return self._run(_Requests.export(student_id, what, format))
+
+    def teachers(self) -> dict[str, Any]:
+        return self._run(_Requests.teachers())
+
+    def ready(self) -> bool:
+        """True when the daemon answers /readyz with 200 (False on 503)."""
+        return self._run(_Requests.ready())
+
+
+class AsyncTeachdClient(_Base):
+    """The same API for asyncio. Use ``async with``, or ``await aclose()``."""
+
+    def __init__(self, url: str, key: str | None = None, *, timeout_s: float = 10.0,
+                 retry: RetryPolicy = RetryPolicy(), http: httpx.AsyncClient | None = None,
+                 max_connections: int = 100):
+        super().__init__(url, key, timeout_s, retry)
+        self.http = http or httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout_s,
+                                              limits=httpx.Limits(max_connections=max_connections))
+
+    async def __aenter__(self) -> AsyncTeachdClient:
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.aclose()
+
+    async def aclose(self) -> None:
+        await self.http.aclose()
+
+    async def _run(self, call: _Call) -> Any:
+        last: Exception | httpx.Response | None = None
+        for attempt in range(1, self.retry.attempts + 1):
+            try:
+                r = await self.http.request(call.method, call.path, json=call.json, params=call.params)
+            except Exception as exc:  # noqa: BLE001 - sorted by retryable_error
+                if not retryable_error(exc):
+                    raise
+                last, retry_after = exc, None
+            else:
+                if r.status_code in call.accept or not retryable_status(r.status_code):
+                    return self._finish(call, r)
+                last, retry_after = r, r.headers.get("retry-after")
+            if attempt < self.retry.attempts:
+                await asyncio.sleep(self.retry.delay(attempt, retry_after))
+        raise self._give_up(call, last)
+
+    async def put_student(self, student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any],
+                          **config: Any) -> Student:
+        return await self._run(_Requests.put_student(student_id, curriculum, teacher, **config))
+
+    async def get_student(self, student_id: str) -> Student:
+        return await self._run(_Requests.get_student(student_id))
+
+    async def list_students(self, after: str | None = None, limit: int = 100, archived: bool = False
+                            ) -> Page[Student]:
+        return await self._run(_Requests.list_students(after, limit, archived))
+
+    async def iter_students(self, archived: bool = False) -> AsyncIterator[Student]:
+        after = None
+        while True:
+            page = await self.list_students(after, 1000, archived)
+            for item in page.items:
+                yield item
+            if page.next_after is None:
+                return
+            after = page.next_after
+
+    async def archive_student(self, student_id: str) -> Student:
+        return await self._run(_Requests.archive_student(student_id))
+
+    async def post_trials(self, student_id: str, trials: Iterable[TrialLike]) -> TrialsPosted:
+        return await self._run(_Requests.post_trials(student_id, trials))
+
+    async def post_trial(self, student_id: str, level: int, outcome: str, **fields: Any) -> TrialsPosted:
+        return await self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
+
+    async def get_assignment(self, student_id: str) -> Assignment:
+        return await self._run(_Requests.get_assignment(student_id))
+
+    async def override(self, student_id: str, level: int, reason: str, override_id: str | None = None
+                       ) -> Assignment:
+        return await self._run(_Requests.override(student_id, level, reason, override_id))
+
+    async def list_trials(self, student_id: str, after: int = 0, limit: int = 100) -> Page[TrialRecord]:
+        return await self._run(_Requests.list_trials(student_id, after, limit))
+
+    async def list_decisions(self, student_id: str, after: int | None = None, limit: int = 100
+                             ) -> Page[Decision]:
+        return await self._run(_Requests.list_decisions(student_id, after, limit))
+
+    async def export(self, student_id: str, what: str = "trials", format: str = "jsonl") -> str:
+        return await self._run(_Requests.export(student_id, what, format))
+
+    async def teachers(self) -> dict[str, Any]:
+        return await self._run(_Requests.teachers())
+
+    async def ready(self) -> bool:
+        return await self._run(_Requests.ready())

@@ -1,0 +1,30 @@
+"""How a call fails: the daemon refused (``ApiError``, with its problem) or could not be reached."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class TeachdError(Exception):
+    """Base of every error this client raises."""
+
+
+class ApiError(TeachdError):
+    """The daemon answered 4xx (or 5xx after the retries): ``status``, ``code`` and ``detail`` of its problem."""
+
+    def __init__(self, status: int, detail: str, code: str | None = None, problem: dict[str, Any] | None = None):
+        super().__init__(f"{status} {code or ''}: {detail}".replace("  ", " "))
+        self.status, self.detail, self.code, self.problem = status, detail, code, problem or {}
+
+
+class NotFound(ApiError):
+    """404: no such student for this key (or no such resource)."""
+
+
+class Conflict(ApiError):
+    """409: contradicts what is stored (a trial id reused with another body, another student config...)."""
+
+
+class Unavailable(TeachdError):
+    """No answer after every retry (connection refused, timeouts, 5xx). Safe to retry later: trial ids
+    make the retry idempotent."""
