@@ -28,7 +28,8 @@ class Prepared:
         self.sql = compiled.string
         self.positional = bool(compiled.positional)
         self.names = list(compiled.positiontup) if self.positional else list(compiled.binds)
-        self.processors = [(name, compiled.binds[name].type.bind_processor(dialect)) for name in self.names]
+        self.processors = [(name, compiled.binds[name].type.dialect_impl(dialect).bind_processor(dialect))
+                           for name in self.names]
 
     def _params(self, values: dict[str, Any]):
         if self.positional:

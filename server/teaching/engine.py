@@ -113,6 +113,9 @@ def build_teacher(config: StudentConfig) -> Teacher:
     if cls is None:
         known = ", ".join(sorted([*TEACHERS, *PRESETS]))
         raise ConfigError(f"teacher.name: unknown teacher {spec.name!r}; known: {known}")
+    if getattr(cls, "simulation_only", False):
+        raise ConfigError(f"teacher.name: {spec.name!r} needs the simulated student's hidden state; it runs in "
+                          "simulations only, not for a real student")
     if getattr(cls, "curriculum_kind", "discrete") != config.curriculum.kind:
         raise ConfigError(f"teacher.name: teacher {spec.name!r} works on {cls.curriculum_kind} curricula, "
                           f"not {config.curriculum.kind}")

@@ -1,0 +1,269 @@
+"""The storage contract (``server.store.Store``), one suite on every backend (SQLite, PostgreSQL)."""
+
+from __future__ import annotations
+
+import random
+import threading
+
+import pytest
+from sqlalchemy import text
+
+from server.store import Conflict, InvalidInput, NewTrial, NotFound, SchemaMismatch, Store
+from server.store import migrate as migrations
+from server.teaching.engine import StudentConfig
+
+from .helpers import next_trial, student_body, teacher_names
+
+
+def config(name="adaptive", levels=5, **extra) -> StudentConfig:
+    body = student_body(name, levels, **extra)
+    body.pop("metadata")
+    return StudentConfig.model_validate(body)
+
+
+def trial(tid, level=1, outcome="success", **kw) -> NewTrial:
+    return NewTrial(trial_id=tid, level=level, outcome=outcome, **kw)
+
+
+def count_rows(store: Store, table: str) -> int:
+    with store.db.read() as conn:
+        return conn.execute(text(f"SELECT count(*) FROM {table}")).scalar_one()
+
+
+# -- schema ---------------------------------------------------------------------------
+def test_migrated_schema_is_the_models(store):
+    from alembic.autogenerate import compare_metadata
+    from alembic.runtime.migration import MigrationContext
+
+    from server.store.models import Base
+
+    with store.db.read() as conn:
+        diff = compare_metadata(MigrationContext.configure(conn, opts={"compare_type": True}), Base.metadata)
+    assert diff == []
+
+
+def test_refuses_a_database_without_schema_and_says_what_to_run(db_url):
+    fresh = Store(db_url)
+    try:
+        with pytest.raises(SchemaMismatch, match="teachd migrate"):
+            fresh.check_schema()
+    finally:
+        fresh.close()
+
+
+def test_refuses_an_old_schema_and_says_what_to_run(store, monkeypatch):
+    assert store.check_schema() == migrations.head_revision()
+    monkeypatch.setattr(migrations, "head_revision", lambda: "9999")  # as if this code were newer
+    with pytest.raises(SchemaMismatch, match=r"needs '9999'.*teachd migrate"):
+        store.check_schema()
+
+
+def test_refuses_a_newer_schema(store):
+    with store.db.write() as conn:
+        conn.execute(text("UPDATE alembic_version SET version_num = 'zzzz'"))
+    with pytest.raises(SchemaMismatch, match="newer than this teachd"):
+        store.check_schema()
+
+
+# -- students ---------------------------------------------------------------------------
+def test_put_student_creates_then_confirms_and_refuses_another_body(store, tenant):
+    record, created = store.put_student(tenant, "m1", config(), {"cage": 3})
+    assert created and record.assignment.decision == "init" and record.assignment.seq == 0
+    again, created = store.put_student(tenant, "m1", config(), {"cage": 3})
+    assert not created and again.config_sha256 == record.config_sha256 and again.version == record.version
+    with pytest.raises(Conflict, match="metadata"):
+        store.put_student(tenant, "m1", config(), {"cage": 4})
+    with pytest.raises(Conflict, match="decide_every"):
+        store.put_student(tenant, "m1", config(decide_every=5), {"cage": 3})
+
+
+def test_defaults_are_resolved_so_explicit_and_implicit_bodies_match(store, tenant):
+    store.put_student(tenant, "m1", config(), {})
+    explicit = StudentConfig.model_validate({
+        "curriculum": {"kind": "discrete", "levels": 5}, "decide_every": 3, "count_omission": True, "seed": 7,
+        "teacher": {"name": "adaptive", "params": {"graduate_tau": 0.95}},
+        "estimator": {"name": "ema", "params": {"discount": 0.8}}})
+    _, created = store.put_student(tenant, "m1", explicit, {})
+    assert not created
+
+
+def test_bad_teacher_parameters_are_refused_naming_them_and_write_nothing(store, tenant):
+    bad = StudentConfig.model_validate({**config().model_dump(), "teacher": {"name": "adaptive",
+                                                                             "params": {"splits": [2, 0, 1]}}})
+    with pytest.raises(InvalidInput, match="teacher.params: splits"):
+        store.put_student(tenant, "m1", bad, {})
+    unknown = StudentConfig.model_validate({**config().model_dump(), "teacher": {"name": "nope"}})
+    with pytest.raises(InvalidInput, match="unknown teacher"):
+        store.put_student(tenant, "m1", unknown, {})
+    assert count_rows(store, "students") == 0
+
+
+def test_archive_keeps_data_and_refuses_trials(store, tenant):
+    store.put_student(tenant, "m1", config(), {})
+    store.post_trials(tenant, "m1", [trial("t1")])
+    archived = store.archive_student(tenant, "m1")
+    assert archived.archived_at is not None and archived.trial_count == 1
+    assert store.archive_student(tenant, "m1").archived_at == archived.archived_at  # idempotent
+    with pytest.raises(Conflict, match="archived"):
+        store.post_trials(tenant, "m1", [trial("t2")])
+    assert store.list_trials(tenant, "m1").count == 1
+    assert store.list_students(tenant).count == 0
+    assert store.list_students(tenant, include_archived=True).count == 1
+
+
+def test_list_students_pages_by_id(store, tenant):
+    for i in range(7):
+        store.put_student(tenant, f"s{i}", config(), {})
+    first = store.list_students(tenant, limit=3)
+    assert [r.student_id for r in first.items] == ["s0", "s1", "s2"] and first.count == 7
+    rest = store.list_students(tenant, after=first.next_after, limit=10)
+    assert [r.student_id for r in rest.items] == ["s3", "s4", "s5", "s6"] and rest.next_after is None
+
+
+# -- trials -----------------------------------------------------------------------------
+def test_same_batch_three_times_is_stored_once(store, tenant):
+    store.put_student(tenant, "m1", config(), {})
+    batch = [trial(f"t{i}", response_time_s=0.3 + i, params={"contrast": i / 10}) for i in range(3)]
+    results = [store.post_trials(tenant, "m1", batch) for _ in range(3)]
+    assert [(r.accepted, r.duplicates) for r in results] == [(3, 0), (0, 3), (0, 3)]
+    assert results[0].assignment == results[1].assignment == results[2].assignment
+    assert count_rows(store, "trials") == 3
+    assert store.get_student(tenant, "m1").trial_count == 3
+    assert [d.seq for d in store.list_decisions(tenant, "m1").items] == [0, 1]
+
+
+def test_a_repeated_id_with_another_body_is_refused_and_the_batch_writes_nothing(store, tenant):
+    store.put_student(tenant, "m1", config(), {})
+    store.post_trials(tenant, "m1", [trial("t1")])
+    before = store.get_student(tenant, "m1")
+    with pytest.raises(Conflict, match="t1"):
+        store.post_trials(tenant, "m1", [trial("t2"), trial("t1", outcome="failure"), trial("t3")])
+    with pytest.raises(Conflict, match="twice in this batch"):
+        store.post_trials(tenant, "m1", [trial("t4"), trial("t4", outcome="failure")])
+    after = store.get_student(tenant, "m1")
+    assert after.version == before.version and count_rows(store, "trials") == 1
+
+
+def test_a_level_outside_the_curriculum_is_refused_and_writes_nothing(store, tenant):
+    store.put_student(tenant, "m1", config(levels=5), {})
+    with pytest.raises(InvalidInput, match=r"trials\[1\].level: 6 is outside"):
+        store.post_trials(tenant, "m1", [trial("t1"), trial("t2", level=6)])
+    assert count_rows(store, "trials") == 0
+
+
+def test_engine_rules_block_counting_and_off_level(store, tenant):
+    store.put_student(tenant, "m1", config(count_omission=False), {})
+    r = store.post_trials(tenant, "m1", [trial("a"), trial("b", level=3), trial("c", outcome="omission"),
+                                         trial("d", outcome="abort"), trial("e"), trial("f", outcome="failure")])
+    assert r.accepted == 6 and r.counted == 3 and len(r.decisions) == 1 and r.decisions[0].trial_count == 6
+    verdicts = [t.verdict for t in store.list_trials(tenant, "m1").items]
+    assert verdicts == ["counted", "off_level", "not_counted", "not_counted", "counted", "counted"]
+
+
+def test_override_is_a_decision_applied_once_per_id(store, tenant):
+    store.put_student(tenant, "m1", config(), {})
+    store.post_trials(tenant, "m1", [trial("a"), trial("b")])
+    a = store.override(tenant, "m1", 4, "trainer moved it", request_id="o-1")
+    assert (a.level, a.decision, a.reason, a.previous_level) == (4, "override", "trainer moved it", 1)
+    assert store.override(tenant, "m1", 4, "trainer moved it", request_id="o-1").seq == a.seq
+    r = store.post_trials(tenant, "m1", [trial("c", level=4), trial("d", level=4), trial("e", level=4)])
+    assert r.counted == 3 and len(r.decisions) == 1  # the pending a, b on level 1 were dropped
+    with pytest.raises(InvalidInput, match="outside"):
+        store.override(tenant, "m1", 9, "too far")
+    assert store.replay(tenant, "m1").ok
+
+
+def test_pages_of_trials_and_decisions_are_oldest_first(store, tenant):
+    store.put_student(tenant, "m1", config(decide_every=1), {})
+    store.post_trials(tenant, "m1", [trial(f"t{i}", level=1, outcome="failure") for i in range(25)])
+    page = store.list_trials(tenant, "m1", after=0, limit=10)
+    assert [t.seq for t in page.items] == list(range(1, 11)) and page.next_after == 10 and page.count == 25
+    last = store.list_trials(tenant, "m1", after=20, limit=10)
+    assert [t.seq for t in last.items] == list(range(21, 26)) and last.next_after is None
+    decisions = store.list_decisions(tenant, "m1", limit=5)
+    assert [d.seq for d in decisions.items] == [0, 1, 2, 3, 4] and decisions.count == 26
+
+
+# -- concurrency ---------------------------------------------------------------------------
+def test_concurrent_writers_for_one_student_lose_nothing_and_match_a_replay(store, tenant):
+    store.put_student(tenant, "m1", config(), {})
+    errors = []
+
+    def poster(w):
+        try:
+            for i in range(10):
+                store.post_trials(tenant, "m1", [trial(f"w{w}-{i}-{j}", outcome="success" if (w + i + j) % 3 else
+                                                       "failure") for j in range(2)])
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=poster, args=(w,)) for w in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert store.get_student(tenant, "m1").trial_count == 320 == count_rows(store, "trials")
+    report = store.replay(tenant, "m1")
+    assert report.ok, report.mismatches
+    seqs = [t.seq for t in store.list_trials(tenant, "m1", limit=1000).items]
+    assert seqs == list(range(1, 321))
+
+
+# -- tenants and keys -------------------------------------------------------------------------
+def test_another_tenant_sees_nothing(store, tenant):
+    other = store.ensure_tenant("elsewhere")
+    store.put_student(tenant, "m1", config(), {})
+    for call in (lambda: store.get_student(other, "m1"), lambda: store.post_trials(other, "m1", [trial("x")]),
+                 lambda: store.override(other, "m1", 2, "no"), lambda: store.list_trials(other, "m1"),
+                 lambda: store.list_decisions(other, "m1"), lambda: store.archive_student(other, "m1")):
+        with pytest.raises(NotFound):
+            call()
+    assert store.list_students(other).count == 0
+    _, created = store.put_student(other, "m1", config(), {})  # ids are per tenant
+    assert created
+
+
+def test_keys_are_stored_hashed_and_can_be_revoked(store):
+    created = store.create_key("lab", "rig 3")
+    secret = created.key.split("_", 2)[2]
+    with store.db.read() as conn:
+        stored = [tuple(r) for r in conn.execute(text("SELECT * FROM api_keys"))]
+    assert secret not in repr(stored)
+    principal = store.authenticate(created.key)
+    assert principal.tenant == "lab" and principal.key_id == created.info.key_id
+    assert store.authenticate(created.key[:-1] + ("A" if created.key[-1] != "A" else "B")) is None
+    assert store.authenticate("garbage") is None
+    store.revoke_key(created.info.key_id)
+    assert store.authenticate(created.key) is None
+    assert store.list_keys("lab")[0].revoked_at is not None
+
+
+# -- replay -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", teacher_names())
+def test_replay_equals_the_snapshot_for_every_teacher(store, tenant, name):
+    body = student_body(name)
+    metadata = body.pop("metadata")
+    store.put_student(tenant, "s", StudentConfig.model_validate(body), metadata)
+    n_levels = store.get_student(tenant, "s").assignment.level  # touch the read path
+    rng = random.Random(name)
+    levels = 50 if body["curriculum"]["kind"] == "continuous" else 5
+    for i in range(40):
+        assigned = store.get_assignment(tenant, "s").level
+        store.post_trials(tenant, "s", [NewTrial(**next_trial(rng, "t", i, assigned, levels))])
+        if i == 20:
+            store.override(tenant, "s", 2, "trainer")
+    report = store.replay(tenant, "s")
+    assert report.ok, report.mismatches
+    assert report.trials == 40 and n_levels >= 1
+
+
+def test_replay_detects_and_rebuilds_a_damaged_snapshot(store, tenant):
+    store.put_student(tenant, "m1", config(), {})
+    store.post_trials(tenant, "m1", [trial(f"t{i}") for i in range(5)])
+    with store.db.write() as conn:
+        conn.execute(text("UPDATE student_states SET state = replace(state, '\"pending\":[1,1]', '\"pending\":[0]')"))
+    report = store.replay(tenant, "m1")
+    assert any(m.startswith("snapshot") for m in report.mismatches)
+    rebuilt = store.replay(tenant, "m1", rebuild=True)
+    assert rebuilt.rebuilt and store.replay(tenant, "m1").ok
