@@ -65,6 +65,7 @@ class ExperimentConfig:
     n_steps: int = N_STEPS
     max_wall_s: float | None = None
     teacher_params: dict = field(default_factory=dict)
+    torch_threads: int | None = None  # None: torch's default (all cores); 1 suits a shared small machine
 
     def run_dir(self) -> Path:
         return Path(self.out) / f"{self.world}-{self.teacher}-s{self.seed}"
@@ -88,6 +89,10 @@ def evaluate(model, world: str, params, episodes: int, seed: int, obs_size: int)
 def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
     from .tracker import Tracker
 
+    if cfg.torch_threads:
+        import torch
+
+        torch.set_num_threads(cfg.torch_threads)
     cur = make_curriculum(cfg.world, cfg.schedule)
     timesteps = cfg.timesteps or TIMESTEPS[cfg.world]
     out = cfg.run_dir()

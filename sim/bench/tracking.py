@@ -51,7 +51,7 @@ def _tracking(args) -> int:
                            decide_every=args.decide_every, timesteps=args.timesteps,
                            checkpoint_every=args.checkpoint_every, eval_episodes=args.eval_episodes, seed=args.seed,
                            vec=args.vec, obs_size=args.size, device=args.device, n_steps=args.n_steps,
-                           max_wall_s=args.max_wall_s,
+                           max_wall_s=args.max_wall_s, torch_threads=args.torch_threads,
                            teacher_params=json.loads(args.teacher_params) if args.teacher_params else {})
     doc = run(cfg, resume=args.resume)
     cks = doc["checkpoints"]
@@ -96,4 +96,6 @@ def register(sub) -> None:
     p.add_argument("--size", type=int, default=160, help="observation side in pixels")
     p.add_argument("--device", default="auto")
     p.add_argument("--max-wall-s", type=float, default=None, help="stop (resumably) after this long")
+    p.add_argument("--torch-threads", type=int, default=None,
+                   help="torch CPU threads (default: all; 1 is faster on a loaded 2-core machine)")
     p.set_defaults(func=_tracking)

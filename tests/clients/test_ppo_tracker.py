@@ -34,6 +34,17 @@ SMOKE_PPO = {"n_steps": 128, "batch_size": 64, "n_epochs": 1}
 SMOKE_ENV = {"obs_size": 64}
 
 
+@pytest.fixture
+def one_torch_thread():
+    """One torch thread: on a shared 2-core machine, two threads contend and run the smoke tests ~5x slower."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def test_wrapper_applies_a_queued_level_at_the_next_reset_only():
     cur = trail_curriculum(base=TrailParams(max_steps=3))
     env = CurriculumWrapper(TrailEnv(), cur, level=2)
@@ -161,7 +172,7 @@ def _check_plumbing(tracker, posted_trials, decisions):
         assert window.count(d["level"]) >= 2, f"level {d['level']} (decision {d['seq']}) did not reach the envs"
 
 
-def test_ppo_smoke_in_process():
+def test_ppo_smoke_in_process(one_torch_thread):
     from clients.ppo_tracker import Tracker
 
     link = InProcessLink(student_spec("random", SMOKE_CURRICULUM, n_envs=2, decide_every=2, seed=5))
@@ -213,7 +224,7 @@ def _daemon():
             proc.wait(30)
 
 
-def test_ppo_smoke_through_the_daemon():
+def test_ppo_smoke_through_the_daemon(one_torch_thread):
     """PPO on the trail world with 2 envs for a few thousand steps, taught by a real daemon on loopback."""
     import httpx
 
