@@ -101,22 +101,19 @@ def _summary(doc) -> str:
 
 
 def plot(args: argparse.Namespace) -> int:
-    import httpx
-
-    from clients.sequence_student.api import Api
+    from clients.http import ApiError, TeachdClient, Unavailable
 
     from . import plots
 
     _quiet_http()
     out = Path(args.out or f"{args.students[0]}.png")
     try:
-        with Api(args.url, args.key) as api:
-            histories = [plots.fetch(api, s) for s in args.students]
-    except httpx.HTTPStatusError as exc:
-        print(f"teachd plot: {exc.response.status_code} from {args.url}: {exc.response.text[:300]}",
-              file=sys.stderr)
+        with TeachdClient(args.url, args.key, timeout_s=60.0) as client:
+            histories = [plots.fetch(client, s) for s in args.students]
+    except ApiError as exc:
+        print(f"teachd plot: {args.url} refused: {exc}", file=sys.stderr)
         return 2
-    except httpx.HTTPError as exc:
+    except Unavailable as exc:
         print(f"teachd plot: cannot reach {args.url} ({exc}); is `teachd serve` running there?", file=sys.stderr)
         return 2
     if len(histories) == 1:
@@ -141,10 +138,9 @@ def _with_graduation(histories, out: Path, per: str) -> None:
     rows = []
     for h in histories:
         g = h.graduated_at
-        eps = (h.student.get("metadata") or {}).get("eps")
-        rows.append({"teacher": h.student["teacher"]["name"],
-                     "group": f"ε = {eps:g}" if isinstance(eps, (int, float)) else "students",
-                     "steps": g if g is not None else h.student["trial_count"], "capped": g is None})
+        rows.append({"teacher": h.student.teacher["name"],
+                     "group": f"ε = {h.eps:g}" if h.eps is not None else "students",
+                     "steps": g if g is not None else h.student.trial_count, "capped": g is None})
     plots.draw_proficiency(fig.add_subplot(grid[n_rows, :]), rows, "trials")
     fig.tight_layout()
     plots._save(fig, plt, out)

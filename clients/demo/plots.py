@@ -1,8 +1,8 @@
 """Plots of students stored in the daemon: level over time with the success estimate, and steps to proficiency.
 
-``fetch(api, student_id) -> History`` reads a student's config and every
-decision over HTTP (``GET /v1/students/{id}`` and ``.../decisions``, page by
-page). ``trajectories(histories, path)`` draws one panel per student, as
+``fetch(client, student_id) -> History`` reads a student's config and every
+decision over HTTP (``clients.http.TeachdClient``: ``GET /v1/students/{id}``
+and ``.../decisions``, page by page). ``trajectories(histories, path)`` draws one panel per student, as
 thesis Figures 3.3 and 3.6 do: the assigned level as a step line (red, left
 axis) and the teacher's success estimate on the assigned level (orange, right
 axis, when the teacher reports one), against trials; a dashed line where the
@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from clients.http import Decision, Student, TeachdClient
+
 log = logging.getLogger(__name__)
 
 MAX_PANELS = 24
@@ -35,47 +37,40 @@ MAX_PANELS = 24
 class History:
     """One stored student: its config and decisions (oldest first)."""
 
-    student: dict[str, Any]
-    decisions: list[dict[str, Any]]
+    student: Student
+    decisions: list[Decision]
     truth: list[tuple[int, float]] = field(default_factory=list)  # (trial_count, true success), simulators only
     proficient_at: int | None = None  # trial count at proficiency, if known from outside (simulators)
     title: str | None = None  # panel title instead of "<id>: <teacher>, eps"
 
     @property
     def student_id(self) -> str:
-        return self.student["student_id"]
+        return self.student.student_id
 
     @property
     def levels(self) -> int:
-        c = self.student["curriculum"]
-        return int(c["levels"] if c.get("kind", "discrete") == "discrete" else round((c["high"] - c["low"])
-                                                                                     / c["resolution"]))
+        c = self.student.curriculum
+        if c.get("kind", "discrete") == "discrete":
+            return int(c["levels"])
+        return round((c["high"] - c["low"]) / c["resolution"])
 
     @property
     def graduated_at(self) -> int | None:
         """Trials in the transcript when the teacher first graduated the student."""
-        for d in self.decisions:
-            if d.get("graduated"):
-                return int(d["trial_count"])
-        return None
+        return next((d.trial_count for d in self.decisions if d.graduated), None)
+
+    @property
+    def eps(self) -> float | None:
+        eps = (self.student.metadata or {}).get("eps")
+        return float(eps) if isinstance(eps, (int, float)) else None
 
     def label(self) -> str:
-        meta = self.student.get("metadata") or {}
-        eps = meta.get("eps")
-        return self.student["teacher"]["name"] + (f", ε = {eps:g}" if isinstance(eps, (int, float)) else "")
+        return self.student.teacher["name"] + (f", ε = {self.eps:g}" if self.eps is not None else "")
 
 
-def fetch(api: Any, student_id: str) -> History:
-    """The student and all its decisions, via the sync API (``get_student``, ``list_decisions`` pages)."""
-    student = api.get_student(student_id)
-    decisions: list[dict[str, Any]] = []
-    after = None
-    while True:
-        page = api.list_decisions(student_id, after=after, limit=1000)
-        decisions.extend(page["items"])
-        after = page.get("next_after")
-        if after is None:
-            return History(student=student, decisions=decisions)
+def fetch(client: TeachdClient, student_id: str) -> History:
+    """The student and all its decisions."""
+    return History(student=client.get_student(student_id), decisions=list(client.iter_decisions(student_id)))
 
 
 def _pyplot():
@@ -90,15 +85,15 @@ def _pyplot():
 def draw_trajectory(ax, h: History, per: str = "trials") -> None:
     """One student's panel on ``ax`` (module docstring). ``per``: x in trials, or in blocks of 3 (interactions)."""
     scale = 3.0 if per == "interactions" else 1.0
-    xs = [d["trial_count"] / scale for d in h.decisions]
-    levels = [d["level"] for d in h.decisions]
-    end = max(xs[-1] if xs else 0, (h.student.get("trial_count") or 0) / scale)
+    xs = [d.trial_count / scale for d in h.decisions]
+    levels = [d.level for d in h.decisions]
+    end = max(xs[-1] if xs else 0, h.student.trial_count / scale)
     ax.step(xs + [end], levels + levels[-1:], where="post", color="tab:red", lw=1.3, label="level")
     ax.set_ylim(0.5, h.levels + 0.5)
     ax.set_yticks(range(1, h.levels + 1))
     ax.set_ylabel("level", fontsize=8)
-    est = [(d["trial_count"] / scale, d["estimate"]["success"]) for d in h.decisions
-           if isinstance((d.get("estimate") or {}).get("success"), (int, float))]
+    est = [(d.trial_count / scale, d.estimate["success"]) for d in h.decisions
+           if isinstance((d.estimate or {}).get("success"), (int, float))]
     ax2 = ax.twinx()
     if est:
         ax2.plot([x for x, _ in est], [y for _, y in est], color="tab:orange", lw=0.9, alpha=0.9,

@@ -31,7 +31,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from clients.sequence_student.api import Api
+from clients.http import TeachdClient
 from clients.sequence_student.driver import Run, RunResult, run_runs
 from sim.bench.sequence import run_seed
 
@@ -125,8 +125,12 @@ async def _drive_with_progress(url: str, key: str | None, config: DemoConfig, pr
 
 
 def run_demo(url: str, key: str | None, config: DemoConfig, out: str | Path,
-             progress: IO[str] | None = sys.stderr, every_s: float = 1.0) -> dict[str, Any]:
-    """Run the students, read them back, write the plots and ``demo.json``; returns that document."""
+             progress: IO[str] | None = None, quiet: bool = False, every_s: float = 1.0) -> dict[str, Any]:
+    """Run the students, read them back, write the plots and ``demo.json``; returns that document.
+
+    Progress lines go to ``progress`` (default: the current ``sys.stderr``), none with ``quiet``.
+    """
+    progress = None if quiet else (progress or sys.stderr)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -134,7 +138,7 @@ def run_demo(url: str, key: str | None, config: DemoConfig, out: str | Path,
     results = asyncio.run(_drive_with_progress(url, key, config, prog, every_s))
     drive_s = time.perf_counter() - t0
 
-    with Api(url, key) as api:
+    with TeachdClient(url, key, timeout_s=60.0) as api:
         histories = []
         for r in results:
             h = plots.fetch(api, r.run.student_id)

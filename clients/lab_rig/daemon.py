@@ -1,26 +1,31 @@
 """The rig's view of the daemon: the three calls it makes and the two ways they fail.
 
-``Link`` wraps the HTTP client (``clients.http``) so that the rest of the rig
+``Link`` wraps ``clients.http.TeachdClient`` so that the rest of the rig
 client sees only:
 
-* ``Unavailable``: no answer worth acting on (no connection, timeout, 5xx,
-  429). The trials stay spooled and are tried again later.
+* ``Unavailable``: no answer worth acting on (no connection, timeouts, 5xx,
+  429, after the client's own short retries). The trials stay spooled and are
+  tried again later.
 * ``Refused(status, detail)``: the daemon answered no (4xx). Retrying the
   same request will not help; the caller decides what to set aside.
 
-The client is built with a short timeout and few retries of its own: a rig
-must get its answer (or the last known level) quickly, and the spool, not the
-HTTP client, is what keeps trials until the daemon is back.
+The client is built with a short timeout and two attempts: a rig must get its
+answer (or the last known level) quickly, and the spool, not the HTTP client,
+is what keeps trials until the daemon is back.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from typing import Any
 
-import httpx
+from clients.http import ApiError, RetryPolicy, TeachdClient
+from clients.http import Unavailable as HttpUnavailable
 
 log = logging.getLogger(__name__)
+
+RIG_RETRY = RetryPolicy(attempts=2, backoff_s=0.1, max_backoff_s=0.5)
 
 
 class Unavailable(RuntimeError):
@@ -39,39 +44,43 @@ class RecordConflict(ValueError):
     """A record whose trial id the spool already holds with other fields."""
 
 
-def make_client(url: str, key: str | None, timeout_s: float = 5.0) -> httpx.Client:
-    headers = {"Authorization": f"Bearer {key}"} if key else {}
-    return httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=timeout_s)
+def make_client(url: str, key: str | None, timeout_s: float = 5.0) -> TeachdClient:
+    return TeachdClient(url, key, timeout_s=timeout_s, retry=RIG_RETRY)
+
+
+def _plain(value: Any) -> dict[str, Any]:
+    """A model of clients.http as JSON-ready data (the spool stores assignments as JSON)."""
+    doc = dataclasses.asdict(value)
+    return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in doc.items()}
 
 
 class Link:
-    def __init__(self, client: Any):
+    def __init__(self, client: TeachdClient):
         self.client = client
 
-    def _call(self, method: str, path: str, body: Any = None) -> dict[str, Any]:
+    def _call(self, fn, *args, **kw):
         try:
-            r = self.client.request(method, path, json=body)
-        except httpx.HTTPError as exc:
-            raise Unavailable(f"{method} {path}: {type(exc).__name__}: {exc}") from None
-        if r.status_code < 400:
-            return r.json()
-        if r.status_code >= 500 or r.status_code == 429:
-            raise Unavailable(f"{method} {path}: {r.status_code}")
-        try:
-            problem = r.json()
-            detail, code = str(problem.get("detail") or r.text), problem.get("code")
-        except ValueError:
-            detail, code = r.text[:500], None
-        raise Refused(r.status_code, detail, code)
+            return fn(*args, **kw)
+        except HttpUnavailable as exc:
+            raise Unavailable(str(exc)) from None
+        except ApiError as exc:
+            if exc.status >= 500 or exc.status == 429:
+                raise Unavailable(str(exc)) from None
+            raise Refused(exc.status, exc.detail, exc.code) from None
 
     def put_student(self, student_id: str, body: dict[str, Any]) -> dict[str, Any]:
-        return self._call("PUT", f"/v1/students/{student_id}", body)
+        """Create or confirm the student; its assignment (as a dict)."""
+        student = self._call(self.client.put_student, student_id, **body)
+        return {"assignment": _plain(student.assignment), "trial_count": student.trial_count}
 
     def get_student(self, student_id: str) -> dict[str, Any]:
-        return self._call("GET", f"/v1/students/{student_id}")
+        student = self._call(self.client.get_student, student_id)
+        return {"assignment": _plain(student.assignment), "trial_count": student.trial_count}
 
     def post_trials(self, student_id: str, trials: list[dict[str, Any]]) -> dict[str, Any]:
-        return self._call("POST", f"/v1/students/{student_id}/trials", {"trials": trials})
+        posted = self._call(self.client.post_trials, student_id, trials)
+        return {"assignment": _plain(posted.assignment), "accepted": posted.accepted,
+                "duplicates": posted.duplicates}
 
     def close(self) -> None:
         self.client.close()

@@ -37,10 +37,9 @@ from typing import Any
 
 import numpy as np
 
+from clients.http import AsyncTeachdClient
 from sim.bench.sequence import CellResult, run_seed
 from sim.sequence import SequenceStudents
-
-from .api import AsyncApi
 
 log = logging.getLogger(__name__)
 
@@ -64,11 +63,12 @@ class Run:
     student_id: str
     teacher_params: dict[str, Any] | None = None
 
-    def body(self) -> dict[str, Any]:
+    def config(self) -> dict[str, Any]:
+        """The student's PUT, as ``AsyncTeachdClient.put_student`` keywords."""
         return {"curriculum": {"kind": "discrete", "levels": self.n},
                 "teacher": {"name": self.teacher, "params": self.teacher_params or {}},
                 "decide_every": EPISODES, "seed": self.seed,
-                "metadata": {"source": "teachd bench sequence --via-http", "eps": self.eps, "repeat": self.repeat}}
+                "metadata": {"source": "clients.sequence_student", "eps": self.eps, "repeat": self.repeat}}
 
 
 @dataclass
@@ -94,15 +94,14 @@ def grid_runs(teachers, levels, eps_values, repeats: int, cap_factor: int = 100,
     return runs
 
 
-async def drive(api: AsyncApi, run: Run,
+async def drive(api: AsyncTeachdClient, run: Run,
                 on_block: Callable[[Run, int, int, SequenceStudents], None] | None = None) -> RunResult:
     """One run, through the daemon (module docstring).
 
     ``on_block(run, t, level, student)`` is called after each block is trained (progress, plots of the
     simulated student's true state).
     """
-    doc = await api.put_student(run.student_id, run.body())
-    level = int(doc["assignment"]["level"])
+    level = (await api.put_student(run.student_id, **run.config())).assignment.level
     student = SequenceStudents(np.array([run.eps]), run.n, np.array([run.seed], dtype=np.int64))
     goal = np.array([run.n])
     result = RunResult(run=run, interactions=0, capped=False)
@@ -121,9 +120,9 @@ async def drive(api: AsyncApi, run: Run,
         trials = [{"trial_id": f"b{t}.{k}", "level": level, "outcome": "success" if o else "failure"}
                   for k, o in enumerate(outcomes)]
         answer = await api.post_trials(run.student_id, trials)
-        if len(answer["decisions"]) != 1:
-            raise DecisionMismatch(f"{run.student_id}: block {t} gave {len(answer['decisions'])} decisions, not 1")
-        level = int(answer["assignment"]["level"])
+        if len(answer.decisions) != 1:
+            raise DecisionMismatch(f"{run.student_id}: block {t} gave {len(answer.decisions)} decisions, not 1")
+        level = answer.assignment.level
     result.interactions = t
     return result
 
@@ -150,7 +149,7 @@ async def run_runs(url: str, key: str | None, runs: list[Run], concurrency: int 
     """Drive every run, at most ``concurrency`` at a time, over one connection pool."""
     t0 = time.perf_counter()
     gate = asyncio.Semaphore(concurrency)
-    async with AsyncApi(url, key, max_connections=concurrency) as api:
+    async with AsyncTeachdClient(url, key, timeout_s=60.0, max_connections=concurrency) as api:
         async def one(run: Run) -> RunResult:
             async with gate:
                 result = await drive(api, run, on_block)

@@ -1,0 +1,65 @@
+"""Must-show 2: the Figure 3.7 grid through the daemon gives the in-process benchmark's decisions exactly.
+
+A subset of the grid (five teachers, two N, two eps, two repeats, a cap that
+keeps it short) runs twice: in-process (``sim.bench.sequence.run_teacher``,
+one batch per teacher) and through a real daemon (``teachd bench sequence
+--via-http``: every run a student, PUT with ``seed = run_seed``, blocks of 3
+trials POSTed concurrently). Identical means: the same interactions to
+proficiency and capped flags per cell, and the same level at every
+interaction of every run (the in-process levels are recorded by wrapping the
+benchmark's students).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import sim.bench.sequence as bench
+from server.cli import main as teachd
+
+testing = pytest.importorskip("clients.testing")
+
+TEACHERS = ["incremental", "adaptive", "incremental-beta", "matiisen-online", "random"]
+LEVELS, EPS, REPEATS, CAP = [3, 5], [-1.0, 1.0], 2, 60
+
+
+def in_process(monkeypatch) -> tuple[list[dict], dict[tuple[str, int], list[int]]]:
+    """run_teacher for each teacher, and the level every run was given at every interaction (by seed)."""
+    levels: dict[tuple[str, int], list[int]] = {}
+    current = {"teacher": None}
+
+    class Recording(bench.SequenceStudents):
+        def train(self, at):
+            for seed, level in zip(self.seeds.tolist(), np.asarray(at).tolist()):
+                levels.setdefault((current["teacher"], seed), []).append(int(level))
+            return super().train(at)
+
+    monkeypatch.setattr(bench, "SequenceStudents", Recording)
+    cells = []
+    for name in TEACHERS:
+        current["teacher"] = name
+        cells += [c.as_dict() for c in bench.run_teacher(name, LEVELS, EPS, REPEATS, cap=CAP)]
+    return cells, levels
+
+
+@pytest.mark.timeout(300)
+def test_via_http_equals_in_process(tmp_path, monkeypatch, capsys):
+    expected_cells, expected_levels = in_process(monkeypatch)
+    monkeypatch.undo()
+    with testing.local_server() as (url, key):
+        out = tmp_path / "http.json"
+        assert teachd(["bench", "sequence", "--via-http", url, "--key", key, "--teachers", ",".join(TEACHERS),
+                       "--levels", ",".join(map(str, LEVELS)), "--eps=" + ",".join(map(str, EPS)),
+                       "--repeats", str(REPEATS), "--cap", str(CAP), "--quiet", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["results"] == expected_cells
+    assert len(doc["trajectories"]) == len(TEACHERS) * len(LEVELS) * len(EPS) * REPEATS
+    for student_id, levels in doc["trajectories"].items():
+        _, name, n, ie, r = student_id.rsplit(".", 4)
+        seed = bench.run_seed(int(n[1:]), int(ie[1:]), int(r[1:]))
+        assert levels == expected_levels[(name, seed)], student_id
+    assert doc["http"]["interactions"] > 100 and doc["http"]["interactions_per_s"] > 0
+    assert "interactions/s" in capsys.readouterr().err
