@@ -1,0 +1,171 @@
+"""Issue 4, "Must show" 1, through a real daemon on SQLite and on PostgreSQL."""
+
+from __future__ import annotations
+
+import asyncio
+import random
+import subprocess
+import threading
+import time
+import uuid
+
+import pytest
+
+from clients.http import NO_RETRY, AsyncTeachdClient, NotFound, TeachdClient, TeachdError, Trial
+from clients.testing import teachd_command
+from server.store import Store
+
+from ..store.helpers import next_trial, student_body, teacher_names
+from .conftest import serve
+
+ADAPTIVE = dict(curriculum={"kind": "discrete", "levels": 6}, teacher={"name": "adaptive"}, seed=11)
+
+
+def new_id(prefix: str) -> str:
+    return f"{prefix}-{uuid.uuid4().hex[:8]}"
+
+
+def test_posting_the_same_batch_three_times_stores_it_once(client):
+    sid = new_id("same")
+    client.put_student(sid, **ADAPTIVE)
+    batch = [Trial(level=1, outcome="success", response_time_s=0.5, rig_id="rig-1", params={"contrast": 0.25})
+             for _ in range(4)]
+    answers = [client.post_trials(sid, batch) for _ in range(3)]
+    assert [(a.accepted, a.duplicates) for a in answers] == [(4, 0), (0, 4), (0, 4)]
+    assert answers[0].assignment == answers[2].assignment
+    stored = list(client.iter_trials(sid))
+    assert [t.trial_id for t in stored] == [t.trial_id for t in batch]
+    assert client.get_student(sid).trial_count == 4
+
+
+def test_fifty_concurrent_clients_lose_no_trial_and_match_a_serial_replay(server, client):
+    sid = new_id("crowd")
+    # Adaptive's estimate (an EMA of every outcome, in order) and a decision per trial, on one level (a tree
+    # whose leaves all stay, so no trial is off-level): any lost or reordered update shows in the estimates.
+    config = dict(ADAPTIVE, teacher={"name": "adaptive", "params": {"leaves": ["stay"] * 4}}, decide_every=1)
+    client.put_student(sid, **config)
+    sent: list[str] = []
+    latest = {"level": 1}  # what the clients last heard; stale for some of them, as on real rigs
+
+    async def one_client(c: int):
+        rng = random.Random(c)
+        async with AsyncTeachdClient(server.url, server.key) as ac:
+            for i in range(4):
+                trials = [Trial(trial_id=f"c{c}-{i}-{j}", level=latest["level"],
+                                outcome="success" if rng.random() < 0.8 else "failure") for j in range(2)]
+                answer = await ac.post_trials(sid, trials)
+                assert answer.accepted == 2
+                sent.extend(t.trial_id for t in trials)
+                latest["level"] = answer.assignment.level
+
+    async def crowd():
+        await asyncio.gather(*(one_client(c) for c in range(50)))
+
+    asyncio.run(crowd())
+    stored = list(client.iter_trials(sid))
+    assert sorted(t.trial_id for t in stored) == sorted(sent) and len(stored) == 400
+    assert [t.seq for t in stored] == list(range(1, 401))
+
+    # The stored transcript replayed from the start (in the store) gives every stored decision ...
+    store = Store(server.db_url)
+    try:
+        tenant_id = store.find_student(sid)[0][0]
+        report = store.replay(tenant_id, sid)
+        assert report.ok, report.mismatches[:5]
+    finally:
+        store.close()
+    # ... and so does posting it again, one trial at a time, to a new student with the same config.
+    twin = new_id("serial")
+    client.put_student(twin, **config)
+    for t in stored:
+        client.post_trials(twin, [Trial(trial_id=t.trial_id, level=t.level, outcome=t.outcome)])
+    crowd_decisions = [(d.action, d.level, d.estimate, d.trial_count) for d in client.iter_decisions(sid)]
+    serial_decisions = [(d.action, d.level, d.estimate, d.trial_count) for d in client.iter_decisions(twin)]
+    assert crowd_decisions == serial_decisions
+    assert len(crowd_decisions) == 401 and all(t.verdict == "counted" for t in stored)
+
+
+def test_another_tenants_key_gets_404(server, client):
+    sid = new_id("mine")
+    client.put_student(sid, **ADAPTIVE)
+    client.post_trial(sid, 1, "success")
+    other_key = server.create_key(new_id("tenant"))
+    with TeachdClient(server.url, other_key, retry=NO_RETRY) as other:
+        calls = [lambda: other.get_student(sid), lambda: other.get_assignment(sid),
+                 lambda: other.post_trial(sid, 1, "success"), lambda: other.override(sid, 2, "not mine"),
+                 lambda: other.list_trials(sid), lambda: other.list_decisions(sid),
+                 lambda: other.export(sid, "trials", "csv"), lambda: other.archive_student(sid)]
+        for call in calls:
+            with pytest.raises(NotFound):
+                call()
+        assert sid not in [s.student_id for s in other.iter_students(archived=True)]
+    assert client.get_student(sid).trial_count == 1 and not client.get_student(sid).archived
+
+
+@pytest.mark.parametrize("backend", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def test_a_server_killed_with_sigkill_keeps_every_trial_it_acknowledged(backend):
+    with serve(backend) as server:
+        with TeachdClient(server.url, server.key) as c:
+            for w in range(8):
+                c.put_student(f"k{w}", **ADAPTIVE)
+        acknowledged: list[str] = []
+        stop = threading.Event()
+
+        async def poster(w: int):
+            async with AsyncTeachdClient(server.url, server.key, retry=NO_RETRY, timeout_s=5) as ac:
+                i = 0
+                while not stop.is_set():
+                    tid = f"k{w}-{i}"
+                    try:
+                        await ac.post_trials(f"k{w}", [Trial(trial_id=tid, level=1, outcome="success")])
+                    except TeachdError:
+                        return  # the server is gone
+                    acknowledged.append(tid)
+                    i += 1
+
+        async def posters():
+            await asyncio.gather(*(poster(w) for w in range(8)))
+
+        runner = threading.Thread(target=lambda: asyncio.run(posters()))
+        runner.start()
+        deadline = time.monotonic() + 30
+        while len(acknowledged) < 200 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        server.kill()  # SIGKILL, mid-stream
+        stop.set()
+        runner.join(30)
+        assert len(acknowledged) >= 200
+        server.start()  # same database, same port
+        with TeachdClient(server.url, server.key) as c:
+            stored = {t.trial_id for w in range(8) for t in c.iter_trials(f"k{w}")}
+        missing = set(acknowledged) - stored
+        assert not missing, f"{len(missing)} acknowledged trials lost, e.g. {sorted(missing)[:5]}"
+        store = Store(server.db_url)
+        try:
+            for w in range(8):
+                report = store.replay(store.find_student(f"k{w}")[0][0], f"k{w}")
+                assert report.ok, report.mismatches[:5]
+        finally:
+            store.close()
+
+
+def test_replay_equals_the_snapshot_for_every_teacher(server, client):
+    tenant = new_id("replay")
+    key = server.create_key(tenant)
+    with TeachdClient(server.url, key) as c:
+        for name in teacher_names():
+            body = student_body(name)
+            c.put_student(name, body.pop("curriculum"), body.pop("teacher"), **body)
+            rng = random.Random(name)
+            levels = 50 if "cont" in name else 5
+            assigned = 1 if "cont" not in name else c.get_assignment(name).level
+            for i in range(0, 36, 3):
+                trials = [next_trial(rng, "t", i + j, assigned, levels) for j in range(3)]
+                assigned = c.post_trials(name, trials).assignment.level
+                if i == 18:
+                    assigned = c.override(name, 2, "trainer").level
+    done = subprocess.run([*teachd_command(), "replay", "--all", "--tenant", tenant, "--db", server.db_url],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == len(teacher_names()) and all(": ok:" in line for line in lines), done.stdout
