@@ -26,7 +26,7 @@ from sim.sequence import SequenceStudents
 
 def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulations: int | None = 5000,
             decisions: int = 200, seed: int = 0, params: dict | None = None) -> dict:
-    """Train one student and time each decision; returns the summary document."""
+    """Train one student and time each decision; returns the summary (and ``times_ms``, every decision)."""
     params = dict(params or {})
     t = make_teacher(teacher, None)
     if simulations is not None and "simulations" in type(t.config).model_fields:
@@ -64,7 +64,8 @@ def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulat
             "trained_within": trained, "path": "step_batch" if needs_truth else "json step",
             "machine": f"{_cpu_model()}, {os.cpu_count()} cores",
             "load_avg_before": [round(x, 2) for x in load_before],
-            "load_avg_after": [round(x, 2) for x in os.getloadavg()]}
+            "load_avg_after": [round(x, 2) for x in os.getloadavg()],
+            "times_ms": [round(x, 3) for x in times_ms]}
 
 
 def _cpu_model() -> str:
@@ -81,11 +82,10 @@ def _cpu_model() -> str:
 def _run(args) -> int:
     params = json.loads(args.params) if args.params else None
     doc = measure(args.teacher, args.levels, args.eps, args.simulations, args.decisions, args.seed, params)
-    text = json.dumps(doc, indent=2)
-    print(text)
-    if args.out:
+    print(json.dumps({k: v for k, v in doc.items() if k != "times_ms"}, indent=2))
+    if args.out:  # the file also keeps every decision's time
         with open(args.out, "w") as f:
-            f.write(text + "\n")
+            f.write(json.dumps(doc, indent=2) + "\n")
     return 0
 
 

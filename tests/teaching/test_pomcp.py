@@ -161,3 +161,15 @@ def test_oracle_sees_the_true_state_and_trains_students():
 def test_the_daemon_side_never_imports_sim():
     code = "import sys, server.teaching.teachers; assert not any(m == 'sim' or m.startswith('sim.') for m in sys.modules)"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_latency_bench_reports_the_documented_fields(tmp_path):
+    from server.cli import main
+    out = tmp_path / "lat.json"
+    assert main(["bench", "latency", "--teacher", "pomcp", "--levels", "3", "--eps", "0", "--simulations", "50",
+                 "--decisions", "5", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    for k in ("teacher", "N", "simulations", "decisions", "p50_ms", "p99_ms", "max_ms"):
+        assert k in doc
+    assert doc["teacher"] == "pomcp" and doc["N"] == 3 and doc["simulations"] == 50
+    assert 1 <= doc["decisions"] <= 5 and doc["p50_ms"] <= doc["p99_ms"] <= doc["max_ms"]
