@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench install clean lint
+.PHONY: run test bench install clean lint openapi
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,10 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/teachd bench sequence --out results/fig3_7.json --plot results/fig3_7.png
 	$(VENV)/bin/teachd bench estimators --out results/figA_5.json --plot results/figA_5.png
+
+# The HTTP contract, regenerated from the app (tests/api/test_openapi.py checks the file matches).
+openapi: $(STAMP)
+	$(PY) -m server.api.openapi > openapi.yaml
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check server sim clients tests

@@ -6,10 +6,11 @@ seed) and give the same decisions for the same trials, because the in-process
 link runs the daemon's own engine (``server.teaching.engine.Engine``: blocks of
 ``decide_every`` counted trials, ``off_level`` trials recorded but not counted).
 
-* ``HttpLink(url, key, student_id, spec)``: ``PUT /v1/students/{id}`` on
-  ``open``; ``POST .../trials`` (``{"trials": [{trial_id, level, outcome}]}``,
-  at most 1000 a request) on ``post``. Retries connection errors and 5xx with
-  the same trial ids, which the daemon applies once.
+* ``HttpLink(url, key, student_id, spec)``: through ``clients.http``:
+  ``PUT /v1/students/{id}`` on ``open``; ``POST .../trials``
+  (``[{trial_id, level, outcome}]``, at most 1000 a request) on ``post``.
+  Retries connection errors and 5xx with the same trial ids, which the daemon
+  applies once.
 * ``InProcessLink(spec)``: no daemon, for quick runs and tests.
 
 A link is used from one thread at a time (the poster's).
@@ -18,7 +19,6 @@ A link is used from one thread at a time (the poster's).
 from __future__ import annotations
 
 import logging
-import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
@@ -108,58 +108,55 @@ class InProcessLink(TeacherLink):
 
 
 class HttpLink(TeacherLink):
-    """The daemon over HTTP (the API of issue 4), with retries that are safe by construction."""
+    """The daemon over HTTP (``clients.http.TeachdClient``), whose retries are safe by construction.
+
+    A training run must not die of a daemon restart: the default retry policy
+    keeps trying for about a minute (connection errors, timeouts, 429, 5xx)
+    before the poster gives up on a batch; a 4xx becomes ``LinkError``.
+    """
 
     def __init__(self, url: str, key: str | None, student_id: str, spec: dict[str, Any], *,
-                 timeout_s: float = 30.0, attempts: int = 8):
-        import httpx
+                 timeout_s: float = 30.0, retry=None):
+        from clients.http import RetryPolicy, TeachdClient
 
-        headers = {"Authorization": f"Bearer {key}"} if key else {}
-        self.client = httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=timeout_s)
-        self.student_id, self.spec, self.attempts = student_id, spec, attempts
+        retry = retry or RetryPolicy(attempts=16, backoff_s=0.1, max_backoff_s=5.0)
+        self.client = TeachdClient(url, key, timeout_s=timeout_s, retry=retry)
+        self.student_id, self.spec = student_id, spec
 
-    def _request(self, method: str, path: str, body: Any = None) -> dict[str, Any]:
-        import httpx
+    def _call(self, fn, *args):
+        from clients.http import ApiError
 
-        delay = 0.1
-        for attempt in range(1, self.attempts + 1):
-            try:
-                r = self.client.request(method, path, json=body)
-            except httpx.TransportError as exc:
-                if attempt == self.attempts:
-                    raise
-                log.warning("teachd %s %s: %s; retry %d in %.1fs", method, path, exc, attempt, delay)
-            else:
-                if r.status_code < 400:
-                    return r.json()
-                if r.status_code < 500:
-                    raise LinkError(f"teachd {method} {path}: {r.status_code} {r.text[:500]}")
-                if attempt == self.attempts:
-                    r.raise_for_status()
-                log.warning("teachd %s %s: %d; retry %d in %.1fs", method, path, r.status_code, attempt, delay)
-            time.sleep(delay)
-            delay = min(delay * 2, 5.0)
-        raise AssertionError("unreachable")
+        try:
+            return fn(*args)
+        except ApiError as exc:
+            if exc.status < 500:
+                raise LinkError(str(exc)) from exc
+            raise
 
     def open(self) -> Assignment:
-        doc = self._request("PUT", f"/v1/students/{self.student_id}", self.spec)
-        return Assignment.of(doc["assignment"])
+        s = self.spec
+        student = self._call(lambda: self.client.put_student(
+            self.student_id, s["curriculum"], s["teacher"], estimator=s.get("estimator"),
+            decide_every=s.get("decide_every", 3), seed=s.get("seed"), metadata=s.get("metadata")))
+        return _assignment(student.assignment)
 
     def post(self, trials):
-        doc = None
+        answer = None
         for i in range(0, len(trials), MAX_BATCH):
-            doc = self._request("POST", f"/v1/students/{self.student_id}/trials",
-                                {"trials": trials[i:i + MAX_BATCH]})
-        if doc is None:
-            return self.assignment()
-        return Assignment.of(doc["assignment"])
+            answer = self._call(self.client.post_trials, self.student_id, trials[i:i + MAX_BATCH])
+        return _assignment(answer.assignment) if answer is not None else self.assignment()
 
     def assignment(self) -> Assignment:
-        return Assignment.of(self._request("GET", f"/v1/students/{self.student_id}/assignment"))
+        return _assignment(self._call(self.client.get_assignment, self.student_id))
 
     def trials_stored(self) -> int:
         """How many trials the daemon holds for this student."""
-        return int(self._request("GET", f"/v1/students/{self.student_id}")["trial_count"])
+        return self._call(self.client.get_student, self.student_id).trial_count
 
     def close(self) -> None:
         self.client.close()
+
+
+def _assignment(a) -> Assignment:
+    return Assignment(level=a.level, decision=a.decision, seq=a.seq, graduated=a.graduated,
+                      estimate=dict(a.estimate or {}))

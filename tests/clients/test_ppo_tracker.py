@@ -2,11 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import socket
-import subprocess
-import sys
-import tempfile
 import threading
 import time
 
@@ -186,51 +181,13 @@ def test_ppo_smoke_in_process(one_torch_thread):
         tracker.close()
 
 
-@contextlib.contextmanager
-def _daemon():
-    """A real daemon on loopback: ``clients.testing.local_server()`` (issue 4), else ``teachd serve --dev``."""
-    try:
-        from clients.testing import local_server
-    except ImportError:
-        local_server = None
-    if local_server is not None:
-        with local_server() as (url, key):
-            yield url, key
-        return
-    pytest.importorskip("server.commands.serve", reason="the daemon (issue 4) is not here")
-    import httpx
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    with tempfile.TemporaryDirectory() as tmp:
-        proc = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--dev", "--port", str(port),
-                                 "--db", f"sqlite:///{tmp}/t.db"], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
-        url = f"http://127.0.0.1:{port}"
-        try:
-            for _ in range(300):
-                try:
-                    if httpx.get(f"{url}/readyz", timeout=1).status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                if proc.poll() is not None:
-                    pytest.fail("teachd serve exited at start")
-                time.sleep(0.1)
-            yield url, None
-        finally:
-            proc.terminate()
-            proc.wait(30)
-
-
 def test_ppo_smoke_through_the_daemon(one_torch_thread):
     """PPO on the trail world with 2 envs for a few thousand steps, taught by a real daemon on loopback."""
-    import httpx
-
+    from clients.http import TeachdClient
     from clients.ppo_tracker import HttpLink, Tracker
+    from clients.testing import local_server
 
-    with _daemon() as (url, key):
+    with local_server() as (url, key):
         spec = student_spec("random", SMOKE_CURRICULUM, n_envs=2, decide_every=2, seed=9)
         link = HttpLink(url, key, "ppo-smoke", spec)
         posted: list[dict] = []
@@ -241,18 +198,14 @@ def test_ppo_smoke_through_the_daemon(one_torch_thread):
         try:
             tracker.learn(2048)
             assert tracker.poster.flush(60)
-            headers = {"Authorization": f"Bearer {key}"} if key else {}
-            with httpx.Client(base_url=url, headers=headers, timeout=30) as http:
-                student = http.get("/v1/students/ppo-smoke").json()
-                assert student["trial_count"] == tracker.callback.outcomes_submitted == len(posted)
-                decisions, after = [], None
-                while True:
-                    page = http.get("/v1/students/ppo-smoke/decisions",
-                                    params={"after": after} if after is not None else {}).json()
-                    decisions.extend(page["items"])
-                    after = page.get("next_after")
-                    if after is None:
-                        break
+            with TeachdClient(url, key) as client:
+                assert client.get_student("ppo-smoke").trial_count == tracker.callback.outcomes_submitted
+                assert len(posted) == tracker.callback.outcomes_submitted
+                decisions = [{"seq": d.seq, "level": d.level, "trial_count": d.trial_count}
+                             for d in client.iter_decisions("ppo-smoke")]
+                verdicts = [t.verdict for t in client.iter_trials("ppo-smoke")]
+            # Episodes counted on the level they were assigned: at least decide_every per decision.
+            assert verdicts.count("counted") >= 2 * (len(decisions) - 1)
             assert tracker.assignment.seq == decisions[-1]["seq"]
             _check_plumbing(tracker, posted, decisions)
         finally:

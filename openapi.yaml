@@ -1,0 +1,1499 @@
+openapi: 3.1.0
+info:
+  title: teachd
+  summary: 'Teacher-as-a-service: report trial outcomes, get the next level.'
+  description: 'Errors are RFC 9457 problem details (application/problem+json). Every /v1 call needs `Authorization: Bearer
+    <key>`.'
+  version: 0.1.0
+paths:
+  /v1/students/{student_id}:
+    put:
+      tags:
+      - students
+      summary: Put Student
+      description: 'Create the student, or confirm it: the same body again is a no-op (200), another body is 409.'
+      operationId: put_student
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/StudentCreate'
+      responses:
+        '200':
+          description: 'already there with the same body: nothing changed'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudentPublic'
+        '201':
+          description: created
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: &id001
+                $ref: '#/components/schemas/Problem'
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+    get:
+      tags:
+      - students
+      summary: Get Student
+      description: The student, its config (every default explicit) and its current assignment.
+      operationId: get_student
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+    delete:
+      tags:
+      - students
+      summary: Archive Student
+      description: 'Archive the student: its data stays readable; it takes no more trials; its id is not reused.'
+      operationId: archive_student
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students:
+    get:
+      tags:
+      - students
+      summary: List Students
+      description: The tenant's students, by id.
+      operationId: list_students
+      parameters:
+      - name: after
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          - type: 'null'
+          description: last student_id of the previous page
+          title: After
+        description: last student_id of the previous page
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000
+          minimum: 1
+          description: items per page, 1 to 1000
+          default: 100
+          title: Limit
+        description: items per page, 1 to 1000
+      - name: archived
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: include archived students
+          default: false
+          title: Archived
+        description: include archived students
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudentList'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students/{student_id}/trials:
+    post:
+      tags:
+      - trials
+      summary: Post Trials
+      description: 'Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
+
+        another body is 409, and nothing of the batch is written). Answers with the assignment in force after them.'
+      operationId: post_trials
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/TrialBatch'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TrialsPostedPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+    get:
+      tags:
+      - trials
+      summary: List Trials
+      description: The transcript, oldest first.
+      operationId: list_trials
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      - name: after
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2147483648
+          minimum: 0
+          description: last seq of the previous page
+          default: 0
+          title: After
+        description: last seq of the previous page
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000
+          minimum: 1
+          description: items per page, 1 to 1000
+          default: 100
+          title: Limit
+        description: items per page, 1 to 1000
+      - name: format
+        in: query
+        required: false
+        schema:
+          enum:
+          - json
+          - jsonl
+          - csv
+          type: string
+          description: 'json: one page; jsonl or csv: every trial after `after`, streamed'
+          default: json
+          title: Format
+        description: 'json: one page; jsonl or csv: every trial after `after`, streamed'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TrialList'
+            application/x-ndjson:
+              schema:
+                type: string
+              description: one JSON object per line
+            text/csv:
+              schema:
+                type: string
+              description: a header row, then one row each
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students/{student_id}/assignment:
+    get:
+      tags:
+      - decisions
+      summary: Get Assignment
+      description: The level to run next, the decision that set it, and what it rested on.
+      operationId: get_assignment
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AssignmentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students/{student_id}/override:
+    post:
+      tags:
+      - decisions
+      summary: Post Override
+      description: 'A trainer sets the level, with a reason. Recorded as a decision; the teacher continues from it; outcomes
+
+        pending on the old level are dropped. A repeated override_id is applied once.'
+      operationId: post_override
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/OverrideCreate'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AssignmentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students/{student_id}/decisions:
+    get:
+      tags:
+      - decisions
+      summary: List Decisions
+      description: 'Every decision, oldest first: 0 is the first assignment.'
+      operationId: list_decisions
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      - name: after
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: integer
+            maximum: 2147483648
+            minimum: 0
+          - type: 'null'
+          description: last seq of the previous page; omit to start at decision 0
+          title: After
+        description: last seq of the previous page; omit to start at decision 0
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000
+          minimum: 1
+          description: items per page, 1 to 1000
+          default: 100
+          title: Limit
+        description: items per page, 1 to 1000
+      - name: format
+        in: query
+        required: false
+        schema:
+          enum:
+          - json
+          - jsonl
+          - csv
+          type: string
+          description: 'json: one page; jsonl or csv: every decision after `after`, streamed'
+          default: json
+          title: Format
+        description: 'json: one page; jsonl or csv: every decision after `after`, streamed'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DecisionList'
+            application/x-ndjson:
+              schema:
+                type: string
+              description: one JSON object per line
+            text/csv:
+              schema:
+                type: string
+              description: a header row, then one row each
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/teachers:
+    get:
+      tags:
+      - teachers
+      summary: List Teachers
+      description: Names to use in a student's `teacher` and `estimator`, with their parameters.
+      operationId: list_teachers
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Catalogue'
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /livez:
+    get:
+      tags:
+      - health
+      summary: Livez
+      description: The process is up and serving (says nothing of the database).
+      operationId: livez
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+  /readyz:
+    get:
+      tags:
+      - health
+      summary: Readyz
+      description: 'Ready for traffic: the database answers and its schema is this version''s.'
+      operationId: readyz
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+        '503':
+          description: the database is unreachable or its schema is not this teachd's
+          content:
+            application/problem+json:
+              schema: *id001
+  /metrics:
+    get:
+      tags:
+      - health
+      summary: Prometheus Metrics
+      description: Request counts and latencies, trials, decisions, engine and lock times.
+      operationId: metrics
+      responses:
+        '200':
+          description: Prometheus text exposition
+          content:
+            application/json:
+              schema: {}
+            text/plain:
+              schema:
+                type: string
+components:
+  schemas:
+    AssignmentPublic:
+      properties:
+        level:
+          type: integer
+          title: Level
+          description: the level to run next (1-based)
+        decision:
+          type: string
+          enum:
+          - init
+          - increment
+          - stay
+          - decrement
+          - graduate
+          - override
+          title: Decision
+          description: 'how the level was reached: init (the first assignment), increment, stay, decrement, graduate, or override
+            (a trainer''s)'
+        previous_level:
+          type: integer
+          title: Previous Level
+        estimate:
+          additionalProperties: true
+          type: object
+          title: Estimate
+          description: 'what the decision rested on: the success-rate estimate, the tree branch, the belief summary (teacher-specific)'
+        seq:
+          type: integer
+          title: Seq
+          description: 'decision number: 0 is the first assignment, +1 per decision'
+        graduated:
+          type: boolean
+          title: Graduated
+          description: the teacher judged the final level mastered (stays true)
+        trial_count:
+          type: integer
+          title: Trial Count
+          description: trials in the transcript when the decision was made
+        reason:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Reason
+          description: an override's reason
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Difficulty
+          description: 'continuous curricula: the difficulty of level'
+        increment:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Increment
+          description: 'continuous curricula: the current increment'
+      type: object
+      required:
+      - level
+      - decision
+      - previous_level
+      - estimate
+      - seq
+      - graduated
+      - trial_count
+      title: AssignmentPublic
+      description: What the student should be given next, and why.
+    Catalogue:
+      properties:
+        teachers:
+          items:
+            $ref: '#/components/schemas/TeacherInfo'
+          type: array
+          title: Teachers
+        estimators:
+          items:
+            $ref: '#/components/schemas/EstimatorInfo'
+          type: array
+          title: Estimators
+      type: object
+      required:
+      - teachers
+      - estimators
+      title: Catalogue
+    ContinuousCurriculum:
+      properties:
+        kind:
+          type: string
+          const: continuous
+          title: Kind
+          default: continuous
+        low:
+          type: number
+          title: Low
+          description: difficulty below the first grid point
+          default: 0.0
+        high:
+          type: number
+          title: High
+          description: target difficulty (the final task)
+        resolution:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Resolution
+          description: grid spacing of the difficulty (thesis Delta x)
+          default: 0.01
+        start:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Start
+          description: first difficulty; default low + increment
+        increment:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Increment
+          description: initial increment of the difficulty
+          default: 1.0
+      additionalProperties: false
+      type: object
+      required:
+      - high
+      title: ContinuousCurriculum
+    DecisionList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/DecisionPublic'
+          type: array
+          title: Items
+        count:
+          type: integer
+          title: Count
+          description: decisions the student has in all
+        next_after:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Next After
+          description: pass as ?after= for the next page; null on the last page
+      type: object
+      required:
+      - items
+      - count
+      title: DecisionList
+    DecisionPublic:
+      properties:
+        seq:
+          type: integer
+          title: Seq
+        action:
+          type: string
+          enum:
+          - init
+          - increment
+          - stay
+          - decrement
+          - graduate
+          - override
+          title: Action
+        level:
+          type: integer
+          title: Level
+        previous_level:
+          type: integer
+          title: Previous Level
+        estimate:
+          additionalProperties: true
+          type: object
+          title: Estimate
+        graduated:
+          type: boolean
+          title: Graduated
+        trial_count:
+          type: integer
+          title: Trial Count
+          description: trials in the transcript when the decision was made
+        reason:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Reason
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Difficulty
+        increment:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Increment
+        created_at:
+          type: string
+          format: date-time
+          title: Created At
+      type: object
+      required:
+      - seq
+      - action
+      - level
+      - previous_level
+      - estimate
+      - graduated
+      - trial_count
+      - created_at
+      title: DecisionPublic
+    DiscreteCurriculum:
+      properties:
+        kind:
+          type: string
+          const: discrete
+          title: Kind
+          default: discrete
+        levels:
+          type: integer
+          maximum: 1000.0
+          minimum: 1.0
+          title: Levels
+          description: number of levels; level N is the target task
+      additionalProperties: false
+      type: object
+      required:
+      - levels
+      title: DiscreteCurriculum
+    EstimatorInfo:
+      properties:
+        name:
+          type: string
+          title: Name
+        description:
+          type: string
+          title: Description
+        params_schema:
+          additionalProperties: true
+          type: object
+          title: Params Schema
+          description: JSON Schema of the parameters
+        defaults:
+          additionalProperties: true
+          type: object
+          title: Defaults
+      type: object
+      required:
+      - name
+      - description
+      - params_schema
+      - defaults
+      title: EstimatorInfo
+    EstimatorSpec:
+      properties:
+        name:
+          type: string
+          maxLength: 64
+          minLength: 1
+          title: Name
+          description: estimator name (see GET /v1/teachers)
+        params:
+          additionalProperties: true
+          type: object
+          title: Params
+          description: estimator parameters
+      additionalProperties: false
+      type: object
+      required:
+      - name
+      title: EstimatorSpec
+    Health:
+      properties:
+        status:
+          type: string
+          title: Status
+        schema_revision:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Schema Revision
+      type: object
+      required:
+      - status
+      title: Health
+    OverrideCreate:
+      properties:
+        level:
+          type: integer
+          maximum: 100000.0
+          minimum: 1.0
+          title: Level
+          description: the level to set (within the curriculum)
+        reason:
+          type: string
+          maxLength: 2000
+          minLength: 1
+          title: Reason
+          description: why, for the record
+        override_id:
+          anyOf:
+          - type: string
+            pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+            description: '1-128 characters: letters, digits and . _ : @ ~ + = - (starting with a letter or digit)'
+          - type: 'null'
+          title: Override Id
+          description: 'the client''s id of this override: a retry with the same id is applied once'
+      additionalProperties: false
+      type: object
+      required:
+      - level
+      - reason
+      title: OverrideCreate
+      description: A trainer sets the level. Recorded as a decision; the teacher continues from it.
+    Problem:
+      additionalProperties: true
+      description: An error, as RFC 9457 problem details (``application/problem+json``).
+      properties:
+        type:
+          description: 'a URI reference naming the kind of problem: /problems/<code>'
+          title: Type
+          type: string
+        title:
+          description: the kind of problem in words
+          title: Title
+          type: string
+        status:
+          description: the HTTP status
+          title: Status
+          type: integer
+        detail:
+          description: what was wrong in this request and what to do
+          title: Detail
+          type: string
+        code:
+          description: stable slug of the problem, for programs
+          title: Code
+          type: string
+        instance:
+          anyOf:
+          - type: string
+          - type: 'null'
+          default: null
+          description: the request path
+          title: Instance
+        errors:
+          anyOf:
+          - items:
+              additionalProperties: true
+              type: object
+            type: array
+          - type: 'null'
+          default: null
+          description: 'validation errors: loc, msg, type'
+          title: Errors
+      required:
+      - type
+      - title
+      - status
+      - detail
+      - code
+      title: Problem
+      type: object
+    StudentCreate:
+      properties:
+        curriculum:
+          oneOf:
+          - $ref: '#/components/schemas/DiscreteCurriculum'
+          - $ref: '#/components/schemas/ContinuousCurriculum'
+          title: Curriculum
+          discriminator:
+            propertyName: kind
+            mapping:
+              continuous: '#/components/schemas/ContinuousCurriculum'
+              discrete: '#/components/schemas/DiscreteCurriculum'
+        teacher:
+          $ref: '#/components/schemas/TeacherSpec'
+        estimator:
+          anyOf:
+          - $ref: '#/components/schemas/EstimatorSpec'
+          - type: 'null'
+          description: 'for teachers that take one; null: its default'
+        decide_every:
+          type: integer
+          maximum: 1000.0
+          minimum: 1.0
+          title: Decide Every
+          description: counted trials per decision
+          default: 3
+        count_omission:
+          type: boolean
+          title: Count Omission
+          description: count an omission as a failure (else record it only)
+          default: false
+        count_abort:
+          type: boolean
+          title: Count Abort
+          description: count an abort as a failure (else record it only)
+          default: false
+        seed:
+          anyOf:
+          - type: integer
+            maximum: 4.611686018427388e+18
+            minimum: 0.0
+          - type: 'null'
+          title: Seed
+          description: 'all teacher randomness derives from it; default: derived from the student id'
+        metadata:
+          additionalProperties: true
+          type: object
+          title: Metadata
+          description: free JSON object, stored verbatim
+      additionalProperties: false
+      type: object
+      required:
+      - curriculum
+      - teacher
+      title: StudentCreate
+      description: PUT body. Repeating the same body is a no-op; another body for an existing id is 409.
+    StudentList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/StudentPublic'
+          type: array
+          title: Items
+        count:
+          type: integer
+          title: Count
+          description: students matching, in all
+        next_after:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Next After
+          description: pass as ?after= for the next page; null on the last page
+      type: object
+      required:
+      - items
+      - count
+      title: StudentList
+    StudentPublic:
+      properties:
+        student_id:
+          type: string
+          title: Student Id
+        curriculum:
+          oneOf:
+          - $ref: '#/components/schemas/DiscreteCurriculum'
+          - $ref: '#/components/schemas/ContinuousCurriculum'
+          title: Curriculum
+          discriminator:
+            propertyName: kind
+            mapping:
+              continuous: '#/components/schemas/ContinuousCurriculum'
+              discrete: '#/components/schemas/DiscreteCurriculum'
+        teacher:
+          $ref: '#/components/schemas/TeacherSpec'
+          description: with every parameter explicit
+        estimator:
+          anyOf:
+          - $ref: '#/components/schemas/EstimatorSpec'
+          - type: 'null'
+        decide_every:
+          type: integer
+          title: Decide Every
+        count_omission:
+          type: boolean
+          title: Count Omission
+        count_abort:
+          type: boolean
+          title: Count Abort
+        seed:
+          type: integer
+          title: Seed
+        metadata:
+          additionalProperties: true
+          type: object
+          title: Metadata
+        config_sha256:
+          type: string
+          title: Config Sha256
+          description: 'hash of the resolved config: check it on resume'
+        created_at:
+          type: string
+          format: date-time
+          title: Created At
+        archived:
+          type: boolean
+          title: Archived
+        archived_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Archived At
+        trial_count:
+          type: integer
+          title: Trial Count
+        version:
+          type: integer
+          title: Version
+          description: grows by one with every change to the student
+        assignment:
+          $ref: '#/components/schemas/AssignmentPublic'
+      type: object
+      required:
+      - student_id
+      - curriculum
+      - teacher
+      - estimator
+      - decide_every
+      - count_omission
+      - count_abort
+      - seed
+      - metadata
+      - config_sha256
+      - created_at
+      - archived
+      - archived_at
+      - trial_count
+      - version
+      - assignment
+      title: StudentPublic
+    TeacherInfo:
+      properties:
+        name:
+          type: string
+          title: Name
+        kind:
+          type: string
+          enum:
+          - teacher
+          - preset
+          title: Kind
+          description: 'preset: a teacher with a fixed estimator or params'
+        curriculum:
+          type: string
+          title: Curriculum
+          description: the curriculum kind it works on
+        description:
+          type: string
+          title: Description
+        estimator:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Estimator
+          description: 'the estimator used when none is given; null: takes none'
+        params_schema:
+          additionalProperties: true
+          type: object
+          title: Params Schema
+          description: JSON Schema of the parameters
+        defaults:
+          additionalProperties: true
+          type: object
+          title: Defaults
+      type: object
+      required:
+      - name
+      - kind
+      - curriculum
+      - description
+      - estimator
+      - params_schema
+      - defaults
+      title: TeacherInfo
+    TeacherSpec:
+      properties:
+        name:
+          type: string
+          maxLength: 64
+          minLength: 1
+          title: Name
+          description: teacher name as `teachd bench` uses it (see GET /v1/teachers)
+        params:
+          additionalProperties: true
+          type: object
+          title: Params
+          description: teacher parameters; omitted ones take defaults
+      additionalProperties: false
+      type: object
+      required:
+      - name
+      title: TeacherSpec
+    TrialBatch:
+      properties:
+        trials:
+          items:
+            $ref: '#/components/schemas/TrialCreate'
+          type: array
+          maxItems: 1000
+          minItems: 1
+          title: Trials
+          description: applied in order; 1 to 1000
+      additionalProperties: false
+      type: object
+      required:
+      - trials
+      title: TrialBatch
+    TrialCreate:
+      properties:
+        trial_id:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          title: Trial Id
+          description: 'the client''s id: a repeat is acknowledged, never applied twice'
+        level:
+          type: integer
+          maximum: 100000.0
+          minimum: 1.0
+          title: Level
+          description: the level actually delivered
+        outcome:
+          type: string
+          enum:
+          - success
+          - failure
+          - omission
+          - abort
+          title: Outcome
+          description: success, failure, omission (no response) or abort; the student's config says whether omission and abort
+            count as failures
+        started_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Started At
+          description: ISO 8601; without a zone, UTC
+        ended_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Ended At
+        response_time_s:
+          anyOf:
+          - type: number
+            maximum: 10000000.0
+            minimum: 0.0
+          - type: 'null'
+          title: Response Time S
+        rig_id:
+          anyOf:
+          - type: string
+            maxLength: 128
+            minLength: 1
+          - type: 'null'
+          title: Rig Id
+        params:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Params
+          description: free JSON object (stimulus, reward, ...), stored verbatim
+      additionalProperties: false
+      type: object
+      required:
+      - trial_id
+      - level
+      - outcome
+      title: TrialCreate
+      description: One trial as the rig ran it. Put any other field the rig records under ``params``.
+    TrialList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/TrialPublic'
+          type: array
+          title: Items
+        count:
+          type: integer
+          title: Count
+          description: trials the student has in all
+        next_after:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Next After
+          description: pass as ?after= for the next page; null on the last page
+      type: object
+      required:
+      - items
+      - count
+      title: TrialList
+    TrialPublic:
+      properties:
+        seq:
+          type: integer
+          title: Seq
+          description: position in the transcript, from 1
+        trial_id:
+          type: string
+          title: Trial Id
+        level:
+          type: integer
+          title: Level
+        outcome:
+          type: string
+          enum:
+          - success
+          - failure
+          - omission
+          - abort
+          title: Outcome
+        verdict:
+          type: string
+          enum:
+          - counted
+          - off_level
+          - not_counted
+          title: Verdict
+          description: counted; off_level (run at a level other than the assignment); not_counted (an omission or abort the
+            config does not count)
+        assigned_level:
+          type: integer
+          title: Assigned Level
+          description: the assignment in force when the trial was applied
+        started_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Started At
+        ended_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Ended At
+        response_time_s:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Response Time S
+        rig_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Rig Id
+        params:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Params
+        received_at:
+          type: string
+          format: date-time
+          title: Received At
+      type: object
+      required:
+      - seq
+      - trial_id
+      - level
+      - outcome
+      - verdict
+      - assigned_level
+      - started_at
+      - ended_at
+      - response_time_s
+      - rig_id
+      - params
+      - received_at
+      title: TrialPublic
+    TrialsPostedPublic:
+      properties:
+        accepted:
+          type: integer
+          title: Accepted
+          description: trials new to the transcript
+        duplicates:
+          type: integer
+          title: Duplicates
+          description: trials whose id was already stored (acknowledged, not applied)
+        counted:
+          type: integer
+          title: Counted
+          description: accepted trials that counted toward a block
+        decisions:
+          items:
+            $ref: '#/components/schemas/DecisionPublic'
+          type: array
+          title: Decisions
+          description: decisions these trials led to, in order
+        assignment:
+          $ref: '#/components/schemas/AssignmentPublic'
+      type: object
+      required:
+      - accepted
+      - duplicates
+      - counted
+      - decisions
+      - assignment
+      title: TrialsPostedPublic
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: 'an API key: `teachd keys create --tenant NAME`'
