@@ -338,7 +338,7 @@ paths:
         required: false
         schema:
           type: integer
-          maximum: 2147483648
+          maximum: 2147483647
           minimum: 0
           description: last seq of the previous page
           default: 0
@@ -549,7 +549,7 @@ paths:
         schema:
           anyOf:
           - type: integer
-            maximum: 2147483648
+            maximum: 2147483647
             minimum: 0
           - type: 'null'
           description: last seq of the previous page; omit to start at decision 0

@@ -37,7 +37,7 @@ class Result:
         xs = sorted(self.latencies_s)
         if not xs:
             return float("nan")
-        i = min(len(xs) - 1, max(0, int(round(q / 100 * len(xs) + 0.5)) - 1))
+        i = min(len(xs) - 1, max(0, round(q / 100 * len(xs) + 0.5) - 1))
         return xs[i]
 
     def summary(self) -> dict:

@@ -78,11 +78,10 @@ class LocalServer:
         if self.process is not None and self.process.poll() is None:
             raise RuntimeError("the server is already running")
         self.log_path = self.workdir / f"serve-{int(time.time() * 1000)}.log"
-        log = open(self.log_path, "wb")
-        self.process = subprocess.Popen(
-            [*teachd_command(), "serve", "--host", "127.0.0.1", "--port", str(self.port), "--db", self.db_url,
-             *self.args], stdout=log, stderr=subprocess.STDOUT, env=self.env)
-        log.close()
+        with open(self.log_path, "wb") as log:  # the child keeps its own descriptor
+            self.process = subprocess.Popen(
+                [*teachd_command(), "serve", "--host", "127.0.0.1", "--port", str(self.port), "--db", self.db_url,
+                 *self.args], stdout=log, stderr=subprocess.STDOUT, env=self.env)
         self._wait_ready()
 
     def stop(self, grace_s: float = 10.0) -> None:
@@ -128,7 +127,8 @@ class LocalServer:
 
 
 def _run_teachd(args: Sequence[str], env: dict[str, str]) -> str:
-    done = subprocess.run([*teachd_command(), *args], capture_output=True, text=True, env=env, timeout=120)
+    done = subprocess.run([*teachd_command(), *args], capture_output=True, text=True, env=env, timeout=120,
+                          check=False)
     if done.returncode != 0:
         raise RuntimeError(f"teachd {' '.join(args[:2])} failed ({done.returncode}): {done.stderr.strip()}")
     return done.stdout

@@ -16,6 +16,21 @@ from .errors import ApiError, Conflict, NotFound, TeachdError, Unavailable
 from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
 from .retry import NO_RETRY, RetryPolicy
 
-__all__ = ["ApiError", "Assignment", "AsyncTeachdClient", "Conflict", "Decision", "NO_RETRY", "NotFound", "Page",
-           "RetryPolicy", "Student", "TeachdClient", "TeachdError", "Trial", "TrialRecord", "TrialsPosted",
-           "Unavailable"]
+__all__ = [
+           "NO_RETRY",
+           "ApiError",
+           "Assignment",
+           "AsyncTeachdClient",
+           "Conflict",
+           "Decision",
+           "NotFound",
+           "Page",
+           "RetryPolicy",
+           "Student",
+           "TeachdClient",
+           "TeachdError",
+           "Trial",
+           "TrialRecord",
+           "TrialsPosted",
+           "Unavailable",
+]

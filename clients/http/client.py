@@ -14,13 +14,13 @@ import time
 import uuid
 from collections.abc import AsyncIterator, Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Self
 
 import httpx
 
 from .errors import ApiError, Conflict, NotFound, Unavailable
 from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
-from .retry import RetryPolicy, retryable_error, retryable_status
+from .retry import DEFAULT_RETRY, RetryPolicy, retryable_error, retryable_status
 
 TrialLike = Trial | dict[str, Any]
 
@@ -170,11 +170,11 @@ class TeachdClient(_Base):
     """Blocking client. Use as a context manager, or call ``close()``."""
 
     def __init__(self, url: str, key: str | None = None, *, timeout_s: float = 10.0,
-                 retry: RetryPolicy = RetryPolicy(), http: httpx.Client | None = None):
+                 retry: RetryPolicy = DEFAULT_RETRY, http: httpx.Client | None = None):
         super().__init__(url, key, timeout_s, retry)
         self.http = http or httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout_s)
 
-    def __enter__(self) -> TeachdClient:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -188,7 +188,7 @@ class TeachdClient(_Base):
         for attempt in range(1, self.retry.attempts + 1):
             try:
                 r = self.http.request(call.method, call.path, json=call.json, params=call.params)
-            except Exception as exc:  # noqa: BLE001 - sorted by retryable_error
+            except Exception as exc:
                 if not retryable_error(exc):
                     raise
                 last, retry_after = exc, None
@@ -277,13 +277,13 @@ class AsyncTeachdClient(_Base):
     """The same API for asyncio. Use ``async with``, or ``await aclose()``."""
 
     def __init__(self, url: str, key: str | None = None, *, timeout_s: float = 10.0,
-                 retry: RetryPolicy = RetryPolicy(), http: httpx.AsyncClient | None = None,
+                 retry: RetryPolicy = DEFAULT_RETRY, http: httpx.AsyncClient | None = None,
                  max_connections: int = 100):
         super().__init__(url, key, timeout_s, retry)
         self.http = http or httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout_s,
                                               limits=httpx.Limits(max_connections=max_connections))
 
-    async def __aenter__(self) -> AsyncTeachdClient:
+    async def __aenter__(self) -> Self:
         return self
 
     async def __aexit__(self, *exc) -> None:
@@ -297,7 +297,7 @@ class AsyncTeachdClient(_Base):
         for attempt in range(1, self.retry.attempts + 1):
             try:
                 r = await self.http.request(call.method, call.path, json=call.json, params=call.params)
-            except Exception as exc:  # noqa: BLE001 - sorted by retryable_error
+            except Exception as exc:
                 if not retryable_error(exc):
                     raise
                 last, retry_after = exc, None

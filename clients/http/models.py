@@ -18,7 +18,7 @@ def _take(cls, doc: dict[str, Any]) -> dict[str, Any]:
 
 
 def _time(value: str | None) -> datetime | None:
-    return None if value is None else datetime.fromisoformat(value.replace("Z", "+00:00"))
+    return None if value is None else datetime.fromisoformat(value)
 
 
 @dataclass(frozen=True)

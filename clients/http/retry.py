@@ -38,4 +38,5 @@ def retryable_error(exc: Exception) -> bool:
     return isinstance(exc, httpx.TransportError)
 
 
+DEFAULT_RETRY = RetryPolicy()
 NO_RETRY = RetryPolicy(attempts=1)

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import logging
 from contextlib import asynccontextmanager
+from importlib.metadata import version as _package_version
 
 import anyio.to_thread
 from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
-from importlib.metadata import version as _package_version
 from ..config import Settings
 from ..store import DatabaseOptions, Principal, Store, display_url
 from . import problems

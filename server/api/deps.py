@@ -33,7 +33,27 @@ class Caller:
         return self.principal.tenant_id
 
 
+_QUERY_NAMES: dict[int, frozenset[str]] = {}
+
+
+def reject_unknown_query(request: Request) -> None:
+    """A query parameter the route does not take is a 422, not silently ignored (``?limt=5`` is a mistake)."""
+    if not request.scope.get("query_string"):
+        return
+    route = request.scope.get("route")
+    names = _QUERY_NAMES.get(id(route))
+    if names is None:
+        dependant = getattr(route, "dependant", None)
+        names = frozenset(p.alias for p in getattr(dependant, "query_params", ()))
+        _QUERY_NAMES[id(route)] = names
+    unknown = sorted(set(request.query_params) - names)
+    if unknown:
+        raise ProblemError(422, "invalid-input", f"unknown query parameter(s) {', '.join(map(repr, unknown))}; "
+                           f"this endpoint takes {', '.join(sorted(names)) or 'none'}")
+
+
 async def get_caller(request: Request) -> Caller:
+    reject_unknown_query(request)
     auth: Authenticator = request.app.state.auth
     store: Store = request.app.state.store
     if auth.dev:

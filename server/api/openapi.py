@@ -77,8 +77,9 @@ def render_yaml(app: FastAPI) -> str:
 
 def main() -> None:
     """``python -m server.api.openapi > openapi.yaml`` (what ``make openapi`` runs)."""
-    from .app import create_app
     import sys
+
+    from .app import create_app
     sys.stdout.write(render_yaml(create_app()))
 
 

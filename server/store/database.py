@@ -63,10 +63,13 @@ class DatabaseOptions:
     echo: bool = False
 
 
+DEFAULT_OPTIONS = DatabaseOptions()
+
+
 class Database:
     """An engine plus the dialect's write-transaction discipline (see the module docstring)."""
 
-    def __init__(self, url: str | URL, options: DatabaseOptions = DatabaseOptions()):
+    def __init__(self, url: str | URL, options: DatabaseOptions = DEFAULT_OPTIONS):
         self.url = normalise_url(url)
         self.options = options
         self.dialect = self.url.get_backend_name()
@@ -94,19 +97,17 @@ class Database:
     @contextmanager
     def write(self) -> Iterator[Connection]:
         """One write transaction: commits on success, rolls back on any exception."""
-        with self._writer if self._writer is not None else nullcontext():
-            with self.engine.connect() as conn:
-                if self.dialect == "sqlite":
-                    conn.execution_options(sqlite_begin="BEGIN IMMEDIATE")
-                with conn.begin():
-                    yield conn
+        with self._writer if self._writer is not None else nullcontext(), self.engine.connect() as conn:
+            if self.dialect == "sqlite":
+                conn.execution_options(sqlite_begin="BEGIN IMMEDIATE")
+            with conn.begin():
+                yield conn
 
     @contextmanager
     def read(self) -> Iterator[Connection]:
         """One read transaction: a consistent snapshot (WAL on SQLite, READ COMMITTED statements on PostgreSQL)."""
-        with self.engine.connect() as conn:
-            with conn.begin():
-                yield conn
+        with self.engine.connect() as conn, conn.begin():
+            yield conn
 
     def dispose(self) -> None:
         self.engine.dispose()

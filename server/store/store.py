@@ -37,21 +37,42 @@ from typing import Any, NamedTuple, TypeVar
 
 from sqlalchemy import Connection, Row, and_, bindparam, func, insert, select, update
 from sqlalchemy.dialects import postgresql, sqlite
-from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError
+from sqlalchemy.exc import DataError, DBAPIError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from .. import metrics
-from ..teaching.engine import (ConfigError, DecisionRecord, Engine, Override, StateError, StudentConfig,
-                               TrialObservation, resolve_config)
+from ..teaching.engine import (
+    ConfigError,
+    DecisionRecord,
+    Engine,
+    Override,
+    StateError,
+    StudentConfig,
+    TrialObservation,
+    resolve_config,
+)
 from . import keys as keyring
 from . import migrate
-from .database import Database, DatabaseOptions
+from .database import DEFAULT_OPTIONS, Database, DatabaseOptions
 from .errors import Conflict, InvalidInput, NotFound, StoreError, Unavailable
 from .models import ApiKey, Decision, Student, StudentState, Tenant, Trial
 from .prepared import Prepared
+from .records import (
+    Assignment,
+    CreatedKey,
+    DecisionEntry,
+    KeyInfo,
+    NewTrial,
+    Page,
+    Principal,
+    ReplayReport,
+    StudentRecord,
+    TrialRecord,
+    TrialsPosted,
+    canonical_json,
+    sha256_of,
+)
 from .writer import Tx, writer_for
-from .records import (Assignment, CreatedKey, DecisionEntry, KeyInfo, NewTrial, Page, Principal, ReplayReport,
-                      StudentRecord, TrialRecord, TrialsPosted, canonical_json, sha256_of)
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +89,7 @@ def _now() -> datetime:
 class Store:
     """See the module docstring for the contract."""
 
-    def __init__(self, url: str, options: DatabaseOptions = DatabaseOptions()):
+    def __init__(self, url: str, options: DatabaseOptions = DEFAULT_OPTIONS):
         self.db = Database(url, options)
         self.writer = writer_for(self.db)
         self._hot = _HotPath(self.db.engine.dialect, self.db.locks_rows)
@@ -451,6 +472,8 @@ class Store:
             yield
         except StoreError:
             raise
+        except DataError as exc:  # a value the schema let through but a column cannot hold: the caller's input
+            raise InvalidInput(f"a value is out of range for the database: {str(exc.orig).splitlines()[0]}") from exc
         except (OperationalError, PoolTimeout) as exc:
             log.warning("database unavailable", extra={"error": str(exc).splitlines()[0]})
             raise Unavailable("the database is busy or unreachable; nothing was written: retry shortly") from exc
@@ -553,12 +576,14 @@ def _select_student(lock: bool, with_state: bool):
 
 
 _SELECT_STUDENT = {(lock, st): _select_student(lock, st) for lock in (False, True) for st in (False, True)}
-_LOCK_STUDENT = {
-    rows: (lambda q: q.with_for_update(of=[S, ST]) if rows else q)(
-        select(S.c.id, S.c.config_sha256, S.c.archived_at, ST.c.version, ST.c.state)
-        .join(ST, ST.c.student_pk == S.c.id)
-        .where(S.c.tenant_id == bindparam("tenant_id"), S.c.student_id == bindparam("student_id")))
-    for rows in (False, True)}
+def _lock_student(rows: bool):
+    q = (select(S.c.id, S.c.config_sha256, S.c.archived_at, ST.c.version, ST.c.state)
+         .join(ST, ST.c.student_pk == S.c.id)
+         .where(S.c.tenant_id == bindparam("tenant_id"), S.c.student_id == bindparam("student_id")))
+    return q.with_for_update(of=[S, ST]) if rows else q
+
+
+_LOCK_STUDENT = {rows: _lock_student(rows) for rows in (False, True)}
 _SELECT_KNOWN_TRIALS = select(T.c.trial_id, T.c.body_sha256).where(
     T.c.student_pk == bindparam("pk"), T.c.trial_id.in_(bindparam("ids", expanding=True)))
 _SELECT_KNOWN_TRIAL = select(T.c.trial_id, T.c.body_sha256).where(T.c.student_pk == bindparam("pk"),

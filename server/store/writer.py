@@ -143,14 +143,14 @@ class GroupCommitWriter:
                 if conn is None:
                     conn = self.db.engine.connect().execution_options(sqlite_begin="BEGIN IMMEDIATE")
                 self._run_batch(conn, batch)
-            except BaseException as exc:  # BEGIN or COMMIT failed: nothing of the batch is in the database
+            except BaseException as exc:  # noqa: BLE001 - BEGIN or COMMIT failed: none of the batch is stored
                 failure = _as_unavailable(exc)
                 for _, deliver in batch:
                     deliver(False, failure)
                 if conn is not None:
                     try:
                         conn.close()
-                    except Exception:  # noqa: BLE001 - the connection is being discarded anyway
+                    except Exception:  # noqa: BLE001, S110 - the connection is being discarded anyway
                         pass
                     conn = None
             if stop:

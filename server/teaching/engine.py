@@ -46,7 +46,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -373,6 +373,22 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-__all__ = ["ConfigError", "DECISION_ACTIONS", "DecisionRecord", "Engine", "EstimatorSpec", "OUTCOMES", "Observed",
-           "Override", "StateError", "StudentConfig", "TeacherSpec", "TrialObservation", "VERDICTS", "Verdict",
-           "assignment_of", "default_seed", "resolve_config"]
+__all__ = [
+    "DECISION_ACTIONS",
+    "OUTCOMES",
+    "VERDICTS",
+    "ConfigError",
+    "DecisionRecord",
+    "Engine",
+    "EstimatorSpec",
+    "Observed",
+    "Override",
+    "StateError",
+    "StudentConfig",
+    "TeacherSpec",
+    "TrialObservation",
+    "Verdict",
+    "assignment_of",
+    "default_seed",
+    "resolve_config",
+]

@@ -155,7 +155,7 @@ def test_the_plugin_fixtures_work(teachd_client):
 
 
 def _teachd(*args, timeout=120):
-    return subprocess.run([*teachd_command(), *args], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([*teachd_command(), *args], capture_output=True, text=True, timeout=timeout, check=False)
 
 
 def test_serve_refuses_a_database_it_cannot_serve_and_says_what_to_do(tmp_path):

@@ -18,7 +18,7 @@ from server.store import Store
 from ..store.helpers import next_trial, student_body, teacher_names
 from .conftest import serve
 
-ADAPTIVE = dict(curriculum={"kind": "discrete", "levels": 6}, teacher={"name": "adaptive"}, seed=11)
+ADAPTIVE = {"curriculum": {"kind": "discrete", "levels": 6}, "teacher": {"name": "adaptive"}, "seed": 11}
 
 
 def new_id(prefix: str) -> str:
@@ -165,7 +165,7 @@ def test_replay_equals_the_snapshot_for_every_teacher(server, client):
                 if i == 18:
                     assigned = c.override(name, 2, "trainer").level
     done = subprocess.run([*teachd_command(), "replay", "--all", "--tenant", tenant, "--db", server.db_url],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stdout + done.stderr
     lines = done.stdout.strip().splitlines()
     assert len(lines) == len(teacher_names()) and all(": ok:" in line for line in lines), done.stdout

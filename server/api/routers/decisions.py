@@ -7,8 +7,8 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response
 
 from ...store import DecisionEntry
-from ..responses import json_response
 from ..deps import CallerDep, Limit, StudentId
+from ..responses import json_response
 from ..schemas.assignment import AssignmentPublic, DecisionList, DecisionPublic, OverrideCreate
 from .exports import Format, export_content, stream
 
@@ -33,7 +33,7 @@ def post_override(student_id: StudentId, body: OverrideCreate, caller: CallerDep
 @router.get("/decisions", operation_id="list_decisions", response_model=DecisionList,
             responses={200: {"content": export_content(DecisionList)}})
 def list_decisions(student_id: StudentId, caller: CallerDep,
-                   after: Annotated[int | None, Query(ge=0, le=2**31, description="last seq of the previous "
+                   after: Annotated[int | None, Query(ge=0, le=2**31 - 1, description="last seq of the previous "
                                                       "page; omit to start at decision 0")] = None,
                    limit: Limit = 100,
                    format: Annotated[Format, Query(description="json: one page; jsonl or csv: every decision "

@@ -6,8 +6,8 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response
 
-from ..responses import json_response
 from ..deps import CallerDep, Limit, StudentId
+from ..responses import json_response
 from ..schemas.common import ID_PATTERN
 from ..schemas.students import StudentCreate, StudentList, StudentPublic
 

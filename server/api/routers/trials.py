@@ -7,8 +7,8 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response
 
 from ...store import TrialRecord
-from ..responses import json_response
 from ..deps import CallerDep, Limit, StudentId
+from ..responses import json_response
 from ..schemas.trials import TrialBatch, TrialList, TrialPublic, TrialsPostedPublic
 from .exports import Format, export_content, stream
 
@@ -28,7 +28,7 @@ async def post_trials(student_id: StudentId, body: TrialBatch, caller: CallerDep
 @router.get("", operation_id="list_trials", response_model=TrialList,
             responses={200: {"content": export_content(TrialList)}})
 def list_trials(student_id: StudentId, caller: CallerDep,
-                after: Annotated[int, Query(ge=0, le=2**31, description="last seq of the previous page")] = 0,
+                after: Annotated[int, Query(ge=0, le=2**31 - 1, description="last seq of the previous page")] = 0,
                 limit: Limit = 100,
                 format: Annotated[Format, Query(description="json: one page; jsonl or csv: every trial after "
                                                 "`after`, streamed")] = "json"):
