@@ -42,6 +42,7 @@ class History:
     truth: list[tuple[int, float]] = field(default_factory=list)  # (trial_count, true success), simulators only
     proficient_at: int | None = None  # trial count at proficiency, if known from outside (simulators)
     title: str | None = None  # panel title instead of "<id>: <teacher>, eps"
+    unfinished: str = "not yet proficient"  # said of a student with no proficiency mark
 
     @property
     def student_id(self) -> str:
@@ -110,7 +111,7 @@ def draw_trajectory(ax, h: History, per: str = "trials") -> None:
     if done is not None:
         ax.axvline(done / scale, color="k", ls="--", lw=0.8)
     title = h.title or f"{h.student_id}: {h.label()}"
-    title += f": {how} at {done / scale:.0f}" if done is not None else ": not yet proficient"
+    title += f": {how} at {done / scale:.0f}" if done is not None else f": {h.unfinished}"
     ax.set_title(title, fontsize=8)
 
 
@@ -134,7 +135,8 @@ def trajectories(histories: list[History], path: str | Path, per: str = "trials"
 
 
 def draw_proficiency(ax, rows: list[dict[str, Any]], unit: str) -> None:
-    """Grouped bars on ``ax``: ``rows`` are {teacher, group (a label: "ε = 1"), steps, capped}, in order."""
+    """Grouped bars on ``ax``: ``rows`` are {teacher, group (a label: "ε = 1"), steps, capped, optional label
+    (the legend's name of the teacher)}, in order."""
     import numpy as np
 
     teachers = list(dict.fromkeys(r["teacher"] for r in rows))
@@ -146,7 +148,8 @@ def draw_proficiency(ax, rows: list[dict[str, Any]], unit: str) -> None:
             if not steps:
                 continue
             x = j + (i - (len(teachers) - 1) / 2) * width
-            ax.bar(x, np.mean(steps), width * 0.9, color=f"C{i}", label=t if j == 0 else None)
+            label = next((r.get("label", t) for r in rows if r["teacher"] == t), t)
+            ax.bar(x, np.mean(steps), width * 0.9, color=f"C{i}", label=label if j == 0 else None)
             ax.scatter([x] * len(steps), steps, s=8, color="k", zorder=3)
     ax.set_xticks(range(len(groups)), groups)
     ax.set_ylabel(f"{unit} to proficiency", fontsize=9)

@@ -53,6 +53,11 @@ class DemoConfig:
     concurrency: int = 16
     prefix: str = "demo"
 
+    def name(self, teacher: str) -> str:
+        """How a teacher is shown: POMCP with its (demo-sized) budget, since that shapes how well it does."""
+        shown = SHORT.get(teacher, teacher)
+        return f"{shown} ({self.pomcp_simulations} sims)" if teacher == "pomcp" else shown
+
     def runs(self) -> list[Run]:
         runs = []
         for name in self.teachers:
@@ -144,10 +149,12 @@ def run_demo(url: str, key: str | None, config: DemoConfig, out: str | Path,
             h = plots.fetch(api, r.run.student_id)
             h.truth = prog.truth.get(r.run.student_id, [])
             h.proficient_at = None if r.capped else 3 * r.interactions
-            h.title = f"{SHORT.get(r.run.teacher, r.run.teacher)}, ε = {r.run.eps:g}" + (
-                f" (#{r.run.repeat + 1})" if config.repeats > 1 else "")
+            h.title = f"{config.name(r.run.teacher)}, ε = {r.run.eps:g}" + (
+                f" (#{r.run.repeat + 1})" if r.run.repeat else "")
+            h.unfinished = f"not proficient in {config.budget}"
             histories.append(h)
-    rows = [{"teacher": r.run.teacher, "group": f"ε = {r.run.eps:g}", "eps": r.run.eps, "steps": r.interactions,
+    rows = [{"teacher": r.run.teacher, "label": config.name(r.run.teacher), "group": f"ε = {r.run.eps:g}",
+             "eps": r.run.eps, "steps": r.interactions,
              "capped": r.capped, "student_id": r.run.student_id} for r in results]
     files = {"trajectories": plots.trajectories(histories, out / "demo_trajectories.png", per="interactions",
                                                 cols=len(config.eps)),

@@ -121,7 +121,7 @@ def main(args: argparse.Namespace) -> int:
     options = RecordOptions(level_offset=args.level_offset, student_prefix=args.student_prefix)
     from .daemon import make_client
     rig = Rig(make_client(args.url, args.key, timeout_s=args.timeout), spool, config, options=options,
-              sinks=_sinks(args), on_change_only=args.emit == "change")
+              sinks=_sinks(args), on_change_only=args.emit == "change", retry_max_s=args.retry_max)
     stop = _Stop()
     try:
         return _loop(args, rig, options, stop)
@@ -168,16 +168,16 @@ def _loop(args, rig: Rig, options: RecordOptions, stop: _Stop) -> int:
     except FileNotFoundError:
         print(f"teachd rig: no input file {args.input!r} (with --follow it may appear later)", file=sys.stderr)
         return 2
-    backoff, next_try, finished_at = 0.0, 0.0, None
+    finished_at, down = None, False
     for subject in args.subject:
-        backoff, next_try = _try(rig, lambda s=subject: rig.deliver([s], register=True), backoff, args)
+        down = _report(rig.deliver([subject], register=True, force=True), down)
     while not stop.requested:
         items = source.poll()
         if items:
             _record(rig, source, items, options)
         pending = bool(rig.spool.subjects_pending())
-        if pending and time.monotonic() >= next_try:
-            backoff, next_try = _try(rig, rig.deliver, backoff, args)
+        if pending:
+            down = _report(rig.deliver(), down)  # the rig backs off by itself while the daemon is down
             pending = bool(rig.spool.subjects_pending())
         if source.done:
             if not pending:
@@ -190,20 +190,20 @@ def _loop(args, rig: Rig, options: RecordOptions, stop: _Stop) -> int:
                       "them", file=sys.stderr)
                 return 1
         if not items:
-            time.sleep(args.poll if not pending else min(args.poll, max(0.01, next_try - time.monotonic())))
+            time.sleep(args.poll)
     return 0
 
 
-def _try(rig: Rig, deliver, backoff: float, args) -> tuple[float, float]:
-    """Deliver once; on an unreachable daemon back off exponentially (0.25 s doubling to --retry-max)."""
-    result = deliver()
+def _report(result, down: bool) -> bool:
+    """Log the daemon going away and coming back (once each, not every try); whether it is down now."""
     if result.ok:
-        if backoff:
+        if down:
             log.info("the daemon answers again: delivered %d spooled trials", result.sent)
-        return 0.0, 0.0
-    backoff = min(args.retry_max, max(0.25, backoff * 2))
-    log.warning("daemon unreachable (%s): trials stay spooled; next try in %.1f s", result.unavailable, backoff)
-    return backoff, time.monotonic() + backoff
+        return False
+    if not result.backing_off:
+        (log.debug if down else log.warning)("daemon unreachable (%s): trials stay spooled; next try in %.1f s",
+                                             result.unavailable, result.retry_in_s or 0.0)
+    return True
 
 
 def _record(rig: Rig, source, items: list[Item], options: RecordOptions) -> None:

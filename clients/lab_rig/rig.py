@@ -18,7 +18,12 @@ Embedded (pyControl, Bpod, Autopilot style)::
 4. returns the assignment in force. If the daemon could not be reached the
    trial stays spooled and the answer is the last assignment the daemon gave,
    marked ``stale`` (a rig keeps running its current level; ``level`` is None
-   only if the daemon was never reached for this subject).
+   only if the daemon was never reached for this subject). After a failed try
+   the daemon is not asked again for a while (backing off up to
+   ``retry_max_s``), so reports made meanwhile answer at once.
+
+A trial loop that must never wait on the network calls ``submit`` (spool
+only, milliseconds) and runs ``deliver`` from another thread.
 
 Subjects are registered on first sight: ``PUT /v1/students/{id}`` with the
 configured ``SubjectConfig``. A subject that already exists with another
@@ -36,6 +41,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -94,6 +100,8 @@ class Delivery:
     refused: int = 0
     subjects: list[str] = field(default_factory=list)
     unavailable: str | None = None  # why the daemon could not be reached (trials stay spooled)
+    backing_off: bool = False  # not tried: the daemon failed recently
+    retry_in_s: float | None = None  # after a failed try: when the next one will be made
 
     @property
     def ok(self) -> bool:
@@ -105,12 +113,14 @@ class Rig:
 
     def __init__(self, client: Any, spool: Spool, subject: SubjectConfig, *,
                  options: RecordOptions | None = None, sinks: Sequence[Sink] = (),
-                 batch_size: int = 200, on_change_only: bool = False):
+                 batch_size: int = 200, on_change_only: bool = False, retry_max_s: float = 10.0):
         self.link = daemon.Link(client)
         self.spool, self.subject_config, self.options = spool, subject, options or RecordOptions()
         self.sinks = list(sinks)
         self.batch_size = max(1, min(batch_size, MAX_BATCH))
         self.on_change_only = on_change_only
+        self.retry_max_s = retry_max_s
+        self._backoff, self._retry_at, self._last_failure = 0.0, 0.0, None
         self._lock = threading.RLock()
         self._emitted: dict[str, int | None] = {}
         #: called with every fresh assignment, after the sinks (tests, GUIs)
@@ -152,7 +162,7 @@ class Rig:
 
     def start(self, subject_id: str) -> RigAssignment:
         """Register the subject if need be and deliver its queue: the level to run first (or next)."""
-        self.deliver([subject_id], register=True)
+        self.deliver([subject_id], register=True, force=True)
         return self.current(subject_id)
 
     def current(self, subject_id: str) -> RigAssignment:
@@ -164,18 +174,31 @@ class Rig:
         return self._assignment(subject_id, doc, doc.get("after_trial"), stale=stale)
 
     # -- delivering ------------------------------------------------------------------
-    def deliver(self, subjects: Iterable[str] | None = None, register: bool = False) -> Delivery:
-        """Send spooled trials in order (all subjects, or these); stops at the first unreachable daemon."""
+    def deliver(self, subjects: Iterable[str] | None = None, register: bool = False, force: bool = False
+                ) -> Delivery:
+        """Send spooled trials in order (all subjects, or these); stops at the first unreachable daemon.
+
+        After a failed try the daemon is left alone for a while (0.25 s, doubling to ``retry_max_s``), so
+        that ``report`` answers at once, with the last level, while the daemon is down; ``force`` tries now.
+        """
         result = Delivery()
         with self._lock:
+            if not force and time.monotonic() < self._retry_at:
+                result.unavailable = self._last_failure or "backing off"
+                result.backing_off = True
+                return result
             targets = list(subjects) if subjects is not None else self.spool.subjects_pending()
             for subject_id in targets:
                 try:
                     if register or self.spool.pending(subject_id, limit=1):
                         self._deliver_subject(subject_id, result)
                 except Unavailable as exc:
-                    result.unavailable = str(exc)
-                    break
+                    result.unavailable = self._last_failure = str(exc)
+                    self._backoff = min(self.retry_max_s, max(0.25, 2 * self._backoff))
+                    self._retry_at = time.monotonic() + self._backoff
+                    result.retry_in_s = self._backoff
+                    return result
+            self._backoff, self._retry_at, self._last_failure = 0.0, 0.0, None
         return result
 
     def _deliver_subject(self, subject_id: str, result: Delivery) -> None:

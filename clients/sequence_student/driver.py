@@ -143,7 +143,7 @@ class HttpGrid:
                 "trials_per_s": EPISODES * self.posts / self.wall_s if self.wall_s else 0.0}
 
 
-async def run_runs(url: str, key: str | None, runs: list[Run], concurrency: int = 32,
+async def run_runs(url: str, key: str | None, runs: list[Run], concurrency: int = 8,
                    on_done: Callable[[RunResult], None] | None = None,
                    on_block: Callable[[Run, int, int, SequenceStudents], None] | None = None) -> HttpGrid:
     """Drive every run, at most ``concurrency`` at a time, over one connection pool."""
@@ -174,7 +174,7 @@ def cells(results: list[RunResult]) -> list[CellResult]:
 
 
 def run_grid_via_http(url: str, key: str | None, teachers, levels, eps, repeats: int, cap_factor: int = 100,
-                      cap: int | None = None, concurrency: int = 32, prefix: str | None = None,
+                      cap: int | None = None, concurrency: int = 8, prefix: str | None = None,
                       progress: bool = True) -> dict[str, Any]:
     """The grid through the daemon; the JSON document of ``sim.bench.figures.run_grid`` plus ``http``."""
     runs = grid_runs(teachers, levels, eps, repeats, cap_factor=cap_factor, cap=cap, prefix=prefix)

@@ -122,7 +122,7 @@ def register(sub) -> None:
     p.add_argument("--via-http", metavar="URL", default=None,
                    help="run every student through the daemon at URL (same seeds, same decisions)")
     p.add_argument("--key", default=None, help="API key for --via-http (default $TEACHD_KEY)")
-    p.add_argument("--concurrency", type=int, default=32, help="--via-http: students in flight at once")
+    p.add_argument("--concurrency", type=int, default=8, help="--via-http: students in flight at once")
     p.set_defaults(func=lambda a: _run(a, FIG_3_7_TEACHERS, "Sequence task (thesis Figure 3.7)"))
     p = sub.add_parser("estimators", help="Figure A.5: Incremental with EMA / Beta / particle filter")
     _add_common(p, [10], [-1, 0, 1], 1000)

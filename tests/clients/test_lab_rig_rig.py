@@ -62,8 +62,10 @@ def test_daemon_down_spools_and_answers_stale_then_delivers_in_order(rig):
         a = rig.report(record(i, 1))
         assert a.stale and a.level == 1  # the last level the daemon gave
     assert rig.spool.counts()["pending"] == 6
+    calls = len(rig.fake.calls)
     rig.fake.down = False
-    assert rig.deliver().sent == 6
+    assert rig.deliver().backing_off and len(rig.fake.calls) == calls  # it failed just now: not asked again yet
+    assert rig.deliver(force=True).sent == 6
     assert rig.fake.students["m1"]["order"] == [f"d1:{i}" for i in range(7)]
     assert not rig.current("m1").stale
 
