@@ -35,8 +35,16 @@ DEFAULT_URL = "http://127.0.0.1:8470"
 
 def register(sub) -> None:
     p = sub.add_parser("rig", help="the lab-rig client: trial records in, the next level out",
-                       description=__doc__.split("\n\n")[0] + " Trials are spooled on local disk until the "
-                       "daemon acknowledges them; killing the client loses nothing.")
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Trial records in (a file, a file followed as it grows, or stdin; JSON lines "
+                       "or CSV), the next level out\n(a line on stdout, a file the rig reads, or a command). "
+                       "Trials are spooled on local disk until the daemon\nacknowledges them: killing the "
+                       "client, or losing the daemon, loses nothing.",
+                       epilog="Fields: subject_id, session_id, trial_index, outcome (or correct, feedbackType), "
+                       "level, start_time,\nstop_time, response_time, stimulus, rig_id, and their usual aliases "
+                       "(see clients/lab_rig/records.py).\nA bad record is logged with its line number and the "
+                       "reason, kept in the spool's refused list\n(--status shows it) and skipped; the client "
+                       "goes on.")
     p.add_argument("input", nargs="?", default="-", help="JSON-lines or CSV file of trial records; - for stdin")
     p.add_argument("--follow", "-f", action="store_true", help="keep reading the file as it grows")
     p.add_argument("--format", choices=("jsonl", "csv", "tsv"), default=None,
@@ -51,14 +59,15 @@ def register(sub) -> None:
                    "~/.local/state/teachd/rig-spool.sqlite)")
     g = p.add_argument_group("subjects (registered on first sight)")
     g.add_argument("--levels", type=int, default=None, help="discrete curriculum of N levels")
-    g.add_argument("--curriculum", type=json.loads, default=None, help="curriculum as JSON (instead of --levels)")
+    g.add_argument("--curriculum", type=_json_arg, default=None, help="curriculum as JSON (instead of --levels)")
     g.add_argument("--teacher", default="incremental", help="teacher name (GET /v1/teachers)")
-    g.add_argument("--teacher-params", type=json.loads, default=None, help="teacher parameters as JSON")
+    g.add_argument("--teacher-params", type=_json_arg, default=None, help="teacher parameters as JSON")
     g.add_argument("--estimator", default=None, help="estimator name")
     g.add_argument("--decide-every", type=int, default=3, help="counted trials per decision")
     g.add_argument("--count-omission", action="store_true", help="count omissions as failures")
     g.add_argument("--count-abort", action="store_true", help="count aborts as failures")
-    g.add_argument("--seed", type=int, default=None, help="teacher seed (default: from the subject id)")
+    g.add_argument("--seed", type=int, default=None, help="teacher seed for every new subject (default: derived "
+                   "from each subject's id)")
     g.add_argument("--subject", action="append", default=[],
                    help="register this subject now and output its first level (repeatable)")
     g.add_argument("--level-offset", type=int, default=0,
@@ -81,6 +90,16 @@ def register(sub) -> None:
                    help="when the input is finished: how long to keep trying to deliver before exiting 1")
     g.add_argument("--status", action="store_true", help="print the spool's counts and last refusals, then exit")
     p.set_defaults(func=main)
+
+
+def _json_arg(text: str):
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON ({exc}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"a JSON object is needed, e.g. '{{\"levels\": 5}}', not {text!r}")
+    return value
 
 
 def _subject_config(args) -> SubjectConfig:

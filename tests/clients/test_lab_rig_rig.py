@@ -152,3 +152,18 @@ def test_cli_daemon_down_exits_1_and_a_later_run_delivers(tmp_path, fake, capsys
 def test_cli_needs_a_curriculum(tmp_path, fake, capsys):
     assert teachd(["rig", "-", "--spool", str(tmp_path / "s.sqlite")]) == 2
     assert "--levels N" in capsys.readouterr().err
+
+
+def test_cli_reads_stdin_csv_and_runs_a_level_command(tmp_path, fake, monkeypatch):
+    import io
+    import sys
+
+    rows = "subject,session,trial_num,feedbackType,training_phase\n" + "".join(
+        f"m9,7,{i},1,0\n" for i in range(6))
+    monkeypatch.setattr(sys, "stdin", io.StringIO(rows))
+    out = tmp_path / "levels.txt"
+    command = f"{sys.executable} -c \"import sys; open(sys.argv[1], 'a').write(sys.argv[2] + '\\n')\" {out} {{level}}"
+    assert teachd(["rig", "-", "--format", "csv", "--spool", str(tmp_path / "s.sqlite"), "--levels", "4",
+                   "--level-offset", "1", "--level-command", command]) == 0
+    assert fake.students["m9"]["order"] == [f"7:{i}" for i in range(6)]
+    assert out.read_text().split()[0] == "0"  # the rig's own numbering: teachd level 1 is stage 0

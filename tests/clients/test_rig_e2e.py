@@ -86,7 +86,9 @@ def test_rig_client_survives_a_daemon_crash_and_its_own(tmp_path):
                              "--trials", str(TRIALS), "--trials-per-session", "150", "--out", str(trials_file),
                              "--level-file", str(level_file), "--delay", "0.008")
             with TeachdClient(server.url, server.key) as client:
-                _wait("100 stored trials", lambda: client.get_student(SUBJECT).trial_count >= 100, 60)
+                # Mid-run: the daemon holds some trials and the animal has hundreds still to write.
+                _wait("a run under way", lambda: _lines(trials_file) >= 100
+                      and client.get_student(SUBJECT).trial_count >= 30, 60)
 
             server.kill()  # SIGKILL, mid-run
             written_at_kill = _lines(trials_file)
