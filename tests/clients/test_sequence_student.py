@@ -4,7 +4,8 @@ A subset of the grid (five teachers, two N, two eps, two repeats, a cap that
 keeps it short) runs twice: in-process (``sim.bench.sequence.run_teacher``,
 one batch per teacher) and through a real daemon (``teachd bench sequence
 --via-http``: every run a student, PUT with ``seed = run_seed``, blocks of 3
-trials POSTed concurrently). Identical means: the same interactions to
+trials POSTed concurrently); POMCP (200 simulations) runs the same way, one
+repeat. Identical means: the same interactions to
 proficiency and capped flags per cell, and the same level at every
 interaction of every run (the in-process levels are recorded by wrapping the
 benchmark's students).
@@ -12,48 +13,60 @@ benchmark's students).
 
 from __future__ import annotations
 
+import asyncio
 import json
 
 import numpy as np
 import pytest
 
 import sim.bench.sequence as bench
+from clients.sequence_student.driver import cells, grid_runs, run_runs
 from server.cli import main as teachd
+from sim.sequence import SequenceStudents
 
 testing = pytest.importorskip("clients.testing")
 
 TEACHERS = ["incremental", "adaptive", "incremental-beta", "matiisen-online", "random"]
 LEVELS, EPS, REPEATS, CAP = [3, 5], [-1.0, 1.0], 2, 60
+POMCP = {"simulations": 200}
 
 
-def in_process(monkeypatch) -> tuple[list[dict], dict[tuple[str, int], list[int]]]:
+def in_process(monkeypatch, teachers=TEACHERS, params=None, repeats=None
+               ) -> tuple[list[dict], dict[tuple[str, int], list[int]]]:
     """run_teacher for each teacher, and the level every run was given at every interaction (by seed)."""
     levels: dict[tuple[str, int], list[int]] = {}
     current = {"teacher": None}
 
-    class Recording(bench.SequenceStudents):
+    class Recording(SequenceStudents):  # the real class, not an earlier call's recording one
         def train(self, at):
             for seed, level in zip(self.seeds.tolist(), np.asarray(at).tolist()):
                 levels.setdefault((current["teacher"], seed), []).append(int(level))
             return super().train(at)
 
     monkeypatch.setattr(bench, "SequenceStudents", Recording)
-    cells = []
-    for name in TEACHERS:
+    out = []
+    for name in teachers:
         current["teacher"] = name
-        cells += [c.as_dict() for c in bench.run_teacher(name, LEVELS, EPS, REPEATS, cap=CAP)]
-    return cells, levels
+        out += [c.as_dict() for c in bench.run_teacher(name, LEVELS, EPS, repeats or (1 if params else REPEATS),
+                                                         cap=CAP, teacher_params=params)]
+    return out, levels
 
 
 @pytest.mark.timeout(300)
 def test_via_http_equals_in_process(tmp_path, monkeypatch, capsys):
     expected_cells, expected_levels = in_process(monkeypatch)
+    pomcp_cells, pomcp_levels = in_process(monkeypatch, ["pomcp"], POMCP)
     monkeypatch.undo()
     with testing.local_server() as (url, key):
         out = tmp_path / "http.json"
         assert teachd(["bench", "sequence", "--via-http", url, "--key", key, "--teachers", ",".join(TEACHERS),
                        "--levels", ",".join(map(str, LEVELS)), "--eps=" + ",".join(map(str, EPS)),
                        "--repeats", str(REPEATS), "--cap", str(CAP), "--quiet", "--out", str(out)]) == 0
+        # POMCP too (not in Figure 3.7): its particle belief goes through the daemon's stored state each step.
+        runs = grid_runs(["pomcp"], LEVELS, EPS, 1, cap=CAP, teacher_params=POMCP)
+        pomcp = asyncio.run(run_runs(url, key, runs, concurrency=4)).results
+    assert [c.as_dict() for c in cells(pomcp)] == pomcp_cells
+    assert all(r.levels == pomcp_levels[("pomcp", r.run.seed)] for r in pomcp)
     doc = json.loads(out.read_text())
     assert doc["results"] == expected_cells
     assert len(doc["trajectories"]) == len(TEACHERS) * len(LEVELS) * len(EPS) * REPEATS
