@@ -173,6 +173,8 @@ def _open_source(args, spool: Spool):
     if args.input == "-":
         return StreamSource(format_for(None, args.format or "jsonl"))
     fmt = format_for(args.input, args.format)
+    if not args.follow and not os.path.exists(args.input):
+        raise FileNotFoundError(args.input)
     probe = FileSource(args.input, fmt, follow=args.follow)
     saved = None if args.from_start else spool.position(probe.key)
     if saved is None:
