@@ -8,11 +8,11 @@
 * ``cli``: ``teachd rig``.
 """
 
-from .records import RecordError, RecordOptions, RigTrial, parse_record
+from .records import RecordConflict, RecordError, RecordOptions, RigTrial, parse_record
 from .rig import Delivery, Rig, RigError, SubjectConfig
 from .sinks import CommandSink, FileSink, LineSink, RigAssignment, Sink
 from .spool import Spool, SpoolLocked
 
-__all__ = ["CommandSink", "Delivery", "FileSink", "LineSink", "RecordError", "RecordOptions", "Rig",
+__all__ = ["CommandSink", "Delivery", "FileSink", "LineSink", "RecordConflict", "RecordError", "RecordOptions", "Rig",
            "RigAssignment", "RigError", "RigTrial", "Sink", "Spool", "SpoolLocked", "SubjectConfig",
            "parse_record"]

@@ -40,10 +40,6 @@ class Refused(RuntimeError):
         self.status, self.detail, self.code = status, detail, code
 
 
-class RecordConflict(ValueError):
-    """A record whose trial id the spool already holds with other fields."""
-
-
 def make_client(url: str, key: str | None, timeout_s: float = 5.0) -> TeachdClient:
     return TeachdClient(url, key, timeout_s=timeout_s, retry=RIG_RETRY)
 

@@ -102,6 +102,10 @@ class RecordError(ValueError):
         self.field = field_name
 
 
+class RecordConflict(RecordError):
+    """A record whose trial id is already taken by another trial (a session id reused for another session)."""
+
+
 @dataclass(frozen=True)
 class RecordOptions:
     """How this rig's records map onto teachd.

@@ -12,7 +12,8 @@ Embedded (pyControl, Bpod, Autopilot style)::
 ``report(record) -> RigAssignment``:
 
 1. parses the record (``records.parse_record``; a bad one raises
-   ``RecordError`` and nothing is spooled);
+   ``RecordError``, a trial id already taken by another trial
+   ``RecordConflict``, and nothing is spooled);
 2. spools it durably (``spool.Spool.record``: fsync'd before it returns);
 3. delivers the subject's spooled trials in order, oldest first;
 4. returns the assignment in force. If the daemon could not be reached the
@@ -49,7 +50,7 @@ from typing import Any, Self
 
 from . import daemon
 from .daemon import Refused, Unavailable
-from .records import RecordOptions, RigTrial, parse_record
+from .records import RecordConflict, RecordOptions, RigTrial, parse_record
 from .sinks import RigAssignment, Sink
 from .spool import Pending, Spool
 
@@ -151,7 +152,7 @@ class Rig:
         trial = self.parse(record)
         recorded = self.spool.record([trial])
         if recorded.conflicts:
-            raise daemon.RecordConflict(recorded.conflicts[0].error)
+            raise RecordConflict(recorded.conflicts[0].error, "trial_id")
         return trial
 
     def report(self, record: dict[str, Any] | RigTrial) -> RigAssignment:

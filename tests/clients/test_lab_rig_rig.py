@@ -167,3 +167,12 @@ def test_cli_reads_stdin_csv_and_runs_a_level_command(tmp_path, fake, monkeypatc
                    "--level-offset", "1", "--level-command", command]) == 0
     assert fake.students["m9"]["order"] == [f"7:{i}" for i in range(6)]
     assert out.read_text().split()[0] == "0"  # the rig's own numbering: teachd level 1 is stage 0
+
+
+def test_a_reused_trial_id_with_other_fields_is_refused(rig):
+    from clients.lab_rig import RecordConflict
+
+    rig.report(record(0, 1, ok=True))
+    with pytest.raises(RecordConflict, match="already recorded with other fields"):
+        rig.report(record(0, 1, ok=False))
+    assert rig.fake.students["m1"]["order"] == ["d1:0"]
