@@ -126,6 +126,10 @@ def _configure_sqlite(engine: Engine, options: DatabaseOptions) -> None:
         cur.execute(f"PRAGMA busy_timeout={busy_ms}")
         cur.execute(f"PRAGMA synchronous={synchronous}")
         cur.execute("PRAGMA foreign_keys=ON")
+        # A larger page cache and fewer, larger checkpoints: about +10% trials/s at 64 clients (measured, see
+        # docs/benchmarks.md); the WAL may grow to ~40 MB between checkpoints.
+        cur.execute("PRAGMA cache_size=-32768")
+        cur.execute("PRAGMA wal_autocheckpoint=10000")
         cur.close()
 
     @event.listens_for(engine, "begin")

@@ -1,0 +1,237 @@
+"""Load benchmark of ``teachd serve`` (issue 4, Must show 3). Loopback only; bounded in time.
+
+    .venv/bin/python -m benchmarks.daemon_load                       # SQLite and the bare endpoint
+    .venv/bin/python -m benchmarks.daemon_load --postgres postgresql+psycopg://postgres@127.0.0.1:5432/test
+
+Targets, each one uvicorn worker pinned to CPU 0:
+
+* ``bare``: a FastAPI POST that parses the same body (``benchmarks.bare_app``) and answers a constant;
+* ``sqlite``: teachd on a fresh SQLite file (the default settings);
+* ``postgres``: teachd on a fresh schema of the given PostgreSQL database (when ``--postgres`` is given).
+
+The load generator (``benchmarks.loadgen``: closed loop, one keep-alive connection and one student per
+client, one trial per request, Adaptive teacher) runs in this process, pinned to CPU 1. For each number
+of clients, the targets take turns, ``--rounds`` times (so a neighbour's load on a shared machine falls
+on all of them alike); the table gives the median over rounds. Each round uses new students.
+Also reported: the server's CPU time per request (from /proc), a measure that a busy machine disturbs
+less than throughput, and the generator's own CPU share (well under 1: it is not the bottleneck).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from urllib.parse import quote
+
+import httpx
+
+from clients.testing import free_port, teachd_command
+
+from . import loadgen
+
+SERVER_CPU, CLIENT_CPU = 0, 1
+
+
+@dataclass
+class Target:
+    name: str
+    url: str
+    key: str | None
+    process: subprocess.Popen
+    cleanup: list = field(default_factory=list)
+
+    def cpu_s(self) -> float:
+        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(15)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+        for step in self.cleanup:
+            step()
+
+
+def _pinned(cpu: int):
+    def pin():
+        if hasattr(os, "sched_setaffinity") and os.cpu_count() and os.cpu_count() > cpu:
+            os.sched_setaffinity(0, {cpu})
+    return pin
+
+
+def _wait_ready(url: str, process: subprocess.Popen, path: str = "/readyz", timeout_s: float = 60) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"server at {url} exited with {process.returncode}")
+        try:
+            if httpx.get(url + path, timeout=1).status_code in (200, 404, 405):
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    raise RuntimeError(f"server at {url} not ready in {timeout_s} s")
+
+
+def _run(args: list[str], env: dict) -> str:
+    done = subprocess.run([*teachd_command(), *args], capture_output=True, text=True, env=env, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"teachd {args[0]}: {done.stderr}")
+    return done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""
+
+
+def start_bare(workdir: Path) -> Target:
+    port = free_port()
+    log = open(workdir / "bare.log", "wb")  # noqa: SIM115 - the child holds it for its lifetime
+    proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "benchmarks.bare_app:app", "--host", "127.0.0.1",
+                             "--port", str(port), "--no-access-log", "--log-level", "warning"],
+                            stdout=log, stderr=subprocess.STDOUT, preexec_fn=_pinned(SERVER_CPU),
+                            cwd=Path(__file__).resolve().parents[1])
+    url = f"http://127.0.0.1:{port}"
+    _wait_ready(url, proc, "/docs")
+    return Target("bare", url, None, proc)
+
+
+def start_teachd(name: str, db_url: str, workdir: Path, env: dict, cleanup=()) -> Target:
+    _run(["migrate", "--db", db_url], env)
+    key = _run(["keys", "create", "--tenant", "bench", "--db", db_url], env)
+    port = free_port()
+    log = open(workdir / f"{name}.log", "wb")  # noqa: SIM115 - the child holds it for its lifetime
+    proc = subprocess.Popen([*teachd_command(), "serve", "--host", "127.0.0.1", "--port", str(port), "--db", db_url],
+                            stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_pinned(SERVER_CPU))
+    url = f"http://127.0.0.1:{port}"
+    _wait_ready(url, proc)
+    return Target(name, url, key, proc, list(cleanup))
+
+
+def postgres_schema(admin_url: str) -> tuple[str, callable]:
+    import psycopg
+    from sqlalchemy.engine import make_url
+
+    u = make_url(admin_url)
+    schema = f"teachd_bench_{uuid.uuid4().hex[:8]}"
+    conninfo = dict(host=u.host or "localhost", port=u.port or 5432, user=u.username, password=u.password,
+                    dbname=u.database, autocommit=True)
+    with psycopg.connect(**conninfo) as conn:
+        conn.execute(f'CREATE SCHEMA "{schema}"')
+
+    def drop():
+        with psycopg.connect(**conninfo) as conn:
+            conn.execute(f'DROP SCHEMA IF EXISTS "{schema}" CASCADE')
+    sep = "&" if "?" in admin_url else "?"
+    return f"{admin_url}{sep}options={quote(f'-csearch_path={schema}')}", drop
+
+
+def make_students(target: Target, prefix: str, n: int) -> list[str]:
+    ids = [f"{prefix}-{i}" for i in range(n)]
+    if target.key is None:
+        return ids
+    with httpx.Client(base_url=target.url, headers={"Authorization": f"Bearer {target.key}"}, timeout=30) as c:
+        for sid in ids:
+            r = c.put(f"/v1/students/{sid}", json={"curriculum": {"kind": "discrete", "levels": 10},
+                                                   "teacher": {"name": "adaptive"}})
+            r.raise_for_status()
+    return ids
+
+
+def measure(targets: list[Target], clients: int, seconds: float, rounds: int) -> dict[str, dict]:
+    per_target: dict[str, list[dict]] = {t.name: [] for t in targets}
+    for r in range(rounds):
+        order = targets if r % 2 == 0 else list(reversed(targets))
+        for target in order:
+            students = make_students(target, f"r{clients}-{r}-{uuid.uuid4().hex[:4]}", clients)
+            cpu0 = target.cpu_s()
+            result = loadgen.run_sync(target.url, target.key, students, seconds)
+            cpu = target.cpu_s() - cpu0
+            row = result.summary()
+            row["server_cpu_us_per_request"] = round(cpu / max(result.requests, 1) * 1e6)
+            per_target[target.name].append(row)
+            print(f"  {clients:>3} clients, round {r + 1}, {target.name:<8} {row}", file=sys.stderr)
+    out = {}
+    for name, rows in per_target.items():
+        out[name] = {k: statistics.median(row[k] for row in rows)
+                     for k in ("throughput_rps", "p50_ms", "p99_ms", "server_cpu_us_per_request",
+                               "generator_cpu_share")}
+        out[name]["errors"] = sum(row["errors"] for row in rows)
+        out[name]["rounds"] = rows
+    return out
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpus": os.cpu_count(), "cpu_model": cpu, "python": platform.python_version(),
+            "loadavg": os.getloadavg(), "platform": platform.platform()}
+
+
+def table(results: dict[int, dict[str, dict]]) -> str:
+    lines = ["| clients | target | requests/s | vs bare | p50 ms | p99 ms | server CPU µs/request | errors |",
+             "|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for clients, by_target in results.items():
+        bare = by_target.get("bare", {}).get("throughput_rps")
+        for name, row in by_target.items():
+            ratio = f"{row['throughput_rps'] / bare:.0%}" if bare else "-"
+            lines.append(f"| {clients} | {name} | {row['throughput_rps']:.0f} | {ratio} | {row['p50_ms']:.1f} | "
+                         f"{row['p99_ms']:.1f} | {row['server_cpu_us_per_request']:.0f} | {row['errors']} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--clients", type=int, nargs="+", default=[64, 8])
+    p.add_argument("--seconds", type=float, default=5.0, help="measured seconds per round (after 1 s warm-up)")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--postgres", default=os.environ.get("TEACHD_BENCH_POSTGRES_URL"),
+                   help="a PostgreSQL database to benchmark on (a fresh schema is made and dropped)")
+    p.add_argument("--out", default="results/daemon_load.json")
+    args = p.parse_args(argv)
+    if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > CLIENT_CPU:
+        os.sched_setaffinity(0, {CLIENT_CPU})
+    env = {k: v for k, v in os.environ.items() if not k.startswith("TEACHD_")}
+    workdir = Path(tempfile.mkdtemp(prefix="teachd-bench-"))
+    targets: list[Target] = []
+    before = machine()
+    try:
+        targets.append(start_bare(workdir))
+        targets.append(start_teachd("sqlite", f"sqlite:///{workdir / 'bench.db'}", workdir, env))
+        if args.postgres:
+            url, drop = postgres_schema(args.postgres)
+            targets.append(start_teachd("postgres", url, workdir, env, cleanup=[drop]))
+        results = {c: measure(targets, c, args.seconds, args.rounds) for c in args.clients}
+    finally:
+        for t in targets:
+            t.stop()
+        shutil.rmtree(workdir, ignore_errors=True)
+    doc = {"machine_before": before, "machine_after": machine(), "seconds": args.seconds, "rounds": args.rounds,
+           "generator": "benchmarks.loadgen (asyncio streams + uvloop, closed loop, pinned to CPU 1)",
+           "results": {str(k): v for k, v in results.items()}}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(doc, indent=2))
+    print(table(results))
+    print(f"\nmachine: {before['cpus']} CPUs ({before['cpu_model']}); load average before "
+          f"{before['loadavg'][0]:.2f}, after {doc['machine_after']['loadavg'][0]:.2f}; raw: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
