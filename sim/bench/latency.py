@@ -8,6 +8,8 @@ A teacher that needs the true student state (the oracle) is timed on
 ``step_batch`` over a batch of one instead, after ``observe_students``. The
 teacher's compiled kernels are warmed up on a throwaway state first, so compile
 time is not counted. The process is single-threaded: the numbers are one core.
+``p50_ms`` etc. are wall-clock; ``cpu_*_ms`` are the thread's CPU time per
+decision, which on a shared machine shows the work apart from waiting for a core.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulat
     student = SequenceStudents(np.array([eps], dtype=np.float64), levels, np.array([seed]))
     state = t.init_batch(np.array([levels]), np.array([seed])) if needs_truth else t.init(levels, seed)
     times_ms: list[float] = []
+    cpu_ms: list[float] = []  # CPU time of this thread: the work on one core, whatever else the machine runs
     trained = False
     load_before = os.getloadavg()
     while len(times_ms) < decisions:
@@ -50,17 +53,21 @@ def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulat
         if level == levels and bool(student.trained(np.array([levels]))[0]):
             trained = True
             break
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         if needs_truth:
             state = t.observe_students(state, student.q, student.eps, student.lr)
             _, state = t.step_batch(state, outcomes)
         else:
             _, state = t.step(state, outcomes[0].tolist())
         times_ms.append((time.perf_counter() - t0) * 1000.0)
+        cpu_ms.append((time.thread_time() - c0) * 1000.0)
     a = np.array(times_ms) if times_ms else np.zeros(1)
+    c = np.array(cpu_ms) if cpu_ms else np.zeros(1)
     return {"teacher": teacher, "N": levels, "simulations": params.get("simulations"), "decisions": len(times_ms),
             "p50_ms": round(float(np.percentile(a, 50)), 3), "p99_ms": round(float(np.percentile(a, 99)), 3),
-            "max_ms": round(float(a.max()), 3), "mean_ms": round(float(a.mean()), 3), "eps": eps, "seed": seed,
+            "max_ms": round(float(a.max()), 3), "mean_ms": round(float(a.mean()), 3),
+            "cpu_p50_ms": round(float(np.percentile(c, 50)), 3), "cpu_p99_ms": round(float(np.percentile(c, 99)), 3),
+            "cpu_max_ms": round(float(c.max()), 3), "eps": eps, "seed": seed,
             "trained_within": trained, "path": "step_batch" if needs_truth else "json step",
             "machine": f"{_cpu_model()}, {os.cpu_count()} cores",
             "load_avg_before": [round(x, 2) for x in load_before],
