@@ -13,7 +13,9 @@ under departures):
   ``eps ~ U(eps_prior)`` = U(-5, 5), ``lr ~ U(lr_prior)`` = U(0, 1); the
   learning rate is inferred, the student reward R = 10 is assumed.
 * Actions: decrement, stay, increment (clipped to ``1..N``). A step simulates
-  ``episodes`` = 3 episodes of the learner at the new level.
+  ``episodes`` = 3 episodes of the learner at the new level. (A real block may
+  have any length: the belief update uses the block as observed; the search
+  assumes future blocks of ``episodes``.)
 * Reward R = 10, terminal, on reaching level N with log success probability
   above ``log_threshold`` = -0.05. Discount ``gamma`` = 0.95 (B.3: 0.9-0.95);
   simulations go as deep as ``gamma^depth > horizon_threshold`` (0.01: 90 steps
