@@ -34,8 +34,8 @@ def _envs(args) -> int:
             line += f" {r['reference_style_steps_per_s']:24.0f} {r['speedup_vs_reference_style']:7.0f}x"
         print(line)
     m = doc["machine"]
-    print(f"obs {args.size}x{args.size}x3, episodes <= {args.episode_steps} steps, one thread; "
-          f"{m['cpus']} CPUs, load average {m['load_avg']}")
+    print(f"obs {args.size}x{args.size}x3, episodes <= {args.episode_steps} steps, one thread, process CPU "
+          f"time, best of {args.repeats}; {m['cpus']} CPUs, load average {m['load_avg']}")
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(doc, indent=1))
@@ -69,7 +69,7 @@ def register(sub) -> None:
     p.add_argument("--baseline-steps", type=int, default=2_000, help="steps timed with the redraw baseline")
     p.add_argument("--episode-steps", type=int, default=200, help="episode length limit")
     p.add_argument("--size", type=int, default=160, help="observation side in pixels")
-    p.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    p.add_argument("--repeats", type=int, default=5, help="best of this many interleaved timings")
     p.add_argument("--reference-steps", type=int, default=400,
                    help="steps timed with the reference's algorithm, for context (0: skip)")
     p.set_defaults(func=_envs)

@@ -123,10 +123,7 @@ class TrackingEnv(gym.Env):
         self._t += 1
         self.path.append((x, y))
         sx, sy = self._start
-        renderer = self._renderer
-        renderer.move(x0 - sx, y0 - sy, x - sx, y - sy)
-        renderer.sniff(x - sx, y - sy, green_value(self._odour(x, y)))
-        obs = renderer.observe(x - sx, y - sy, k)
+        obs = self._renderer.advance(x0 - sx, y0 - sy, x - sx, y - sy, green_value(self._odour(x, y)), k)
         dx, dy = x - self._target[0], y - self._target[1]
         r = self.target_radius
         if self.target_shape == "box":

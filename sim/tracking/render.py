@@ -230,6 +230,24 @@ class IncrementalRenderer:
         e, grid = self._extent, self._grid
         return grid.view_at((math.floor(y) + e) * grid.side + math.floor(x) + e, heading)
 
+    def advance(self, x0: float, y0: float, x1: float, y1: float, green: int, heading: int) -> np.ndarray:
+        """``move``, ``sniff`` and ``observe`` in one call: the env's step (the hot path, so written flat)."""
+        e, grid = self._extent, self._grid
+        side, width, buf = grid.side, 3 * grid.k, self._bytes
+        for cx, cy in segment_cells(x0, y0, x1, y1):
+            at = ((cy + e) * side + cx + e) * width
+            for j in self._red_at:
+                buf[at + j] = 255
+        gx, gy = math.floor(x1) + e, math.floor(y1) + e
+        self._green[gy - PATCH:gy + PATCH + 1, gx - PATCH:gx + PATCH + 1] = green
+        self._touch(gx, gy)
+        rows = np.take(grid.flat[gy * side + gx + grid.lowest:], grid.tables[heading])
+        if grid.k == 1:
+            return rows.view(np.uint8).reshape(self.geometry.size, self.geometry.size, 3)
+        m = self.geometry.grid
+        return np.repeat(rows.view(np.uint8).reshape(m, 1, m * width), grid.k, axis=1).reshape(
+            self.geometry.size, self.geometry.size, 3)
+
 
 class RedrawRenderer:
     """The baseline: the same image, redrawn from the whole history at every step (spec 9).
@@ -255,6 +273,11 @@ class RedrawRenderer:
 
     def sniff(self, x, y, green) -> None:
         self._sniffs.append((x, y, green))
+
+    def advance(self, x0, y0, x1, y1, green, heading) -> np.ndarray:
+        self.move(x0, y0, x1, y1)
+        self.sniff(x1, y1, green)
+        return self.observe(x1, y1, heading)
 
     def observe(self, x: float, y: float, heading: int) -> np.ndarray:
         w, side = self._w, self._side
@@ -308,6 +331,11 @@ class ReferenceStyleRenderer:
 
     def sniff(self, x, y, green) -> None:
         self._sniffs.append((x, y, green))
+
+    def advance(self, x0, y0, x1, y1, green, heading) -> np.ndarray:
+        self.move(x0, y0, x1, y1)
+        self.sniff(x1, y1, green)
+        return self.observe(x1, y1, heading)
 
     def observe(self, x: float, y: float, heading: int) -> np.ndarray:
         n, half = self._n, self._n // 2
