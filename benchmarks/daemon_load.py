@@ -66,11 +66,10 @@ class Target:
             step()
 
 
-def _pinned(cpu: int):
-    def pin():
-        if hasattr(os, "sched_setaffinity") and os.cpu_count() and os.cpu_count() > cpu:
-            os.sched_setaffinity(0, {cpu})
-    return pin
+def _pin(pid: int, cpu: int) -> None:
+    """Pin a process that has just started (one thread yet: the ones it starts inherit the mask)."""
+    if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > cpu:
+        os.sched_setaffinity(pid, {cpu})
 
 
 def _wait_ready(url: str, process: subprocess.Popen, path: str = "/readyz", timeout_s: float = 60) -> None:
@@ -99,8 +98,8 @@ def start_bare(workdir: Path) -> Target:
     log = open(workdir / "bare.log", "wb")  # noqa: SIM115 - the child holds it for its lifetime
     proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "benchmarks.bare_app:app", "--host", "127.0.0.1",
                              "--port", str(port), "--no-access-log", "--log-level", "warning"],
-                            stdout=log, stderr=subprocess.STDOUT, preexec_fn=_pinned(SERVER_CPU),
-                            cwd=Path(__file__).resolve().parents[1])
+                            stdout=log, stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[1])
+    _pin(proc.pid, SERVER_CPU)
     url = f"http://127.0.0.1:{port}"
     _wait_ready(url, proc, "/docs")
     return Target("bare", url, None, proc)
@@ -112,7 +111,8 @@ def start_teachd(name: str, db_url: str, workdir: Path, env: dict, cleanup=()) -
     port = free_port()
     log = open(workdir / f"{name}.log", "wb")  # noqa: SIM115 - the child holds it for its lifetime
     proc = subprocess.Popen([*teachd_command(), "serve", "--host", "127.0.0.1", "--port", str(port), "--db", db_url],
-                            stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_pinned(SERVER_CPU))
+                            stdout=log, stderr=subprocess.STDOUT, env=env)
+    _pin(proc.pid, SERVER_CPU)
     url = f"http://127.0.0.1:{port}"
     _wait_ready(url, proc)
     return Target(name, url, key, proc, list(cleanup))
@@ -124,8 +124,8 @@ def postgres_schema(admin_url: str) -> tuple[str, callable]:
 
     u = make_url(admin_url)
     schema = f"teachd_bench_{uuid.uuid4().hex[:8]}"
-    conninfo = dict(host=u.host or "localhost", port=u.port or 5432, user=u.username, password=u.password,
-                    dbname=u.database, autocommit=True)
+    conninfo = {"host": u.host or "localhost", "port": u.port or 5432, "user": u.username,
+                "password": u.password, "dbname": u.database, "autocommit": True}
     with psycopg.connect(**conninfo) as conn:
         conn.execute(f'CREATE SCHEMA "{schema}"')
 
