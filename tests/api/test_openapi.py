@@ -8,6 +8,8 @@ from pathlib import Path
 import httpx
 import pytest
 import schemathesis
+from schemathesis import GenerationMode
+from schemathesis.core.parameters import ParameterLocation
 from schemathesis.specs.openapi import checks as openapi_checks
 
 from server.api.app import create_app
@@ -50,7 +52,9 @@ def live(request):
 
 
 schema = schemathesis.openapi.from_path(OPENAPI)
-schema.config.generation.update(max_examples=EXAMPLES)
+# Under CI the examples are the same every run (a failure there is reproducible, never a flake); elsewhere they
+# vary, so that every local run explores a little more.
+schema.config.generation.update(max_examples=EXAMPLES, deterministic=bool(os.environ.get("CI")))
 
 
 @schema.parametrize()
@@ -59,5 +63,9 @@ def test_the_daemon_keeps_to_its_contract(case, live):
     # documented, invalid input refused. Not checked: that every schema-valid body is accepted, because some
     # rules are the student's own and no schema can say them (a level within *this* student's curriculum,
     # parameters of *this* teacher), and those are refused with a 422 that names them.
-    case.call_and_validate(base_url=live.url, headers={"Authorization": f"Bearer {live.key}"},
+    headers = {"Authorization": f"Bearer {live.key}"}
+    component = case.meta.components.get(ParameterLocation.HEADER) if case.meta else None
+    if component is not None and component.mode == GenerationMode.NEGATIVE:
+        headers = {}  # a case that means to send invalid headers (no key, say): do not mend it
+    case.call_and_validate(base_url=live.url, headers=headers,
                            excluded_checks=[openapi_checks.positive_data_acceptance])
