@@ -16,6 +16,7 @@ import anyio.to_thread
 from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
+from .. import logs
 from ..config import Settings
 from ..store import DatabaseOptions, Principal, Store, display_url
 from . import problems
@@ -61,6 +62,8 @@ async def lifespan(app: FastAPI):
 def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
     """The app. ``store``: use this one (tests) instead of opening ``settings.db_url``."""
     settings = settings or Settings()
+    if not logging.getLogger().handlers:  # a worker process of `serve --workers N` starts with bare logging
+        logs.configure(settings.log_level)
     app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan,
                   summary="Teacher-as-a-service: report trial outcomes, get the next level.",
                   description="Errors are RFC 9457 problem details (application/problem+json). "

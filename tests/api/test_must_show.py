@@ -169,3 +169,32 @@ def test_replay_equals_the_snapshot_for_every_teacher(server, client):
     assert done.returncode == 0, done.stdout + done.stderr
     lines = done.stdout.strip().splitlines()
     assert len(lines) == len(teacher_names()) and all(": ok:" in line for line in lines), done.stdout
+
+
+@pytest.mark.postgres
+def test_many_worker_processes_on_postgresql_serialise_one_student():
+    """Four uvicorn workers, 24 clients, one student: the row lock orders the writers across processes."""
+    with serve("postgres", workers=4) as server:
+        sid = new_id("workers")
+        config = dict(ADAPTIVE, teacher={"name": "adaptive", "params": {"leaves": ["stay"] * 4}}, decide_every=1)
+        with TeachdClient(server.url, server.key) as c:
+            c.put_student(sid, **config)
+
+        async def one_client(k: int):
+            async with AsyncTeachdClient(server.url, server.key) as ac:
+                for i in range(5):
+                    await ac.post_trials(sid, [Trial(trial_id=f"w{k}-{i}", level=1, outcome="success" if (k + i) % 3
+                                                     else "failure")])
+
+        async def crowd():
+            await asyncio.gather(*(one_client(k) for k in range(24)))
+
+        asyncio.run(crowd())
+        with TeachdClient(server.url, server.key) as c:
+            assert c.get_student(sid).trial_count == 120
+        store = Store(server.db_url)
+        try:
+            report = store.replay(store.find_student(sid)[0][0], sid)
+            assert report.ok and report.decisions == 121, report.mismatches[:5]
+        finally:
+            store.close()
