@@ -48,7 +48,7 @@ def test_state_is_the_belief_as_float32_and_round_trips_through_json():
 def test_same_seed_and_simulation_count_give_the_same_decisions():
     a, sa = drive(make_teacher("pomcp", FAST), seed=7, blocks=10)
     b, sb = drive(make_teacher("pomcp", FAST), seed=7, blocks=10)
-    c, sc = drive(make_teacher("pomcp", FAST), seed=8, blocks=10)
+    _, sc = drive(make_teacher("pomcp", FAST), seed=8, blocks=10)
     assert a == b and sa == sb
     assert sc["fields"]["eps"] != sa["fields"]["eps"]
 
