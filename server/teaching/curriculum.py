@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -38,7 +39,7 @@ class ContinuousCurriculum(BaseModel):
     def _check(self):
         if self.high <= self.low:
             raise ValueError("high must exceed low")
-        if not 1 <= self.steps <= MAX_STEPS:
+        if not math.isfinite((self.high - self.low) / self.resolution) or not 1 <= self.steps <= MAX_STEPS:
             raise ValueError(f"(high - low) / resolution must be between 1 and {MAX_STEPS} grid steps")
         start = self.start if self.start is not None else self.low + self.increment
         if not self.low < start <= self.high:
