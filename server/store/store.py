@@ -5,8 +5,8 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 * **One transaction per call.** Every method either commits all it writes or
   nothing: a refusal (``StoreError``) or any failure leaves no row behind.
 * **Per-student serialisation.** Writes to one student run one at a time with
-  that student's rows locked (``Database.write``), and read the state under the
-  lock. Concurrent posts for one student therefore never lose an update, and
+  that student's rows locked (``writer``: row locks on PostgreSQL, the one
+  group-committing writer on SQLite), and read the state under the lock. Concurrent posts for one student therefore never lose an update, and
   their trials enter the transcript in one order, the order of ``seq``.
   Students never wait for one another on PostgreSQL.
 * **Idempotent trials.** A trial id already stored for the student is
@@ -319,7 +319,10 @@ class Store:
                 self._count(0, len(trials), [])
                 return TrialsPosted(0, len(trials), 0, [], _assignment(state["last"]))
             t0 = time.perf_counter()
-            observed = engine.observe(state, [TrialObservation(t.level, t.outcome) for t, _ in fresh])
+            try:
+                observed = engine.observe(state, [TrialObservation(t.level, t.outcome) for t, _ in fresh])
+            except StateError as exc:
+                raise Conflict(str(exc), code="state-format") from None
             metrics.ENGINE_SECONDS.labels(engine.config.teacher.name).observe(time.perf_counter() - t0)
             now = _now()
             base = state["trial_count"]
@@ -334,6 +337,7 @@ class Store:
             if observed.decisions:
                 self._hot.insert_decision.executemany(conn, [_decision_row(row.id, d, now) for d in observed.decisions])
             self._write_state(conn, row, observed.state, now)
+            # Counted when applied: a COMMIT that then fails (rare, and answered 503) is counted too.
             self._count(len(fresh), len(trials) - len(fresh), observed.decisions)
             return TrialsPosted(accepted=len(fresh), duplicates=len(trials) - len(fresh),
                                 counted=sum(v.counted for v in observed.verdicts),
@@ -489,7 +493,11 @@ class Store:
             if engine is not None:
                 self._engines.move_to_end(sha)
                 return engine
-        engine = Engine(StudentConfig.model_validate(config))
+        try:
+            engine = Engine(StudentConfig.model_validate(config))
+        except ValueError as exc:  # a stored config this version cannot run (a teacher removed, say)
+            raise Conflict(f"this version of teachd cannot run the student's stored config: {exc}",
+                           code="config-unsupported") from None
         with self._engines_lock:
             self._engines[sha] = engine
             while len(self._engines) > _ENGINE_CACHE_SIZE:
