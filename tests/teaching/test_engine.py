@@ -5,8 +5,15 @@ import random
 
 import pytest
 
-from server.teaching.engine import (ConfigError, Engine, Override, StateError, StudentConfig, TrialObservation,
-                                    resolve_config)
+from server.teaching.engine import (
+    ConfigError,
+    Engine,
+    Override,
+    StateError,
+    StudentConfig,
+    TrialObservation,
+    resolve_config,
+)
 
 T = TrialObservation
 
