@@ -29,7 +29,7 @@ def register_demo(sub) -> None:
     p.add_argument("--levels", type=int, default=8, help="curriculum length N")
     p.add_argument("--repeats", type=int, default=2, help="students per (teacher, eps)")
     p.add_argument("--budget", type=int, default=300, help="interactions per student at most")
-    p.add_argument("--pomcp-simulations", type=int, default=300, help="POMCP simulations per decision")
+    p.add_argument("--pomcp-simulations", type=int, default=2000, help="POMCP simulations per decision (its own default is 5000)")
     p.add_argument("--url", default=None, help="use this running daemon instead of starting one")
     p.add_argument("--key", default=os.environ.get("TEACHD_KEY"), help="API key for --url ($TEACHD_KEY)")
     p.set_defaults(func=demo)

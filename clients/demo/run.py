@@ -49,7 +49,7 @@ class DemoConfig:
     levels: int = 8
     repeats: int = 2
     budget: int = 300  # interactions per student at most
-    pomcp_simulations: int = 300  # POMCP's default is 5000: this keeps a decision near 5 ms
+    pomcp_simulations: int = 2000  # POMCP's default is 5000; 2000 keeps the demo near 20 s and still teaches eps = -2
     concurrency: int = 16
     prefix: str = "demo"
 
