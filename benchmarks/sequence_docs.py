@@ -186,7 +186,7 @@ def main() -> None:
     text = DOC.read_text() if DOC.exists() else "# Benchmarks\n"
     block = render()
     if BEGIN in text:
-        text = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
+        text = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.DOTALL)
     else:
         text = text.rstrip() + "\n\n" + block + "\n"
     DOC.write_text(text)

@@ -23,7 +23,7 @@ import argparse
 import json
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +46,7 @@ class SimulatedAnimal:
     trials_per_session: int = 120
     forgetting: float = 0.05
     rig_id: str = "rig-sim-1"
-    first_day: datetime = field(default_factory=lambda: datetime(2026, 1, 5, 9, 0, tzinfo=timezone.utc))
+    first_day: datetime = field(default_factory=lambda: datetime(2026, 1, 5, 9, 0, tzinfo=UTC))
     session: int = 0
     trial_index: int = 0
     q: np.ndarray = field(init=False)

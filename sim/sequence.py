@@ -32,8 +32,8 @@ class SequenceStudents:
     @classmethod
     def continuous(cls, eps, effective_length: int, seeds, resolution: float = 0.01, **kw) -> SequenceStudents:
         """The K-step student of thesis 5.1: ``length / dx`` steps of bias ``eps_dx``, ``K = 1 / dx``."""
-        steps = int(round(effective_length / resolution))
-        return cls(lm.continuous_eps(eps, resolution), steps, seeds, k_step=int(round(1 / resolution)), **kw)
+        steps = round(effective_length / resolution)
+        return cls(lm.continuous_eps(eps, resolution), steps, seeds, k_step=round(1 / resolution), **kw)
 
     @classmethod
     def heterogeneous(cls, mu, sigma, n_max: int, seeds, **kw) -> SequenceStudents:

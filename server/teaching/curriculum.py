@@ -48,7 +48,7 @@ class ContinuousCurriculum(BaseModel):
 
     @property
     def steps(self) -> int:
-        return int(round((self.high - self.low) / self.resolution))
+        return round((self.high - self.low) / self.resolution)
 
     def to_steps(self, difficulty: float) -> float:
         return (difficulty - self.low) / self.resolution
@@ -62,4 +62,4 @@ class ContinuousCurriculum(BaseModel):
         return self.increment / self.resolution
 
 
-Curriculum = Annotated[Union[DiscreteCurriculum, ContinuousCurriculum], Field(discriminator="kind")]
+Curriculum = Annotated[Union[DiscreteCurriculum, ContinuousCurriculum], Field(discriminator="kind")]  # noqa: UP007

@@ -115,7 +115,7 @@ class BetaWindowEstimator(Estimator):
 
     @property
     def k_low(self) -> int:
-        return int(math.floor(math.log(1 - self.config.conf) / math.log(self.config.tau) - 1))
+        return math.floor(math.log(1 - self.config.conf) / math.log(self.config.tau) - 1)
 
     @property
     def k_high(self) -> int:

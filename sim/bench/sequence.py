@@ -59,7 +59,7 @@ def run_teacher(name: str, levels, eps_values, repeats: int, cap_factor: int = 1
     teacher = make_teacher(name, teacher_params)
     if teacher.curriculum_kind == "continuous":
         # Thesis 5.1: effective length N on a grid of dx, start and increment one effective unit.
-        steps = int(round(1 / resolution))
+        steps = round(1 / resolution)
         students = SequenceStudents.continuous(eps_arr, n_max, seeds, resolution=resolution)
         n_arr = n_arr * steps
         state = teacher.init_batch(n_arr, seeds, start=np.full(len(runs), float(steps)),

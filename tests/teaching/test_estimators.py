@@ -7,8 +7,12 @@ import numpy as np
 import pytest
 
 from server.teaching import state as codec
-from server.teaching.estimators import (BetaWindowEstimator, EMAEstimator, ParticleFilterEstimator,
-                                        make_estimator)
+from server.teaching.estimators import (
+    BetaWindowEstimator,
+    EMAEstimator,
+    ParticleFilterEstimator,
+    make_estimator,
+)
 
 ONE = np.array([1])
 

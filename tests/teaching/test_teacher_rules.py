@@ -32,7 +32,7 @@ def test_incremental_never_goes_back():
 
 
 def test_incremental_graduates_on_the_final_level():
-    decisions, state = run(make_teacher("incremental"), [[1, 1, 1]] * 6, levels=1)
+    decisions, _ = run(make_teacher("incremental"), [[1, 1, 1]] * 6, levels=1)
     assert [d.action for d in decisions] == ["stay"] * 4 + ["graduate", "stay"]
     assert decisions[-1].graduated and decisions[-1].level == 1
 

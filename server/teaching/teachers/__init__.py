@@ -9,8 +9,12 @@ from .base import ACTIONS, BatchDecision, Decision, Teacher, TeacherConfig
 from .baselines import FinalTeacher, RandomTeacher
 from .continuous import THESIS_TREE, AdaptiveContinuousTeacher, IncrementalContinuousTeacher
 from .incremental import IncrementalTeacher
-from .matiisen import (MatiisenNaiveTeacher, MatiisenOnlineTeacher, MatiisenSamplingTeacher,
-                       MatiisenWindowTeacher)
+from .matiisen import (
+    MatiisenNaiveTeacher,
+    MatiisenOnlineTeacher,
+    MatiisenSamplingTeacher,
+    MatiisenWindowTeacher,
+)
 from .pomcp import PomcpTeacher
 
 TEACHERS: dict[str, type[Teacher]] = {
@@ -49,5 +53,14 @@ def make_teacher(name: str, params: dict | None = None, estimator: str | None = 
     return cls(params, estimator=estimator, estimator_params=estimator_params)
 
 
-__all__ = ["ACTIONS", "BatchDecision", "Decision", "PRESETS", "TEACHERS", "Teacher", "TeacherConfig",
-           "make_teacher", "register"]
+__all__ = [
+    "ACTIONS",
+    "PRESETS",
+    "TEACHERS",
+    "BatchDecision",
+    "Decision",
+    "Teacher",
+    "TeacherConfig",
+    "make_teacher",
+    "register",
+]

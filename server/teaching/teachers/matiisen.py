@@ -182,7 +182,7 @@ class MatiisenSamplingTeacher(Teacher):
         return state
 
     def _choose(self, state, seeds, n_levels, step):
-        b, n_max, k = state["rewards"].shape
+        _, n_max, k = state["rewards"].shape
         u = rng.uniform(rng.key(seeds, rng.STREAM_TEACHER, step), (n_max,))
         filled = state["filled"]
         pick = np.minimum((u * np.maximum(filled, 1)).astype(np.int64), np.maximum(filled - 1, 0))
