@@ -1303,11 +1303,21 @@ components:
           title: Trial Id
           description: 'the client''s id: a repeat is acknowledged, never applied twice'
         level:
-          type: integer
-          maximum: 100000.0
-          minimum: 1.0
+          anyOf:
+          - type: integer
+            maximum: 100000.0
+            minimum: 1.0
+          - type: 'null'
           title: Level
-          description: the level actually delivered
+          description: 'the level actually delivered (continuous curricula: the grid index); give level, difficulty or both'
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Difficulty
+          description: 'continuous curricula: the difficulty actually delivered; it counts at the nearest grid level round((difficulty
+            - low) / resolution), which must lie within the curriculum''s (low, high]; with level, both must name the same
+            grid level. Discrete curricula: send level instead'
         outcome:
           type: string
           enum:
@@ -1356,7 +1366,6 @@ components:
       type: object
       required:
       - trial_id
-      - level
       - outcome
       title: TrialCreate
       description: One trial as the rig ran it. Put any other field the rig records under ``params``.
@@ -1394,6 +1403,13 @@ components:
         level:
           type: integer
           title: Level
+          description: the grid level the trial ran at (from difficulty when only that was sent)
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Difficulty
+          description: 'continuous curricula: the difficulty as reported'
         outcome:
           type: string
           enum:

@@ -229,7 +229,8 @@ class TeachdClient(_Base):
         """Post trials in order; ids missing from dicts are made now, so retries resend the same ones."""
         return self._run(_Requests.post_trials(student_id, trials))
 
-    def post_trial(self, student_id: str, level: int, outcome: str, **fields: Any) -> TrialsPosted:
+    def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
+        """One trial; a continuous curriculum's may give ``level=None, difficulty=...``."""
         return self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
 
     def get_assignment(self, student_id: str) -> Assignment:
@@ -336,7 +337,7 @@ class AsyncTeachdClient(_Base):
     async def post_trials(self, student_id: str, trials: Iterable[TrialLike]) -> TrialsPosted:
         return await self._run(_Requests.post_trials(student_id, trials))
 
-    async def post_trial(self, student_id: str, level: int, outcome: str, **fields: Any) -> TrialsPosted:
+    async def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
         return await self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
 
     async def get_assignment(self, student_id: str) -> Assignment:

@@ -23,9 +23,12 @@ def _time(value: str | None) -> datetime | None:
 
 @dataclass(frozen=True)
 class Trial:
-    """One trial as run. ``trial_id`` is made (a UUID) when not given, once, so every retry sends the same."""
+    """One trial as run. ``trial_id`` is made (a UUID) when not given, once, so every retry sends the same.
 
-    level: int
+    A continuous curriculum's trial reports the ``difficulty`` delivered (``level=None``, or the level too).
+    """
+
+    level: int | None
     outcome: Outcome
     trial_id: str = field(default_factory=lambda: uuid.uuid4().hex)
     started_at: datetime | str | None = None
@@ -33,14 +36,17 @@ class Trial:
     response_time_s: float | None = None
     rig_id: str | None = None
     params: dict[str, Any] | None = None
+    difficulty: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        doc: dict[str, Any] = {"trial_id": self.trial_id, "level": self.level, "outcome": self.outcome}
+        doc: dict[str, Any] = {"trial_id": self.trial_id, "outcome": self.outcome}
+        if self.level is not None:
+            doc["level"] = self.level
         for name in ("started_at", "ended_at"):
             value = getattr(self, name)
             if value is not None:
                 doc[name] = value.isoformat() if isinstance(value, datetime) else value
-        for name in ("response_time_s", "rig_id", "params"):
+        for name in ("response_time_s", "rig_id", "params", "difficulty"):
             value = getattr(self, name)
             if value is not None:
                 doc[name] = value
@@ -104,6 +110,7 @@ class TrialRecord:
     response_time_s: float | None = None
     rig_id: str | None = None
     params: dict[str, Any] | None = None
+    difficulty: float | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> TrialRecord:

@@ -77,7 +77,7 @@ def register(sub) -> None:
     g.add_argument("--level-file", default=None, help="write the current level here, atomically ({subject}: "
                    "one file per subject)")
     g.add_argument("--level-command", default=None,
-                   help="run this with each new level: {level} {subject} {decision} {seq}")
+                   help="run this with each new level: {level} {subject} {decision} {seq} {difficulty}")
     g.add_argument("--stdout", action="store_true", help="a line per level on stdout (the default when no "
                    "other output is given)")
     g.add_argument("--json", action="store_true", help="outputs carry the whole assignment as JSON")

@@ -19,6 +19,9 @@ outcome        ``outcome`` (success / failure / omission / abort and the usual
 level          level, stage, training_phase, step, current_stage_actual
                (the level the trial *ran at*; ``level_offset`` maps a rig's
                0-based stages onto teachd's 1-based levels)
+difficulty     difficulty, difficulty_delivered, task_difficulty (continuous
+               curricula: the difficulty the trial ran at, a number; sent as
+               the trial's ``difficulty``, the daemon finds its grid level)
 start / stop   start_time, TrialStartTimestamp, TRIAL_START, trial_start_time,
                started_at / stop_time, TRIAL_END, trial_end_time, end_time, ended_at
 response time  response_time, response_time_s, rt (seconds)
@@ -35,8 +38,10 @@ SHA-256: still stable, and the original is kept in ``params.session_id``.
 What is refused and what is tolerated (``RecordError`` says which field and
 what to do):
 
-* refused: a missing or unusable subject, session, trial index, outcome or
-  level. Without them the trial cannot be identified or counted.
+* refused: a missing or unusable subject, session, trial index or outcome,
+  and a record with neither a usable level nor a usable difficulty (an
+  unusable one of either is refused too). Without them the trial cannot be
+  identified or counted.
 * tolerated: an unusable optional field (a time that is not a time, a negative
   response time). The trial still counts; the typed field is left empty, the
   raw value is kept in ``params`` and the problem is listed in
@@ -77,6 +82,7 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "feedback": ("feedbackType", "trial_feedback_type", "feedback_type"),
     "choice": ("choice", "response_side"),
     "level": ("level", "stage", "training_phase", "step", "current_stage_actual", "level_delivered"),
+    "difficulty": ("difficulty", "difficulty_delivered", "task_difficulty"),
     "start": ("start_time", "TrialStartTimestamp", "TRIAL_START", "trial_start_time", "started_at"),
     "stop": ("stop_time", "TRIAL_END", "trial_end_time", "end_time", "ended_at"),
     "response_time": ("response_time", "response_time_s", "rt"),
@@ -129,8 +135,13 @@ class RigTrial:
     warnings: tuple[str, ...] = field(default=())
 
     @property
-    def level(self) -> int:
-        return int(self.body["level"])
+    def level(self) -> int | None:
+        """The level reported (None for a trial that reports only its difficulty)."""
+        return None if self.body.get("level") is None else int(self.body["level"])
+
+    @property
+    def difficulty(self) -> float | None:
+        return self.body.get("difficulty")
 
     @property
     def outcome(self) -> str:
@@ -190,9 +201,14 @@ def parse_record(raw: dict[str, Any], options: RecordOptions = RecordOptions()) 
     session_name, session = f.get("session")
     trial_id = _trial_id(f, session, index_name, index, params)
     outcome = _outcome(f, params)
-    level = _level(f, options, params)
+    difficulty = _difficulty(f)
+    level = _level(f, options, params, required=difficulty is None)
 
-    body: dict[str, Any] = {"trial_id": trial_id, "level": level, "outcome": outcome}
+    body: dict[str, Any] = {"trial_id": trial_id, "outcome": outcome}
+    if level is not None:
+        body["level"] = level
+    if difficulty is not None:
+        body["difficulty"] = difficulty
     for kind, key in (("start", "started_at"), ("stop", "ended_at")):
         name, value = f.get(kind)
         if name is not None:
@@ -295,11 +311,24 @@ def _outcome(f: _Fields, params: dict[str, Any]) -> str:
                       "feedbackType (+1/-1)", "outcome")
 
 
-def _level(f: _Fields, options: RecordOptions, params: dict[str, Any]) -> int:
+def _difficulty(f: _Fields) -> float | None:
+    name, value = f.get("difficulty")
+    if name is None:
+        return None
+    number = _number(value)
+    if number is None:
+        raise RecordError(f"{name} {value!r} is not a difficulty (a finite number)", "difficulty")
+    return number
+
+
+def _level(f: _Fields, options: RecordOptions, params: dict[str, Any], required: bool = True) -> int | None:
     name, value = f.get("level")
     if name is None:
+        if not required:
+            return None
         raise RecordError("no level: give the level the trial ran at as level (or stage, training_phase, step, "
-                          "current_stage_actual); the teacher counts a trial only on the level it assigned", "level")
+                          "current_stage_actual), or for a continuous curriculum the difficulty it ran at as "
+                          "difficulty; the teacher counts a trial only on the level it assigned", "level")
     number = _as_int(value)
     if number is None:
         raise RecordError(f"{name} {value!r} is not a level (an integer)", "level")

@@ -267,7 +267,8 @@ class Rig:
         return RigAssignment(subject_id=subject_id, level=int(doc["level"]) - self.options.level_offset,
                              decision=doc.get("decision"), seq=doc.get("seq"),
                              graduated=bool(doc.get("graduated", False)), estimate=dict(doc.get("estimate") or {}),
-                             trial_count=doc.get("trial_count"), after_trial=after, stale=stale)
+                             trial_count=doc.get("trial_count"), after_trial=after, stale=stale,
+                             difficulty=doc.get("difficulty"), increment=doc.get("increment"))
 
     def _emit(self, a: RigAssignment) -> None:
         if self.on_change_only and self._emitted.get(a.subject_id, object()) == a.level:

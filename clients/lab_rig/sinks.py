@@ -6,15 +6,18 @@ goes on (the assignment is also kept in the spool, and the next one is sent
 again in full).
 
 * ``LineSink``: one line per assignment on a stream: the level alone
-  (``"3"``), or with ``as_json`` the whole assignment as one JSON object.
-* ``FileSink``: the file holds the current level (or JSON) and nothing else.
+  (``"3"``; for a continuous curriculum the difficulty to run, ``"0.42"``),
+  or with ``as_json`` the whole assignment as one JSON object.
+* ``FileSink``: the file holds the current level (the difficulty for a
+  continuous curriculum; or JSON) and nothing else.
   Written atomically (a temporary file in the same directory, fsync'd, then
   renamed over the old one, then the directory fsync'd), so rig software that
   reads it at any moment sees the old level or the new one, never half a
   file. ``{subject}`` in the path gives one file per subject.
 * ``CommandSink``: runs a command with ``{level}``, ``{subject}``,
-  ``{decision}`` and ``{seq}`` put into its arguments (no shell: a subject
-  id cannot inject anything), with ``TEACHD_LEVEL``, ``TEACHD_SUBJECT``,
+  ``{decision}``, ``{seq}`` and ``{difficulty}`` (empty for a discrete
+  curriculum) put into its arguments (no shell: a subject id cannot inject
+  anything), with ``TEACHD_LEVEL``, ``TEACHD_DIFFICULTY``, ``TEACHD_SUBJECT``,
   ``TEACHD_DECISION`` and ``TEACHD_ASSIGNMENT`` (JSON) in its environment,
   and a timeout.
 """
@@ -42,7 +45,9 @@ class RigAssignment:
 
     ``stale``: the daemon could not be reached; this is the last assignment it
     gave (or none yet: ``level`` is None). ``after_trial``: the last trial id
-    the daemon had acknowledged when it answered.
+    the daemon had acknowledged when it answered. ``difficulty`` and
+    ``increment``: a continuous curriculum's difficulty to run (of ``level``,
+    the grid index) and the teacher's current increment; None otherwise.
     """
 
     subject_id: str
@@ -54,12 +59,16 @@ class RigAssignment:
     trial_count: int | None = None
     after_trial: str | None = None
     stale: bool = False
+    difficulty: float | None = None
+    increment: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     def text(self, as_json: bool) -> str:
-        return json.dumps(self.as_dict(), separators=(",", ":"), allow_nan=False) if as_json else str(self.level)
+        if as_json:
+            return json.dumps(self.as_dict(), separators=(",", ":"), allow_nan=False)
+        return str(self.level) if self.difficulty is None else f"{self.difficulty:.12g}"
 
 
 class Sink(ABC):
@@ -134,9 +143,11 @@ class CommandSink(Sink):
 
     def _emit(self, a: RigAssignment) -> None:
         values = {"level": "" if a.level is None else str(a.level), "subject": a.subject_id,
-                  "decision": a.decision or "", "seq": "" if a.seq is None else str(a.seq)}
+                  "decision": a.decision or "", "seq": "" if a.seq is None else str(a.seq),
+                  "difficulty": "" if a.difficulty is None else f"{a.difficulty:.12g}"}
         argv = [_fill(arg, values) for arg in self.argv]
-        env = {**os.environ, "TEACHD_LEVEL": values["level"], "TEACHD_SUBJECT": a.subject_id,
+        env = {**os.environ, "TEACHD_LEVEL": values["level"], "TEACHD_DIFFICULTY": values["difficulty"],
+               "TEACHD_SUBJECT": a.subject_id,
                "TEACHD_DECISION": values["decision"], "TEACHD_ASSIGNMENT": a.text(True)}
         try:
             done = subprocess.run(argv, check=False, env=env, timeout=self.timeout_s, capture_output=True, text=True)

@@ -109,7 +109,10 @@ class Trial(Base):
     trial_id: Mapped[str] = mapped_column(String(128))
     #: sha256 of the trial's canonical body: a repeated id with another body is refused.
     body_sha256: Mapped[str] = mapped_column(String(64))
+    #: The grid level the trial ran at (from ``difficulty`` when only that was reported).
     level: Mapped[int] = mapped_column(Integer)
+    #: Continuous curricula: the difficulty exactly as reported (null when only a level was).
+    difficulty: Mapped[float | None] = mapped_column(Float)
     outcome: Mapped[str] = mapped_column(String(16))
     verdict: Mapped[str] = mapped_column(String(16))
     assigned_level: Mapped[int] = mapped_column(Integer)

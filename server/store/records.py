@@ -50,23 +50,33 @@ class CreatedKey:
 
 @dataclass(frozen=True)
 class NewTrial:
-    """A trial as a client reports it. ``outcome`` is one of ``engine.OUTCOMES``."""
+    """A trial as a client reports it. ``outcome`` is one of ``engine.OUTCOMES``.
+
+    ``level`` and/or ``difficulty`` (continuous curricula: the difficulty
+    delivered): the store resolves them to the grid level (``Engine.trial_level``).
+    """
 
     trial_id: str
-    level: int
+    level: int | None
     outcome: str
     started_at: datetime | None = None
     ended_at: datetime | None = None
     response_time_s: float | None = None
     rig_id: str | None = None
     params: dict[str, Any] | None = None
+    difficulty: float | None = None
 
     def body_sha256(self) -> str:
-        """Hash of everything the client sent: the same id with another body is a conflict."""
-        return sha256_of({
-            "trial_id": self.trial_id, "level": self.level, "outcome": self.outcome,
-            "started_at": _iso(self.started_at), "ended_at": _iso(self.ended_at),
-            "response_time_s": self.response_time_s, "rig_id": self.rig_id, "params": self.params})
+        """Hash of everything the client sent: the same id with another body is a conflict.
+
+        ``difficulty`` enters only when given, so a level-only body hashes as it always has.
+        """
+        body = {"trial_id": self.trial_id, "level": self.level, "outcome": self.outcome,
+                "started_at": _iso(self.started_at), "ended_at": _iso(self.ended_at),
+                "response_time_s": self.response_time_s, "rig_id": self.rig_id, "params": self.params}
+        if self.difficulty is not None:
+            body["difficulty"] = self.difficulty
+        return sha256_of(body)
 
 
 def _iso(value: datetime | None) -> str | None:
@@ -107,6 +117,7 @@ class TrialRecord:
     seq: int
     trial_id: str
     level: int
+    difficulty: float | None  # as reported (continuous curricula); level is its grid index
     outcome: str
     verdict: str
     assigned_level: int

@@ -27,10 +27,12 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import replace
 from datetime import UTC, datetime
 from threading import Lock
 from typing import Any, NamedTuple, TypeVar
@@ -287,6 +289,10 @@ class Store:
         """``post_trials`` as a transaction function (the batch is checked for repeats now)."""
         if not trials:
             raise InvalidInput("trials: send at least one trial")
+        for i, t in enumerate(trials):
+            if t.difficulty is not None and not math.isfinite(t.difficulty):
+                raise InvalidInput(f"trials[{i}].difficulty: {t.difficulty} is not a finite number; report the "
+                                   "difficulty delivered")
         batch = _dedupe_batch(trials)
         submitted = time.perf_counter()
 
@@ -296,17 +302,14 @@ class Store:
             if row.archived_at is not None:
                 raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
             engine = self._engine_for(conn, row)
-            for i, (trial, _) in enumerate(batch):
-                if not 1 <= trial.level <= engine.levels:
-                    raise InvalidInput(f"trials[{i}].level: {trial.level} is outside this student's levels "
-                                       f"1..{engine.levels}")
+            resolved = _resolve_levels(engine, batch)
             if len(batch) == 1:  # the common case; an expanding IN is compiled afresh on every call
                 stored = dict(self._hot.known_trial.all(conn, {"pk": row.id, "trial_id": batch[0][0].trial_id}))
             else:
                 stored = dict(conn.execute(_SELECT_KNOWN_TRIALS,
                                            {"pk": row.id, "ids": [t.trial_id for t, _ in batch]}).all())
             fresh: list[tuple[NewTrial, str]] = []
-            for trial, digest in batch:
+            for trial, digest in resolved:
                 known = stored.get(trial.trial_id)
                 if known is None:
                     fresh.append((trial, digest))
@@ -328,7 +331,7 @@ class Store:
             base = state["trial_count"]
             rows = [
                 {"student_pk": row.id, "seq": base + i + 1, "trial_id": t.trial_id,
-                 "body_sha256": digest, "level": t.level, "outcome": t.outcome,
+                 "body_sha256": digest, "level": t.level, "difficulty": t.difficulty, "outcome": t.outcome,
                  "verdict": v.verdict, "assigned_level": v.assigned_level, "started_at": t.started_at,
                  "ended_at": t.ended_at, "response_time_s": t.response_time_s, "rig_id": t.rig_id,
                  "params": t.params, "received_at": now}
@@ -561,7 +564,7 @@ _ASSIGNMENT_COLUMNS = [D.c.level.label("a_level"), D.c.action.label("a_action"),
                        D.c.seq.label("a_seq"), D.c.graduated.label("a_graduated"),
                        D.c.trial_count.label("a_trial_count"), D.c.reason.label("a_reason"),
                        D.c.difficulty.label("a_difficulty"), D.c.increment.label("a_increment")]
-_TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.level, T.c.outcome, T.c.verdict, T.c.assigned_level, T.c.started_at,
+_TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict, T.c.assigned_level, T.c.started_at,
                   T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params, T.c.received_at]
 _DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
                      D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at]
@@ -649,6 +652,21 @@ def _dedupe_batch(trials: Sequence[NewTrial]) -> list[tuple[NewTrial, str]]:
         elif known != digest:
             raise Conflict(f"trials[{i}]: trial_id {trial.trial_id!r} appears twice in this batch with different "
                            "bodies", code="trial-id-reused")
+    return out
+
+
+def _resolve_levels(engine: Engine, batch: list[tuple[NewTrial, str]]) -> list[tuple[NewTrial, str]]:
+    """Each trial with the grid level it ran at (from its level and/or difficulty); the digest is unchanged
+    (it hashes what the client sent). ``InvalidInput`` names the first bad trial, before anything is written."""
+    out = []
+    for i, (trial, digest) in enumerate(batch):
+        try:
+            level = engine.trial_level(trial.level, trial.difficulty)
+        except ValueError as exc:
+            message = str(exc)
+            where = f"trials[{i}]." if message.startswith(("level:", "difficulty:")) else f"trials[{i}]: "
+            raise InvalidInput(where + message) from None
+        out.append((trial if level == trial.level else replace(trial, level=level), digest))
     return out
 
 

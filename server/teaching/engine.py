@@ -19,7 +19,9 @@ Rules, in the order the engine applies them to each trial:
    manual choice on the rig) is recorded and never counted: its outcome says
    nothing about the assigned level, which is what the estimator and teacher
    estimate. Verdict ``off_level``. To move the student to the level a rig is
-   really running, POST an override.
+   really running, POST an override. A continuous curriculum's trial may
+   report its difficulty instead: ``Engine.trial_level`` maps it to the
+   nearest grid level, and the caller stores and passes that level.
 2. **Outcome.** ``success`` counts 1 and ``failure`` 0; ``omission`` and
    ``abort`` count 0 only when ``count_omission`` / ``count_abort`` say so,
    otherwise they are recorded and not counted (verdict ``not_counted``).
@@ -248,6 +250,36 @@ class Engine:
         """Number of levels (grid points of a continuous curriculum): assignments are 1..levels."""
         curriculum = self.config.curriculum
         return curriculum.levels if curriculum.kind == "discrete" else curriculum.steps
+
+    def trial_level(self, level: int | None, difficulty: float | None) -> int:
+        """The grid level a trial ran at, from what it reports: ``level``, ``difficulty`` or both.
+
+        A continuous curriculum's difficulty maps to the nearest grid index
+        ``round((difficulty - low) / resolution)``, which must lie in
+        ``1..steps`` (the difficulty within half a grid step of ``(low, high]``);
+        both given must name the same index. A discrete curriculum takes levels
+        only. ``ValueError`` names the field and what to send instead.
+        """
+        curriculum = self.config.curriculum
+        if level is None and difficulty is None:
+            raise ValueError("give level or difficulty (the level or the difficulty the trial ran at)")
+        if difficulty is not None:
+            if curriculum.kind == "discrete":
+                raise ValueError(f"difficulty: this student's curriculum is discrete: report level "
+                                 f"(1..{self.levels}), not difficulty")
+            steps = curriculum.to_steps(difficulty) if math.isfinite(difficulty) else math.nan
+            grid = round(steps) if math.isfinite(steps) else 0  # a huge difficulty: outside, not OverflowError
+            if not 1 <= grid <= self.levels:
+                raise ValueError(f"difficulty: {difficulty:g} is outside this student's range "
+                                 f"({curriculum.low:g}, {curriculum.high:g}] (grid step {curriculum.resolution:g}): "
+                                 "report the difficulty the rig delivered")
+            if level is not None and level != grid:
+                raise ValueError(f"level {level} and difficulty {difficulty:g} (grid level {grid}) disagree: send "
+                                 "the difficulty alone, or a level and difficulty of the same grid point")
+            return grid
+        if not 1 <= level <= self.levels:
+            raise ValueError(f"level: {level} is outside this student's levels 1..{self.levels}")
+        return level
 
     def start(self) -> tuple[DecisionRecord, dict[str, Any]]:
         """Decision 0 (the first assignment) and the state before any trial."""

@@ -151,6 +151,64 @@ def test_a_level_outside_the_curriculum_is_refused_and_writes_nothing(store, ten
     assert count_rows(store, "trials") == 0
 
 
+def continuous_config(**extra) -> StudentConfig:
+    return StudentConfig.model_validate({"curriculum": {"kind": "continuous", "high": 3, "resolution": 0.01,
+                                                        "increment": 1},
+                                         "teacher": {"name": "adaptive-cont"}, "seed": 5, **extra})
+
+
+def test_a_continuous_trial_reports_its_difficulty_and_counts_at_its_grid_level(store, tenant):
+    store.put_student(tenant, "c1", continuous_config(), {})
+    first = store.get_assignment(tenant, "c1")
+    assert first.difficulty == 1.0 and first.increment == 1.0 and first.level == 100
+    batch = [trial("a", level=None, difficulty=1.0), trial("b", level=100, difficulty=0.996),
+             trial("c", level=None, difficulty=1.004, outcome="failure")]
+    r = store.post_trials(tenant, "c1", batch)
+    assert r.counted == 3 and len(r.decisions) == 1
+    assert r.decisions[0].difficulty is not None and r.assignment.increment is not None
+    stored = store.list_trials(tenant, "c1").items
+    assert [(t.level, t.difficulty, t.verdict) for t in stored] == [(100, 1.0, "counted"), (100, 0.996, "counted"),
+                                                                    (100, 1.004, "counted")]
+    assert store.post_trials(tenant, "c1", batch).duplicates == 3  # the difficulty is part of the body's hash
+    with pytest.raises(Conflict, match="'a'"):
+        store.post_trials(tenant, "c1", [trial("a", level=None, difficulty=1.001)])
+    assert store.replay(tenant, "c1").ok
+
+
+@pytest.mark.parametrize("bad, message", [
+    (trial("x", level=None), r"trials\[1\]: give level or difficulty"),
+    (trial("x", level=None, difficulty=3.006), r"trials\[1\].difficulty: 3.006 is outside .*\(0, 3\]"),
+    (trial("x", level=None, difficulty=0.004), r"trials\[1\].difficulty: 0.004 is outside"),
+    (trial("x", level=None, difficulty=-1e308), r"trials\[1\].difficulty: .* is outside"),
+    (trial("x", level=None, difficulty=float("inf")), r"trials\[1\].difficulty: inf is not a finite number"),
+    (trial("x", level=99, difficulty=1.0), r"trials\[1\]: level 99 and difficulty 1 \(grid level 100\) disagree"),
+    (trial("x", level=301), r"trials\[1\].level: 301 is outside"),
+])
+def test_an_unusable_difficulty_is_refused_naming_the_trial_and_writes_nothing(store, tenant, bad, message):
+    store.put_student(tenant, "c1", continuous_config(), {})
+    with pytest.raises(InvalidInput, match=message):
+        store.post_trials(tenant, "c1", [trial("ok", level=None, difficulty=1.0), bad])
+    assert count_rows(store, "trials") == 0 and store.get_student(tenant, "c1").version == 1
+
+
+def test_a_discrete_student_refuses_a_difficulty(store, tenant):
+    store.put_student(tenant, "m1", config(levels=5), {})
+    with pytest.raises(InvalidInput, match=r"trials\[0\].difficulty: this student's curriculum is discrete: "
+                       "report level"):
+        store.post_trials(tenant, "m1", [trial("t1", level=1, difficulty=0.5)])
+    assert count_rows(store, "trials") == 0
+
+
+def test_a_level_only_body_hashes_as_before_difficulty_existed():
+    from server.store.records import sha256_of
+
+    t = trial("t1", level=2, outcome="failure", response_time_s=0.5, params={"k": 1})
+    assert t.body_sha256() == sha256_of({"trial_id": "t1", "level": 2, "outcome": "failure", "started_at": None,
+                                         "ended_at": None, "response_time_s": 0.5, "rig_id": None,
+                                         "params": {"k": 1}})
+    assert trial("t1", level=2, difficulty=0.02).body_sha256() != trial("t1", level=2).body_sha256()
+
+
 def test_engine_rules_block_counting_and_off_level(store, tenant):
     store.put_student(tenant, "m1", config(count_omission=False), {})
     r = store.post_trials(tenant, "m1", [trial("a"), trial("b", level=3), trial("c", outcome="omission"),

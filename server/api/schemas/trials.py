@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ...store import NewTrial, TrialRecord, TrialsPosted
 from ...teaching.engine import OUTCOMES, VERDICTS
@@ -23,7 +23,12 @@ class TrialCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     trial_id: ClientId = Field(..., description="the client's id: a repeat is acknowledged, never applied twice")
-    level: int = Field(..., ge=1, le=100_000, description="the level actually delivered")
+    level: int | None = Field(None, ge=1, le=100_000, description="the level actually delivered (continuous "
+                              "curricula: the grid index); give level, difficulty or both")
+    difficulty: float | None = Field(
+        None, allow_inf_nan=False, description="continuous curricula: the difficulty actually delivered; it counts "
+        "at the nearest grid level round((difficulty - low) / resolution), which must lie within the curriculum's "
+        "(low, high]; with level, both must name the same grid level. Discrete curricula: send level instead")
     outcome: Outcome = Field(..., description="success, failure, omission (no response) or abort; the student's "
                              "config says whether omission and abort count as failures")
     started_at: UtcDatetime | None = Field(None, description="ISO 8601; without a zone, UTC")
@@ -32,10 +37,17 @@ class TrialCreate(BaseModel):
     rig_id: Text | None = Field(None, min_length=1, max_length=128)
     params: JsonObject | None = Field(None, description="free JSON object (stimulus, reward, ...), stored verbatim")
 
+    @model_validator(mode="after")
+    def _level_or_difficulty(self) -> TrialCreate:
+        if self.level is None and self.difficulty is None:
+            raise ValueError("give level or difficulty: the level (discrete curricula) or the difficulty "
+                             "(continuous ones) the trial ran at")
+        return self
+
     def record(self) -> NewTrial:
         return NewTrial(trial_id=self.trial_id, level=self.level, outcome=self.outcome, started_at=self.started_at,
                         ended_at=self.ended_at, response_time_s=self.response_time_s, rig_id=self.rig_id,
-                        params=self.params)
+                        params=self.params, difficulty=self.difficulty)
 
 
 class TrialBatch(BaseModel):
@@ -61,7 +73,8 @@ class TrialsPostedPublic(BaseModel):
 class TrialPublic(BaseModel):
     seq: int = Field(..., description="position in the transcript, from 1")
     trial_id: str
-    level: int
+    level: int = Field(..., description="the grid level the trial ran at (from difficulty when only that was sent)")
+    difficulty: float | None = Field(None, description="continuous curricula: the difficulty as reported")
     outcome: Outcome
     verdict: Verdict = Field(..., description="counted; off_level (run at a level other than the assignment); "
                              "not_counted (an omission or abort the config does not count)")
@@ -75,7 +88,7 @@ class TrialPublic(BaseModel):
 
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
-        return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, outcome=t.outcome, verdict=t.verdict,
+        return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, difficulty=t.difficulty, outcome=t.outcome, verdict=t.verdict,
                    assigned_level=t.assigned_level, started_at=t.started_at, ended_at=t.ended_at,
                    response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at)
 

@@ -75,6 +75,7 @@ def upgrade() -> None:
         sa.Column("trial_id", sa.String(128), nullable=False),
         sa.Column("body_sha256", sa.String(64), nullable=False),
         sa.Column("level", sa.Integer(), nullable=False),
+        sa.Column("difficulty", sa.Float()),
         sa.Column("outcome", sa.String(16), nullable=False),
         sa.Column("verdict", sa.String(16), nullable=False),
         sa.Column("assigned_level", sa.Integer(), nullable=False),
