@@ -27,6 +27,7 @@ text says "distance"; spec 10.9).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -83,7 +84,9 @@ class Trail:
     def __post_init__(self):
         self.cutoff = math.sqrt(_ODOUR_CUTOFF * self.width)
         self._own = _buckets(self.emitting, self.cutoff)
-        self._near: dict[tuple[int, int], np.ndarray | None] = {}  # filled as the agent visits buckets
+        # Buckets with an emitting point in their 3 x 3 neighbourhood; elsewhere the odour is 0 at once.
+        self._smelly = {(kx + i, ky + j) for kx, ky in self._own for i in (-1, 0, 1) for j in (-1, 0, 1)}
+        self._near: dict[tuple[int, int], np.ndarray] = {}  # filled as the agent visits smelly buckets
         self._tree: cKDTree | None = None
 
     @property
@@ -98,15 +101,15 @@ class Trail:
         """Odour concentration in [0, 1] at one point."""
         c = self.cutoff
         key = (math.floor(x / c), math.floor(y / c))
-        try:
-            cand = self._near[key]
-        except KeyError:
-            cand = self._near[key] = _neighbourhood(self._own, key)
-        if cand is None:
+        if key not in self._smelly:
             return 0.0
-        dx = cand[0] - x
-        dy = cand[1] - y
-        d2 = float((dx * dx + dy * dy).min())
+        cand = self._near.get(key)
+        if cand is None:
+            cand = self._near[key] = _neighbourhood(self._own, key, c)
+        # |q - p|^2 = |q|^2 - 2 q.p + |p|^2 over the candidates p, as one product (numpy calls, not
+        # arithmetic, are what a single query costs); coordinates are relative to the bucket's corner.
+        qx, qy = x - key[0] * c, y - key[1] * c
+        d2 = float((cand @ (-2.0 * qx, -2.0 * qy, 1.0)).min()) + qx * qx + qy * qy
         return math.exp(-d2 / self.width) if d2 < _ODOUR_CUTOFF * self.width else 0.0
 
     def odour_field(self, xy: np.ndarray) -> np.ndarray:
@@ -122,23 +125,31 @@ class Trail:
 
 
 def _buckets(points: np.ndarray, size: float) -> dict[tuple[int, int], np.ndarray]:
-    """Bucket key -> (k, 2) the points in that square bucket of side ``size``."""
+    """Bucket key -> (k, 2) the points in that square bucket of side ``size``.
+
+    A trail is a path: it stays in a bucket for a run of consecutive points, so
+    grouping runs (a few dozen) is cheaper than sorting every point.
+    """
     if len(points) == 0:
         return {}
     keys = np.floor(points / size).astype(np.int64)
-    code = keys[:, 0] * (1 << 32) + keys[:, 1]  # one sortable integer per bucket
-    order = np.argsort(code, kind="stable")
-    code, keys, pts = code[order], keys[order], points[order]
-    start = np.flatnonzero(np.diff(code, prepend=code[0] - 1))
-    stop = np.append(start[1:], len(code))
-    return {(int(keys[a, 0]), int(keys[a, 1])): pts[a:b] for a, b in zip(start, stop, strict=True)}
+    starts = np.flatnonzero(np.any(keys[1:] != keys[:-1], axis=1)) + 1
+    bounds = [0, *starts.tolist(), len(points)]
+    runs: dict[tuple[int, int], list[np.ndarray]] = {}
+    for a, b in itertools.pairwise(bounds):
+        runs.setdefault((int(keys[a, 0]), int(keys[a, 1])), []).append(points[a:b])
+    return {k: v[0] if len(v) == 1 else np.concatenate(v) for k, v in runs.items()}
 
 
-def _neighbourhood(own: dict, key: tuple[int, int]) -> np.ndarray | None:
-    """(2, k) coordinates of the points in the 3 x 3 buckets around ``key``; None if there are none."""
+def _neighbourhood(own: dict, key: tuple[int, int], size: float) -> np.ndarray | None:
+    """(k, 3) rows ``(px, py, px**2 + py**2)`` of the points in the 3 x 3 buckets around ``key``,
+    relative to that bucket's corner; None if there are none."""
     kx, ky = key
     parts = [own[(kx + i, ky + j)] for i in (-1, 0, 1) for j in (-1, 0, 1) if (kx + i, ky + j) in own]
-    return np.ascontiguousarray(np.concatenate(parts).T) if parts else None
+    if not parts:
+        return None
+    p = np.concatenate(parts) - (kx * size, ky * size)
+    return np.ascontiguousarray(np.column_stack([p, (p * p).sum(axis=1)]))
 
 
 def sample_trail(params: TrailParams, rng: np.random.Generator) -> Trail:
@@ -146,7 +157,7 @@ def sample_trail(params: TrailParams, rng: np.random.Generator) -> Trail:
     dt = 1.0 / params.res
     n = max(2, round(params.length / dt) + 1)
     d_k = 1.0 / params.radius**2  # curvature diffusion (local length 1, as in the reference)
-    noise = rng.standard_normal((3, n - 1))
+    noise = rng.standard_normal((2, n - 1))
     k0 = math.sqrt(d_k) * rng.standard_normal()
     # K[i+1] = (1 - dt) K[i] + sqrt(D dt) xi: a first-order recursive filter.
     curv = lfilter([1.0], [1.0, -(1.0 - dt)], np.concatenate([[k0], math.sqrt(d_k * dt) * noise[0, : n - 2]]))
