@@ -196,7 +196,7 @@ def test_ppo_smoke_through_the_daemon(one_torch_thread):
         tracker = Tracker("trail", SMOKE_CURRICULUM, link, n_envs=2, vec="dummy", device="cpu", seed=9,
                           env_kwargs=SMOKE_ENV, ppo_overrides=SMOKE_PPO)
         try:
-            tracker.learn(2048)
+            tracker.learn(4096)
             assert tracker.poster.flush(60)
             with TeachdClient(url, key) as client:
                 assert client.get_student("ppo-smoke").trial_count == tracker.callback.outcomes_submitted
