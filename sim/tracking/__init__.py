@@ -7,6 +7,7 @@
 * ``curricula``: the thesis's and the reference's difficulty schedules, discrete and continuous.
 * ``picture``: pictures of a world and an agent's path (``render_mode="rgb_array"``).
 * ``ppo``: the thesis's PPO student (stable-baselines3; imported only when asked for).
+* ``speed``: env steps per second of the renderers (``teachd bench envs``).
 
 Needs the ``rl`` extra (gymnasium); ``import sim`` alone does not import this package.
 """

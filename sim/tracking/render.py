@@ -11,7 +11,7 @@ rows 54-55, columns 80-81; ``behind_shift=0`` puts it at the centre). (Spec 4.2
 says the shift lets it see "more ahead"; the reference code shifts the agent
 up, so it sees more of its past.)
 
-How it is drawn, and why it is fast. Both renderers below define the same image
+How it is drawn, and why it is fast. The two renderers below define the same image
 through one rule: the path and the patches are rasterised once into a *world*
 grid of one-unit cells (positions relative to the episode's start), and output
 pixel ``(r, c)`` shows the cell at ``A + T_k[r, c]``, where ``A`` is the cell
