@@ -29,7 +29,26 @@ from pydantic import Field
 from .base import DECREMENT, INCREMENT, STAY, Teacher, TeacherConfig
 
 Leaf = Literal["decrement", "stay", "increment"]
-_CODES = {"decrement": DECREMENT, "stay": STAY, "increment": INCREMENT}
+#: A leaf's move, in levels (discrete) or increments (continuous).
+MOVES = {"decrement": DECREMENT - 1, "stay": STAY - 1, "increment": INCREMENT - 1}
+
+
+def tree_leaf(s: np.ndarray, last_s: np.ndarray, splits) -> tuple[np.ndarray, np.ndarray]:
+    """The first-order tree's features and leaf: ``ds = s - last_s``, leaf ``2 [s > a] + [ds > b]``.
+
+    Strict ``>``: ``ds == 0`` counts as worsening, as in the reference. Shared by
+    the discrete and the continuous Adaptive teachers.
+    """
+    ds = s - last_s
+    return ds, 2 * (s > splits[0]) + (ds > splits[1])
+
+
+def describe_branch(estimate: dict, splits) -> dict:
+    """Replace the numeric ``leaf`` of an estimate by the branch it names."""
+    a, b = splits
+    leaf = int(estimate.pop("leaf"))
+    estimate["branch"] = f"s {'>' if leaf >= 2 else '<='} {a:g}, ds {'>' if leaf % 2 else '<='} {b:g}"
+    return estimate
 
 
 class AdaptiveConfig(TeacherConfig):
@@ -50,16 +69,10 @@ class AdaptiveTeacher(Teacher):
 
     def _step(self, state, est, outcomes):
         s = self.estimator.success(est)
-        ds = s - state["last_s"]
-        split_s, split_ds = self.config.splits
-        leaf = 2 * (s > split_s) + (ds > split_ds)
-        codes = np.array([_CODES[a] for a in self.config.leaves], dtype=np.int64)
-        move = codes[leaf] - 1
+        ds, leaf = tree_leaf(s, state["last_s"], self.config.splits)
+        move = np.array([MOVES[a] for a in self.config.leaves], dtype=np.int64)[leaf]
         estimate = {"success": s, "delta": ds, "leaf": leaf.astype(np.float64)}
         return state["level"] + move, estimate, {"last_s": s.astype(np.float64)}
 
     def describe(self, estimate):
-        a, b = self.config.splits
-        leaf = int(estimate.pop("leaf"))
-        estimate["branch"] = f"s {'>' if leaf >= 2 else '<='} {a:g}, ds {'>' if leaf % 2 else '<='} {b:g}"
-        return estimate
+        return describe_branch(estimate, self.config.splits)

@@ -15,12 +15,12 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from .base import DECREMENT, INCREMENT, STAY, Teacher, TeacherConfig
+from .adaptive import MOVES, describe_branch, tree_leaf
+from .adaptive import Leaf as Move
+from .base import Teacher, TeacherConfig
 from .incremental import IncrementalConfig
 
-Move = Literal["decrement", "stay", "increment"]
 StepChange = Literal["keep", "shrink", "grow"]
-_MOVES = {"decrement": DECREMENT - 1, "stay": STAY - 1, "increment": INCREMENT - 1}
 
 
 class ContinuousTeacher(Teacher):
@@ -116,9 +116,8 @@ class AdaptiveContinuousTeacher(ContinuousTeacher):
     def _step(self, state, est, outcomes):
         cfg = self.config
         s = self.estimator.success(est)
-        ds = s - state["last_s"]
-        leaf = 2 * (s > cfg.splits[0]) + (ds > cfg.splits[1])
-        moves = np.array([_MOVES[lf.move] for lf in cfg.leaves], dtype=np.float64)
+        ds, leaf = tree_leaf(s, state["last_s"], cfg.splits)
+        moves = np.array([MOVES[lf.move] for lf in cfg.leaves], dtype=np.float64)
         factors = np.array([{"keep": 1.0, "shrink": cfg.shrink_factor, "grow": cfg.grow_factor}[lf.step]
                             for lf in cfg.leaves])
         n = state["levels"].astype(np.float64)
@@ -128,7 +127,4 @@ class AdaptiveContinuousTeacher(ContinuousTeacher):
         return self._level(x, state["levels"]), estimate, {"x": x, "inc": inc, "last_s": s.astype(np.float64)}
 
     def describe(self, estimate):
-        a, b = self.config.splits
-        leaf = int(estimate.pop("leaf"))
-        estimate["branch"] = f"s {'>' if leaf >= 2 else '<='} {a:g}, ds {'>' if leaf % 2 else '<='} {b:g}"
-        return estimate
+        return describe_branch(estimate, self.config.splits)
