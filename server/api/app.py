@@ -21,6 +21,7 @@ from ..config import Settings
 from ..store import DatabaseOptions, Principal, Store, display_url
 from . import problems
 from .auth import Authenticator
+from .hot import HotTrials
 from .middleware import BodyLimit, Metrics
 from .openapi import install_openapi
 from .routers import decisions, health, students, teachers, trials
@@ -59,12 +60,24 @@ async def lifespan(app: FastAPI):
             store.close()
 
 
+class TeachdApp(FastAPI):
+    """FastAPI, with the trial posts that carry the load served ahead of all of FastAPI (``hot``)."""
+
+    _hot: HotTrials | None = None
+
+    async def __call__(self, scope, receive, send) -> None:
+        hot = self._hot
+        if hot is None:
+            hot = self._hot = HotTrials(super().__call__, self, self.state.settings.max_body_bytes)
+        await hot(scope, receive, send)
+
+
 def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
     """The app. ``store``: use this one (tests) instead of opening ``settings.db_url``."""
     settings = settings or Settings()
     if not logging.getLogger().handlers:  # a worker process of `serve --workers N` starts with bare logging
         logs.configure(settings.log_level)
-    app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan,
+    app = TeachdApp(title="teachd", version=_package_version("teachd"), lifespan=lifespan,
                   summary="Teacher-as-a-service: report trial outcomes, get the next level.",
                   description="Errors are RFC 9457 problem details (application/problem+json). "
                   "Every /v1 call needs `Authorization: Bearer <key>`.")

@@ -35,6 +35,20 @@ class Authenticator:
     def dev(self) -> bool:
         return self.dev_principal is not None
 
+    def cached(self, header: bytes | None) -> Principal | None:
+        """The principal of an ``Authorization: Bearer <key>`` header verified less than ``ttl_s`` ago; None
+        when the key is not in the cache (unknown, expired, never seen, or no bearer key at all)."""
+        if not header:
+            return None
+        scheme, _, key = header.decode("latin-1").partition(" ")
+        key = key.strip()
+        if scheme.lower() != "bearer" or not key:
+            return None
+        digest = hashlib.sha256(key.encode("utf-8", "surrogatepass")).digest()
+        with self._lock:
+            hit = self._cache.get(digest)
+        return hit[0] if hit is not None and hit[1] > time.monotonic() else None
+
     async def principal(self, key: str) -> Principal | None:
         digest = hashlib.sha256(key.encode("utf-8", "surrogatepass")).digest()
         now = time.monotonic()

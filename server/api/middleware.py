@@ -72,11 +72,24 @@ async def _too_large(scope, send, detail: str, status: int = 413, code: str = "b
     await send({"type": "http.response.body", "body": body})
 
 
+# prometheus_client's labels() costs more than the observation; keep the children per label set.
+_CHILDREN: dict[tuple[str, str, str], tuple] = {}
+
+
+def observe_request(method: str, route: str, status: int, seconds: float) -> None:
+    """Count and time one answered request (``route``: its template, or "unmatched")."""
+    key = (method if method in _METHODS else "OTHER", route, str(status))  # bounded label values
+    children = _CHILDREN.get(key)
+    if children is None:
+        children = (metrics.HTTP_REQUESTS.labels(*key), metrics.HTTP_LATENCY.labels(*key[:2]))
+        _CHILDREN[key] = children
+    children[0].inc()
+    children[1].observe(seconds)
+
+
 class Metrics:
     def __init__(self, app):
         self.app = app
-        # prometheus_client's labels() costs more than the observation; keep the children per label set.
-        self._children: dict[tuple[str, str, str], tuple] = {}
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
@@ -94,11 +107,5 @@ class Metrics:
             await self.app(scope, receive, send_and_note)
         finally:
             route = scope.get("route")
-            method = scope["method"] if scope["method"] in _METHODS else "OTHER"  # bounded label values
-            key = (method, getattr(route, "path", None) or "unmatched", str(status))
-            children = self._children.get(key)
-            if children is None:
-                children = (metrics.HTTP_REQUESTS.labels(*key), metrics.HTTP_LATENCY.labels(*key[:2]))
-                self._children[key] = children
-            children[0].inc()
-            children[1].observe(time.perf_counter() - start)
+            observe_request(scope["method"], getattr(route, "path", None) or "unmatched", status,
+                            time.perf_counter() - start)

@@ -46,6 +46,19 @@ def problem(status: int, code: str, detail: str, instance: str | None = None,
     return JSONResponse(body, status_code=status, media_type=MEDIA_TYPE, headers=headers)
 
 
+def store_problem(exc: StoreError, instance: str) -> JSONResponse:
+    """The answer to a store refusal: one status per kind (503s say when to retry)."""
+    status = next((s for cls, s in _STORE_STATUS if isinstance(exc, cls)), 500)
+    headers = {"Retry-After": "1"} if status == 503 else None
+    return problem(status, exc.code, exc.message, instance, headers=headers)
+
+
+def unexpected(instance: str) -> JSONResponse:
+    """The answer to a bug (the caller logs it with its traceback)."""
+    return problem(500, "internal-error", "an unexpected error; nothing was written. It is logged on the server: "
+                   "please report it", instance)
+
+
 def _title(status: int) -> str:
     try:
         return HTTPStatus(status).phrase
@@ -70,9 +83,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StoreError)
     async def _store(request: Request, exc: StoreError):
-        status = next((s for cls, s in _STORE_STATUS if isinstance(exc, cls)), 500)
-        headers = {"Retry-After": "1"} if status == 503 else None
-        return problem(status, exc.code, exc.message, request.url.path, headers=headers)
+        return store_problem(exc, request.url.path)
 
     @app.exception_handler(ProblemError)
     async def _problem(request: Request, exc: ProblemError):
@@ -104,5 +115,4 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):
         log.exception("unhandled error", extra={"path": request.url.path, "method": request.method})
-        return problem(500, "internal-error", "an unexpected error; nothing was written. It is logged on the "
-                       "server: please report it", request.url.path)
+        return unexpected(request.url.path)
