@@ -35,6 +35,18 @@ WRITE_BATCH = Histogram("teachd_sqlite_write_batch_size", "transactions per SQLi
                         buckets=(1, 2, 4, 8, 16, 32, 64))
 
 
+_CHILDREN: dict[tuple, object] = {}
+
+
+def child(metric, *labels: str):
+    """``metric.labels(*labels)``, kept: prometheus_client's ``labels()`` costs more than an observation."""
+    key = (metric, labels)
+    found = _CHILDREN.get(key)
+    if found is None:
+        found = _CHILDREN[key] = metric.labels(*labels)
+    return found
+
+
 def render() -> tuple[bytes, str]:
     """The exposition text (all workers' samples in multiprocess mode) and its content type."""
     if os.environ.get("PROMETHEUS_MULTIPROC_DIR"):

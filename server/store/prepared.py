@@ -15,6 +15,7 @@ NULL checks). Everything else goes through SQLAlchemy as usual.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import itemgetter
 from typing import Any
 
 from sqlalchemy import Connection
@@ -30,11 +31,18 @@ class Prepared:
         self.names = list(compiled.positiontup) if self.positional else list(compiled.binds)
         self.processors = [(name, compiled.binds[name].type.dialect_impl(dialect).bind_processor(dialect))
                            for name in self.names]
+        # The values in order in one C call, then the processors of the few columns that have one.
+        if len(self.names) > 1:
+            self._get = itemgetter(*self.names)
+        else:  # itemgetter of one name gives the value itself, of none is an error
+            self._get = lambda values, names=tuple(self.names): tuple(values[n] for n in names)
+        self._processed = [(i, p) for i, (_, p) in enumerate(self.processors) if p is not None]
 
     def _params(self, values: dict[str, Any]):
-        if self.positional:
-            return tuple(p(values[n]) if p else values[n] for n, p in self.processors)
-        return {n: (p(values[n]) if p else values[n]) for n, p in self.processors}
+        row = list(self._get(values))
+        for i, process in self._processed:
+            row[i] = process(row[i])
+        return row if self.positional else dict(zip(self.names, row))
 
     def execute(self, conn: Connection, values: dict[str, Any]):
         """Run once; returns the driver's cursor (fetch from it)."""

@@ -326,7 +326,7 @@ class Store:
                 observed = engine.observe(state, [TrialObservation(t.level, t.outcome) for t, _ in fresh])
             except StateError as exc:
                 raise Conflict(str(exc), code="state-format") from None
-            metrics.ENGINE_SECONDS.labels(engine.config.teacher.name).observe(time.perf_counter() - t0)
+            metrics.child(metrics.ENGINE_SECONDS, engine.config.teacher.name).observe(time.perf_counter() - t0)
             now = _now()
             base = state["trial_count"]
             rows = [
@@ -552,11 +552,11 @@ class Store:
     @staticmethod
     def _count(accepted: int, duplicates: int, decisions: Sequence[DecisionRecord]) -> None:
         if accepted:
-            metrics.TRIALS.labels("accepted").inc(accepted)
+            metrics.child(metrics.TRIALS, "accepted").inc(accepted)
         if duplicates:
-            metrics.TRIALS.labels("duplicate").inc(duplicates)
+            metrics.child(metrics.TRIALS, "duplicate").inc(duplicates)
         for d in decisions:
-            metrics.DECISIONS.labels(d.action).inc()
+            metrics.child(metrics.DECISIONS, d.action).inc()
 
 
 _ASSIGNMENT_COLUMNS = [D.c.level.label("a_level"), D.c.action.label("a_action"),
