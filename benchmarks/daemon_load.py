@@ -7,7 +7,10 @@ Targets, each one uvicorn worker pinned to CPU 0:
 
 * ``bare``: a FastAPI POST that parses the same body (``benchmarks.bare_app``) and answers a constant;
 * ``sqlite``: teachd on a fresh SQLite file (the default settings);
-* ``postgres``: teachd on a fresh schema of the given PostgreSQL database (when ``--postgres`` is given).
+* ``postgres``: teachd on a fresh schema of the given PostgreSQL database (when ``--postgres`` is given);
+* ``sqlite-route`` (with ``--route``): the ``sqlite`` server again, but each request sent as
+  ``application/vnd.teachd+json``, which ``server.api.hot.HotTrials`` leaves to FastAPI's route: what the
+  same daemon serves without its hot path.
 
 The load generator (``benchmarks.loadgen``: closed loop, one keep-alive connection and one student per
 client, one trial per request, Adaptive teacher) runs in this process, pinned to CPU 1. For each number
@@ -30,7 +33,7 @@ import sys
 import tempfile
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from urllib.parse import quote
 
@@ -50,6 +53,7 @@ class Target:
     key: str | None
     process: subprocess.Popen
     cleanup: list = field(default_factory=list)
+    content_type: str = loadgen.JSON
 
     def cpu_s(self) -> float:
         fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -154,9 +158,9 @@ def measure(targets: list[Target], clients: int, seconds: float, rounds: int) ->
         order = targets if r % 2 == 0 else list(reversed(targets))
         for target in order:
             students = make_students(target, f"r{clients}-{r}-{uuid.uuid4().hex[:4]}", clients)
-            cpu0 = target.cpu_s()
-            result = loadgen.run_sync(target.url, target.key, students, seconds)
-            cpu = target.cpu_s() - cpu0
+            result = loadgen.run_sync(target.url, target.key, students, seconds, content_type=target.content_type,
+                                      probe=target.cpu_s)
+            cpu = result.probe_delta
             row = result.summary()
             row["server_cpu_us_per_request"] = round(cpu / max(result.requests, 1) * 1e6)
             per_target[target.name].append(row)
@@ -203,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--postgres", default=os.environ.get("TEACHD_BENCH_POSTGRES_URL"),
                    help="a PostgreSQL database to benchmark on (a fresh schema is made and dropped)")
+    p.add_argument("--route", action="store_true",
+                   help="also measure the SQLite server through FastAPI's route (target sqlite-route)")
     p.add_argument("--out", default="results/daemon_load.json")
     args = p.parse_args(argv)
     if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > CLIENT_CPU:
@@ -214,6 +220,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         targets.append(start_bare(workdir))
         targets.append(start_teachd("sqlite", f"sqlite:///{workdir / 'bench.db'}", workdir, env))
+        if args.route:  # the same process and database, another media type: no second server to compete
+            targets.append(replace(targets[-1], name="sqlite-route", cleanup=[],
+                                   content_type="application/vnd.teachd+json"))
         if args.postgres:
             url, drop = postgres_schema(args.postgres)
             targets.append(start_teachd("postgres", url, workdir, env, cleanup=[drop]))

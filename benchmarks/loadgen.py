@@ -16,8 +16,11 @@ import asyncio
 import json
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from urllib.parse import urlsplit
+
+JSON = "application/json"
 
 
 @dataclass
@@ -28,6 +31,7 @@ class Result:
     seconds: float
     latencies_s: list[float] = field(repr=False)
     generator_cpu_s: float = 0.0
+    probe_delta: float | None = None  # how much ``probe()`` grew over the measured seconds
 
     @property
     def throughput(self) -> float:
@@ -47,9 +51,9 @@ class Result:
                 "generator_cpu_share": round(self.generator_cpu_s / self.seconds, 2)}
 
 
-def _request(host: str, path: str, body: bytes, key: str | None) -> bytes:
+def _request(host: str, path: str, body: bytes, key: str | None, content_type: str) -> bytes:
     auth = f"Authorization: Bearer {key}\r\n" if key else ""
-    return (f"POST {path} HTTP/1.1\r\nHost: {host}\r\nContent-Type: application/json\r\n{auth}"
+    return (f"POST {path} HTTP/1.1\r\nHost: {host}\r\nContent-Type: {content_type}\r\n{auth}"
             f"Content-Length: {len(body)}\r\n\r\n").encode() + body
 
 
@@ -65,7 +69,7 @@ async def _read_response(reader: asyncio.StreamReader) -> tuple[int, bytes]:
 
 
 async def _client(url: str, key: str | None, student: str, deadline_warm: float, deadline: float,
-                  latencies: list[float], counts: list[int], seed: int) -> None:
+                  latencies: list[float], counts: list[int], seed: int, content_type: str) -> None:
     parts = urlsplit(url)
     reader, writer = await asyncio.open_connection(parts.hostname, parts.port)
     path = f"/v1/students/{student}/trials"
@@ -81,7 +85,7 @@ async def _client(url: str, key: str | None, student: str, deadline_warm: float,
             body = json.dumps({"trials": [{"trial_id": f"{student}-{n}", "level": level, "outcome": outcome,
                                            "rig_id": "bench", "response_time_s": 0.4}]}).encode()
             t0 = time.perf_counter()
-            writer.write(_request(parts.netloc, path, body, key))
+            writer.write(_request(parts.netloc, path, body, key, content_type))
             status, payload = await _read_response(reader)
             t1 = time.perf_counter()
             if t0 >= deadline_warm:
@@ -93,23 +97,35 @@ async def _client(url: str, key: str | None, student: str, deadline_warm: float,
         writer.close()
 
 
-async def run(url: str, key: str | None, students: list[str], seconds: float, warmup_s: float = 1.0) -> Result:
-    """Drive ``len(students)`` clients for ``warmup_s + seconds``; measure the last ``seconds``."""
+async def run(url: str, key: str | None, students: list[str], seconds: float, warmup_s: float = 1.0,
+              content_type: str = JSON, probe: Callable[[], float] | None = None) -> Result:
+    """Drive ``len(students)`` clients for ``warmup_s + seconds``; measure the last ``seconds``.
+
+    ``probe`` (the server's CPU time, say) is read when the warm-up ends and when the last client is done.
+    """
     latencies: list[float] = []
     counts = [0, 0]
     start = time.perf_counter()
-    cpu0 = time.process_time()
     warm, end = start + warmup_s, start + warmup_s + seconds
-    await asyncio.gather(*[_client(url, key, s, warm, end, latencies, counts, i) for i, s in enumerate(students)])
+
+    async def at_warm() -> tuple[float, float]:
+        await asyncio.sleep(max(0.0, warm - time.perf_counter()))
+        return time.process_time(), (probe() if probe else 0.0)
+    warm_readings = asyncio.ensure_future(at_warm())
+    await asyncio.gather(*[_client(url, key, s, warm, end, latencies, counts, i, content_type)
+                           for i, s in enumerate(students)])
+    cpu0, probe0 = await warm_readings
     cpu = time.process_time() - cpu0
     measured = time.perf_counter() - warm
     return Result(clients=len(students), requests=counts[0], errors=counts[1], seconds=measured,
-                  latencies_s=latencies, generator_cpu_s=cpu * measured / (time.perf_counter() - start))
+                  latencies_s=latencies, generator_cpu_s=cpu,
+                  probe_delta=probe() - probe0 if probe else None)
 
 
-def run_sync(url: str, key: str | None, students: list[str], seconds: float, warmup_s: float = 1.0) -> Result:
+def run_sync(url: str, key: str | None, students: list[str], seconds: float, warmup_s: float = 1.0,
+             content_type: str = JSON, probe: Callable[[], float] | None = None) -> Result:
     try:
         import uvloop
-        return uvloop.run(run(url, key, students, seconds, warmup_s))
+        return uvloop.run(run(url, key, students, seconds, warmup_s, content_type, probe))
     except ImportError:
-        return asyncio.run(run(url, key, students, seconds, warmup_s))
+        return asyncio.run(run(url, key, students, seconds, warmup_s, content_type, probe))

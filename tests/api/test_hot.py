@@ -46,10 +46,11 @@ class Daemon:
         return self.client.post(f"/v1/students/{sid}/trials{path_suffix}", content=content,
                                 headers=self.headers(via))
 
-    def fastapi_served(self, action) -> bool:
+    def traced(self, method, *args, **kwargs):
+        """``method(*args, **kwargs)`` and whether the FastAPI app (not the hot path) served it."""
         before = len(self.via_fastapi)
-        action()
-        return len(self.via_fastapi) > before
+        result = method(*args, **kwargs)
+        return result, len(self.via_fastapi) > before
 
 
 def _start(url: str, tmp_settings: dict):
@@ -93,9 +94,9 @@ def test_answers_and_transcripts_equal_the_fastapi_route(daemon):
         for sid, via in (("hot", HOT), ("slow", VIA_FASTAPI)):
             body = {"trials": [{"trial_id": f"t{n}", "level": levels[sid], "outcome": outcome,
                                 "response_time_s": 0.5, "rig_id": "rig-1", "params": {"n": n}}]}
-            took_fastapi = daemon.fastapi_served(lambda: answers.__setitem__(sid, daemon.post(sid, body, via)))
+            r, took_fastapi = daemon.traced(daemon.post, sid, body, via)
             assert took_fastapi == (via is VIA_FASTAPI)
-            r = answers[sid]
+            answers[sid] = r
             assert r.status_code == 200 and r.headers["content-type"] == "application/json"
             assert int(r.headers["content-length"]) == len(r.content)
             levels[sid] = r.json()["assignment"]["level"]
@@ -127,11 +128,10 @@ def test_store_refusals_equal_the_fastapi_route(daemon, case):
     else:
         assert daemon.client.delete(f"/v1/students/{sid}", headers=daemon.headers({})).status_code == 200
         body = {"trials": [trial]}
-    answers = {}
-    for via in (HOT, VIA_FASTAPI):
-        took = daemon.fastapi_served(lambda: answers.__setitem__(via["content-type"], daemon.post(sid, body, via)))
-        assert took == (via is VIA_FASTAPI)
-    hot, slow = answers[HOT["content-type"]], answers[VIA_FASTAPI["content-type"]]
+    hot, took = daemon.traced(daemon.post, sid, body, HOT)
+    assert not took
+    slow, took = daemon.traced(daemon.post, sid, body, VIA_FASTAPI)
+    assert took
     assert hot.status_code == slow.status_code and hot.status_code in (404, 409, 422)
     assert hot.headers["content-type"] == slow.headers["content-type"] == "application/problem+json"
     assert hot.json() == slow.json()
@@ -163,10 +163,8 @@ def test_anything_unusual_is_fastapis_to_answer(daemon, case, status):
         path = "/v1/students/-u/trials"
     elif case == "not-json":
         headers["content-type"] = "text/plain"
-    holder = {}
-    assert daemon.fastapi_served(lambda: holder.__setitem__("r", daemon.client.post(path, content=content,
-                                                                                    headers=headers)))
-    r = holder["r"]
+    r, took = daemon.traced(daemon.client.post, path, content=content, headers=headers)
+    assert took
     assert r.status_code == status, r.text
     assert r.headers["content-type"] == "application/problem+json"
     # Nothing was written by any of them.
