@@ -8,6 +8,7 @@ run in the thread pool and a slow decision (POMCP) never blocks the event loop.
 
 from __future__ import annotations
 
+import gc
 import logging
 from contextlib import asynccontextmanager
 from importlib.metadata import version as _package_version
@@ -52,6 +53,11 @@ async def lifespan(app: FastAPI):
     anyio.to_thread.current_default_thread_limiter().total_tokens = settings.threads
     app.state.store = store
     app.state.auth = Authenticator(store, settings.key_cache_s, dev_principal)
+    # What exists now (modules, numba's and pydantic's machinery: ~150,000 objects) lives as long as the
+    # process. Frozen, the collector never walks it again: a full collection took ~75 ms before, a pause of
+    # every request in flight (the p99 at 64 clients, docs/benchmarks.md "Daemon load").
+    gc.collect()
+    gc.freeze()
     log.info("ready", extra={"db": display_url(store.db.url), "schema_revision": revision, "dev": settings.dev})
     try:
         yield

@@ -4,13 +4,14 @@ A verified key is trusted for ``key_cache_s`` seconds (default 5) before it is
 checked against the database again, so the hot path costs no query; a revoked
 key therefore stops working within that time on every worker. The cache is
 keyed by a hash of the key, bounded, and holds successes only (a stream of
-bad keys cannot grow it).
+bad keys cannot grow it). Concurrent lookups of one key share one query.
 
 In ``--dev`` mode every request acts for the dev tenant and no key is read.
 """
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import time
 from collections import OrderedDict
@@ -30,33 +31,36 @@ class Authenticator:
         self.dev_principal = dev_principal
         self._cache: OrderedDict[bytes, tuple[Principal, float]] = OrderedDict()
         self._lock = Lock()
+        self._lookups: dict[tuple[int, bytes], asyncio.Future] = {}  # (event loop, key digest) -> query
 
     @property
     def dev(self) -> bool:
         return self.dev_principal is not None
 
-    def cached(self, header: bytes | None) -> Principal | None:
-        """The principal of an ``Authorization: Bearer <key>`` header verified less than ``ttl_s`` ago; None
-        when the key is not in the cache (unknown, expired, never seen, or no bearer key at all)."""
-        if not header:
-            return None
-        scheme, _, key = header.decode("latin-1").partition(" ")
-        key = key.strip()
-        if scheme.lower() != "bearer" or not key:
-            return None
-        digest = hashlib.sha256(key.encode("utf-8", "surrogatepass")).digest()
+    def cached(self, key: str) -> Principal | None:
+        """The principal of a key verified less than ``ttl_s`` ago; None when the cache cannot say."""
         with self._lock:
-            hit = self._cache.get(digest)
+            hit = self._cache.get(_digest(key))
         return hit[0] if hit is not None and hit[1] > time.monotonic() else None
 
     async def principal(self, key: str) -> Principal | None:
-        digest = hashlib.sha256(key.encode("utf-8", "surrogatepass")).digest()
+        """The key's principal, from the cache or else the database; None for an unknown or revoked key.
+
+        Concurrent lookups of one key share one query: when a key's cache entry expires under load, every
+        request that holds it would otherwise query the database at once.
+        """
+        digest = _digest(key)
         now = time.monotonic()
         with self._lock:
             hit = self._cache.get(digest)
             if hit is not None and hit[1] > now:
                 return hit[0]
-        found = await run_in_threadpool(self.store.authenticate, key)
+        slot = (id(asyncio.get_running_loop()), digest)
+        lookup = self._lookups.get(slot)
+        if lookup is None:
+            lookup = self._lookups[slot] = asyncio.ensure_future(run_in_threadpool(self.store.authenticate, key))
+            lookup.add_done_callback(lambda _: self._lookups.pop(slot, None))
+        found = await asyncio.shield(lookup)  # one waiter cancelled does not cancel the others' lookup
         if found is not None and self.ttl_s > 0:
             with self._lock:
                 self._cache[digest] = (found, now + self.ttl_s)
@@ -64,3 +68,14 @@ class Authenticator:
                 while len(self._cache) > _CACHE_SIZE:
                     self._cache.popitem(last=False)
         return found
+
+
+def bearer_key(header: str | None) -> str | None:
+    """The key of an ``Authorization: Bearer <key>`` header; None when there is no such header."""
+    scheme, _, key = (header or "").partition(" ")
+    key = key.strip()
+    return key if scheme.lower() == "bearer" and key else None
+
+
+def _digest(key: str) -> bytes:
+    return hashlib.sha256(key.encode("utf-8", "surrogatepass")).digest()

@@ -14,7 +14,7 @@ from typing import Annotated
 from fastapi import Depends, Path, Query, Request
 
 from ..store import MAX_PAGE, Principal, Store
-from .auth import Authenticator
+from .auth import Authenticator, bearer_key
 from .problems import ProblemError
 from .schemas.common import ID_DESCRIPTION, ID_PATTERN
 
@@ -59,12 +59,11 @@ async def get_caller(request: Request) -> Caller:
     if auth.dev:
         return Caller(auth.dev_principal, store)
     challenge = {"WWW-Authenticate": "Bearer"}
-    header = request.headers.get("authorization")
-    scheme, _, key = (header or "").partition(" ")
-    if not header or scheme.lower() != "bearer" or not key.strip():
+    key = bearer_key(request.headers.get("authorization"))
+    if key is None:
         raise ProblemError(401, "missing-key", "send `Authorization: Bearer <key>`; create a key with "
                            "`teachd keys create --tenant NAME`", challenge)
-    principal = await auth.principal(key.strip())
+    principal = await auth.principal(key)
     if principal is None:
         raise ProblemError(401, "invalid-key", "the key is unknown or revoked; `teachd keys list` shows the "
                            "keys, `teachd keys create` makes one", challenge)

@@ -11,12 +11,12 @@ route is already written so that FastAPI adds nothing to its answer, so
   string;
 * ``Content-Type: application/json`` and a ``Content-Length`` within the body
   limit;
-* the caller is known without a query: ``--dev``, or a key verified less than
-  ``key_cache_s`` ago (``Authenticator.cached``);
+* the caller is known: ``--dev``, or a valid key (``Authenticator.principal``:
+  from its cache, or one query shared by every request holding that key);
 * the body parses as JSON and validates as ``TrialBatch``: the same
   ``json.loads`` and the same model as FastAPI's handling of the route.
 
-Anything else (an unknown key, a malformed body, another route) goes to the
+Anything else (a missing or unknown key, a malformed body, another route) goes to the
 FastAPI app unchanged, with the body it has read replayed, so every refusal
 is FastAPI's own, identical to what the route gave before. A store refusal
 (404, 409, 422, 503) is answered with the same problem document as
@@ -37,6 +37,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from ..store import StoreError
 from . import problems
+from .auth import bearer_key
 from .middleware import observe_request
 from .schemas.common import ID_PATTERN
 from .schemas.trials import TrialBatch, TrialsPostedPublic
@@ -65,15 +66,15 @@ class HotTrials:
         if match is None:
             return await self.app(scope, receive, send)
         start = time.perf_counter()
-        length = key = None
+        length = authorization = None
         content_type = b""
         for name, value in scope["headers"]:
             if name == b"content-length":
                 length = value
             elif name == b"content-type" and not content_type:  # the first, as Starlette's headers.get
                 content_type = value
-            elif name == b"authorization" and key is None:
-                key = value
+            elif name == b"authorization" and authorization is None:
+                authorization = value
         student_id = match.group(1)
         state = self.fastapi_app.state
         auth = getattr(state, "auth", None)
@@ -81,9 +82,18 @@ class HotTrials:
                 or content_type.partition(b";")[0].strip().lower() != _JSON
                 or _STUDENT_ID.fullmatch(student_id) is None):
             return await self.app(scope, receive, send)
-        principal = auth.dev_principal if auth.dev else auth.cached(key)
-        if principal is None:
-            return await self.app(scope, receive, send)
+        if auth.dev:
+            principal = auth.dev_principal
+        else:
+            key = bearer_key(authorization.decode("latin-1")) if authorization else None
+            if key is None:
+                return await self.app(scope, receive, send)
+            try:
+                principal = auth.cached(key) or await auth.principal(key)
+            except StoreError:  # the database is down: FastAPI's route answers (503) as it does for any route
+                principal = None
+            if principal is None:
+                return await self.app(scope, receive, send)
         body, disconnected = await _read_body(receive)
         if disconnected:
             return

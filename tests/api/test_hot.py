@@ -209,8 +209,8 @@ def test_hot_posts_are_counted_in_metrics_under_the_route(daemon):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_without_a_key_cache_every_post_is_fastapis(backend, tmp_path):
-    """key_cache_s=0: no key is ever trusted without a query, so the hot path never serves (and all still works)."""
+def test_without_a_key_cache_each_post_checks_its_key(backend, tmp_path):
+    """key_cache_s=0: the hot path looks the key up every time, so a revoked key is refused at once."""
     with database_url(backend, tmp_path) as url:
         store, key, app = _start(url, {"key_cache_s": 0})
         try:
@@ -226,11 +226,48 @@ def test_without_a_key_cache_every_post_is_fastapis(backend, tmp_path):
                 app._hot.app = counting
                 r = client.post("/v1/students/k/trials", json={"trials": [{"trial_id": "a", "level": 1,
                                                                             "outcome": "success"}]}, headers=auth)
-                assert r.status_code == 200 and served == ["/v1/students/k/trials"]
+                assert r.status_code == 200 and served == []
                 store.revoke_key(key.split("_")[1])
                 r = client.post("/v1/students/k/trials", json={"trials": [{"trial_id": "b", "level": 1,
                                                                             "outcome": "success"}]}, headers=auth)
-                assert r.status_code == 401
+                assert r.status_code == 401 and served == ["/v1/students/k/trials"]
+                assert client.get("/v1/students/k", headers={"Authorization": f"Bearer {store.create_key('lab').key}"}
+                                  ).json()["trial_count"] == 1
+        finally:
+            store.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_concurrent_lookups_of_one_key_share_one_query(backend, tmp_path, monkeypatch):
+    """When a key's cache entry expires under load, the requests holding it cost one query, not one each."""
+    import asyncio
+    import threading
+    import time
+
+    from server.api.auth import Authenticator
+
+    with database_url(backend, tmp_path) as url:
+        store = Store(url)
+        store.migrate()
+        try:
+            key = store.create_key("lab").key
+            calls = []
+            real = store.authenticate
+
+            def slow_authenticate(k):
+                calls.append(threading.get_ident())
+                time.sleep(0.05)  # every request below arrives while the first query runs
+                return real(k)
+            monkeypatch.setattr(store, "authenticate", slow_authenticate)
+            auth = Authenticator(store, ttl_s=5)
+
+            async def herd():
+                return await asyncio.gather(*[auth.principal(key) for _ in range(32)],
+                                            auth.principal("tdk_000000000000_nope"))
+            *found, unknown = asyncio.run(herd())
+            assert len(calls) == 2  # one for the valid key, one for the unknown one
+            assert unknown is None and all(p is not None and p.tenant == "lab" for p in found)
+            assert auth.cached(key) == found[0]
         finally:
             store.close()
 
@@ -256,3 +293,9 @@ def test_dev_mode_takes_the_hot_path(backend, tmp_path):
                 assert r.status_code == 200 and r.json()["accepted"] == 1 and served == []
         finally:
             store.close()
+
+
+def test_startup_objects_are_frozen_out_of_the_collector(daemon):
+    """A full collection over the ~150,000 objects of startup paused every request for ~75 ms."""
+    import gc
+    assert gc.get_freeze_count() > 10_000
