@@ -458,9 +458,11 @@ paths:
       tags:
       - decisions
       summary: Post Override
-      description: 'A trainer sets the level, with a reason. Recorded as a decision; the teacher continues from it; outcomes
+      description: 'A trainer sets the level (continuous curricula: or the difficulty, taken at its grid level), with a reason.
 
-        pending on the old level are dropped. A repeated override_id is applied once.'
+        Recorded as a decision; the teacher continues from it; outcomes pending on the old level are dropped. A
+
+        repeated override_id is applied once.'
       operationId: post_override
       parameters:
       - name: student_id
@@ -982,11 +984,20 @@ components:
     OverrideCreate:
       properties:
         level:
-          type: integer
-          maximum: 100000.0
-          minimum: 1.0
+          anyOf:
+          - type: integer
+            maximum: 100000.0
+            minimum: 1.0
+          - type: 'null'
           title: Level
-          description: the level to set (within the curriculum)
+          description: the level to set (within the curriculum; on a continuous one, the grid index)
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Difficulty
+          description: 'continuous curricula: the difficulty to set, taken at the nearest grid level round((difficulty - low)
+            / resolution) within (low, high]; with level, both must name the same grid level. Give level, difficulty or both'
         reason:
           type: string
           maxLength: 2000
@@ -1004,10 +1015,11 @@ components:
       additionalProperties: false
       type: object
       required:
-      - level
       - reason
       title: OverrideCreate
-      description: A trainer sets the level. Recorded as a decision; the teacher continues from it.
+      description: 'A trainer sets the level (or, on a continuous curriculum, the difficulty). Recorded as a decision; the
+
+        teacher continues from it.'
     Problem:
       additionalProperties: true
       description: An error, as RFC 9457 problem details (``application/problem+json``).

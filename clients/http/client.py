@@ -104,8 +104,13 @@ class _Requests:
         return _Call("GET", f"/v1/students/{student_id}/assignment", lambda r: Assignment.from_json(r.json()))
 
     @staticmethod
-    def override(student_id: str, level: int, reason: str, override_id: str | None = None) -> _Call:
-        body = {"level": level, "reason": reason, "override_id": override_id or uuid.uuid4().hex}
+    def override(student_id: str, level: int | None, reason: str, override_id: str | None = None,
+                 difficulty: float | None = None) -> _Call:
+        body: dict[str, Any] = {"reason": reason, "override_id": override_id or uuid.uuid4().hex}
+        if level is not None:
+            body["level"] = level
+        if difficulty is not None:
+            body["difficulty"] = difficulty
         return _Call("POST", f"/v1/students/{student_id}/override", lambda r: Assignment.from_json(r.json()),
                      json=body)
 
@@ -236,8 +241,11 @@ class TeachdClient(_Base):
     def get_assignment(self, student_id: str) -> Assignment:
         return self._run(_Requests.get_assignment(student_id))
 
-    def override(self, student_id: str, level: int, reason: str, override_id: str | None = None) -> Assignment:
-        return self._run(_Requests.override(student_id, level, reason, override_id))
+    def override(self, student_id: str, level: int | None, reason: str, override_id: str | None = None, *,
+                 difficulty: float | None = None) -> Assignment:
+        """Set the level, or (continuous curricula) the difficulty; a retry with the same override_id is applied
+        once (one is made when not given)."""
+        return self._run(_Requests.override(student_id, level, reason, override_id, difficulty))
 
     def list_trials(self, student_id: str, after: int = 0, limit: int = 100) -> Page[TrialRecord]:
         return self._run(_Requests.list_trials(student_id, after, limit))
@@ -343,9 +351,9 @@ class AsyncTeachdClient(_Base):
     async def get_assignment(self, student_id: str) -> Assignment:
         return await self._run(_Requests.get_assignment(student_id))
 
-    async def override(self, student_id: str, level: int, reason: str, override_id: str | None = None
-                       ) -> Assignment:
-        return await self._run(_Requests.override(student_id, level, reason, override_id))
+    async def override(self, student_id: str, level: int | None, reason: str, override_id: str | None = None, *,
+                       difficulty: float | None = None) -> Assignment:
+        return await self._run(_Requests.override(student_id, level, reason, override_id, difficulty))
 
     async def list_trials(self, student_id: str, after: int = 0, limit: int = 100) -> Page[TrialRecord]:
         return await self._run(_Requests.list_trials(student_id, after, limit))

@@ -351,13 +351,14 @@ class Store:
     def get_assignment(self, tenant_id: int, student_id: str) -> Assignment:
         return self.get_student(tenant_id, student_id).assignment
 
-    def override(self, tenant_id: int, student_id: str, level: int, reason: str,
-                 request_id: str | None = None) -> Assignment:
-        """A trainer sets the level; recorded as a decision; a repeated ``request_id`` is applied once."""
-        return self.write(self.override_tx(tenant_id, student_id, level, reason, request_id))
+    def override(self, tenant_id: int, student_id: str, level: int | None, reason: str,
+                 request_id: str | None = None, difficulty: float | None = None) -> Assignment:
+        """A trainer sets the level, or on a continuous curriculum the difficulty (taken at its grid level, as a
+        trial's is); recorded as a decision; a repeated ``request_id`` is applied once."""
+        return self.write(self.override_tx(tenant_id, student_id, level, reason, request_id, difficulty))
 
-    def override_tx(self, tenant_id: int, student_id: str, level: int, reason: str,
-                    request_id: str | None = None) -> Tx[Assignment]:
+    def override_tx(self, tenant_id: int, student_id: str, level: int | None, reason: str,
+                    request_id: str | None = None, difficulty: float | None = None) -> Tx[Assignment]:
         def tx(conn: Connection) -> Assignment:
             row = self._lock(conn, tenant_id, student_id)
             if row.archived_at is not None:
@@ -369,8 +370,14 @@ class Store:
                 if done is not None:
                     return _assignment(state["last"])
             engine = self._engine_for(conn, row)
+            target = level
+            if difficulty is not None or level is None:
+                try:
+                    target = engine.grid_level(level, difficulty)
+                except ValueError as exc:
+                    raise InvalidInput(str(exc)) from None
             try:
-                decision, state = engine.override(state, level, reason)
+                decision, state = engine.override(state, target, reason)
             except StateError as exc:
                 raise Conflict(str(exc), code="state-format") from None
             except ValueError as exc:
@@ -378,7 +385,7 @@ class Store:
             now = _now()
             self._hot.insert_decision.executemany(conn, [_decision_row(row.id, decision, now, request_id)])
             self._write_state(conn, row, state, now)
-            log.info("override", extra={"tenant_id": tenant_id, "student_id": student_id, "level": level})
+            log.info("override", extra={"tenant_id": tenant_id, "student_id": student_id, "level": target})
             self._count(0, 0, [decision])
             return _assignment(state["last"])
         return tx

@@ -260,19 +260,24 @@ class Engine:
         both given must name the same index. A discrete curriculum takes levels
         only. ``ValueError`` names the field and what to send instead.
         """
+        return self.grid_level(level, difficulty, "report", "the difficulty the rig delivered")
+
+    def grid_level(self, level: int | None, difficulty: float | None, verb: str = "set",
+                   what: str = "a difficulty within it") -> int:
+        """``trial_level`` for any use (an override: ``verb`` "set"); the messages say what to ``verb``."""
         curriculum = self.config.curriculum
         if level is None and difficulty is None:
-            raise ValueError("give level or difficulty (the level or the difficulty the trial ran at)")
+            raise ValueError(f"give level or difficulty (the level or the difficulty to {verb})")
         if difficulty is not None:
             if curriculum.kind == "discrete":
-                raise ValueError(f"difficulty: this student's curriculum is discrete: report level "
+                raise ValueError(f"difficulty: this student's curriculum is discrete: {verb} level "
                                  f"(1..{self.levels}), not difficulty")
             steps = curriculum.to_steps(difficulty) if math.isfinite(difficulty) else math.nan
             grid = round(steps) if math.isfinite(steps) else 0  # a huge difficulty: outside, not OverflowError
             if not 1 <= grid <= self.levels:
                 raise ValueError(f"difficulty: {difficulty:g} is outside this student's range "
                                  f"({curriculum.low:g}, {curriculum.high:g}] (grid step {curriculum.resolution:g}): "
-                                 "report the difficulty the rig delivered")
+                                 f"{verb} {what}")
             if level is not None and level != grid:
                 raise ValueError(f"level {level} and difficulty {difficulty:g} (grid level {grid}) disagree: send "
                                  "the difficulty alone, or a level and difficulty of the same grid point")

@@ -135,3 +135,31 @@ def test_a_discrete_student_refuses_a_difficulty(http):
     detail = problem(r)
     assert "trials[1].difficulty" in detail and "discrete: report level" in detail
     assert http.get(f"/v1/students/{s}").json()["trial_count"] == 0
+
+
+def test_an_override_may_set_a_difficulty(client, http):
+    """A trainer on a continuous curriculum sets a difficulty; it is taken at its grid level, as a trial's."""
+    s = sid()
+    client.put_student(s, CURRICULUM, "adaptive-cont", seed=SEED)
+    a = client.override(s, None, "make it easier", difficulty=0.5)
+    assert (a.decision, a.level, a.reason) == ("override", 50, "make it easier")
+    assert a.difficulty == pytest.approx(0.5) and a.increment == 1.0
+    assert client.override(s, 120, "both, agreeing", difficulty=1.2).level == 120
+    decisions = client.list_decisions(s).items
+    assert [(d.action, d.level) for d in decisions] == [("init", decisions[0].level), ("override", 50),
+                                                        ("override", 120)]
+
+    def refused(body) -> str:
+        return problem(http.post(f"/v1/students/{s}/override", json={"reason": "r", **body}))
+    detail = refused({"difficulty": 3.5})
+    assert "difficulty: 3.5 is outside" in detail and "(0, 3]" in detail and "set a difficulty" in detail
+    assert "disagree" in refused({"level": 10, "difficulty": 0.5})
+    assert "level or difficulty" in refused({})
+    problem(http.post(f"/v1/students/{s}/override", content=b'{"reason": "r", "difficulty": NaN}',
+                      headers={"content-type": "application/json"}))
+    assert len(client.list_decisions(s).items) == 3  # the refusals wrote nothing
+    d = sid()
+    http.put(f"/v1/students/{d}", json={"curriculum": {"kind": "discrete", "levels": 4},
+                                        "teacher": {"name": "adaptive"}, "seed": 1})
+    assert "discrete: set level" in problem(http.post(f"/v1/students/{d}/override",
+                                                      json={"reason": "r", "difficulty": 0.5}))

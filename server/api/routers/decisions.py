@@ -24,10 +24,11 @@ def get_assignment(student_id: StudentId, caller: CallerDep) -> Response:
 @router.post("/override", operation_id="post_override", response_model=AssignmentPublic)
 def post_override(student_id: StudentId, body: OverrideCreate, caller: CallerDep
                   ) -> Response:
-    """A trainer sets the level, with a reason. Recorded as a decision; the teacher continues from it; outcomes
-    pending on the old level are dropped. A repeated override_id is applied once."""
-    return json_response(AssignmentPublic.of(caller.store.override(caller.tenant_id, student_id, body.level,
-                                                            body.reason, body.override_id)))
+    """A trainer sets the level (continuous curricula: or the difficulty, taken at its grid level), with a reason.
+    Recorded as a decision; the teacher continues from it; outcomes pending on the old level are dropped. A
+    repeated override_id is applied once."""
+    return json_response(AssignmentPublic.of(caller.store.override(
+        caller.tenant_id, student_id, body.level, body.reason, body.override_id, body.difficulty)))
 
 
 @router.get("/decisions", operation_id="list_decisions", response_model=DecisionList,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ...store import Assignment, DecisionEntry
 from ...teaching.engine import DECISION_ACTIONS
@@ -64,11 +64,24 @@ class DecisionList(BaseModel):
 
 
 class OverrideCreate(BaseModel):
-    """A trainer sets the level. Recorded as a decision; the teacher continues from it."""
+    """A trainer sets the level (or, on a continuous curriculum, the difficulty). Recorded as a decision; the
+    teacher continues from it."""
 
     model_config = ConfigDict(extra="forbid")
 
-    level: int = Field(..., ge=1, le=100_000, description="the level to set (within the curriculum)")
+    level: int | None = Field(None, ge=1, le=100_000, description="the level to set (within the curriculum; on "
+                              "a continuous one, the grid index)")
+    difficulty: float | None = Field(
+        None, allow_inf_nan=False, description="continuous curricula: the difficulty to set, taken at the nearest "
+        "grid level round((difficulty - low) / resolution) within (low, high]; with level, both must name the same "
+        "grid level. Give level, difficulty or both")
     reason: Text = Field(..., min_length=1, max_length=2000, description="why, for the record")
     override_id: ClientId | None = Field(None, description="the client's id of this override: a retry with the "
                                          "same id is applied once")
+
+    @model_validator(mode="after")
+    def _level_or_difficulty(self) -> OverrideCreate:
+        if self.level is None and self.difficulty is None:
+            raise ValueError("give level or difficulty: the level to set (discrete curricula) or the difficulty "
+                             "(continuous ones)")
+        return self
