@@ -38,7 +38,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 from ..store import StoreError
 from . import problems
 from .auth import bearer_key
-from .middleware import observe_request
+from .middleware import observe_request, replay_body
 from .schemas.common import ID_PATTERN
 from .schemas.trials import TrialBatch, TrialsPostedPublic
 
@@ -100,7 +100,7 @@ class HotTrials:
         try:
             batch = TrialBatch.model_validate(json.loads(body))
         except (ValueError, ValidationError, RecursionError):  # FastAPI's answer names the problem
-            return await self.app(scope, _replay(body, receive), send)
+            return await self.app(scope, replay_body(body, receive), send)
         status = 200
         try:
             store = state.store
@@ -131,14 +131,3 @@ async def _read_body(receive: Receive) -> tuple[bytes, bool]:
         if not message.get("more_body", False):
             return b"".join(chunks), False
 
-
-def _replay(body: bytes, receive: Receive) -> Receive:
-    sent = False
-
-    async def replay():
-        nonlocal sent
-        if sent:
-            return await receive()
-        sent = True
-        return {"type": "http.request", "body": body, "more_body": False}
-    return replay

@@ -46,21 +46,24 @@ class BodyLimit:
             chunks.append(chunk)
             if not message.get("more_body", False):
                 break
-        body = b"".join(chunks)
-        sent = False
-
-        async def replay():
-            nonlocal sent
-            if sent:
-                return await receive()
-            sent = True
-            return {"type": "http.request", "body": body, "more_body": False}
-
-        return await self.app(scope, replay, send)
+        return await self.app(scope, replay_body(b"".join(chunks), receive), send)
 
     def _detail(self, size: int) -> str:
         return (f"the request body ({size} bytes or more) exceeds the limit of {self.max_bytes} bytes: "
                 "send fewer trials per request")
+
+
+def replay_body(body: bytes, receive):
+    """An ASGI ``receive`` that gives ``body`` (read already) in one message, then whatever ``receive`` gives."""
+    sent = False
+
+    async def replay():
+        nonlocal sent
+        if sent:
+            return await receive()
+        sent = True
+        return {"type": "http.request", "body": body, "more_body": False}
+    return replay
 
 
 async def _too_large(scope, send, detail: str, status: int = 413, code: str = "body-too-large") -> None:

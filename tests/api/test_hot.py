@@ -53,6 +53,19 @@ class Daemon:
         return result, len(self.via_fastapi) > before
 
 
+def trace_fastapi(app) -> list[str]:
+    """The paths of the HTTP requests that the FastAPI app (not the hot path) serves from now on."""
+    served: list[str] = []
+    inner = app._hot.app
+
+    async def counting(scope, receive, send):
+        if scope["type"] == "http":
+            served.append(scope["path"])
+        await inner(scope, receive, send)
+    app._hot.app = counting
+    return served
+
+
 def _start(url: str, tmp_settings: dict):
     store = Store(url)
     store.migrate()
@@ -67,13 +80,7 @@ def daemon(request, tmp_path):
         store, key, app = _start(url, {})
         with TestClient(app) as client:
             d = Daemon(client, key, store)
-            inner = app._hot.app
-
-            async def counting(scope, receive, send):
-                if scope["type"] == "http":
-                    d.via_fastapi.append(scope["path"])
-                await inner(scope, receive, send)
-            app._hot.app = counting
+            d.via_fastapi = trace_fastapi(app)
             d.put("warm-up")  # the key is verified once (by FastAPI) and cached from then on
             yield d
         store.close()
@@ -217,13 +224,7 @@ def test_without_a_key_cache_each_post_checks_its_key(backend, tmp_path):
             with TestClient(app) as client:
                 auth = {"Authorization": f"Bearer {key}"}
                 assert client.put("/v1/students/k", json=STUDENT, headers=auth).status_code == 201
-                served = []
-                inner = app._hot.app
-
-                async def counting(scope, receive, send):
-                    served.append(scope["path"])
-                    await inner(scope, receive, send)
-                app._hot.app = counting
+                served = trace_fastapi(app)
                 r = client.post("/v1/students/k/trials", json={"trials": [{"trial_id": "a", "level": 1,
                                                                             "outcome": "success"}]}, headers=auth)
                 assert r.status_code == 200 and served == []
@@ -281,13 +282,7 @@ def test_dev_mode_takes_the_hot_path(backend, tmp_path):
         try:
             with TestClient(app) as client:
                 assert client.put("/v1/students/d", json=STUDENT).status_code == 201
-                served = []
-                inner = app._hot.app
-
-                async def counting(scope, receive, send):
-                    served.append(scope["path"])
-                    await inner(scope, receive, send)
-                app._hot.app = counting
+                served = trace_fastapi(app)
                 r = client.post("/v1/students/d/trials", json={"trials": [{"trial_id": "a", "level": 1,
                                                                             "outcome": "success"}]})
                 assert r.status_code == 200 and r.json()["accepted"] == 1 and served == []
