@@ -88,6 +88,28 @@ def test_unknown_student_and_route_are_404(http):
     problem(http.get("/v2/nothing"), 404)
 
 
+def test_a_client_gone_mid_body_writes_nothing_and_the_server_goes_on(server, http):
+    """A rig that dies while sending a trial (the hot path has the key cached, so it reads the body itself)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    s = sid()
+    http.put(f"/v1/students/{s}", json=BODY)
+    assert http.post(f"/v1/students/{s}/trials", json={"trials": [{"trial_id": "warm", "level": 1,
+                                                                    "outcome": "success"}]}).status_code == 200
+    body = json.dumps({"trials": [{"trial_id": "cut", "level": 1, "outcome": "success"}]}).encode()
+    u = urlsplit(server.url)
+    for sent in (0, len(body) // 2, len(body) - 1):
+        with socket.create_connection((u.hostname, u.port), timeout=5) as sock:
+            sock.sendall(f"POST /v1/students/{s}/trials HTTP/1.1\r\nHost: {u.netloc}\r\n"
+                         f"Authorization: Bearer {server.key}\r\nContent-Type: application/json\r\n"
+                         f"Content-Length: {len(body)}\r\n\r\n".encode() + body[:sent])
+    ids = [t["trial_id"] for t in http.get(f"/v1/students/{s}/trials").json()["items"]]
+    assert ids == ["warm"]
+    again = http.post(f"/v1/students/{s}/trials", content=body, headers={"content-type": "application/json"})
+    assert again.status_code == 200 and again.json()["accepted"] == 1
+
+
 def test_bodies_over_the_limit_are_413(http):
     s = sid()
     http.put(f"/v1/students/{s}", json=BODY)
