@@ -10,13 +10,11 @@ episodes). Its thresholds, as parameters of the daemon's existing teachers:
   reference's ``decision_point``).
 * ``adaptive``: the reference's deep-RL tree increments when ``s > 0.70`` and
   ``s`` did not fall, stays when ``s > 0.70`` and it fell, decrements when
-  ``s < 0.65`` and it fell, stays otherwise (split 0.675 +- 0.025). The
-  daemon's Adaptive tree has one split on ``s``; the preset puts it at 0.675
-  with leaves (decrement, stay, stay, increment). Difference: for ``s`` in
-  (0.65, 0.675] and falling, this decrements where the reference stays; for
-  ``s`` in (0.675, 0.70] it may increment or stay where the reference stays.
-  An exact port needs a dead zone in the Adaptive tree (a teaching-core change,
-  not made here).
+  ``s < 0.65`` and it fell, stays otherwise (split 0.675 +- 0.025). As the
+  daemon's Adaptive tree: ``splits=[0.675, 0]``, leaves (decrement, stay, stay,
+  increment) and the dead band ``band=[0.65, 0.70]``. Exact but for ties: the
+  reference counts ``ds == 0`` as not falling, the daemon's tree as falling
+  (``tests/teaching/test_teacher_rules.py`` checks every other case).
 * every teacher: ``graduate_tau`` = the curriculum's ``tau`` (0.95 trail, 0.9
   plume), judged by the daemon on the training episodes (the reference judges
   20 deterministic evaluation episodes instead; the harness reports both).
@@ -34,7 +32,8 @@ EMA_DISCOUNT = 0.975
 DECIDE_EVERY = 64
 
 TEACHER_PARAMS: dict[str, dict[str, Any]] = {
-    "adaptive": {"splits": [0.675, 0.0], "leaves": ["decrement", "stay", "stay", "increment"]},
+    "adaptive": {"splits": [0.675, 0.0], "leaves": ["decrement", "stay", "stay", "increment"],
+                 "band": [0.65, 0.70]},
     "incremental": {"tau": 0.7},
 }
 #: Teachers whose default estimator is the EMA, which the preset tunes.

@@ -80,7 +80,7 @@ def test_student_spec_resolves_for_every_daemon_teacher():
         resolved = resolve_config(StudentConfig(**{k: v for k, v in spec.items() if k != "metadata"}))
         assert resolved.curriculum.kind == "continuous"
     adp = _spec("adaptive")
-    assert adp["teacher"]["params"]["splits"] == [0.675, 0.0]
+    assert adp["teacher"]["params"]["splits"] == [0.675, 0.0] and adp["teacher"]["params"]["band"] == [0.65, 0.70]
     assert adp["estimator"] == {"name": "ema", "params": {"discount": pytest.approx(0.975 ** 0.5)}}
 
 

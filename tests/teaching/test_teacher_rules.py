@@ -65,6 +65,49 @@ def test_adaptive_tree_is_configurable_and_validated():
         make_teacher("adaptive", {"leaves": ["jump", "stay", "stay", "stay"]})
 
 
+DEEP_RL = {"splits": [0.675, 0.0], "leaves": ["decrement", "stay", "stay", "increment"], "band": [0.65, 0.70]}
+
+
+def _reference_deep_rl_move(s: float, last: float) -> int:
+    """Spec 5.3, the reference's deep-RL AdaptiveTeacher, as written there."""
+    if s > 0.70 and s >= last:
+        return 1
+    if s > 0.70 and s < last:
+        return 0
+    if s < 0.65 and s < last:
+        return -1
+    return 0
+
+
+def test_adaptive_with_a_dead_band_is_the_reference_deep_rl_tree():
+    """Seeded random blocks around s ~ 0.68: every decision equals the spec's rule (ties ds == 0 aside)."""
+    rng = np.random.default_rng(7)
+    t = make_teacher("adaptive", DEEP_RL)
+    levels = 1000  # far from both ends: 400 decisions never reach them
+    state = t.override(t.init(DiscreteCurriculum(levels=levels), 0), 500)
+    last, level, checked, in_band = 0.0, 500, 0, 0
+    for _ in range(400):
+        block = (rng.random(3) < 0.68).astype(int).tolist()
+        d, state = t.step(state, block)
+        s, ds = d.estimate["success"], d.estimate["delta"]
+        assert s - last == pytest.approx(ds)
+        if ds != 0:
+            assert d.level == level + _reference_deep_rl_move(s, last), (s, last)
+            checked += 1
+            in_band += 0.65 <= s <= 0.70
+        last, level = s, d.level
+    assert checked > 350 and in_band > 40  # the band was really crossed, many times
+
+
+def test_adaptive_band_says_so_and_is_validated():
+    t = make_teacher("adaptive", {**DEEP_RL, "band": [0.0, 0.70]})
+    d, _ = run(t, [[1, 1, 1]] * 2, start=2)  # s = 0.738 > 0.70, improving: increment
+    assert (d[0].action, d[0].estimate["branch"]) == ("stay", "0 <= s <= 0.7: dead band")  # s = 0.488
+    assert (d[1].action, d[1].level) == ("increment", 3)
+    with pytest.raises(ValueError, match="band"):
+        make_teacher("adaptive", {"splits": [0.8, 0.0], "band": [0.65, 0.70]})  # the split outside its band
+
+
 def test_matiisen_online_stores_the_score_not_the_reward():
     t = make_teacher("matiisen-online")
     state = t.init(DiscreteCurriculum(levels=3), 0)

@@ -17,6 +17,14 @@ s          ds         action
 
 The estimate comes from any estimator (EMA with discount 0.8 by default). The
 reference's first call returns level 1 before any trial; here that is ``init``.
+
+``band`` (off by default) adds a dead zone on ``s``: for ``low <= s <= high``
+the teacher stays, whatever ``ds``. It ports the reference's deep-RL tree
+(spec 5.3: increment when ``s > 0.70`` and not falling, stay when ``s > 0.70``
+and falling, decrement when ``s < 0.65`` and falling, stay otherwise) as
+``splits=[0.675, 0]``, ``leaves=[decrement, stay, stay, increment]``,
+``band=[0.65, 0.70]``; exactly, except that the reference counts ``ds == 0``
+as not falling where this tree counts it as falling (strict ``>``, above).
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from .base import DECREMENT, INCREMENT, STAY, Teacher, TeacherConfig
 
@@ -43,11 +51,18 @@ def tree_leaf(s: np.ndarray, last_s: np.ndarray, splits) -> tuple[np.ndarray, np
     return ds, 2 * (s > splits[0]) + (ds > splits[1])
 
 
-def describe_branch(estimate: dict, splits) -> dict:
+#: The leaf index of the dead band (``AdaptiveConfig.band``).
+IN_BAND = -1
+
+
+def describe_branch(estimate: dict, splits, band=None) -> dict:
     """Replace the numeric ``leaf`` of an estimate by the branch it names."""
     a, b = splits
     leaf = int(estimate.pop("leaf"))
-    estimate["branch"] = f"s {'>' if leaf >= 2 else '<='} {a:g}, ds {'>' if leaf % 2 else '<='} {b:g}"
+    if leaf == IN_BAND:
+        estimate["branch"] = f"{band[0]:g} <= s <= {band[1]:g}: dead band"
+    else:
+        estimate["branch"] = f"s {'>' if leaf >= 2 else '<='} {a:g}, ds {'>' if leaf % 2 else '<='} {b:g}"
     return estimate
 
 
@@ -56,6 +71,16 @@ class AdaptiveConfig(TeacherConfig):
     leaves: tuple[Leaf, Leaf, Leaf, Leaf] = Field(
         ("decrement", "stay", "decrement", "increment"),
         description="actions for (s<=a, ds<=b), (s<=a, ds>b), (s>a, ds<=b), (s>a, ds>b)")
+    band: tuple[float, float] | None = Field(
+        None, description="[low, high] around the split on s where the teacher stays, whatever ds (a dead band; "
+        "low <= splits[0] <= high); null: none")
+
+    @model_validator(mode="after")
+    def _band_holds_the_split(self) -> AdaptiveConfig:
+        if self.band is not None and not self.band[0] <= self.splits[0] <= self.band[1]:
+            raise ValueError(f"band: [{self.band[0]:g}, {self.band[1]:g}] must hold the split on s "
+                             f"(splits[0] = {self.splits[0]:g}), low <= split <= high")
+        return self
 
 
 class AdaptiveTeacher(Teacher):
@@ -71,8 +96,13 @@ class AdaptiveTeacher(Teacher):
         s = self.estimator.success(est)
         ds, leaf = tree_leaf(s, state["last_s"], self.config.splits)
         move = np.array([MOVES[a] for a in self.config.leaves], dtype=np.int64)[leaf]
+        if self.config.band is not None:
+            low, high = self.config.band
+            in_band = (s >= low) & (s <= high)
+            move = np.where(in_band, MOVES["stay"], move)
+            leaf = np.where(in_band, IN_BAND, leaf)
         estimate = {"success": s, "delta": ds, "leaf": leaf.astype(np.float64)}
         return state["level"] + move, estimate, {"last_s": s.astype(np.float64)}
 
     def describe(self, estimate):
-        return describe_branch(estimate, self.config.splits)
+        return describe_branch(estimate, self.config.splits, self.config.band)
