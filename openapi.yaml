@@ -526,6 +526,79 @@ paths:
               schema: *id001
       security:
       - bearer: []
+  /v1/students/{student_id}/block-end:
+    post:
+      tags:
+      - decisions
+      summary: Post Block End
+      description: 'The end of a block (an RL rollout, a session): the teacher decides now on the counted outcomes pending,
+
+        even fewer than decide_every; the decision''s reason is "block end". None pending: nothing changes. Trials
+
+        may carry the mark instead (`block_end` on POST .../trials). A repeated block_end_id is applied once.'
+      operationId: post_block_end
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/BlockEndCreate'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AssignmentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
   /v1/students/{student_id}/decisions:
     get:
       tags:
@@ -767,6 +840,20 @@ components:
       - trial_count
       title: AssignmentPublic
       description: What the student should be given next, and why.
+    BlockEndCreate:
+      properties:
+        block_end_id:
+          anyOf:
+          - type: string
+            pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+            description: '1-128 characters: letters, digits and . _ : @ ~ + = - (starting with a letter or digit)'
+          - type: 'null'
+          title: Block End Id
+          description: 'the client''s id of this mark: a retry with the same id is applied once (ids are shared with overrides'')'
+      additionalProperties: false
+      type: object
+      title: BlockEndCreate
+      description: 'A client marks the end of a block (an RL rollout, a session): the teacher decides now.'
     Catalogue:
       properties:
         teachers:
@@ -1302,6 +1389,13 @@ components:
           minItems: 1
           title: Trials
           description: applied in order; 1 to 1000
+        block_end:
+          type: boolean
+          title: Block End
+          description: 'these trials end a block (an RL rollout, a session): after them the teacher decides at once on the
+            counted outcomes pending, even fewer than decide_every (none: no decision). The decision''s reason is "block end".
+            A batch of repeats only decides nothing'
+          default: false
       additionalProperties: false
       type: object
       required:

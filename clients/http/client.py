@@ -94,8 +94,10 @@ class _Requests:
         return _Call("DELETE", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()))
 
     @staticmethod
-    def post_trials(student_id: str, trials: Iterable[TrialLike]) -> _Call:
-        body = {"trials": [_trial_json(t) for t in trials]}
+    def post_trials(student_id: str, trials: Iterable[TrialLike], block_end: bool = False) -> _Call:
+        body: dict[str, Any] = {"trials": [_trial_json(t) for t in trials]}
+        if block_end:
+            body["block_end"] = True
         return _Call("POST", f"/v1/students/{student_id}/trials", lambda r: TrialsPosted.from_json(r.json()),
                      json=body)
 
@@ -113,6 +115,11 @@ class _Requests:
             body["difficulty"] = difficulty
         return _Call("POST", f"/v1/students/{student_id}/override", lambda r: Assignment.from_json(r.json()),
                      json=body)
+
+    @staticmethod
+    def end_block(student_id: str, block_end_id: str | None = None) -> _Call:
+        return _Call("POST", f"/v1/students/{student_id}/block-end", lambda r: Assignment.from_json(r.json()),
+                     json={"block_end_id": block_end_id or uuid.uuid4().hex})
 
     @staticmethod
     def list_trials(student_id: str, after: int = 0, limit: int = 100) -> _Call:
@@ -230,9 +237,10 @@ class TeachdClient(_Base):
     def archive_student(self, student_id: str) -> Student:
         return self._run(_Requests.archive_student(student_id))
 
-    def post_trials(self, student_id: str, trials: Iterable[TrialLike]) -> TrialsPosted:
-        """Post trials in order; ids missing from dicts are made now, so retries resend the same ones."""
-        return self._run(_Requests.post_trials(student_id, trials))
+    def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False) -> TrialsPosted:
+        """Post trials in order; ids missing from dicts are made now, so retries resend the same ones.
+        ``block_end``: they end a block, so the teacher decides now on what is pending."""
+        return self._run(_Requests.post_trials(student_id, trials, block_end))
 
     def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
         """One trial; a continuous curriculum's may give ``level=None, difficulty=...``."""
@@ -246,6 +254,11 @@ class TeachdClient(_Base):
         """Set the level, or (continuous curricula) the difficulty; a retry with the same override_id is applied
         once (one is made when not given)."""
         return self._run(_Requests.override(student_id, level, reason, override_id, difficulty))
+
+    def end_block(self, student_id: str, block_end_id: str | None = None) -> Assignment:
+        """The end of a block: the teacher decides now on what is pending (one is made when no id is given, so
+        a retry is applied once)."""
+        return self._run(_Requests.end_block(student_id, block_end_id))
 
     def list_trials(self, student_id: str, after: int = 0, limit: int = 100) -> Page[TrialRecord]:
         return self._run(_Requests.list_trials(student_id, after, limit))
@@ -342,8 +355,9 @@ class AsyncTeachdClient(_Base):
     async def archive_student(self, student_id: str) -> Student:
         return await self._run(_Requests.archive_student(student_id))
 
-    async def post_trials(self, student_id: str, trials: Iterable[TrialLike]) -> TrialsPosted:
-        return await self._run(_Requests.post_trials(student_id, trials))
+    async def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False
+                          ) -> TrialsPosted:
+        return await self._run(_Requests.post_trials(student_id, trials, block_end))
 
     async def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
         return await self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
@@ -354,6 +368,9 @@ class AsyncTeachdClient(_Base):
     async def override(self, student_id: str, level: int | None, reason: str, override_id: str | None = None, *,
                        difficulty: float | None = None) -> Assignment:
         return await self._run(_Requests.override(student_id, level, reason, override_id, difficulty))
+
+    async def end_block(self, student_id: str, block_end_id: str | None = None) -> Assignment:
+        return await self._run(_Requests.end_block(student_id, block_end_id))
 
     async def list_trials(self, student_id: str, after: int = 0, limit: int = 100) -> Page[TrialRecord]:
         return await self._run(_Requests.list_trials(student_id, after, limit))

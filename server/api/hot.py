@@ -104,7 +104,8 @@ class HotTrials:
         status = 200
         try:
             store = state.store
-            tx = store.post_trials_tx(principal.tenant_id, student_id, [t.record() for t in batch.trials])
+            tx = store.post_trials_tx(principal.tenant_id, student_id, [t.record() for t in batch.trials],
+                                     batch.block_end)
             answer = TrialsPostedPublic.of(await store.write_async(tx)).model_dump_json().encode()
             await send({"type": "http.response.start", "status": 200,
                         "headers": [(b"content-length", str(len(answer)).encode()), *_HEADERS]})

@@ -44,6 +44,7 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from .. import metrics
 from ..teaching.engine import (
+    BLOCK_END,
     ConfigError,
     DecisionRecord,
     Engine,
@@ -281,11 +282,14 @@ class Store:
         return tx
 
     # -- teaching -------------------------------------------------------------------
-    def post_trials(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial]) -> TrialsPosted:
-        """Append new trials in order, run the engine on them, store its decisions and state."""
-        return self.write(self.post_trials_tx(tenant_id, student_id, trials))
+    def post_trials(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial], block_end: bool = False
+                    ) -> TrialsPosted:
+        """Append new trials in order, run the engine on them, store its decisions and state. ``block_end``:
+        the batch ends a block (the engine's rule 5)."""
+        return self.write(self.post_trials_tx(tenant_id, student_id, trials, block_end))
 
-    def post_trials_tx(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial]) -> Tx[TrialsPosted]:
+    def post_trials_tx(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial], block_end: bool = False
+                       ) -> Tx[TrialsPosted]:
         """``post_trials`` as a transaction function (the batch is checked for repeats now)."""
         if not trials:
             raise InvalidInput("trials: send at least one trial")
@@ -323,7 +327,8 @@ class Store:
                 return TrialsPosted(0, len(trials), 0, [], _assignment(state["last"]))
             t0 = time.perf_counter()
             try:
-                observed = engine.observe(state, [TrialObservation(t.level, t.outcome) for t, _ in fresh])
+                observed = engine.observe(state, [TrialObservation(t.level, t.outcome) for t, _ in fresh],
+                                          block_end=block_end)
             except StateError as exc:
                 raise Conflict(str(exc), code="state-format") from None
             metrics.child(metrics.ENGINE_SECONDS, engine.config.teacher.name).observe(time.perf_counter() - t0)
@@ -386,6 +391,37 @@ class Store:
             self._hot.insert_decision.executemany(conn, [_decision_row(row.id, decision, now, request_id)])
             self._write_state(conn, row, state, now)
             log.info("override", extra={"tenant_id": tenant_id, "student_id": student_id, "level": target})
+            self._count(0, 0, [decision])
+            return _assignment(state["last"])
+        return tx
+
+    def end_block(self, tenant_id: int, student_id: str, request_id: str | None = None) -> Assignment:
+        """A client marks the end of a block: the teacher decides now on the outcomes pending (the engine's
+        rule 5; none pending: nothing changes). A repeated ``request_id`` (one namespace with overrides' ids) is
+        applied once."""
+        return self.write(self.end_block_tx(tenant_id, student_id, request_id))
+
+    def end_block_tx(self, tenant_id: int, student_id: str, request_id: str | None = None) -> Tx[Assignment]:
+        def tx(conn: Connection) -> Assignment:
+            row = self._lock(conn, tenant_id, student_id)
+            if row.archived_at is not None:
+                raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
+            state = json.loads(row.state)
+            if request_id is not None:
+                done = conn.execute(select(D.c.seq).where(D.c.student_pk == row.id,
+                                                          D.c.request_id == request_id)).first()
+                if done is not None:
+                    return _assignment(state["last"])
+            engine = self._engine_for(conn, row)
+            try:
+                decision, state = engine.end_block(state)
+            except StateError as exc:
+                raise Conflict(str(exc), code="state-format") from None
+            if decision is None:
+                return _assignment(state["last"])
+            now = _now()
+            self._hot.insert_decision.executemany(conn, [_decision_row(row.id, decision, now, request_id)])
+            self._write_state(conn, row, state, now)
             self._count(0, 0, [decision])
             return _assignment(state["last"])
         return tx
@@ -462,8 +498,9 @@ class Store:
                                   .order_by(D.c.seq)).all()
         engine = self._engine(row.config_sha256, row.config)
         overrides = [Override(d.trial_count, d.level, d.reason) for d in stored if d.action == "override"]
+        block_ends = [d.trial_count for d in stored if d.action != "override" and d.reason == BLOCK_END]
         decisions, verdicts, state = engine.replay([TrialObservation(t.level, t.outcome) for t in trials],
-                                                   overrides)
+                                                   overrides, block_ends)
         mismatches = _compare(stored, decisions, trials, verdicts, row.state, state)
         rebuilt = False
         if rebuild and any(m.startswith("snapshot") for m in mismatches):

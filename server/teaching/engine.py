@@ -33,9 +33,16 @@ Rules, in the order the engine applies them to each trial:
 4. **Override.** A trainer sets the level: recorded as a decision (``override``)
    and the teacher continues from it. Outcomes pending on the old level are
    dropped, for the same reason as rule 1.
+5. **Block end.** A client may mark the end of a block (an RL trainer's
+   rollout, a rig's session), with a batch of trials or alone (``end_block``):
+   the teacher steps at once over the counted outcomes pending, however few
+   (none: nothing happens). The decision is recorded with ``reason``
+   ``BLOCK_END``, which is how ``replay`` finds these points again. A batch of
+   repeats only applies nothing and so decides nothing, as a retry must.
 
 Determinism: a decision is a pure function of (config, transcript), where the
-transcript is the stored trials in order with the overrides at their positions.
+transcript is the stored trials in order with the overrides and block ends at
+their positions.
 ``replay`` runs a transcript from ``start``; it reproduces every decision and
 the final state exactly (``teachd replay`` checks this against the store).
 
@@ -58,6 +65,8 @@ from .estimators import ESTIMATORS
 from .teachers import PRESETS, TEACHERS, Teacher, make_teacher
 
 ENGINE_FORMAT = 1
+#: The ``reason`` of a decision taken at a block end that the client marked (rule 5).
+BLOCK_END = "block end"
 MAX_DECIDE_EVERY = 1000
 
 Outcome = Literal["success", "failure", "omission", "abort"]
@@ -294,8 +303,9 @@ class Engine:
                                   graduated=False, trial_count=0, **self._difficulty(level))
         return decision, _state(tstate, [], decision)
 
-    def observe(self, state: dict[str, Any], trials: Iterable[TrialObservation]) -> Observed:
-        """Apply trials in order (rules 1-3 of the module docstring)."""
+    def observe(self, state: dict[str, Any], trials: Iterable[TrialObservation], block_end: bool = False
+                ) -> Observed:
+        """Apply trials in order (rules 1-3 of the module docstring); ``block_end``: then rule 5."""
         self._check(state)
         tstate, pending = state["teacher"], list(state["pending"])
         level, seq, count = state["level"], state["seq"], state["trial_count"]
@@ -326,7 +336,24 @@ class Engine:
             decisions.append(last)
             level, pending = decision.level, []
         new_state = _state(tstate, pending, last, trial_count=count)
+        if block_end and verdicts:
+            decision, new_state = self.end_block(new_state)
+            if decision is not None:
+                decisions.append(decision)
         return Observed(verdicts=verdicts, decisions=decisions, state=new_state)
+
+    def end_block(self, state: dict[str, Any]) -> tuple[DecisionRecord | None, dict[str, Any]]:
+        """Rule 5: decide now on the counted outcomes pending; (None, state) when there are none."""
+        self._check(state)
+        if not state["pending"]:
+            return None, state
+        decision, tstate = self.teacher.step(state["teacher"], state["pending"])
+        count = state["trial_count"]
+        last = DecisionRecord(seq=state["seq"] + 1, action=decision.action, level=decision.level,
+                              previous_level=state["level"], estimate=_json_safe(decision.estimate),
+                              graduated=decision.graduated, trial_count=count, reason=BLOCK_END,
+                              **self._difficulty(decision.level, decision))
+        return last, _state(tstate, [], last, trial_count=count)
 
     def override(self, state: dict[str, Any], level: int, reason: str | None = None
                  ) -> tuple[DecisionRecord, dict[str, Any]]:
@@ -341,13 +368,18 @@ class Engine:
                                   **self._difficulty(level, None, state["last"].get("increment")))
         return decision, _state(tstate, [], decision, trial_count=state["trial_count"])
 
-    def replay(self, trials: Sequence[TrialObservation], overrides: Sequence[Override] = ()
-               ) -> tuple[list[DecisionRecord], list[Verdict], dict[str, Any]]:
-        """Run a whole transcript from ``start``: every decision (0 first), every verdict, the final state."""
+    def replay(self, trials: Sequence[TrialObservation], overrides: Sequence[Override] = (),
+               block_ends: Sequence[int] = ()) -> tuple[list[DecisionRecord], list[Verdict], dict[str, Any]]:
+        """Run a whole transcript from ``start``: every decision (0 first), every verdict, the final state.
+
+        ``block_ends``: the trial counts after which a block end decided (rule 5; the ``trial_count`` of the
+        decisions whose reason is ``BLOCK_END``).
+        """
         first, state = self.start()
         decisions, verdicts = [first], []
         pending_overrides = sorted(overrides, key=lambda o: o.trial_count)
-        i = 0
+        ends = sorted(set(block_ends))
+        i = j = 0
         position = 0
         while True:
             while i < len(pending_overrides) and pending_overrides[i].trial_count <= position:
@@ -357,10 +389,16 @@ class Engine:
                 i += 1
             if position >= len(trials):
                 break
-            # Feed trials up to the next override in one call: same result as one by one.
-            stop = pending_overrides[i].trial_count if i < len(pending_overrides) else len(trials)
+            while j < len(ends) and ends[j] <= position:
+                j += 1
+            # Feed trials up to the next override or block end in one call: same result as one by one.
+            stop = len(trials)
+            if i < len(pending_overrides):
+                stop = min(stop, pending_overrides[i].trial_count)
+            if j < len(ends):
+                stop = min(stop, ends[j])
             stop = max(min(stop, len(trials)), position + 1)
-            result = self.observe(state, trials[position:stop])
+            result = self.observe(state, trials[position:stop], block_end=j < len(ends) and ends[j] == stop)
             decisions.extend(result.decisions)
             verdicts.extend(result.verdicts)
             state = result.state

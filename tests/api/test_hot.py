@@ -294,3 +294,40 @@ def test_startup_objects_are_frozen_out_of_the_collector(daemon):
     """A full collection over the ~150,000 objects of startup paused every request for ~75 ms."""
     import gc
     assert gc.get_freeze_count() > 10_000
+
+
+def test_a_block_end_decides_now_and_its_retry_decides_nothing(daemon):
+    """``block_end`` through the hot path: the decision comes at once, with its reason; a retry is a repeat."""
+    daemon.put("b")  # decide_every 3
+    body = {"trials": [{"trial_id": "a", "level": 1, "outcome": "success"},
+                       {"trial_id": "b", "level": 1, "outcome": "success"}], "block_end": True}
+    r, took_fastapi = daemon.traced(daemon.post, "b", body)
+    assert r.status_code == 200 and not took_fastapi
+    doc = r.json()
+    assert [(d["trial_count"], d["reason"]) for d in doc["decisions"]] == [(2, "block end")]
+    again = daemon.post("b", body).json()
+    assert (again["accepted"], again["duplicates"], again["decisions"]) == (0, 2, [])
+    decisions = daemon.client.get("/v1/students/b/decisions", headers=daemon.headers({})).json()["items"]
+    assert [d["reason"] for d in decisions] == [None, "block end"]
+
+
+def test_a_block_end_alone_decides_on_what_is_pending_once_per_id(daemon):
+    daemon.put("e")
+    assert daemon.post("e", {"trials": [{"trial_id": "a", "level": 1, "outcome": "success"}]}).json()["decisions"] \
+        == []
+
+    def end(block_end_id):
+        r = daemon.client.post("/v1/students/e/block-end", json={"block_end_id": block_end_id},
+                               headers=daemon.headers({}))
+        assert r.status_code == 200, r.text
+        return r.json()
+    first = end("rollout-1")
+    assert (first["seq"], first["reason"], first["trial_count"]) == (1, "block end", 1)
+    assert end("rollout-1") == first  # a retry: applied once
+    assert end("rollout-2") == first  # nothing pending: nothing changes
+    decisions = daemon.client.get("/v1/students/e/decisions", headers=daemon.headers({})).json()["items"]
+    assert [d["reason"] for d in decisions] == [None, "block end"]
+    report = daemon.store.replay(daemon.store.ensure_tenant("lab"), "e")
+    assert report.ok, report.mismatches
+    missing = daemon.client.post("/v1/students/nobody/block-end", json={}, headers=daemon.headers({}))
+    assert missing.status_code == 404

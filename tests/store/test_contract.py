@@ -308,7 +308,8 @@ def test_replay_equals_the_snapshot_for_every_teacher(store, tenant, name):
     levels = 50 if body["curriculum"]["kind"] == "continuous" else 5
     for i in range(40):
         assigned = store.get_assignment(tenant, "s").level
-        store.post_trials(tenant, "s", [NewTrial(**next_trial(rng, "t", i, assigned, levels))])
+        store.post_trials(tenant, "s", [NewTrial(**next_trial(rng, "t", i, assigned, levels))],
+                          block_end=i % 11 == 4)  # some find outcomes pending and decide early
         if i == 20:
             store.override(tenant, "s", 2, "trainer")
     report = store.replay(tenant, "s")

@@ -6,6 +6,7 @@ import random
 import pytest
 
 from server.teaching.engine import (
+    BLOCK_END,
     ConfigError,
     Engine,
     Override,
@@ -82,14 +83,27 @@ def test_replay_reproduces_every_decision_and_the_state():
     trials, overrides, decisions = [], [], []
     for i in range(60):
         t = T(s["level"] if rng.random() < 0.9 else 1, rng.choice(["success", "success", "failure", "omission"]))
-        r = e.observe(s, [t])
+        r = e.observe(s, [t], block_end=i % 7 == 3)
         s, trials, decisions = r.state, trials + [t], decisions + r.decisions
         if i in (20, 21):
             d, s = e.override(s, 3, "x")
             overrides.append(Override(s["trial_count"], 3, "x"))
             decisions.append(d)
-    replayed, _, state = e.replay(trials, overrides)
+    ends = [d.trial_count for d in decisions if d.reason == BLOCK_END]
+    assert len(ends) >= 3  # some block ends found outcomes pending, and decided
+    replayed, _, state = e.replay(trials, overrides, ends)
     assert replayed[1:] == decisions and json.dumps(state) == json.dumps(s)
+    assert e.replay(trials, overrides)[0][1:] != decisions  # without them it is another history
+
+
+def test_a_block_end_decides_at_once_on_what_is_pending():
+    e = engine()  # decide_every 3
+    _, s = e.start()
+    r = e.observe(s, [T(1, "success"), T(1, "success")], block_end=True)
+    assert [(d.trial_count, d.reason) for d in r.decisions] == [(2, BLOCK_END)] and r.state["pending"] == []
+    # Nothing pending (the block of 3 just decided): a block end adds no decision.
+    r = e.observe(r.state, [T(r.state["level"], "success")] * 3, block_end=True)
+    assert [(d.trial_count, d.reason) for d in r.decisions] == [(5, None)]
 
 
 def test_configs_resolve_every_default_once():

@@ -1,4 +1,4 @@
-"""/v1/students/{id}/assignment, /override and /decisions."""
+"""/v1/students/{id}/assignment, /override, /block-end and /decisions."""
 
 from __future__ import annotations
 
@@ -9,7 +9,13 @@ from fastapi import APIRouter, Query, Response
 from ...store import DecisionEntry
 from ..deps import CallerDep, Limit, StudentId
 from ..responses import json_response
-from ..schemas.assignment import AssignmentPublic, DecisionList, DecisionPublic, OverrideCreate
+from ..schemas.assignment import (
+    AssignmentPublic,
+    BlockEndCreate,
+    DecisionList,
+    DecisionPublic,
+    OverrideCreate,
+)
 from .exports import Format, export_content, stream
 
 router = APIRouter(prefix="/v1/students/{student_id}", tags=["decisions"])
@@ -29,6 +35,15 @@ def post_override(student_id: StudentId, body: OverrideCreate, caller: CallerDep
     repeated override_id is applied once."""
     return json_response(AssignmentPublic.of(caller.store.override(
         caller.tenant_id, student_id, body.level, body.reason, body.override_id, body.difficulty)))
+
+
+@router.post("/block-end", operation_id="post_block_end", response_model=AssignmentPublic)
+def post_block_end(student_id: StudentId, body: BlockEndCreate, caller: CallerDep) -> Response:
+    """The end of a block (an RL rollout, a session): the teacher decides now on the counted outcomes pending,
+    even fewer than decide_every; the decision's reason is "block end". None pending: nothing changes. Trials
+    may carry the mark instead (`block_end` on POST .../trials). A repeated block_end_id is applied once."""
+    return json_response(AssignmentPublic.of(caller.store.end_block(caller.tenant_id, student_id,
+                                                                     body.block_end_id)))
 
 
 @router.get("/decisions", operation_id="list_decisions", response_model=DecisionList,

@@ -21,7 +21,7 @@ async def post_trials(student_id: StudentId, body: TrialBatch, caller: CallerDep
     """Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
     another body is 409, and nothing of the batch is written). Answers with the assignment in force after them."""
     # The hot path: awaited on the loop, run by the store's writer (never blocks the loop; see server.store.writer).
-    tx = caller.store.post_trials_tx(caller.tenant_id, student_id, [t.record() for t in body.trials])
+    tx = caller.store.post_trials_tx(caller.tenant_id, student_id, [t.record() for t in body.trials], body.block_end)
     return json_response(TrialsPostedPublic.of(await caller.store.write_async(tx)))
 
 

@@ -85,3 +85,12 @@ class OverrideCreate(BaseModel):
             raise ValueError("give level or difficulty: the level to set (discrete curricula) or the difficulty "
                              "(continuous ones)")
         return self
+
+
+class BlockEndCreate(BaseModel):
+    """A client marks the end of a block (an RL rollout, a session): the teacher decides now."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    block_end_id: ClientId | None = Field(None, description="the client's id of this mark: a retry with the same "
+                                          "id is applied once (ids are shared with overrides')")

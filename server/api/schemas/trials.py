@@ -55,6 +55,10 @@ class TrialBatch(BaseModel):
 
     trials: list[TrialCreate] = Field(..., min_length=1, max_length=MAX_BATCH,
                                       description=f"applied in order; 1 to {MAX_BATCH}")
+    block_end: bool = Field(False, description="these trials end a block (an RL rollout, a session): after them "
+                            "the teacher decides at once on the counted outcomes pending, even fewer than "
+                            "decide_every (none: no decision). The decision's reason is \"block end\". A batch of "
+                            "repeats only decides nothing")
 
 
 class TrialsPostedPublic(BaseModel):
