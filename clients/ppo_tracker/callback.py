@@ -13,6 +13,12 @@ episodes for it; here the teacher sees every training episode, as the daemon
 sees every trial of an animal, and decides every ``decide_every`` of them.
 Evaluation on the target task is the harness's business (``sim.bench.tracking``).
 
+``block_end_rollouts`` (0: off): every that many PPO rollouts, mark the end
+of a block, so the teacher also decides there on whatever episodes are
+pending; with a large ``decide_every`` this follows the reference's timing (a
+decision every 3 x 1024 vector steps: ``block_end_rollouts=3`` at
+``n_steps=1024``). The mark's id is ``{run}.{segment}.rollout{n}``.
+
 ``stop_on_graduation``: end ``learn`` once the teacher graduates the student.
 ``trajectory`` records ``(num_timesteps, level, seq, decision)`` for every
 assignment applied.
@@ -31,10 +37,12 @@ log = logging.getLogger(__name__)
 
 class TeacherCallback(BaseCallback):
     def __init__(self, poster: OutcomePoster, *, run_id: str = "run", segment: int = 0,
-                 stop_on_graduation: bool = False, verbose: int = 0):
+                 stop_on_graduation: bool = False, block_end_rollouts: int = 0, verbose: int = 0):
         super().__init__(verbose=verbose)
         self.poster, self.run_id, self.segment = poster, run_id, segment
         self.stop_on_graduation = stop_on_graduation
+        self.block_end_rollouts = block_end_rollouts
+        self.rollouts = 0
         self.applied_seq: int | None = None
         self.level: int | None = None
         self.trajectory: list[tuple[int, int, int, str]] = []
@@ -67,6 +75,11 @@ class TeacherCallback(BaseCallback):
         if a is not None and a.seq != self.applied_seq:
             self._apply(a)
         return not (self.stop_on_graduation and a is not None and a.graduated)
+
+    def _on_rollout_end(self) -> None:
+        self.rollouts += 1
+        if self.block_end_rollouts and self.rollouts % self.block_end_rollouts == 0:
+            self.poster.mark_block_end(f"{self.run_id}.{self.segment}.rollout{self.rollouts}")
 
     def _on_training_end(self) -> None:
         if not self.poster.flush():

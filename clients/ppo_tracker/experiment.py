@@ -55,6 +55,7 @@ class ExperimentConfig:
     student_id: str | None = None
     n_envs: int = N_ENVS
     decide_every: int = DECIDE_EVERY
+    block_end_rollouts: int = 0  # >0: also decide every that many PPO rollouts (the reference's timing)
     timesteps: int | None = None
     checkpoint_every: int = 3 * N_STEPS * N_ENVS
     eval_episodes: int = 20
@@ -121,7 +122,8 @@ def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
     tracker = Tracker(cfg.world, cur, link, n_envs=cfg.n_envs, seed=cfg.seed + 1000 * segment, vec=cfg.vec,
                       env_kwargs={"obs_size": cfg.obs_size}, ppo_overrides={"n_steps": cfg.n_steps},
                       run_id=student_id, segment=segment, device=cfg.device,
-                      model_path=str(model_path) if resume and model_path.exists() else None)
+                      model_path=str(model_path) if resume and model_path.exists() else None,
+                      block_end_rollouts=cfg.block_end_rollouts)
     t_start = time.perf_counter()
     wall0 = doc["wall_s"]
     try:

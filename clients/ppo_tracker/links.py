@@ -8,7 +8,8 @@ link runs the daemon's own engine (``server.teaching.engine.Engine``: blocks of
 
 * ``HttpLink(url, key, student_id, spec)``: through ``clients.http``:
   ``PUT /v1/students/{id}`` on ``open``; ``POST .../trials``
-  (``[{trial_id, level, outcome}]``, at most 1000 a request) on ``post``.
+  (``[{trial_id, level, outcome}]``, at most 1000 a request) on ``post``;
+  ``POST .../block-end`` on ``end_block`` (the teacher decides now).
   Retries connection errors and 5xx with the same trial ids, which the daemon
   applies once.
 * ``InProcessLink(spec)``: no daemon, for quick runs and tests.
@@ -57,6 +58,10 @@ class TeacherLink(ABC):
     def post(self, trials: list[dict[str, Any]]) -> Assignment:
         """Record trials (``trial_id``, ``level``, ``outcome``) in order; the assignment after them."""
 
+    @abstractmethod
+    def end_block(self, block_end_id: str) -> Assignment:
+        """The end of a block (a rollout): the teacher decides now on the outcomes pending; applied once per id."""
+
     def close(self) -> None:
         pass
 
@@ -72,6 +77,7 @@ class InProcessLink(TeacherLink):
         self.state: dict[str, Any] | None = None
         self.trials: list[dict[str, Any]] = []  # the transcript, as posted
         self.decisions: list[dict[str, Any]] = []
+        self.block_ends: list[str] = []  # ids of the block ends applied
         self._seen: set[str] = set()
 
     def open(self) -> Assignment:
@@ -93,12 +99,24 @@ class InProcessLink(TeacherLink):
         self.decisions.extend(d.as_dict() for d in result.decisions)
         return self._assignment()
 
+    def end_block(self, block_end_id):
+        if self.state is None:
+            self.open()
+        if block_end_id not in self.block_ends:
+            self.block_ends.append(block_end_id)
+            decision, self.state = self.engine.end_block(self.state)
+            if decision is not None:
+                self.decisions.append(decision.as_dict())
+        return self._assignment()
+
     def snapshot(self) -> dict[str, Any]:
         """Everything needed to continue after a restart (JSON)."""
-        return {"state": self.state, "trials": self.trials, "decisions": self.decisions}
+        return {"state": self.state, "trials": self.trials, "decisions": self.decisions,
+                "block_ends": self.block_ends}
 
     def restore(self, doc: dict[str, Any]) -> None:
         self.state, self.trials, self.decisions = doc["state"], list(doc["trials"]), list(doc["decisions"])
+        self.block_ends = list(doc.get("block_ends", []))
         self._seen = {t["trial_id"] for t in self.trials}
 
     def _assignment(self) -> Assignment:
@@ -145,6 +163,9 @@ class HttpLink(TeacherLink):
         for i in range(0, len(trials), MAX_BATCH):
             answer = self._call(self.client.post_trials, self.student_id, trials[i:i + MAX_BATCH])
         return _assignment(answer.assignment) if answer is not None else self.assignment()
+
+    def end_block(self, block_end_id):
+        return _assignment(self._call(self.client.end_block, self.student_id, block_end_id))
 
     def assignment(self) -> Assignment:
         return _assignment(self._call(self.client.get_assignment, self.student_id))

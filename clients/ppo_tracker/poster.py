@@ -11,6 +11,8 @@ If the teacher is unreachable the link retries (same trial ids, applied once);
 a batch the teacher refuses (``LinkError``) is logged and counted in
 ``stats["refused"]``, and training goes on with the last assignment.
 ``flush`` waits until everything submitted so far has been posted.
+``mark_block_end(id)`` queues the end of a block (a rollout, say): once the
+outcomes submitted before it are posted, the teacher decides on them at once.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import logging
 import queue
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from .links import Assignment, LinkError, TeacherLink
@@ -26,17 +29,22 @@ from .links import Assignment, LinkError, TeacherLink
 log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class _BlockEnd:
+    block_end_id: str
+
+
 class OutcomePoster:
     def __init__(self, link: TeacherLink, *, max_batch: int = 256, interval_s: float = 0.25):
         self.link, self.max_batch, self.interval_s = link, max_batch, interval_s
-        self._queue: queue.Queue[dict[str, Any] | None] = queue.Queue()
+        self._queue: queue.Queue[dict[str, Any] | _BlockEnd | None] = queue.Queue()
         self._latest: Assignment | None = None
         self._lock = threading.Lock()
         self._idle = threading.Condition(self._lock)
         self._submitted = 0
         self._done = 0
         self._thread: threading.Thread | None = None
-        self.stats = {"posted": 0, "batches": 0, "refused": 0, "errors": 0, "post_s": 0.0}
+        self.stats = {"posted": 0, "batches": 0, "refused": 0, "errors": 0, "post_s": 0.0, "block_ends": 0}
         self.history: list[Assignment] = []  # every distinct assignment seen, in order
 
     # -- training-loop side -----------------------------------------------------
@@ -57,6 +65,12 @@ class OutcomePoster:
         with self._lock:
             self._submitted += 1
         self._queue.put(trial)
+
+    def mark_block_end(self, block_end_id: str) -> None:
+        """The end of a block: after the outcomes submitted so far, the teacher decides (applied once per id)."""
+        with self._lock:
+            self._submitted += 1
+        self._queue.put(_BlockEnd(block_end_id))
 
     def flush(self, timeout_s: float = 60.0) -> bool:
         """Wait until every trial submitted so far has been posted; False on timeout."""
@@ -94,8 +108,12 @@ class OutcomePoster:
                 continue
             if first is None:
                 break
+            if isinstance(first, _BlockEnd):
+                self._end_block(first)
+                continue
             batch = [first]
-            # Let a few more outcomes arrive, then take everything waiting (up to max_batch).
+            mark = None
+            # Let a few more outcomes arrive, then take everything waiting (up to max_batch or a block end).
             deadline = time.monotonic() + self.interval_s
             while len(batch) < self.max_batch:
                 try:
@@ -105,8 +123,26 @@ class OutcomePoster:
                 if item is None:
                     stop = True
                     break
+                if isinstance(item, _BlockEnd):
+                    mark = item
+                    break
                 batch.append(item)
             self._post(batch)
+            if mark is not None:
+                self._end_block(mark)
+
+    def _end_block(self, mark: _BlockEnd) -> None:
+        try:
+            self._set(self.link.end_block(mark.block_end_id))
+            self.stats["block_ends"] += 1
+        except LinkError as exc:
+            log.error("teacher refused the block end %s: %s", mark.block_end_id, exc)
+        except Exception:  # the link gave up retrying; keep training on the last level
+            log.exception("marking the block end %s failed", mark.block_end_id)
+        finally:
+            with self._idle:
+                self._done += 1
+                self._idle.notify_all()
 
     def _post(self, batch: list[dict[str, Any]]) -> None:
         t0 = time.perf_counter()

@@ -27,7 +27,7 @@ class Tracker:
     def __init__(self, world: str, curriculum, link: TeacherLink, *, n_envs: int = N_ENVS, seed: int = 0,
                  vec: str = "subproc", env_kwargs: dict | None = None, ppo_overrides: dict[str, Any] | None = None,
                  run_id: str = "run", segment: int = 0, model_path: str | None = None, device: str = "auto",
-                 stop_on_graduation: bool = False, poster_kwargs: dict | None = None):
+                 stop_on_graduation: bool = False, poster_kwargs: dict | None = None, block_end_rollouts: int = 0):
         self.world, self.curriculum = world, curriculum
         self.poster = OutcomePoster(link, **(poster_kwargs or {}))
         first = self.poster.start()
@@ -40,7 +40,8 @@ class Tracker:
         else:
             self.model = make_ppo(world, self.venv, seed=seed, device=device, **(ppo_overrides or {}))
         self.callback = TeacherCallback(self.poster, run_id=run_id, segment=segment,
-                                        stop_on_graduation=stop_on_graduation)
+                                        stop_on_graduation=stop_on_graduation,
+                                        block_end_rollouts=block_end_rollouts)
 
     def learn(self, timesteps: int) -> None:
         self.model.learn(total_timesteps=int(timesteps), callback=self.callback, reset_num_timesteps=False,

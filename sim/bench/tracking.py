@@ -48,7 +48,8 @@ def _tracking(args) -> int:
     logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per POST would drown the checkpoints
     cfg = ExperimentConfig(world=args.world, teacher=args.teacher, schedule=args.schedule, out=args.out,
                            url=args.url, key=args.key, student_id=args.student_id, n_envs=args.n_envs,
-                           decide_every=args.decide_every, timesteps=args.timesteps,
+                           decide_every=args.decide_every, block_end_rollouts=args.block_end_rollouts,
+                           timesteps=args.timesteps,
                            checkpoint_every=args.checkpoint_every, eval_episodes=args.eval_episodes, seed=args.seed,
                            vec=args.vec, obs_size=args.size, device=args.device, n_steps=args.n_steps,
                            max_wall_s=args.max_wall_s, torch_threads=args.torch_threads,
@@ -87,6 +88,9 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--n-envs", type=int, default=8)
     p.add_argument("--decide-every", type=int, default=64, help="episodes per teacher decision")
+    p.add_argument("--block-end-rollouts", type=int, default=0,
+                   help="also decide every N PPO rollouts, on the episodes pending (the reference decides every 3 "
+                   "rollouts of 1024 steps: --block-end-rollouts 3 with a large --decide-every); 0: off")
     p.add_argument("--timesteps", type=int, default=None, help="budget (default 2M trail, 3M plume)")
     p.add_argument("--checkpoint-every", type=int, default=24_576, help="env transitions per checkpoint")
     p.add_argument("--eval-episodes", type=int, default=20)

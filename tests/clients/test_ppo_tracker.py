@@ -113,6 +113,9 @@ class _SlowLink(TeacherLink):
     def open(self):
         return Assignment(level=1)
 
+    def end_block(self, block_end_id):
+        return Assignment(level=1)
+
     def post(self, trials):
         self.threads.add(threading.current_thread().name)
         time.sleep(0.05)
@@ -149,6 +152,50 @@ def test_poster_counts_refused_batches_and_keeps_going():
     assert poster.flush(10)
     assert poster.stats["posted"] == 5 and poster.stats["refused"] == 15
     poster.close()
+
+
+def test_a_block_end_makes_the_teacher_decide_after_the_outcomes_before_it():
+    """Through the poster, in process and through a daemon: the same decisions, the mark applied once."""
+    from clients.ppo_tracker import HttpLink
+    from clients.testing import local_server
+
+    spec = student_spec("adaptive", SMOKE_CURRICULUM, n_envs=2, decide_every=50, seed=3)
+    outcomes = ["success", "success", "failure", "success", "success"]
+    results = {}
+    with local_server() as (url, key):
+        for name, link in (("in-process", InProcessLink(spec)), ("daemon", HttpLink(url, key, "blocks", spec))):
+            poster = OutcomePoster(link, max_batch=4, interval_s=0.01)
+            level = poster.start().level
+            for rollout in range(3):
+                for i, o in enumerate(outcomes):
+                    poster.submit({"trial_id": f"r{rollout}.{i}", "level": level, "outcome": o})
+                poster.mark_block_end(f"rollout{rollout}")
+                poster.mark_block_end(f"rollout{rollout}")  # a repeat: applied once
+                assert poster.flush(30)
+                level = poster.latest.level
+            results[name] = [(a.seq, a.level, a.decision) for a in poster.history]
+            assert poster.stats["block_ends"] == 6 and poster.latest.seq == 3  # one decision per rollout
+            poster.close()
+    assert results["in-process"] == results["daemon"]
+
+
+def test_the_callback_marks_a_block_end_every_n_rollouts():
+    from clients.ppo_tracker.callback import TeacherCallback
+
+    class Marks:
+        def __init__(self):
+            self.ids = []
+
+        def mark_block_end(self, block_end_id):
+            self.ids.append(block_end_id)
+    marks = Marks()
+    cb = TeacherCallback(marks, run_id="run7", segment=2, block_end_rollouts=3)
+    for _ in range(7):
+        cb._on_rollout_end()
+    assert marks.ids == ["run7.2.rollout3", "run7.2.rollout6"]
+    off = TeacherCallback(marks, block_end_rollouts=0)
+    off._on_rollout_end()
+    assert len(marks.ids) == 2
 
 
 def _check_plumbing(tracker, posted_trials, decisions):
