@@ -365,15 +365,9 @@ class Store:
     def override_tx(self, tenant_id: int, student_id: str, level: int | None, reason: str,
                     request_id: str | None = None, difficulty: float | None = None) -> Tx[Assignment]:
         def tx(conn: Connection) -> Assignment:
-            row = self._lock(conn, tenant_id, student_id)
-            if row.archived_at is not None:
-                raise Conflict(f"student {student_id!r} is archived: it takes no overrides", code="archived")
-            state = json.loads(row.state)
-            if request_id is not None:
-                done = conn.execute(select(D.c.seq).where(D.c.student_pk == row.id,
-                                                          D.c.request_id == request_id)).first()
-                if done is not None:
-                    return _assignment(state["last"])
+            row, state, done = self._request_row(conn, tenant_id, student_id, request_id, "overrides")
+            if done:
+                return _assignment(state["last"])
             engine = self._engine_for(conn, row)
             target = level
             if difficulty is not None or level is None:
@@ -387,11 +381,8 @@ class Store:
                 raise Conflict(str(exc), code="state-format") from None
             except ValueError as exc:
                 raise InvalidInput(f"level: {exc}") from None
-            now = _now()
-            self._hot.insert_decision.executemany(conn, [_decision_row(row.id, decision, now, request_id)])
-            self._write_state(conn, row, state, now)
+            self._record_decision(conn, row, decision, state, request_id)
             log.info("override", extra={"tenant_id": tenant_id, "student_id": student_id, "level": target})
-            self._count(0, 0, [decision])
             return _assignment(state["last"])
         return tx
 
@@ -403,28 +394,35 @@ class Store:
 
     def end_block_tx(self, tenant_id: int, student_id: str, request_id: str | None = None) -> Tx[Assignment]:
         def tx(conn: Connection) -> Assignment:
-            row = self._lock(conn, tenant_id, student_id)
-            if row.archived_at is not None:
-                raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
-            state = json.loads(row.state)
-            if request_id is not None:
-                done = conn.execute(select(D.c.seq).where(D.c.student_pk == row.id,
-                                                          D.c.request_id == request_id)).first()
-                if done is not None:
-                    return _assignment(state["last"])
-            engine = self._engine_for(conn, row)
+            row, state, done = self._request_row(conn, tenant_id, student_id, request_id, "block ends")
+            if done:
+                return _assignment(state["last"])
             try:
-                decision, state = engine.end_block(state)
+                decision, state = self._engine_for(conn, row).end_block(state)
             except StateError as exc:
                 raise Conflict(str(exc), code="state-format") from None
-            if decision is None:
-                return _assignment(state["last"])
-            now = _now()
-            self._hot.insert_decision.executemany(conn, [_decision_row(row.id, decision, now, request_id)])
-            self._write_state(conn, row, state, now)
-            self._count(0, 0, [decision])
+            if decision is not None:
+                self._record_decision(conn, row, decision, state, request_id)
             return _assignment(state["last"])
         return tx
+
+    def _request_row(self, conn: Connection, tenant_id: int, student_id: str, request_id: str | None, what: str
+                     ) -> tuple[_WriteRow, dict[str, Any], bool]:
+        """The locked row and state of a request that makes one decision, and whether its id was applied."""
+        row = self._lock(conn, tenant_id, student_id)
+        if row.archived_at is not None:
+            raise Conflict(f"student {student_id!r} is archived: it takes no {what}", code="archived")
+        state = json.loads(row.state)
+        done = request_id is not None and conn.execute(
+            select(D.c.seq).where(D.c.student_pk == row.id, D.c.request_id == request_id)).first() is not None
+        return row, state, done
+
+    def _record_decision(self, conn: Connection, row: _WriteRow, decision: DecisionRecord, state: dict[str, Any],
+                         request_id: str | None) -> None:
+        now = _now()
+        self._hot.insert_decision.executemany(conn, [_decision_row(row.id, decision, now, request_id)])
+        self._write_state(conn, row, state, now)
+        self._count(0, 0, [decision])
 
     def list_trials(self, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100
                     ) -> Page[TrialRecord]:
