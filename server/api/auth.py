@@ -49,12 +49,11 @@ class Authenticator:
         Concurrent lookups of one key share one query: when a key's cache entry expires under load, every
         request that holds it would otherwise query the database at once.
         """
+        found = self.cached(key)
+        if found is not None:
+            return found
         digest = _digest(key)
         now = time.monotonic()
-        with self._lock:
-            hit = self._cache.get(digest)
-            if hit is not None and hit[1] > now:
-                return hit[0]
         slot = (id(asyncio.get_running_loop()), digest)
         lookup = self._lookups.get(slot)
         if lookup is None:

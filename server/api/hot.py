@@ -39,8 +39,9 @@ from ..store import StoreError
 from . import problems
 from .auth import bearer_key
 from .middleware import observe_request, replay_body
+from .routers.trials import post_batch
 from .schemas.common import ID_PATTERN
-from .schemas.trials import TrialBatch, TrialsPostedPublic
+from .schemas.trials import TrialBatch
 
 log = logging.getLogger(__name__)
 
@@ -89,7 +90,7 @@ class HotTrials:
             if key is None:
                 return await self.app(scope, receive, send)
             try:
-                principal = auth.cached(key) or await auth.principal(key)
+                principal = await auth.principal(key)
             except StoreError:  # the database is down: FastAPI's route answers (503) as it does for any route
                 principal = None
             if principal is None:
@@ -103,10 +104,7 @@ class HotTrials:
             return await self.app(scope, replay_body(body, receive), send)
         status = 200
         try:
-            store = state.store
-            tx = store.post_trials_tx(principal.tenant_id, student_id, [t.record() for t in batch.trials],
-                                     batch.block_end)
-            answer = TrialsPostedPublic.of(await store.write_async(tx)).model_dump_json().encode()
+            answer = (await post_batch(state.store, principal.tenant_id, student_id, batch)).model_dump_json().encode()
             await send({"type": "http.response.start", "status": 200,
                         "headers": [(b"content-length", str(len(answer)).encode()), *_HEADERS]})
             await send({"type": "http.response.body", "body": answer})

@@ -309,7 +309,7 @@ class Engine:
         self._check(state)
         tstate, pending = state["teacher"], list(state["pending"])
         level, seq, count = state["level"], state["seq"], state["trial_count"]
-        graduated, last = state["graduated"], assignment_of(state)
+        last = assignment_of(state)
         verdicts: list[Verdict] = []
         decisions: list[DecisionRecord] = []
         for trial in trials:
@@ -327,14 +327,9 @@ class Engine:
             pending.append(value)
             if len(pending) < self.config.decide_every:
                 continue
-            decision, tstate = self.teacher.step(tstate, pending)
-            seq += 1
-            graduated = decision.graduated
-            last = DecisionRecord(seq=seq, action=decision.action, level=decision.level, previous_level=level,
-                                  estimate=_json_safe(decision.estimate), graduated=graduated, trial_count=count,
-                                  **self._difficulty(decision.level, decision))
+            last, tstate = self._decide(tstate, pending, level, seq, count)
             decisions.append(last)
-            level, pending = decision.level, []
+            seq, level, pending = last.seq, last.level, []
         new_state = _state(tstate, pending, last, trial_count=count)
         if block_end and verdicts:
             decision, new_state = self.end_block(new_state)
@@ -347,13 +342,18 @@ class Engine:
         self._check(state)
         if not state["pending"]:
             return None, state
-        decision, tstate = self.teacher.step(state["teacher"], state["pending"])
         count = state["trial_count"]
-        last = DecisionRecord(seq=state["seq"] + 1, action=decision.action, level=decision.level,
-                              previous_level=state["level"], estimate=_json_safe(decision.estimate),
-                              graduated=decision.graduated, trial_count=count, reason=BLOCK_END,
-                              **self._difficulty(decision.level, decision))
+        last, tstate = self._decide(state["teacher"], state["pending"], state["level"], state["seq"], count,
+                                    BLOCK_END)
         return last, _state(tstate, [], last, trial_count=count)
+
+    def _decide(self, tstate: dict[str, Any], pending: list[int], level: int, seq: int, count: int,
+                reason: str | None = None) -> tuple[DecisionRecord, dict[str, Any]]:
+        """One teacher step over ``pending``, as decision ``seq + 1`` after ``count`` trials."""
+        decision, tstate = self.teacher.step(tstate, pending)
+        return DecisionRecord(seq=seq + 1, action=decision.action, level=decision.level, previous_level=level,
+                              estimate=_json_safe(decision.estimate), graduated=decision.graduated,
+                              trial_count=count, reason=reason, **self._difficulty(decision.level, decision)), tstate
 
     def override(self, state: dict[str, Any], level: int, reason: str | None = None
                  ) -> tuple[DecisionRecord, dict[str, Any]]:
@@ -397,7 +397,7 @@ class Engine:
                 stop = min(stop, pending_overrides[i].trial_count)
             if j < len(ends):
                 stop = min(stop, ends[j])
-            stop = max(min(stop, len(trials)), position + 1)
+            stop = max(stop, position + 1)
             result = self.observe(state, trials[position:stop], block_end=j < len(ends) and ends[j] == stop)
             decisions.extend(result.decisions)
             verdicts.extend(result.verdicts)

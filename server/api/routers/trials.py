@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response
 
-from ...store import TrialRecord
+from ...store import Store, TrialRecord
 from ..deps import CallerDep, Limit, StudentId
 from ..responses import json_response
 from ..schemas.trials import TrialBatch, TrialList, TrialPublic, TrialsPostedPublic
@@ -20,9 +20,14 @@ async def post_trials(student_id: StudentId, body: TrialBatch, caller: CallerDep
                       ) -> Response:
     """Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
     another body is 409, and nothing of the batch is written). Answers with the assignment in force after them."""
-    # The hot path: awaited on the loop, run by the store's writer (never blocks the loop; see server.store.writer).
-    tx = caller.store.post_trials_tx(caller.tenant_id, student_id, [t.record() for t in body.trials], body.block_end)
-    return json_response(TrialsPostedPublic.of(await caller.store.write_async(tx)))
+    return json_response(await post_batch(caller.store, caller.tenant_id, student_id, body))
+
+
+async def post_batch(store: Store, tenant_id: int, student_id: str, batch: TrialBatch) -> TrialsPostedPublic:
+    """The work of a trial post, for this route and for ``server.api.hot``: awaited on the loop, run by the
+    store's writer (never blocks the loop; see server.store.writer)."""
+    tx = store.post_trials_tx(tenant_id, student_id, [t.record() for t in batch.trials], batch.block_end)
+    return TrialsPostedPublic.of(await store.write_async(tx))
 
 
 @router.get("", operation_id="list_trials", response_model=TrialList,
