@@ -37,8 +37,10 @@ bench: $(STAMP)
 openapi: $(STAMP)
 	$(PY) -m server.api.openapi > openapi.yaml
 
+# ruff over all the code; mypy over the daemon (configured in pyproject.toml). .ci/run runs it before the tests.
 lint: $(STAMP)
-	$(VENV)/bin/ruff check server sim clients tests
+	$(VENV)/bin/ruff check server sim clients tests benchmarks
+	$(VENV)/bin/mypy server
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

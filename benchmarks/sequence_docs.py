@@ -31,7 +31,8 @@ def _grid(name: str) -> str:
 
 
 def _agreement(name: str) -> str:
-    return _section((RESULTS / f"{name}.txt").read_text(), "| teacher | N | ε | ours", "all compared cells agree")
+    text = (RESULTS / f"{name}.txt").read_text()
+    return _section(text, "| teacher | N | ε | ours", "all compared cells agree")
 
 
 def _count_agree(name: str) -> tuple[int, int]:

@@ -35,7 +35,10 @@ import httpx
 
 
 def teachd_command() -> list[str]:
-    """How to run ``teachd``: $TEACHD_EXECUTABLE, the script beside this Python, on PATH, or ``-m server.cli``."""
+    """How to run ``teachd``.
+
+    $TEACHD_EXECUTABLE, the script beside this Python, on PATH, or ``-m server.cli``.
+    """
     if os.environ.get("TEACHD_EXECUTABLE"):
         return shlex.split(os.environ["TEACHD_EXECUTABLE"])
     beside = Path(sys.executable).with_name("teachd")
@@ -80,8 +83,8 @@ class LocalServer:
         self.log_path = self.workdir / f"serve-{int(time.time() * 1000)}.log"
         with open(self.log_path, "wb") as log:  # the child keeps its own descriptor
             self.process = subprocess.Popen(
-                [*teachd_command(), "serve", "--host", "127.0.0.1", "--port", str(self.port), "--db", self.db_url,
-                 *self.args], stdout=log, stderr=subprocess.STDOUT, env=self.env)
+                [*teachd_command(), "serve", "--host", "127.0.0.1", "--port", str(self.port),
+                 "--db", self.db_url, *self.args], stdout=log, stderr=subprocess.STDOUT, env=self.env)
         self._wait_ready()
 
     def stop(self, grace_s: float = 10.0) -> None:
@@ -123,7 +126,8 @@ class LocalServer:
                 pass
             time.sleep(0.05)
         self.kill()
-        raise RuntimeError(f"teachd serve was not ready within {self.startup_timeout_s:.0f} s:\n{self.log_tail()}")
+        raise RuntimeError(f"teachd serve was not ready within {self.startup_timeout_s:.0f} s:\n"
+                           f"{self.log_tail()}")
 
 
 def _run_teachd(args: Sequence[str], env: dict[str, str]) -> str:
@@ -151,7 +155,8 @@ def local_server(*, db_url: str | None = None, tenant: str = "test", workers: in
     migrated first). ``dev``: serve without keys (the key yielded is then "").
     """
     workdir = Path(tempfile.mkdtemp(prefix="teachd-local-"))
-    full_env = {k: v for k, v in os.environ.items() if not k.startswith("TEACHD_") or k == "TEACHD_EXECUTABLE"}
+    full_env = {k: v for k, v in os.environ.items()
+                if not k.startswith("TEACHD_") or k == "TEACHD_EXECUTABLE"}
     full_env.update(env or {})
     db = db_url or f"sqlite:///{workdir / 'teachd.db'}"
     server: LocalServer | None = None
@@ -162,8 +167,9 @@ def local_server(*, db_url: str | None = None, tenant: str = "test", workers: in
         args = [*(["--dev"] if dev else []), "--workers", str(workers), *extra_args]
         for attempt in range(3):  # a free port can be taken between probing and binding
             port = free_port()
-            server = LocalServer(url=f"http://127.0.0.1:{port}", key=key, db_url=db, port=port, workdir=workdir,
-                                 args=args, env=full_env, startup_timeout_s=startup_timeout_s)
+            server = LocalServer(url=f"http://127.0.0.1:{port}", key=key, db_url=db, port=port,
+                                 workdir=workdir, args=args, env=full_env,
+                                 startup_timeout_s=startup_timeout_s)
             try:
                 server.start()
                 break

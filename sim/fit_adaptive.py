@@ -143,7 +143,8 @@ def _csv(kind):
 
 
 def _run(args) -> int:
-    family = Family(teacher=args.teacher, levels=args.levels, eps=args.eps, repeats=args.repeats, cap=args.cap)
+    family = Family(teacher=args.teacher, levels=args.levels, eps=args.eps, repeats=args.repeats,
+                    cap=args.cap)
     doc = fit(family, rounds=args.rounds, de_maxiter=args.de_maxiter, de_popsize=args.de_popsize,
               workers=args.workers, ray_address=args.ray, seed=args.seed,
               progress=lambda h: print(f"{h['step']}: objective {h['objective']:.2f}", flush=True))

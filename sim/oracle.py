@@ -53,9 +53,10 @@ class OracleTeacher(PomcpTeacher):
         return state
 
     def observe_students(self, state: BatchState, q, eps, lr) -> BatchState:
-        """The state with its belief set to the students' true (q_r, eps, lr); arrays have a leading batch axis.
+        """The state with its belief set to the students' true (q_r, eps, lr).
 
-        ``q`` and ``eps`` are ``(B, L)`` (``eps`` may be ``(B,)``); ``lr`` is a scalar or ``(B,)``.
+        Arrays have a leading batch axis: ``q`` and ``eps`` are ``(B, L)`` (``eps`` may be ``(B,)``);
+        ``lr`` is a scalar or ``(B,)``.
         """
         new = dict(state)
         b, m, n_max = state["q"].shape
@@ -70,7 +71,8 @@ class OracleTeacher(PomcpTeacher):
         offset[:, :width] = eps[:, :width] - eps[:, :1]
         new["q"] = true_q
         new["eps"] = np.repeat(eps[:, :1], m, axis=1).astype(np.float32)
-        new["lr"] = np.broadcast_to(np.asarray(lr, dtype=np.float64).reshape(-1, 1), (b, m)).astype(np.float32)
+        lr_column = np.asarray(lr, dtype=np.float64).reshape(-1, 1)
+        new["lr"] = np.broadcast_to(lr_column, (b, m)).astype(np.float32)
         new["eps_offset"] = offset
         new["truth"] = np.ones(b, dtype=bool)
         return new

@@ -23,14 +23,16 @@ class SequenceStudents:
         if eps.ndim == 1:
             eps = np.repeat(eps[:, None], n_max, axis=1)
         if eps.shape != (len(seeds), n_max):
-            raise ValueError(f"eps must have shape ({len(seeds)},) or ({len(seeds)}, {n_max}), not {eps.shape}")
+            raise ValueError(f"eps must have shape ({len(seeds)},) or ({len(seeds)}, {n_max}), "
+                             f"not {eps.shape}")
         self.eps, self.seeds = eps, seeds
         self.q = np.zeros_like(eps)
         self.blocks = np.zeros(len(seeds), dtype=np.int64)
         self.lr, self.reward, self.episodes, self.k_step = lr, reward, episodes, k_step
 
     @classmethod
-    def continuous(cls, eps, effective_length: int, seeds, resolution: float = 0.01, **kw) -> SequenceStudents:
+    def continuous(cls, eps, effective_length: int, seeds, resolution: float = 0.01,
+                   **kw) -> SequenceStudents:
         """The K-step student of thesis 5.1: ``length / dx`` steps of bias ``eps_dx``, ``K = 1 / dx``."""
         steps = round(effective_length / resolution)
         return cls(lm.continuous_eps(eps, resolution), steps, seeds, k_step=round(1 / resolution), **kw)
@@ -40,8 +42,8 @@ class SequenceStudents:
         """One eps per step drawn iid from N(mu, sigma) (reference: ``NormalDist(loc, scale)``)."""
         seeds = np.asarray(seeds, dtype=np.int64)
         z = rng.normal(rng.key(seeds, rng.STREAM_STUDENT, -1), (n_max,))
-        return cls(np.asarray(mu, dtype=np.float64)[..., None] + np.asarray(sigma)[..., None] * z, n_max, seeds,
-                   **kw)
+        eps = np.asarray(mu, dtype=np.float64)[..., None] + np.asarray(sigma)[..., None] * z
+        return cls(eps, n_max, seeds, **kw)
 
     def __len__(self) -> int:
         return len(self.seeds)
@@ -49,7 +51,8 @@ class SequenceStudents:
     def train(self, levels) -> np.ndarray:
         """One block of ``episodes`` episodes per student at ``levels``; returns outcomes (B, T) as int8."""
         levels = np.asarray(levels, dtype=np.int64)
-        u = rng.uniform(rng.key(self.seeds, rng.STREAM_STUDENT, self.blocks), (self.episodes, self.q.shape[1]))
+        key = rng.key(self.seeds, rng.STREAM_STUDENT, self.blocks)
+        u = rng.uniform(key, (self.episodes, self.q.shape[1]))
         outcomes, self.q = lm.run_block(self.q, self.eps, levels, u, self.lr, self.reward, self.k_step)
         self.blocks += 1
         return outcomes.astype(np.int8)

@@ -18,10 +18,11 @@ def _csv(kind):
 
 
 def register_demo(sub) -> None:
-    p = sub.add_parser("demo", help="start a daemon, teach simulated students under three teachers, plot them",
+    p = sub.add_parser("demo",
+                       help="start a daemon, teach simulated students under three teachers, plot them",
                        description="Starts teachd on a temporary SQLite file (loopback), runs simulated "
-                       "sequence students under Incremental, Adaptive and POMCP with several eps, shows their "
-                       "progress live and writes plots (demo.png and friends) to --out.")
+                       "sequence students under Incremental, Adaptive and POMCP with several eps, shows "
+                       "their progress live and writes plots (demo.png and friends) to --out.")
     p.add_argument("--out", default="teachd-demo", help="directory for the plots and demo.json")
     p.add_argument("--teachers", type=_csv(str), default=("incremental", "adaptive", "pomcp"))
     p.add_argument("--eps", type=_csv(float), default=(-2.0, 0.0, 2.0),
@@ -29,7 +30,8 @@ def register_demo(sub) -> None:
     p.add_argument("--levels", type=int, default=8, help="curriculum length N")
     p.add_argument("--repeats", type=int, default=2, help="students per (teacher, eps)")
     p.add_argument("--budget", type=int, default=300, help="interactions per student at most")
-    p.add_argument("--pomcp-simulations", type=int, default=2000, help="POMCP simulations per decision (its own default is 5000)")
+    p.add_argument("--pomcp-simulations", type=int, default=2000,
+                   help="POMCP simulations per decision (its own default is 5000)")
     p.add_argument("--url", default=None, help="use this running daemon instead of starting one")
     p.add_argument("--key", default=os.environ.get("TEACHD_KEY"), help="API key for --url ($TEACHD_KEY)")
     p.set_defaults(func=demo)
@@ -114,7 +116,8 @@ def plot(args: argparse.Namespace) -> int:
         print(f"teachd plot: {args.url} refused: {exc}", file=sys.stderr)
         return 2
     except Unavailable as exc:
-        print(f"teachd plot: cannot reach {args.url} ({exc}); is `teachd serve` running there?", file=sys.stderr)
+        print(f"teachd plot: cannot reach {args.url} ({exc}); is `teachd serve` running there?",
+              file=sys.stderr)
         return 2
     if len(histories) == 1:
         plots.trajectories(histories, out, per=args.per)
@@ -125,7 +128,10 @@ def plot(args: argparse.Namespace) -> int:
 
 
 def _with_graduation(histories, out: Path, per: str) -> None:
-    """Trajectories, then trials until graduation per teacher (a student never graduated counts its trials)."""
+    """Trajectories, then trials until graduation per teacher.
+
+    A student that never graduated counts all its trials.
+    """
     from . import plots
 
     plt = plots._pyplot()

@@ -1,4 +1,4 @@
-"""Plots of students stored in the daemon: level over time with the success estimate, and steps to proficiency.
+"""Plots of students stored in the daemon: level over time with the success estimate; steps to proficiency.
 
 ``fetch(client, student_id) -> History`` reads a student's config and every
 decision over HTTP (``clients.http.TeachdClient``: ``GET /v1/students/{id}``
@@ -39,7 +39,8 @@ class History:
 
     student: Student
     decisions: list[Decision]
-    truth: list[tuple[int, float]] = field(default_factory=list)  # (trial_count, true success), simulators only
+    # (trial_count, true success), simulators only
+    truth: list[tuple[int, float]] = field(default_factory=list)
     proficient_at: int | None = None  # trial count at proficiency, if known from outside (simulators)
     title: str | None = None  # panel title instead of "<id>: <teacher>, eps"
     unfinished: str = "not yet proficient"  # said of a student with no proficiency mark
@@ -84,12 +85,15 @@ def _pyplot():
 
 
 def draw_trajectory(ax, h: History, per: str = "trials") -> None:
-    """One student's panel on ``ax`` (module docstring). ``per``: x in trials, or in blocks of 3 (interactions)."""
+    """One student's panel on ``ax`` (module docstring).
+
+    ``per``: x in trials, or in blocks of 3 (interactions).
+    """
     scale = 3.0 if per == "interactions" else 1.0
     xs = [d.trial_count / scale for d in h.decisions]
     levels = [d.level for d in h.decisions]
     end = max(xs[-1] if xs else 0, h.student.trial_count / scale)
-    ax.step(xs + [end], levels + levels[-1:], where="post", color="tab:red", lw=1.3, label="level")
+    ax.step([*xs, end], levels + levels[-1:], where="post", color="tab:red", lw=1.3, label="level")
     ax.set_ylim(0.5, h.levels + 0.5)
     ax.set_yticks(range(1, h.levels + 1))
     ax.set_ylabel("level", fontsize=8)
@@ -124,7 +128,7 @@ def trajectories(histories: list[History], path: str | Path, per: str = "trials"
     cols = max(1, min(cols, len(shown)))
     rows = (len(shown) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 2.4 * rows), squeeze=False)
-    for ax, h in zip(axes.flat, shown):
+    for ax, h in zip(axes.flat, shown, strict=False):  # the grid may have spare panels
         draw_trajectory(ax, h, per)
     for ax in list(axes.flat)[len(shown):]:
         ax.axis("off")

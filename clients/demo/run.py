@@ -49,7 +49,8 @@ class DemoConfig:
     levels: int = 8
     repeats: int = 2
     budget: int = 300  # interactions per student at most
-    pomcp_simulations: int = 2000  # POMCP's default is 5000; 2000 keeps the demo near 20 s and still teaches eps = -2
+    # POMCP's default is 5000; 2000 keeps the demo near 20 s and still teaches eps = -2
+    pomcp_simulations: int = 2000
     concurrency: int = 16
     prefix: str = "demo"
 
@@ -160,8 +161,8 @@ def run_demo(url: str, key: str | None, config: DemoConfig, out: str | Path,
                                                 cols=len(config.eps)),
              "proficiency": plots.proficiency(rows, out / "demo_proficiency.png"),
              # The README's figure: the first student of each (teacher, eps); the bars use them all.
-             "combined": combined([h for h, r in zip(histories, results) if r.run.repeat == 0], rows,
-                                  out / "demo.png", cols=len(config.eps))}
+             "combined": combined([h for h, r in zip(histories, results, strict=True) if r.run.repeat == 0],
+                                  rows, out / "demo.png", cols=len(config.eps))}
     doc = {"config": asdict(config), "url": url, "drive_s": drive_s, "wall_s": time.perf_counter() - t0,
            "interactions": prog.blocks, "students": rows, "files": {k: str(v) for k, v in files.items()}}
     (out / "demo.json").write_text(json.dumps(doc, indent=1))

@@ -47,7 +47,8 @@ def _text(r: httpx.Response) -> str:
 def _page(item: Callable[[dict], Any]) -> Callable[[httpx.Response], Page]:
     def parse(r: httpx.Response) -> Page:
         doc = r.json()
-        return Page(items=[item(x) for x in doc["items"]], count=doc["count"], next_after=doc.get("next_after"))
+        return Page(items=[item(x) for x in doc["items"]], count=doc["count"],
+                    next_after=doc.get("next_after"))
     return parse
 
 
@@ -64,18 +65,19 @@ class _Requests:
 
     @staticmethod
     def put_student(student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any], *,
-                    teacher_params: dict[str, Any] | None = None, estimator: str | dict[str, Any] | None = None,
-                    decide_every: int = 3, count_omission: bool = False, count_abort: bool = False,
-                    seed: int | None = None, metadata: dict[str, Any] | None = None) -> _Call:
+                    teacher_params: dict[str, Any] | None = None,
+                    estimator: str | dict[str, Any] | None = None, decide_every: int = 3,
+                    count_omission: bool = False, count_abort: bool = False, seed: int | None = None,
+                    metadata: dict[str, Any] | None = None) -> _Call:
         if isinstance(curriculum, int):
             curriculum = {"kind": "discrete", "levels": curriculum}
         if isinstance(teacher, str):
             teacher = {"name": teacher, "params": teacher_params or {}}
         if isinstance(estimator, str):
             estimator = {"name": estimator, "params": {}}
-        body = {"curriculum": curriculum, "teacher": teacher, "estimator": estimator, "decide_every": decide_every,
-                "count_omission": count_omission, "count_abort": count_abort, "seed": seed,
-                "metadata": metadata or {}}
+        body = {"curriculum": curriculum, "teacher": teacher, "estimator": estimator,
+                "decide_every": decide_every, "count_omission": count_omission, "count_abort": count_abort,
+                "seed": seed, "metadata": metadata or {}}
         return _Call("PUT", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()), json=body)
 
     @staticmethod
@@ -173,7 +175,10 @@ class _Base:
         return call.parse(r)
 
     def _give_up(self, call: _Call, last: Exception | httpx.Response) -> Exception:
-        what = f"HTTP {last.status_code}" if isinstance(last, httpx.Response) else f"{type(last).__name__}: {last}"
+        if isinstance(last, httpx.Response):
+            what = f"HTTP {last.status_code}"
+        else:
+            what = f"{type(last).__name__}: {last}"
         return Unavailable(f"{call.method} {self.url}{call.path}: no answer after {self.retry.attempts} "
                            f"attempts (last: {what})")
 
@@ -222,7 +227,8 @@ class TeachdClient(_Base):
     def get_student(self, student_id: str) -> Student:
         return self._run(_Requests.get_student(student_id))
 
-    def list_students(self, after: str | None = None, limit: int = 100, archived: bool = False) -> Page[Student]:
+    def list_students(self, after: str | None = None, limit: int = 100,
+                      archived: bool = False) -> Page[Student]:
         return self._run(_Requests.list_students(after, limit, archived))
 
     def iter_students(self, archived: bool = False) -> Iterator[Student]:
@@ -237,7 +243,8 @@ class TeachdClient(_Base):
     def archive_student(self, student_id: str) -> Student:
         return self._run(_Requests.archive_student(student_id))
 
-    def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False) -> TrialsPosted:
+    def post_trials(self, student_id: str, trials: Iterable[TrialLike], *,
+                    block_end: bool = False) -> TrialsPosted:
         """Post trials in order; ids missing from dicts are made now, so retries resend the same ones.
         ``block_end``: they end a block, so the teacher decides now on what is pending."""
         return self._run(_Requests.post_trials(student_id, trials, block_end))
@@ -251,8 +258,8 @@ class TeachdClient(_Base):
 
     def override(self, student_id: str, level: int | None, reason: str, override_id: str | None = None, *,
                  difficulty: float | None = None) -> Assignment:
-        """Set the level, or (continuous curricula) the difficulty; a retry with the same override_id is applied
-        once (one is made when not given)."""
+        """Set the level, or (continuous curricula) the difficulty; a retry with the same override_id is
+        applied once (one is made when not given)."""
         return self._run(_Requests.override(student_id, level, reason, override_id, difficulty))
 
     def end_block(self, student_id: str, block_end_id: str | None = None) -> Assignment:
@@ -331,8 +338,8 @@ class AsyncTeachdClient(_Base):
                 await asyncio.sleep(self.retry.delay(attempt, retry_after))
         raise self._give_up(call, last)
 
-    async def put_student(self, student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any],
-                          **config: Any) -> Student:
+    async def put_student(self, student_id: str, curriculum: dict[str, Any] | int,
+                          teacher: str | dict[str, Any], **config: Any) -> Student:
         return await self._run(_Requests.put_student(student_id, curriculum, teacher, **config))
 
     async def get_student(self, student_id: str) -> Student:
@@ -359,14 +366,15 @@ class AsyncTeachdClient(_Base):
                           ) -> TrialsPosted:
         return await self._run(_Requests.post_trials(student_id, trials, block_end))
 
-    async def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
+    async def post_trial(self, student_id: str, level: int | None, outcome: str,
+                         **fields: Any) -> TrialsPosted:
         return await self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
 
     async def get_assignment(self, student_id: str) -> Assignment:
         return await self._run(_Requests.get_assignment(student_id))
 
-    async def override(self, student_id: str, level: int | None, reason: str, override_id: str | None = None, *,
-                       difficulty: float | None = None) -> Assignment:
+    async def override(self, student_id: str, level: int | None, reason: str,
+                       override_id: str | None = None, *, difficulty: float | None = None) -> Assignment:
         return await self._run(_Requests.override(student_id, level, reason, override_id, difficulty))
 
     async def end_block(self, student_id: str, block_end_id: str | None = None) -> Assignment:

@@ -10,9 +10,13 @@ class TeachdError(Exception):
 
 
 class ApiError(TeachdError):
-    """The daemon answered 4xx (or 5xx after the retries): ``status``, ``code`` and ``detail`` of its problem."""
+    """The daemon answered 4xx (or 5xx after the retries).
 
-    def __init__(self, status: int, detail: str, code: str | None = None, problem: dict[str, Any] | None = None):
+    ``status``, ``code`` and ``detail`` of its problem document (``problem``).
+    """
+
+    def __init__(self, status: int, detail: str, code: str | None = None,
+                 problem: dict[str, Any] | None = None):
         super().__init__(f"{status} {code or ''}: {detail}".replace("  ", " "))
         self.status, self.detail, self.code, self.problem = status, detail, code, problem or {}
 

@@ -13,6 +13,6 @@ from .rig import Delivery, Rig, RigError, SubjectConfig
 from .sinks import CommandSink, FileSink, LineSink, RigAssignment, Sink
 from .spool import Spool, SpoolLocked
 
-__all__ = ["CommandSink", "Delivery", "FileSink", "LineSink", "RecordConflict", "RecordError", "RecordOptions", "Rig",
-           "RigAssignment", "RigError", "RigTrial", "Sink", "Spool", "SpoolLocked", "SubjectConfig",
-           "parse_record"]
+__all__ = ["CommandSink", "Delivery", "FileSink", "LineSink", "RecordConflict", "RecordError",
+           "RecordOptions", "Rig", "RigAssignment", "RigError", "RigTrial", "Sink", "Spool", "SpoolLocked",
+           "SubjectConfig", "parse_record"]

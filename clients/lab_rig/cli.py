@@ -32,20 +32,23 @@ log = logging.getLogger("teachd.rig")
 
 DEFAULT_URL = "http://127.0.0.1:8470"
 
+# `teachd rig --help` (raw: the line breaks are these)
+DESCRIPTION = ("Trial records in (a file, a file followed as it grows, or stdin; JSON lines or CSV), "
+               "the next level out\n(a line on stdout, a file the rig reads, or a command). Trials are "
+               "spooled on local disk until the daemon\nacknowledges them: killing the client, or losing "
+               "the daemon, loses nothing.")
+EPILOG = ("Fields: subject_id, session_id, trial_index, outcome (or correct, feedbackType), level, "
+          "start_time,\nstop_time, response_time, stimulus, rig_id, and their usual aliases (see "
+          "clients/lab_rig/records.py).\nA bad record is logged with its line number and the reason, "
+          "kept in the spool's refused list\n(--status shows it) and skipped; the client goes on.")
+
 
 def register(sub) -> None:
     p = sub.add_parser("rig", help="the lab-rig client: trial records in, the next level out",
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Trial records in (a file, a file followed as it grows, or stdin; JSON lines "
-                       "or CSV), the next level out\n(a line on stdout, a file the rig reads, or a command). "
-                       "Trials are spooled on local disk until the daemon\nacknowledges them: killing the "
-                       "client, or losing the daemon, loses nothing.",
-                       epilog="Fields: subject_id, session_id, trial_index, outcome (or correct, feedbackType), "
-                       "level, start_time,\nstop_time, response_time, stimulus, rig_id, and their usual aliases "
-                       "(see clients/lab_rig/records.py).\nA bad record is logged with its line number and the "
-                       "reason, kept in the spool's refused list\n(--status shows it) and skipped; the client "
-                       "goes on.")
-    p.add_argument("input", nargs="?", default="-", help="JSON-lines or CSV file of trial records; - for stdin")
+                       formatter_class=argparse.RawDescriptionHelpFormatter, description=DESCRIPTION,
+                       epilog=EPILOG)
+    p.add_argument("input", nargs="?", default="-",
+                   help="JSON-lines or CSV file of trial records; - for stdin")
     p.add_argument("--follow", "-f", action="store_true", help="keep reading the file as it grows")
     p.add_argument("--format", choices=("jsonl", "csv", "tsv"), default=None,
                    help="input format (default: from the suffix; stdin: jsonl)")
@@ -59,19 +62,21 @@ def register(sub) -> None:
                    "~/.local/state/teachd/rig-spool.sqlite)")
     g = p.add_argument_group("subjects (registered on first sight)")
     g.add_argument("--levels", type=int, default=None, help="discrete curriculum of N levels")
-    g.add_argument("--curriculum", type=_json_arg, default=None, help="curriculum as JSON (instead of --levels)")
+    g.add_argument("--curriculum", type=_json_arg, default=None,
+                   help="curriculum as JSON (instead of --levels)")
     g.add_argument("--teacher", default="incremental", help="teacher name (GET /v1/teachers)")
     g.add_argument("--teacher-params", type=_json_arg, default=None, help="teacher parameters as JSON")
     g.add_argument("--estimator", default=None, help="estimator name")
     g.add_argument("--decide-every", type=int, default=3, help="counted trials per decision")
     g.add_argument("--count-omission", action="store_true", help="count omissions as failures")
     g.add_argument("--count-abort", action="store_true", help="count aborts as failures")
-    g.add_argument("--seed", type=int, default=None, help="teacher seed for every new subject (default: derived "
-                   "from each subject's id)")
+    g.add_argument("--seed", type=int, default=None,
+                   help="teacher seed for every new subject (default: derived from each subject's id)")
     g.add_argument("--subject", action="append", default=[],
                    help="register this subject now and output its first level (repeatable)")
     g.add_argument("--level-offset", type=int, default=0,
-                   help="added to the rig's levels on the way in, taken off on the way out (1: stages from 0)")
+                   help="added to the rig's levels on the way in, taken off on the way out "
+                   "(1: stages from 0)")
     g.add_argument("--student-prefix", default="", help="prefix of the teachd student ids")
     g = p.add_argument_group("output")
     g.add_argument("--level-file", default=None, help="write the current level here, atomically ({subject}: "
@@ -85,10 +90,12 @@ def register(sub) -> None:
                    help="output every answer, or only a changed level")
     g = p.add_argument_group("loop")
     g.add_argument("--poll", type=float, default=0.2, help="seconds between reads of a followed input")
-    g.add_argument("--retry-max", type=float, default=10.0, help="longest wait between tries of a down daemon")
+    g.add_argument("--retry-max", type=float, default=10.0,
+                   help="longest wait between tries of a down daemon")
     g.add_argument("--deliver-timeout", type=float, default=60.0,
                    help="when the input is finished: how long to keep trying to deliver before exiting 1")
-    g.add_argument("--status", action="store_true", help="print the spool's counts and last refusals, then exit")
+    g.add_argument("--status", action="store_true",
+                   help="print the spool's counts and last refusals, then exit")
     p.set_defaults(func=main)
 
 
@@ -107,7 +114,8 @@ def _subject_config(args) -> SubjectConfig:
         curriculum = None
     else:
         curriculum = args.curriculum or {"kind": "discrete", "levels": args.levels}
-    return SubjectConfig(curriculum=curriculum, teacher={"name": args.teacher, "params": args.teacher_params or {}},
+    teacher = {"name": args.teacher, "params": args.teacher_params or {}}
+    return SubjectConfig(curriculum=curriculum, teacher=teacher,
                          estimator={"name": args.estimator} if args.estimator else None,
                          decide_every=args.decide_every, count_omission=args.count_omission,
                          count_abort=args.count_abort, seed=args.seed)
@@ -135,7 +143,8 @@ def main(args: argparse.Namespace) -> int:
     config = _subject_config(args)
     if config.curriculum is None:
         spool.close()
-        print("teachd rig: give the curriculum new subjects get: --levels N, or --curriculum JSON", file=sys.stderr)
+        print("teachd rig: give the curriculum new subjects get: --levels N, or --curriculum JSON",
+              file=sys.stderr)
         return 2
     options = RecordOptions(level_offset=args.level_offset, student_prefix=args.student_prefix)
     from .daemon import make_client
@@ -180,14 +189,16 @@ def _open_source(args, spool: Spool):
     if saved is None:
         return probe
     log.info("resuming %s at line %d", args.input, saved.line)
-    return FileSource(args.input, fmt, follow=args.follow, offset=saved.offset, inode=saved.inode, line=saved.line)
+    return FileSource(args.input, fmt, follow=args.follow, offset=saved.offset, inode=saved.inode,
+                      line=saved.line)
 
 
 def _loop(args, rig: Rig, options: RecordOptions, stop: _Stop) -> int:
     try:
         source = _open_source(args, rig.spool)
     except FileNotFoundError:
-        print(f"teachd rig: no input file {args.input!r} (with --follow it may appear later)", file=sys.stderr)
+        print(f"teachd rig: no input file {args.input!r} (with --follow it may appear later)",
+              file=sys.stderr)
         return 2
     finished_at, down = None, False
     for subject in args.subject:
@@ -207,8 +218,8 @@ def _loop(args, rig: Rig, options: RecordOptions, stop: _Stop) -> int:
             if time.monotonic() - finished_at > args.deliver_timeout:
                 n = rig.spool.counts()["pending"]
                 print(f"teachd rig: the daemon at {args.url} did not take {n} trials within "
-                      f"{args.deliver_timeout:g} s; they stay spooled in {rig.spool.path}: run again to deliver "
-                      "them", file=sys.stderr)
+                      f"{args.deliver_timeout:g} s; they stay spooled in {rig.spool.path}: run again to "
+                      "deliver them", file=sys.stderr)
                 return 1
         if not items:
             time.sleep(args.poll)
@@ -222,8 +233,9 @@ def _report(result, down: bool) -> bool:
             log.info("the daemon answers again: delivered %d spooled trials", result.sent)
         return False
     if not result.backing_off:
-        (log.debug if down else log.warning)("daemon unreachable (%s): trials stay spooled; next try in %.1f s",
-                                             result.unavailable, result.retry_in_s or 0.0)
+        say = log.debug if down else log.warning
+        say("daemon unreachable (%s): trials stay spooled; next try in %.1f s",
+            result.unavailable, result.retry_in_s or 0.0)
     return True
 
 

@@ -226,7 +226,8 @@ def parse_record(raw: dict[str, Any], options: RecordOptions = RecordOptions()) 
         if rt is not None and 0.0 <= rt <= 1e7:
             body["response_time_s"] = rt
         else:
-            warnings.append(f"{name}: {value!r} is not a response time in seconds (a number >= 0); kept in params")
+            warnings.append(f"{name}: {value!r} is not a response time in seconds (a number >= 0); "
+                            "kept in params")
             params[name] = _jsonable(value)
     name, value = f.get("rig")
     if name is not None:
@@ -252,13 +253,14 @@ def parse_record(raw: dict[str, Any], options: RecordOptions = RecordOptions()) 
 def _subject(f: _Fields, options: RecordOptions) -> str:
     name, value = f.get("subject")
     if name is None:
-        raise RecordError("no subject: give subject_id (or subject, subject_name, nickname, animal_id, mouseID, "
-                          "tagID)", "subject_id")
-    subject = options.student_prefix + (str(_as_int(value)) if isinstance(value, float) else str(value).strip())
+        raise RecordError("no subject: give subject_id (or subject, subject_name, nickname, animal_id, "
+                          "mouseID, tagID)", "subject_id")
+    subject = options.student_prefix + (str(_as_int(value)) if isinstance(value, float)
+                                        else str(value).strip())
     if not ID_RE.match(subject):
-        raise RecordError(f"{name} {subject!r} cannot be a teachd student id (1-128 letters, digits and . _ : @ ~ "
-                          "+ = -, starting with a letter or digit): rename the subject or map it in the rig",
-                          "subject_id")
+        raise RecordError(f"{name} {subject!r} cannot be a teachd student id (1-128 letters, digits and "
+                          ". _ : @ ~ + = -, starting with a letter or digit): rename the subject or map it "
+                          "in the rig", "subject_id")
     return subject
 
 
@@ -268,8 +270,9 @@ def _trial_id(f: _Fields, session: Any, index_name: str | None, index: Any, para
         text = str(explicit).strip()
         return text if ID_RE.match(text) else "t" + hashlib.sha256(text.encode()).hexdigest()[:32]
     if session is None:
-        raise RecordError("no session: give session_id (or session_uuid, session, eid); with the trial index it "
-                          "makes the trial id that stops a re-sent trial from counting twice", "session_id")
+        raise RecordError("no session: give session_id (or session_uuid, session, eid); with the trial index "
+                          "it makes the trial id that stops a re-sent trial from counting twice",
+                          "session_id")
     if index_name is None:
         raise RecordError("no trial index: give trial_index (or trial_num, trial_number, trial, trial_idx)",
                           "trial_index")
@@ -290,8 +293,8 @@ def _outcome(f: _Fields, params: dict[str, Any]) -> str:
             if str(value) != OUTCOME_WORDS[word]:
                 params["rig_outcome"] = str(value)  # the rig's own word (premature, no_response, ...)
             return OUTCOME_WORDS[word]
-        raise RecordError(f"{name} {value!r} is not an outcome: use success, failure, omission or abort (or correct, "
-                          "incorrect, no_response, premature, ...)", "outcome")
+        raise RecordError(f"{name} {value!r} is not an outcome: use success, failure, omission or abort (or "
+                          "correct, incorrect, no_response, premature, ...)", "outcome")
     name, value = f.get("correct", consume=False)  # kept in params: the rig's own word for it
     if name is not None:
         flag = _bool(value)
@@ -307,8 +310,8 @@ def _outcome(f: _Fields, params: dict[str, Any]) -> str:
             _, choice = f.get("choice", consume=False)
             return "omission" if _number(choice) == 0 else "failure"
         raise RecordError(f"{name} {value!r} is not IBL feedback (+1 rewarded, -1 not)", "outcome")
-    raise RecordError("no outcome: give outcome (success, failure, omission, abort), or correct (a boolean), or "
-                      "feedbackType (+1/-1)", "outcome")
+    raise RecordError("no outcome: give outcome (success, failure, omission, abort), or correct (a boolean), "
+                      "or feedbackType (+1/-1)", "outcome")
 
 
 def _difficulty(f: _Fields) -> float | None:
@@ -326,16 +329,18 @@ def _level(f: _Fields, options: RecordOptions, params: dict[str, Any], required:
     if name is None:
         if not required:
             return None
-        raise RecordError("no level: give the level the trial ran at as level (or stage, training_phase, step, "
-                          "current_stage_actual), or for a continuous curriculum the difficulty it ran at as "
-                          "difficulty; the teacher counts a trial only on the level it assigned", "level")
+        raise RecordError("no level: give the level the trial ran at as level (or stage, training_phase, "
+                          "step, current_stage_actual), or for a continuous curriculum the difficulty it ran "
+                          "at as difficulty; the teacher counts a trial only on the level it assigned",
+                          "level")
     number = _as_int(value)
     if number is None:
         raise RecordError(f"{name} {value!r} is not a level (an integer)", "level")
     level = number + options.level_offset
     if level < 1:
         hint = " (a rig whose levels start at 0 needs a level offset of 1)" if number == 0 else ""
-        raise RecordError(f"{name} {value!r} is level {level} for teachd, whose levels start at 1{hint}", "level")
+        raise RecordError(f"{name} {value!r} is level {level} for teachd, whose levels start at 1{hint}",
+                          "level")
     if options.level_offset:
         params["rig_level"] = number
     return level

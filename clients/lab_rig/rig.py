@@ -219,7 +219,8 @@ class Rig:
                     continue
                 if exc.status in (401, 403):
                     raise RigError(f"the daemon refused the key ({exc.status}: {exc.detail}); "
-                                   f"{len(batch)}+ trials stay spooled: fix --key / $TEACHD_KEY and run again") from None
+                                   f"{len(batch)}+ trials stay spooled: fix --key / $TEACHD_KEY and run "
+                                   "again") from None
                 if exc.status == 413 and len(batch) > 1:
                     self.batch_size = max(1, len(batch) // 2)
                     continue
@@ -228,21 +229,25 @@ class Rig:
             self._acknowledged(subject_id, batch, doc, result)
 
     def _one_by_one(self, subject_id: str, batch: list[Pending], result: Delivery) -> None:
-        """A refused batch: find the trials the daemon will never take, set them aside, send the rest in order."""
+        """A refused batch: find the trials the daemon will never take, set them aside, send the rest.
+
+        In order, one by one.
+        """
         for item in batch:
             try:
                 doc = self.link.post_trials(subject_id, [item.body])
             except Refused as exc:
                 if exc.status in (401, 403, 404):
                     raise
-                log.error("the daemon refused trial %s of %s (%d: %s); set aside in the spool's rejected table",
-                          item.trial_id, subject_id, exc.status, exc.detail)
+                log.error("the daemon refused trial %s of %s (%d: %s); set aside in the spool's rejected "
+                          "table", item.trial_id, subject_id, exc.status, exc.detail)
                 self.spool.refused_by_daemon(item, f"{exc.status}: {exc.detail}")
                 result.refused += 1
                 continue
             self._acknowledged(subject_id, [item], doc, result)
 
-    def _acknowledged(self, subject_id: str, batch: list[Pending], doc: dict[str, Any], result: Delivery) -> None:
+    def _acknowledged(self, subject_id: str, batch: list[Pending], doc: dict[str, Any],
+                      result: Delivery) -> None:
         assignment = {**doc["assignment"], "after_trial": batch[-1].trial_id}
         self.spool.delivered([p.id for p in batch], subject_id, assignment)
         result.sent += len(batch)
@@ -254,19 +259,22 @@ class Rig:
         except Refused as exc:
             if exc.status != 409:
                 if exc.status in (401, 403):
-                    raise RigError(f"the daemon refused the key ({exc.status}: {exc.detail}): fix --key") from None
-                raise RigError(f"the daemon refused to register {subject_id} ({exc.status}: {exc.detail}): fix the "
-                               "subject config (curriculum, teacher)") from None
+                    raise RigError(f"the daemon refused the key ({exc.status}: {exc.detail}): "
+                                   "fix --key") from None
+                raise RigError(f"the daemon refused to register {subject_id} ({exc.status}: {exc.detail}): "
+                               "fix the subject config (curriculum, teacher)") from None
             log.warning("%s exists on the daemon with another config; its stored config is kept", subject_id)
             student = self.link.get_student(subject_id)
         self.spool.set_registered(subject_id, {**student["assignment"], "after_trial": None})
         log.info("registered %s: level %s", subject_id, student["assignment"]["level"])
         self._emit(self._assignment(subject_id, student["assignment"], None, stale=False))
 
-    def _assignment(self, subject_id: str, doc: dict[str, Any], after: str | None, stale: bool) -> RigAssignment:
+    def _assignment(self, subject_id: str, doc: dict[str, Any], after: str | None,
+                    stale: bool) -> RigAssignment:
         return RigAssignment(subject_id=subject_id, level=int(doc["level"]) - self.options.level_offset,
                              decision=doc.get("decision"), seq=doc.get("seq"),
-                             graduated=bool(doc.get("graduated", False)), estimate=dict(doc.get("estimate") or {}),
+                             graduated=bool(doc.get("graduated", False)),
+                             estimate=dict(doc.get("estimate") or {}),
                              trial_count=doc.get("trial_count"), after_trial=after, stale=stale,
                              difficulty=doc.get("difficulty"), increment=doc.get("increment"))
 

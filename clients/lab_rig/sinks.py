@@ -24,6 +24,7 @@ again in full).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -108,10 +109,8 @@ def atomic_write(path: Path, text: str) -> None:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-        except FileNotFoundError:
-            pass
         raise
     dfd = os.open(path.parent, os.O_RDONLY)
     try:
@@ -138,7 +137,8 @@ class CommandSink(Sink):
     def __init__(self, command: str | list[str], timeout_s: float = 30.0):
         self.argv = shlex.split(command) if isinstance(command, str) else list(command)
         if not self.argv:
-            raise ValueError("the level command is empty: give a program, e.g. --level-command 'set-stage {level}'")
+            raise ValueError("the level command is empty: give a program, e.g. "
+                             "--level-command 'set-stage {level}'")
         self.timeout_s = timeout_s
 
     def _emit(self, a: RigAssignment) -> None:
@@ -150,13 +150,15 @@ class CommandSink(Sink):
                "TEACHD_SUBJECT": a.subject_id,
                "TEACHD_DECISION": values["decision"], "TEACHD_ASSIGNMENT": a.text(True)}
         try:
-            done = subprocess.run(argv, check=False, env=env, timeout=self.timeout_s, capture_output=True, text=True)
+            done = subprocess.run(argv, check=False, env=env, timeout=self.timeout_s, capture_output=True,
+                                  text=True)
         except subprocess.TimeoutExpired:
             log.error("level command %s ran past %.0f s for %s and was stopped", argv[0], self.timeout_s,
                       a.subject_id)
             return
         except OSError as exc:
-            log.error("level command %s could not run: %s (check the path and that it is executable)", argv[0], exc)
+            log.error("level command %s could not run: %s (check the path and that it is executable)",
+                      argv[0], exc)
             return
         if done.returncode != 0:
             log.error("level command %s exited %d for %s: %s", argv[0], done.returncode, a.subject_id,

@@ -88,7 +88,7 @@ class LineDecoder:
         if len(cells) != len(self.header):
             return Item(number, offset, text, error=RecordError(
                 f"line {number} has {len(cells)} cells; the header has {len(self.header)}"))
-        return Item(number, offset, text, record=dict(zip(self.header, cells)))
+        return Item(number, offset, text, record=dict(zip(self.header, cells, strict=True)))
 
 
 class FileSource:

@@ -126,8 +126,8 @@ class Spool:
             fcntl.flock(self._lockfile, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             self._lockfile.close()
-            raise SpoolLocked(f"spool {self.path} is in use by another teachd rig client: stop it, or give this "
-                              "one its own --spool") from None
+            raise SpoolLocked(f"spool {self.path} is in use by another teachd rig client: stop it, or give "
+                              "this one its own --spool") from None
         self._lock = threading.RLock()
         self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False, timeout=30)
         self._db.execute("PRAGMA journal_mode=WAL")
@@ -137,8 +137,8 @@ class Spool:
         if row is None:
             self._db.execute("INSERT INTO meta VALUES ('schema', ?)", (str(SCHEMA_VERSION),))
         elif int(row[0]) != SCHEMA_VERSION:
-            raise RuntimeError(f"spool {self.path} has schema {row[0]}, this client {SCHEMA_VERSION}: deliver it "
-                               "with the client that wrote it, or move it aside")
+            raise RuntimeError(f"spool {self.path} has schema {row[0]}, this client {SCHEMA_VERSION}: "
+                               "deliver it with the client that wrote it, or move it aside")
 
     @contextmanager
     def _tx(self):
@@ -176,16 +176,17 @@ class Spool:
                 row = db.execute("SELECT body FROM outbox WHERE subject_id = ? AND trial_id = ?",
                                  (t.subject_id, t.trial_id)).fetchone()
                 if row is None:
-                    db.execute("INSERT INTO outbox (subject_id, trial_id, body, recorded_at) VALUES (?, ?, ?, ?)",
-                               (t.subject_id, t.trial_id, body, now))
+                    db.execute("INSERT INTO outbox (subject_id, trial_id, body, recorded_at) "
+                               "VALUES (?, ?, ?, ?)", (t.subject_id, t.trial_id, body, now))
                     added += 1
                 elif row[0] == body:
                     known += 1
                 else:
                     conflicts.append(Refusal(
                         text=body, subject_id=t.subject_id, trial_id=t.trial_id,
-                        error=f"trial id {t.trial_id!r} of {t.subject_id!r} was already recorded with other fields: "
-                        "a session id and trial index must name one trial; give each session its own id"))
+                        error=f"trial id {t.trial_id!r} of {t.subject_id!r} was already recorded with other "
+                        "fields: a session id and trial index must name one trial; give each session its own "
+                        "id"))
             for r in [*refused, *conflicts]:
                 self._reject(db, "parse", source, r, now)
             if source is not None and position is not None:
@@ -202,7 +203,8 @@ class Spool:
 
     def position(self, source: str) -> Position | None:
         with self._lock:
-            row = self._db.execute("SELECT inode, offset, line FROM sources WHERE key = ?", (source,)).fetchone()
+            row = self._db.execute("SELECT inode, offset, line FROM sources WHERE key = ?",
+                                   (source,)).fetchone()
         return Position(*row) if row else None
 
     # -- delivering -----------------------------------------------------------------
@@ -216,8 +218,9 @@ class Spool:
     def pending(self, subject_id: str, limit: int = 1000) -> list[Pending]:
         """The subject's oldest unsent trials, in order."""
         with self._lock:
-            rows = self._db.execute("SELECT id, subject_id, trial_id, body FROM outbox WHERE subject_id = ? AND "
-                                    "delivered_at IS NULL ORDER BY id LIMIT ?", (subject_id, limit)).fetchall()
+            rows = self._db.execute("SELECT id, subject_id, trial_id, body FROM outbox "
+                                    "WHERE subject_id = ? AND delivered_at IS NULL ORDER BY id LIMIT ?",
+                                    (subject_id, limit)).fetchall()
         return [Pending(r[0], r[1], r[2], json.loads(r[3])) for r in rows]
 
     def delivered(self, ids: Iterable[int], subject_id: str, assignment: dict[str, Any] | None) -> None:
@@ -233,8 +236,9 @@ class Spool:
         now = time.time()
         with self._tx() as db:
             db.execute("DELETE FROM outbox WHERE id = ?", (item.id,))
-            self._reject(db, "daemon", None, Refusal(text=_dump(item.body), error=error, subject_id=item.subject_id,
-                                                     trial_id=item.trial_id), now)
+            refusal = Refusal(text=_dump(item.body), error=error, subject_id=item.subject_id,
+                              trial_id=item.trial_id)
+            self._reject(db, "daemon", None, refusal, now)
 
     # -- subjects -------------------------------------------------------------------
     def registered(self, subject_id: str) -> bool:
@@ -243,7 +247,8 @@ class Spool:
                                    (subject_id,)).fetchone()
         return bool(row and row[0] is not None)
 
-    def set_registered(self, subject_id: str, assignment: dict[str, Any] | None, registered: bool = True) -> None:
+    def set_registered(self, subject_id: str, assignment: dict[str, Any] | None,
+                       registered: bool = True) -> None:
         now = time.time()
         with self._tx() as db:
             db.execute("INSERT INTO subjects (subject_id, registered_at, updated_at) VALUES (?, ?, ?) "
@@ -253,7 +258,8 @@ class Spool:
                 self._set_assignment(db, subject_id, assignment, now)
 
     @staticmethod
-    def _set_assignment(db: sqlite3.Connection, subject_id: str, assignment: dict[str, Any], now: float) -> None:
+    def _set_assignment(db: sqlite3.Connection, subject_id: str, assignment: dict[str, Any],
+                        now: float) -> None:
         db.execute("INSERT INTO subjects (subject_id, assignment, updated_at) VALUES (?, ?, ?) "
                    "ON CONFLICT (subject_id) DO UPDATE SET assignment = excluded.assignment, "
                    "updated_at = excluded.updated_at", (subject_id, _dump(assignment), now))
@@ -261,7 +267,8 @@ class Spool:
     def assignment(self, subject_id: str) -> dict[str, Any] | None:
         """The last assignment the daemon returned for the subject (None: never heard from it)."""
         with self._lock:
-            row = self._db.execute("SELECT assignment FROM subjects WHERE subject_id = ?", (subject_id,)).fetchone()
+            row = self._db.execute("SELECT assignment FROM subjects WHERE subject_id = ?",
+                                   (subject_id,)).fetchone()
         return json.loads(row[0]) if row and row[0] else None
 
     # -- looking ----------------------------------------------------------------------
@@ -275,10 +282,10 @@ class Spool:
 
     def rejected(self, limit: int = 100) -> list[dict[str, Any]]:
         with self._lock:
-            rows = self._db.execute("SELECT at, stage, source, line, subject_id, trial_id, text, error FROM rejected "
-                                    "ORDER BY id DESC LIMIT ?", (limit,)).fetchall()
+            rows = self._db.execute("SELECT at, stage, source, line, subject_id, trial_id, text, error "
+                                    "FROM rejected ORDER BY id DESC LIMIT ?", (limit,)).fetchall()
         keys = ("at", "stage", "source", "line", "subject_id", "trial_id", "text", "error")
-        return [dict(zip(keys, r)) for r in rows]
+        return [dict(zip(keys, r, strict=True)) for r in rows]
 
     def prune(self, older_than_s: float) -> int:
         """Drop delivered trials acknowledged more than ``older_than_s`` ago; returns how many."""

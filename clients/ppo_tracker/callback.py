@@ -11,7 +11,7 @@ Departure from the reference: the reference asks its teacher for a new level
 every 3 x 1024 vector steps and evaluates the student on 20 deterministic
 episodes for it; here the teacher sees every training episode, as the daemon
 sees every trial of an animal, and decides every ``decide_every`` of them.
-Evaluation on the target task is the harness's business (``sim.bench.tracking``).
+Evaluation on the target task is the harness's business (``clients.ppo_tracker.experiment``).
 
 ``block_end_rollouts`` (0: off): every that many PPO rollouts, mark the end
 of a block, so the teacher also decides there on whatever episodes are

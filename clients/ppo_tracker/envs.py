@@ -25,7 +25,10 @@ class EnvFactory:
 
 def make_vec_env(world: str, n_envs: int = N_ENVS, *, curriculum=None, level: int = 1, seed: int = 0,
                  vec: str = "subproc", env_kwargs: dict | None = None):
-    """``n_envs`` training envs; ``vec``: "subproc" (a process each, as the reference) or "dummy" (in-process)."""
+    """``n_envs`` training envs.
+
+    ``vec``: "subproc" (a process each, as the reference) or "dummy" (in-process).
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     fns = [EnvFactory(world, curriculum, level, env_kwargs) for _ in range(n_envs)]

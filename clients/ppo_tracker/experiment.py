@@ -147,8 +147,8 @@ def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
             if a.level == cur.n_levels and ev >= cur.tau:
                 doc["success"] = True
                 doc["steps_to_success"], doc["timesteps_to_success"] = ck["checkpoint"], done
-            log.info("checkpoint %d: %d steps, level %d, eval %.2f, %.0f s", ck["checkpoint"], done, a.level, ev,
-                     wall)
+            log.info("checkpoint %d: %d steps, level %d, eval %.2f, %.0f s",
+                     ck["checkpoint"], done, a.level, ev, wall)
             tracker.save(str(model_path))
             if isinstance(link, InProcessLink):
                 engine_path.write_text(json.dumps(link.snapshot()))

@@ -41,8 +41,9 @@ class Assignment:
 
     @classmethod
     def of(cls, doc: dict[str, Any]) -> Assignment:
-        return cls(level=int(doc["level"]), decision=str(doc.get("decision", "init")), seq=int(doc.get("seq", 0)),
-                   graduated=bool(doc.get("graduated", False)), estimate=dict(doc.get("estimate") or {}))
+        return cls(level=int(doc["level"]), decision=str(doc.get("decision", "init")),
+                   seq=int(doc.get("seq", 0)), graduated=bool(doc.get("graduated", False)),
+                   estimate=dict(doc.get("estimate") or {}))
 
 
 class LinkError(RuntimeError):
@@ -60,14 +61,20 @@ class TeacherLink(ABC):
 
     @abstractmethod
     def end_block(self, block_end_id: str) -> Assignment:
-        """The end of a block (a rollout): the teacher decides now on the outcomes pending; applied once per id."""
+        """The end of a block (a rollout): the teacher decides now on the outcomes pending.
 
-    def close(self) -> None:
-        pass
+        Applied once per ``block_end_id``.
+        """
+
+    def close(self) -> None:  # noqa: B027 (an optional hook: most links hold nothing to release)
+        """Release what the link holds (threads, connections); nothing by default."""
 
 
 class InProcessLink(TeacherLink):
-    """The daemon's engine, run here: same decisions, no HTTP, no storage (trial ids deduplicated in memory)."""
+    """The daemon's engine, run here: same decisions, no HTTP, no storage.
+
+    Trial ids are deduplicated in memory.
+    """
 
     def __init__(self, spec: dict[str, Any]):
         from server.teaching.engine import Engine, StudentConfig, resolve_config
@@ -93,7 +100,8 @@ class InProcessLink(TeacherLink):
             self.open()
         new = [t for t in trials if t["trial_id"] not in self._seen]
         self._seen.update(t["trial_id"] for t in new)
-        result = self.engine.observe(self.state, [TrialObservation(int(t["level"]), t["outcome"]) for t in new])
+        observations = [TrialObservation(int(t["level"]), t["outcome"]) for t in new]
+        result = self.engine.observe(self.state, observations)
         self.state = result.state
         self.trials.extend(new)
         self.decisions.extend(d.as_dict() for d in result.decisions)

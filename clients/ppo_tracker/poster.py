@@ -67,7 +67,10 @@ class OutcomePoster:
         self._queue.put(trial)
 
     def mark_block_end(self, block_end_id: str) -> None:
-        """The end of a block: after the outcomes submitted so far, the teacher decides (applied once per id)."""
+        """The end of a block: after the outcomes submitted so far, the teacher decides.
+
+        Applied once per ``block_end_id``.
+        """
         with self._lock:
             self._submitted += 1
         self._queue.put(_BlockEnd(block_end_id))

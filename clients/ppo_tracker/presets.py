@@ -44,13 +44,14 @@ def ema_discount(n_envs: int) -> float:
     return EMA_DISCOUNT ** (1.0 / max(1, n_envs))
 
 
-def student_spec(teacher: str, curriculum, *, n_envs: int = 8, decide_every: int = DECIDE_EVERY, seed: int = 0,
-                 params: dict[str, Any] | None = None, estimator: dict[str, Any] | None = None,
+def student_spec(teacher: str, curriculum, *, n_envs: int = 8, decide_every: int = DECIDE_EVERY,
+                 seed: int = 0, params: dict[str, Any] | None = None, estimator: dict[str, Any] | None = None,
                  metadata: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ``PUT /v1/students/{id}`` body for a tracker taught by ``teacher`` on ``curriculum``."""
     p = {**TEACHER_PARAMS.get(teacher, {}), "graduate_tau": curriculum.tau, **(params or {})}
     if estimator is None and teacher in EMA_TEACHERS:
         estimator = {"name": "ema", "params": {"discount": ema_discount(n_envs)}}
     return {"curriculum": curriculum.daemon_curriculum(),
-            "teacher": {"name": teacher, "params": p}, "estimator": estimator, "decide_every": int(decide_every),
-            "seed": int(seed), "metadata": {"curriculum": curriculum.name, "n_envs": n_envs, **(metadata or {})}}
+            "teacher": {"name": teacher, "params": p}, "estimator": estimator,
+            "decide_every": int(decide_every), "seed": int(seed),
+            "metadata": {"curriculum": curriculum.name, "n_envs": n_envs, **(metadata or {})}}

@@ -28,7 +28,10 @@ class CurriculumWrapper(gym.Wrapper):
         self.episodes = 0
 
     def queue_level(self, level: int) -> None:
-        """Run ``level`` from the next episode on (1-based; checked now, so a bad level fails at the caller)."""
+        """Run ``level`` from the next episode on.
+
+        1-based; checked now, so a bad level fails at the caller.
+        """
         self.curriculum.params(level)
         self._queued = int(level)
 

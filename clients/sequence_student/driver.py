@@ -88,8 +88,8 @@ def grid_runs(teachers, levels, eps_values, repeats: int, cap_factor: int = 100,
         for n, ie in itertools.product(levels, range(len(eps_values))):
             for r in range(repeats):
                 seed = run_seed(n, ie, r, base_seed)
-                runs.append(Run(teacher=name, n=int(n), eps=float(eps_values[ie]), i_eps=ie, repeat=r, seed=seed,
-                                cap=cap if cap is not None else cap_factor * int(n),
+                runs.append(Run(teacher=name, n=int(n), eps=float(eps_values[ie]), i_eps=ie, repeat=r,
+                                seed=seed, cap=cap if cap is not None else cap_factor * int(n),
                                 student_id=f"{prefix}.{name}.N{n}.e{ie}.r{r}", teacher_params=teacher_params))
     return runs
 
@@ -121,7 +121,8 @@ async def drive(api: AsyncTeachdClient, run: Run,
                   for k, o in enumerate(outcomes)]
         answer = await api.post_trials(run.student_id, trials)
         if len(answer.decisions) != 1:
-            raise DecisionMismatch(f"{run.student_id}: block {t} gave {len(answer.decisions)} decisions, not 1")
+            raise DecisionMismatch(f"{run.student_id}: block {t} gave {len(answer.decisions)} decisions, "
+                                   "not 1")
         level = answer.assignment.level
     result.interactions = t
     return result
@@ -159,7 +160,8 @@ async def run_runs(url: str, key: str | None, runs: list[Run], concurrency: int 
 
         results = await asyncio.gather(*(one(r) for r in runs))
     wall = time.perf_counter() - t0
-    return HttpGrid(results=list(results), wall_s=wall, requests=len(runs) + sum(r.interactions - 1 for r in results))
+    requests = len(runs) + sum(r.interactions - 1 for r in results)
+    return HttpGrid(results=list(results), wall_s=wall, requests=requests)
 
 
 def cells(results: list[RunResult]) -> list[CellResult]:
@@ -184,7 +186,8 @@ def run_grid_via_http(url: str, key: str | None, teachers, levels, eps, repeats:
 
         from tqdm import tqdm
         bar = tqdm(total=len(runs), desc="students", unit="student", file=sys.stderr)
-    grid = asyncio.run(run_runs(url, key, runs, concurrency, on_done=(lambda _: bar.update()) if bar else None))
+    on_done = (lambda _: bar.update()) if bar else None
+    grid = asyncio.run(run_runs(url, key, runs, concurrency, on_done=on_done))
     if bar is not None:
         bar.close()
     return {"wall_s": grid.wall_s, "teacher_s": {}, "results": [c.as_dict() for c in cells(grid.results)],

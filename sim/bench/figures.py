@@ -1,4 +1,8 @@
-"""``teachd bench sequence`` (thesis Figure 3.7), ``estimators`` (Figure A.5), ``continuous`` (Figure 5.3)."""
+"""``teachd bench sequence`` (thesis Figure 3.7), ``estimators`` (Figure A.5), ``continuous`` (Figure 5.3).
+
+``sequence --via-http URL`` (the same grid through a daemon) is added to
+``sequence`` by ``clients.bench``: it drives the daemon's HTTP client.
+"""
 
 from __future__ import annotations
 
@@ -15,6 +19,9 @@ FIG_3_7_TEACHERS = ["adaptive", "incremental", "incremental-beta", "matiisen-onl
                     "matiisen-window", "matiisen-sampling", "random", "final"]
 FIG_A_5_TEACHERS = ["incremental", "incremental-beta", "incremental-particle", "random", "final"]
 FIG_5_3_TEACHERS = ["adaptive-cont", "incremental-cont", "adaptive-cont-thesis"]
+FIG_3_7_TITLE = "Sequence task (thesis Figure 3.7)"
+FIG_A_5_TITLE = "Estimators (thesis Figure A.5)"
+FIG_5_3_TITLE = "Continuous sequence task (thesis Figure 5.3)"
 
 
 def _csv(kind):
@@ -54,15 +61,21 @@ def _cost(job) -> int:
     return {"incremental-particle": 3, "pomcp": 4, "oracle": 4, "adaptive-cont-thesis": 2}.get(job[0], 1)
 
 
-def _run(args, default_teachers, title):
+def run_figure(args, default_teachers, title, grid=None) -> int:
+    """One figure's command: the grid, its table, and the files asked for.
+
+    ``grid(args, teachers)`` computes the JSON document (``run_grid``'s) another
+    way, or returns None to refuse (exit 2); by default the grid runs here.
+    ``clients.bench`` passes one for ``teachd bench sequence --via-http``.
+    """
     teachers = args.teachers or default_teachers
-    if getattr(args, "via_http", None):
-        doc = _via_http(args, teachers)
+    if grid is not None:
+        doc = grid(args, teachers)
         if doc is None:
             return 2
     else:
-        doc = run_grid(teachers, args.levels, args.eps, args.repeats, cap_factor=args.cap_factor, cap=args.cap,
-                       sigma=args.sigma, workers=args.workers, progress=not args.quiet)
+        doc = run_grid(teachers, args.levels, args.eps, args.repeats, cap_factor=args.cap_factor,
+                       cap=args.cap, sigma=args.sigma, workers=args.workers, progress=not args.quiet)
     doc["config"] = {"teachers": teachers, "levels": args.levels, "eps": args.eps, "repeats": args.repeats,
                      "cap": args.cap or f"{args.cap_factor}*N", "sigma": args.sigma}
     print(report.table(doc["results"]))
@@ -78,28 +91,6 @@ def _run(args, default_teachers, title):
     return 0
 
 
-def _via_http(args, teachers):
-    """The same grid, each run a student of the daemon at ``--via-http`` (clients/sequence_student).
-
-    Imported here only: sim's benchmarks never need clients/, this option just reuses the command.
-    """
-    if args.sigma is not None or "oracle" in teachers:
-        print("teachd bench sequence --via-http: the daemon teaches from transcripts alone; drop --sigma and the "
-              "oracle teacher", file=sys.stderr)
-        return None
-    import os
-
-    from clients.sequence_student.driver import run_grid_via_http
-
-    doc = run_grid_via_http(args.via_http, args.key or os.environ.get("TEACHD_KEY"), teachers, args.levels, args.eps, args.repeats,
-                            cap_factor=args.cap_factor, cap=args.cap, concurrency=args.concurrency,
-                            progress=not args.quiet)
-    h = doc["http"]
-    print(f"via {args.via_http}: {h['interactions']:.0f} interactions ({h['trials_per_s']:.0f} trials/s), "
-          f"{h['interactions_per_s']:.0f} interactions/s at concurrency {args.concurrency}", file=sys.stderr)
-    return doc
-
-
 def _add_common(p, levels, eps, cap):
     p.add_argument("--teachers", type=_csv(str), default=None, help="comma-separated teacher names")
     p.add_argument("--levels", type=_csv(int), default=levels, help="task lengths N")
@@ -107,7 +98,8 @@ def _add_common(p, levels, eps, cap):
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--cap-factor", type=int, default=100, help="cap = factor * N interactions")
     p.add_argument("--cap", type=int, default=cap, help="a fixed cap instead of factor * N")
-    p.add_argument("--sigma", type=float, default=None, help="heterogeneous eps: one per step from N(eps, sigma)")
+    p.add_argument("--sigma", type=float, default=None,
+                   help="heterogeneous eps: one per step from N(eps, sigma)")
     p.add_argument("--workers", type=int, default=2, help="processes")
     p.add_argument("--out", help="write the results as JSON here")
     p.add_argument("--plot", help="write a bar chart (PNG) here")
@@ -119,14 +111,10 @@ def _add_common(p, levels, eps, cap):
 def register(sub) -> None:
     p = sub.add_parser("sequence", help="Figure 3.7: interactions to proficiency on the sequence task")
     _add_common(p, [3, 5, 10], [-2, -1, 0, 1, 2], None)
-    p.add_argument("--via-http", metavar="URL", default=None,
-                   help="run every student through the daemon at URL (same seeds, same decisions)")
-    p.add_argument("--key", default=None, help="API key for --via-http (default $TEACHD_KEY)")
-    p.add_argument("--concurrency", type=int, default=8, help="--via-http: students in flight at once")
-    p.set_defaults(func=lambda a: _run(a, FIG_3_7_TEACHERS, "Sequence task (thesis Figure 3.7)"))
+    p.set_defaults(func=lambda a: run_figure(a, FIG_3_7_TEACHERS, FIG_3_7_TITLE))
     p = sub.add_parser("estimators", help="Figure A.5: Incremental with EMA / Beta / particle filter")
     _add_common(p, [10], [-1, 0, 1], 1000)
-    p.set_defaults(func=lambda a: _run(a, FIG_A_5_TEACHERS, "Estimators (thesis Figure A.5)"))
+    p.set_defaults(func=lambda a: run_figure(a, FIG_A_5_TEACHERS, FIG_A_5_TITLE))
     p = sub.add_parser("continuous", help="Figure 5.3: continuous curriculum (dx = 0.01, K = 100)")
     _add_common(p, [3, 5, 10], [-2, -1, 0, 1, 2], None)
-    p.set_defaults(func=lambda a: _run(a, FIG_5_3_TEACHERS, "Continuous sequence task (thesis Figure 5.3)"))
+    p.set_defaults(func=lambda a: run_figure(a, FIG_5_3_TEACHERS, FIG_5_3_TITLE))

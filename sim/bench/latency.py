@@ -63,10 +63,12 @@ def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulat
         cpu_ms.append((time.thread_time() - c0) * 1000.0)
     a = np.array(times_ms) if times_ms else np.zeros(1)
     c = np.array(cpu_ms) if cpu_ms else np.zeros(1)
-    return {"teacher": teacher, "N": levels, "simulations": params.get("simulations"), "decisions": len(times_ms),
+    return {"teacher": teacher, "N": levels, "simulations": params.get("simulations"),
+            "decisions": len(times_ms),
             "p50_ms": round(float(np.percentile(a, 50)), 3), "p99_ms": round(float(np.percentile(a, 99)), 3),
             "max_ms": round(float(a.max()), 3), "mean_ms": round(float(a.mean()), 3),
-            "cpu_p50_ms": round(float(np.percentile(c, 50)), 3), "cpu_p99_ms": round(float(np.percentile(c, 99)), 3),
+            "cpu_p50_ms": round(float(np.percentile(c, 50)), 3),
+            "cpu_p99_ms": round(float(np.percentile(c, 99)), 3),
             "cpu_max_ms": round(float(c.max()), 3), "eps": eps, "seed": seed,
             "trained_within": trained, "path": "step_batch" if needs_truth else "json step",
             "machine": f"{_cpu_model()}, {os.cpu_count()} cores",
@@ -101,7 +103,8 @@ def register(sub) -> None:
     p.add_argument("--teacher", default="pomcp")
     p.add_argument("--levels", type=int, default=10, help="task length N")
     p.add_argument("--eps", type=float, default=-2.0, help="student bias")
-    p.add_argument("--simulations", type=int, default=5000, help="simulations per decision (planning teachers)")
+    p.add_argument("--simulations", type=int, default=5000,
+                   help="simulations per decision (planning teachers)")
     p.add_argument("--decisions", type=int, default=200, help="decisions to time at most")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--params", help="further teacher parameters as JSON")

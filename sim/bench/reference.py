@@ -68,7 +68,8 @@ OFFSET = {"adaptive": 1, "incremental": 1, "random": 1, "final": 1, "incremental
 
 def compare(results: list[dict]) -> tuple[str, bool]:
     """A markdown table of ours vs the reference per cell, and whether every compared cell agrees."""
-    lines = ["| teacher | N | ε | ours | reference (as interactions) | tolerance | agrees |", "|---|---|---|---|---|---|---|"]
+    lines = ["| teacher | N | ε | ours | reference (as interactions) | tolerance | agrees |",
+             "|---|---|---|---|---|---|---|"]
     all_ok = True
     for r in results:
         ref = REFERENCE.get(r["teacher"], {}).get(r["N"])
@@ -85,5 +86,6 @@ def compare(results: list[dict]) -> tuple[str, bool]:
         ok = abs(x.mean() - m_ref) <= tol and (cap_ours == n or not must_cap)
         all_ok &= ok
         lines.append(f"| {r['teacher']} | {r['N']} | {r['eps']:g} | {x.mean():.1f} ({cap_ours}/{n} cap) | "
-                     f"{m_ref:.0f}±{sd_ref:.0f} ({cap_ref}/10 cap) | ±{tol:.1f} | {'yes' if ok else '**no**'} |")
+                     f"{m_ref:.0f}±{sd_ref:.0f} ({cap_ref}/10 cap) | ±{tol:.1f} | "
+                     f"{'yes' if ok else '**no**'} |")
     return "\n".join(lines), all_ok

@@ -28,8 +28,9 @@ def table(results: list[dict]) -> str:
         out.append("|---|" + "---|" * len(eps))
         for t in teachers:
             cells = {r["eps"]: r for r in rows if r["teacher"] == t}
-            out.append(f"| {t} | " + " | ".join(
-                cell_text(cells[e]["interactions"], cells[e]["capped"]) if e in cells else "" for e in eps) + " |")
+            texts = (cell_text(cells[e]["interactions"], cells[e]["capped"]) if e in cells else ""
+                     for e in eps)
+            out.append(f"| {t} | " + " | ".join(texts) + " |")
         out.append("")
     return "\n".join(out)
 
@@ -51,7 +52,7 @@ def bar_chart(results: list[dict], path: str | Path, title: str) -> None:
     teachers = list(dict.fromkeys(r["teacher"] for r in results))
     fig, axes = plt.subplots(1, len(ns), figsize=(5.5 * len(ns), 4), squeeze=False)
     width = 0.8 / len(teachers)
-    for ax, n in zip(axes[0], ns):
+    for ax, n in zip(axes[0], ns, strict=True):
         rows = [r for r in results if r["N"] == n]
         eps = sorted({r["eps"] for r in rows})
         for j, t in enumerate(teachers):

@@ -1,4 +1,4 @@
-"""``teachd bench trajectory``: one student's curriculum and Q-values over time (thesis Figures 3.3, 3.4, 3.6).
+"""``teachd bench trajectory``: one student's curriculum and Q-values over time (Figures 3.3, 3.4, 3.6).
 
 Left: the level the teacher assigned (red) over the student's Q-values
 ``q_r + eps`` per step (shaded); right: each step's Q-value over time. The
@@ -14,8 +14,12 @@ from server.teaching.teachers import make_teacher
 from sim.sequence import SequenceStudents
 
 
-def record(teacher_name: str, n: int, eps: float, seed: int = 0, blocks: int = 200, params: dict | None = None):
-    """Run one student for up to ``blocks`` interactions; returns (levels, q + eps per block, estimates, trained_at)."""
+def record(teacher_name: str, n: int, eps: float, seed: int = 0, blocks: int = 200,
+           params: dict | None = None):
+    """Run one student for up to ``blocks`` interactions.
+
+    Returns (levels, q + eps per block, estimates, trained_at).
+    """
     teacher = make_teacher(teacher_name, params)
     student = SequenceStudents(np.array([eps]), n, np.array([seed]))
     state = teacher.init(n, seed)
@@ -38,20 +42,21 @@ def plot(teachers: list[str], n: int, eps_values: list[float], path: str, seed: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(teachers) * len(eps_values), 2, figsize=(11, 2.6 * len(teachers) * len(eps_values)),
-                             squeeze=False)
+    rows = len(teachers) * len(eps_values)
+    fig, axes = plt.subplots(rows, 2, figsize=(11, 2.6 * rows), squeeze=False)
     row = 0
     for name in teachers:
         for eps in eps_values:
             levels, qs, est, trained_at = record(name, n, eps, seed=seed, blocks=blocks)
             left, right = axes[row]
-            left.imshow(qs.T, aspect="auto", origin="lower", cmap="Blues", extent=(0, len(levels), 0.5, n + 0.5))
+            left.imshow(qs.T, aspect="auto", origin="lower", cmap="Blues",
+                        extent=(0, len(levels), 0.5, n + 0.5))
             left.step(np.arange(len(levels)), levels, where="post", color="red", lw=1.2, label="level")
             if trained_at:
                 left.axvline(trained_at, color="k", ls="--", lw=0.8)
             left.set_ylabel("level")
-            left.set_title(f"{name}, ε = {eps:g}" + (f": trained after {trained_at}" if trained_at else ": not trained"),
-                           fontsize=9)
+            outcome = f": trained after {trained_at}" if trained_at else ": not trained"
+            left.set_title(f"{name}, ε = {eps:g}" + outcome, fontsize=9)
             ax2 = left.twinx()
             ax2.plot(est, color="orange", lw=0.8, alpha=0.8)
             ax2.set_ylim(0, 1)

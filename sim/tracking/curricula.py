@@ -144,24 +144,32 @@ def trail_curriculum(schedule: str = "thesis", base: TrailParams | None = None) 
     try:
         sched = TRAIL_SCHEDULES[schedule]
     except KeyError:
-        raise ValueError(f"unknown trail schedule {schedule!r}; known: {', '.join(TRAIL_SCHEDULES)}") from None
+        raise ValueError(f"unknown trail schedule {schedule!r}; "
+                         f"known: {', '.join(TRAIL_SCHEDULES)}") from None
     levels = tuple(base.with_(length=float(n), breaks=(b,)) for n, b in sched)
     return Curriculum(f"trail-{schedule}", "trail", levels, _trail_cont(base), tau=0.95)
 
 
 def plume_curriculum(schedule: str = "thesis", base: PlumeParams | None = None) -> Curriculum:
-    """The plume start-rate curriculum; ``base`` sets the other plume parameters (benchmark values by default)."""
+    """The plume start-rate curriculum.
+
+    ``base`` sets the other plume parameters (benchmark values by default).
+    """
     base = base or PlumeParams()
     try:
         rates = PLUME_SCHEDULES[schedule]
     except KeyError:
-        raise ValueError(f"unknown plume schedule {schedule!r}; known: {', '.join(PLUME_SCHEDULES)}") from None
+        raise ValueError(f"unknown plume schedule {schedule!r}; "
+                         f"known: {', '.join(PLUME_SCHEDULES)}") from None
     levels = tuple(base.with_(start_rate=r) for r in rates)
     return Curriculum(f"plume-{schedule}", "plume", levels, _plume_cont(base), tau=0.9)
 
 
 def make_curriculum(world: str, schedule: str = "thesis"):
-    """A world's curriculum by schedule name: "thesis", "reference", or "continuous" (a ``ContinuousGrid``)."""
+    """A world's curriculum by schedule name.
+
+    "thesis", "reference", or "continuous" (a ``ContinuousGrid``).
+    """
     if schedule == "continuous":
         return ContinuousGrid(make_curriculum(world, "thesis"))
     if world == "trail":

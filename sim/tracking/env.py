@@ -161,7 +161,10 @@ class TrackingEnv(gym.Env):
 
 
 class TrailEnv(TrackingEnv):
-    """Follow a ground trail from its start to its end (thesis 4.2; reference ``TrailEnv`` + ``MeanderTrail``)."""
+    """Follow a ground trail from its start to its end.
+
+    Thesis 4.2; reference ``TrailEnv`` + ``MeanderTrail``.
+    """
 
     Params = TrailParams
 
@@ -175,7 +178,10 @@ class TrailEnv(TrackingEnv):
 
 
 class PlumeEnv(TrackingEnv):
-    """Find the source of an airborne plume from a start of given detection rate (thesis 4.3; reference ``PlumeTrail``)."""
+    """Find the source of an airborne plume from a start of given detection rate.
+
+    Thesis 4.3; reference ``PlumeTrail``.
+    """
 
     Params = PlumeParams
 

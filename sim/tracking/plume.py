@@ -105,7 +105,10 @@ class Plume:
         return float(np.real(lambertw(f * self.base_rate / rate))) / f
 
     def sample_start(self, rate: float, rng: np.random.Generator) -> tuple[float, float]:
-        """A start point on the iso-rate contour ``rate``, in the downwind third (reference ``_sample_point``)."""
+        """A start point on the iso-rate contour ``rate``, in the downwind third.
+
+        Reference ``_sample_point``.
+        """
         u_max = self.downwind_extent(rate)
         u = float(rng.uniform(u_max * (1.0 - 1.0 / 3.0), u_max))  # downwind distance
         # |p| such that rate(p) = rate at downwind distance u:  d exp(d / lam) = (aR / rate) exp(u V / 2D)

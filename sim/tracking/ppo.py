@@ -1,4 +1,6 @@
-"""The tracking student: stable-baselines3 PPO with the thesis's hyperparameters (thesis 4.1.4, B.6, B.7; spec 5.4).
+"""The tracking student: stable-baselines3 PPO with the thesis's hyperparameters.
+
+Thesis 4.1.4, B.6, B.7; spec 5.4.
 
 ``ppo_hyperparameters(world)`` is the table of B.6 / B.7 as SB3 arguments:
 1024 steps per env per rollout (x 8 envs), batch 256, 5 epochs, learning rate

@@ -84,7 +84,8 @@ class ViewGeometry:
 
     def __post_init__(self):
         if self.size < 8 or self.view <= 0:
-            raise ValueError(f"observation size must be >= 8 pixels and view positive, got {self.size}, {self.view}")
+            raise ValueError(f"observation size must be >= 8 pixels and view positive, got {self.size}, "
+                             f"{self.view}")
         if not 0.0 <= self.behind_shift < 1.0:
             raise ValueError("behind_shift must be in [0, 1)")
 
@@ -213,7 +214,8 @@ class IncrementalRenderer:
         b[3] = max(b[3], gy + PATCH)
 
     def move(self, x0: float, y0: float, x1: float, y1: float) -> None:
-        e, side, width, buf, red_at = self._extent, self._grid.side, 3 * self._grid.k, self._bytes, self._red_at
+        e, side, width = self._extent, self._grid.side, 3 * self._grid.k
+        buf, red_at = self._bytes, self._red_at
         for cx, cy in segment_cells(x0, y0, x1, y1):
             at = ((cy + e) * side + cx + e) * width
             for j in red_at:
@@ -368,7 +370,8 @@ class ReferenceStyleRenderer:
         return out
 
 
-RENDERERS = {"incremental": IncrementalRenderer, "redraw": RedrawRenderer, "reference": ReferenceStyleRenderer}
+RENDERERS = {"incremental": IncrementalRenderer, "redraw": RedrawRenderer,
+             "reference": ReferenceStyleRenderer}
 
 
 def make_renderer(name: str, geometry: ViewGeometry):

@@ -7,11 +7,12 @@ also redraws everything but with numpy calls per pixel; its image differs
 slightly, see ``render.ReferenceStyleRenderer``).
 
 One process, one thread: a single core. For each world, the same seeded
-random actions drive an env with each renderer, on episodes of at most ``episode_steps`` steps (200: the trail's
-limit; the plume's "3 x start distance" is replaced by 200 here so that the two
-worlds are timed alike). Resets (sampling a new trail or start) are included in
-the time, as in training. The baseline runs fewer steps (it is slow), but whole
-episodes, because its cost grows along an episode.
+random actions drive an env with each renderer, on episodes of at most
+``episode_steps`` steps (200: the trail's limit; the plume's "3 x start
+distance" is replaced by 200 here so that the two worlds are timed alike).
+Resets (sampling a new trail or start) are included in the time, as in
+training. The baseline runs fewer steps (it is slow), but whole episodes,
+because its cost grows along an episode.
 """
 
 from __future__ import annotations
@@ -78,8 +79,10 @@ def machine() -> dict:
 
 def measure(worlds=("trail", "plume"), **kwargs) -> dict:
     doc = {w: measure_world(w, **kwargs) for w in worlds}
-    doc["config"] = {"obs_size": kwargs.get("obs_size", 160), "episode_steps": kwargs.get("episode_steps", 200),
-                     "steps": kwargs.get("steps", 20_000), "baseline_steps": kwargs.get("baseline_steps", 2_000),
+    doc["config"] = {"obs_size": kwargs.get("obs_size", 160),
+                     "episode_steps": kwargs.get("episode_steps", 200),
+                     "steps": kwargs.get("steps", 20_000),
+                     "baseline_steps": kwargs.get("baseline_steps", 2_000),
                      "reference_steps": kwargs.get("reference_steps", 400),
                      "repeats": kwargs.get("repeats", 5),
                      "timing": "process CPU time, one thread, best of interleaved repeats, resets included"}

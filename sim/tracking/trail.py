@@ -165,10 +165,7 @@ def sample_trail(params: TrailParams, rng: np.random.Generator) -> Trail:
     x = np.concatenate([[0.0], np.cumsum(dt * np.cos(theta[:-1]))])
     y = np.concatenate([[0.0], np.cumsum(dt * np.sin(theta[:-1]))])
 
-    if params.heading is not None:
-        net = float(params.heading)
-    else:
-        net = float(rng.uniform(*params.heading_range))
+    net = float(params.heading) if params.heading is not None else float(rng.uniform(*params.heading_range))
     chord = math.atan2(x[-1], y[-1])  # compass heading of start -> end
     phi = net - chord
     c, s = math.cos(phi), math.sin(phi)

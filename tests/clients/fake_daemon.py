@@ -76,13 +76,14 @@ class FakeDaemon:
 
     def _assignment(self, s) -> dict[str, Any]:
         last = s["state"]["last"]
-        return {**{k: last[k] for k in ("level", "previous_level", "estimate", "seq", "graduated", "trial_count")},
-                "decision": last["action"]}
+        keys = ("level", "previous_level", "estimate", "seq", "graduated", "trial_count")
+        return {**{k: last[k] for k in keys}, "decision": last["action"]}
 
     def _public(self, sid: str) -> dict[str, Any]:
         s = self.students[sid]
         body = s["body"]
-        return {"student_id": sid, "curriculum": body["curriculum"], "teacher": body["teacher"], "estimator": None,
-                "decide_every": body.get("decide_every", 3), "seed": body.get("seed") or 7, "metadata": {},
+        return {"student_id": sid, "curriculum": body["curriculum"], "teacher": body["teacher"],
+                "estimator": None, "decide_every": body.get("decide_every", 3), "seed": body.get("seed") or 7,
+                "metadata": {},
                 "config_sha256": "0" * 64, "archived": False, "version": 1, "trial_count": len(s["order"]),
                 "assignment": self._assignment(s)}

@@ -37,7 +37,8 @@ def test_demo_with_a_tiny_budget_writes_its_plots(tmp_path, capsys):
 def test_plot_draws_stored_students(tmp_path, capsys):
     with testing.local_server() as (url, key):
         assert teachd(["demo", "--url", url, "--key", key, "--out", str(tmp_path / "d"), *TINY]) == 0
-        students = [r["student_id"] for r in json.loads((tmp_path / "d" / "demo.json").read_text())["students"]]
+        doc = json.loads((tmp_path / "d" / "demo.json").read_text())
+        students = [r["student_id"] for r in doc["students"]]
         one, many = tmp_path / "one.png", tmp_path / "many.png"
         assert teachd(["plot", students[0], "--url", url, "--key", key, "--out", str(one)]) == 0
         assert teachd(["plot", *students, "--url", url, "--key", key, "--out", str(many), "--per",

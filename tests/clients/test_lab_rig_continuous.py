@@ -32,7 +32,7 @@ def test_level_and_difficulty_are_both_sent_when_both_are_recorded():
 @pytest.mark.parametrize("value", ["hard", float("nan"), float("inf")])
 def test_an_unusable_difficulty_is_refused_naming_it(value):
     if isinstance(value, float) and math.isnan(value):  # NaN is a blank cell: then there is neither field
-        with pytest.raises(RecordError, match="no level.*difficulty"):
+        with pytest.raises(RecordError, match=r"no level.*difficulty"):
             parse_record({**BASE, "difficulty": value})
         return
     with pytest.raises(RecordError, match="not a difficulty") as info:
@@ -41,7 +41,8 @@ def test_an_unusable_difficulty_is_refused_naming_it(value):
 
 
 def test_outputs_give_the_difficulty_of_a_continuous_assignment(tmp_path):
-    a = RigAssignment(subject_id="m1", level=152, decision="decrement", seq=3, difficulty=1.52, increment=0.975)
+    a = RigAssignment(subject_id="m1", level=152, decision="decrement", seq=3, difficulty=1.52,
+                      increment=0.975)
     assert a.text(as_json=False) == "1.52"
     assert json.loads(a.text(as_json=True))["increment"] == 0.975
     assert RigAssignment(subject_id="m1", level=2).text(as_json=False) == "2"

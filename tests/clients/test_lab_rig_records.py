@@ -1,4 +1,7 @@
-"""Trial records as labs write them: field aliases, outcome vocabularies, ids, tolerated and refused fields."""
+"""Trial records as labs write them.
+
+Field aliases, outcome vocabularies, ids, tolerated and refused fields.
+"""
 
 from __future__ import annotations
 
@@ -26,10 +29,12 @@ def test_the_canonical_record():
     ({"correct": True}, "success"), ({"correct": False}, "failure"),
     ({"correct": "True"}, "success"), ({"correct": "0"}, "failure"),  # CSV cells
     ({"trial_correct": 1}, "success"),
-    ({"feedbackType": 1}, "success"), ({"feedbackType": -1}, "failure"), ({"feedbackType": "-1.0"}, "failure"),
+    ({"feedbackType": 1}, "success"), ({"feedbackType": -1}, "failure"),
+    ({"feedbackType": "-1.0"}, "failure"),
     ({"feedbackType": -1, "choice": 0}, "omission"),  # IBL no-go: no response
     ({"outcome": "Correct"}, "success"), ({"outcome": "incorrect"}, "failure"),
-    ({"outcome": "no response"}, "omission"), ({"outcome": "premature"}, "abort"), ({"outcome": "bailed"}, "abort"),
+    ({"outcome": "no response"}, "omission"), ({"outcome": "premature"}, "abort"),
+    ({"outcome": "bailed"}, "abort"),
 ])
 def test_outcome_aliases(raw, outcome):
     rec = {k: v for k, v in BASE.items() if k != "outcome"} | raw
@@ -49,7 +54,8 @@ def test_outcome_field_wins_over_correct():
 
 @pytest.mark.parametrize("raw", [
     {"subject": "m1", "session": 3, "trial_num": 4, "correct": True, "step": 2},  # Autopilot
-    {"SUBJECT_NAME": "m1", "session_uuid": "3", "TRIAL": 4, "feedbackType": 1, "training_phase": 2},  # IBL-ish
+    # IBL-ish
+    {"SUBJECT_NAME": "m1", "session_uuid": "3", "TRIAL": 4, "feedbackType": 1, "training_phase": 2},
     {"mouseID": "m1", "eid": "3", "trial": "4", "outcome": "hit", "stage": "2"},
     {"Subject-ID": "m1", "SESSION_ID": "3", "Trial Index": 4.0, "Outcome": "success", "LEVEL": 2.0},
 ])

@@ -34,7 +34,8 @@ def replay_levels(n_levels: int, trials) -> list[int]:
     """The assignment after each trial, by the engine in this process."""
     engine = Engine(resolve_config(StudentConfig(curriculum={"kind": "discrete", "levels": n_levels},
                                                  teacher={"name": "incremental"}, seed=7)))
-    decisions, _, _ = engine.replay([TrialObservation(lv, "success" if ok else "failure") for lv, ok in trials])
+    observations = [TrialObservation(lv, "success" if ok else "failure") for lv, ok in trials]
+    decisions, _, _ = engine.replay(observations)
     out = []
     for k in range(1, len(trials) + 1):
         out.append([d for d in decisions if d.trial_count <= k][-1].level)
@@ -64,7 +65,8 @@ def test_daemon_down_spools_and_answers_stale_then_delivers_in_order(rig):
     assert rig.spool.counts()["pending"] == 6
     calls = len(rig.fake.calls)
     rig.fake.down = False
-    assert rig.deliver().backing_off and len(rig.fake.calls) == calls  # it failed just now: not asked again yet
+    # it failed just now: not asked again yet
+    assert rig.deliver().backing_off and len(rig.fake.calls) == calls
     assert rig.deliver(force=True).sent == 6
     assert rig.fake.students["m1"]["order"] == [f"d1:{i}" for i in range(7)]
     assert not rig.current("m1").stale
@@ -105,7 +107,8 @@ def test_bad_records_raise_and_are_not_spooled(rig):
 
 def test_level_offset_round_trip(tmp_path):
     daemon = FakeDaemon()
-    with Rig(daemon.client(), Spool(tmp_path / "s.sqlite"), CONFIG, options=RecordOptions(level_offset=1)) as r:
+    options = RecordOptions(level_offset=1)
+    with Rig(daemon.client(), Spool(tmp_path / "s.sqlite"), CONFIG, options=options) as r:
         assert r.start("m1").level == 0  # teachd's level 1 is the rig's stage 0
         r.report({"subject_id": "m1", "session_id": "d", "trial_index": 0, "correct": True, "stage": 0})
         assert daemon.students["m1"]["trials"]["d:0"]["level"] == 1
@@ -162,7 +165,8 @@ def test_cli_reads_stdin_csv_and_runs_a_level_command(tmp_path, fake, monkeypatc
         f"m9,7,{i},1,0\n" for i in range(6))
     monkeypatch.setattr(sys, "stdin", io.StringIO(rows))
     out = tmp_path / "levels.txt"
-    command = f"{sys.executable} -c \"import sys; open(sys.argv[1], 'a').write(sys.argv[2] + '\\n')\" {out} {{level}}"
+    script = "import sys; open(sys.argv[1], 'a').write(sys.argv[2] + '\\n')"
+    command = f"{sys.executable} -c \"{script}\" {out} {{level}}"
     assert teachd(["rig", "-", "--format", "csv", "--spool", str(tmp_path / "s.sqlite"), "--levels", "4",
                    "--level-offset", "1", "--level-command", command]) == 0
     assert fake.students["m9"]["order"] == [f"7:{i}" for i in range(6)]

@@ -1,4 +1,7 @@
-"""The rig client's spool (durable outbox), sources (files, followed files, stdin) and sinks (stdout, file, command)."""
+"""The rig client's spool (durable outbox), sources and sinks.
+
+Sources: files, followed files, stdin. Sinks: stdout, a file, a command.
+"""
 
 from __future__ import annotations
 
@@ -72,7 +75,8 @@ def test_spool_survives_sigkill_right_after_record(tmp_path):
         print("recorded", flush=True)
         os.kill(os.getpid(), signal.SIGKILL)
     """)
-    done = subprocess.run([sys.executable, "-c", script], check=False, capture_output=True, text=True, timeout=60)
+    done = subprocess.run([sys.executable, "-c", script], check=False, capture_output=True, text=True,
+                          timeout=60)
     assert done.returncode == -9 and "recorded" in done.stdout
     with Spool(tmp_path / "s.sqlite") as spool:  # the lock died with the process
         assert [p.trial_id for p in spool.pending("m1", 100)] == [f"s:{i}" for i in range(50)]

@@ -1,4 +1,4 @@
-"""The PPO tracker client: wrapper, links, poster, callback, and PPO smoke tests in-process and via a daemon."""
+"""The PPO tracker client: wrapper, links, poster, callback; PPO smoke tests in-process and via a daemon."""
 
 from __future__ import annotations
 
@@ -31,7 +31,10 @@ SMOKE_ENV = {"obs_size": 64}
 
 @pytest.fixture
 def one_torch_thread():
-    """One torch thread: on a shared 2-core machine, two threads contend and run the smoke tests ~5x slower."""
+    """One torch thread.
+
+    On a shared 2-core machine, two threads contend and run the smoke tests ~5x slower.
+    """
     import torch
 
     n = torch.get_num_threads()
@@ -80,7 +83,8 @@ def test_student_spec_resolves_for_every_daemon_teacher():
         resolved = resolve_config(StudentConfig(**{k: v for k, v in spec.items() if k != "metadata"}))
         assert resolved.curriculum.kind == "continuous"
     adp = _spec("adaptive")
-    assert adp["teacher"]["params"]["splits"] == [0.675, 0.0] and adp["teacher"]["params"]["band"] == [0.65, 0.70]
+    assert adp["teacher"]["params"]["splits"] == [0.675, 0.0]
+    assert adp["teacher"]["params"]["band"] == [0.65, 0.70]
     assert adp["estimator"] == {"name": "ema", "params": {"discount": pytest.approx(0.975 ** 0.5)}}
 
 
@@ -163,7 +167,8 @@ def test_a_block_end_makes_the_teacher_decide_after_the_outcomes_before_it():
     outcomes = ["success", "success", "failure", "success", "success"]
     results = {}
     with local_server() as (url, key):
-        for name, link in (("in-process", InProcessLink(spec)), ("daemon", HttpLink(url, key, "blocks", spec))):
+        links = (("in-process", InProcessLink(spec)), ("daemon", HttpLink(url, key, "blocks", spec)))
+        for name, link in links:
             poster = OutcomePoster(link, max_batch=4, interval_s=0.01)
             level = poster.start().level
             for rollout in range(3):
@@ -211,7 +216,8 @@ def _check_plumbing(tracker, posted_trials, decisions):
     ran = [t["level"] for t in posted_trials]
     for d, nxt in itertools.pairwise(decisions):
         window = ran[d["trial_count"]:nxt["trial_count"]]
-        assert window.count(d["level"]) >= 2, f"level {d['level']} (decision {d['seq']}) did not reach the envs"
+        assert window.count(d["level"]) >= 2, (f"level {d['level']} (decision {d['seq']}) did not reach "
+                                               "the envs")
 
 
 def test_ppo_smoke_in_process(one_torch_thread):

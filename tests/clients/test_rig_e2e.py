@@ -30,18 +30,19 @@ from pathlib import Path
 
 import pytest
 
+from clients.http import TeachdClient
 from clients.lab_rig.records import parse_record
 from server.teaching.engine import Engine, StudentConfig, TrialObservation, resolve_config
 
 testing = pytest.importorskip("clients.testing")
-from clients.http import TeachdClient
 
 SUBJECT = "mouse-e2e"
 TRIALS = 420
 
 
 def _teachd(*args: str, out=subprocess.DEVNULL, err=subprocess.DEVNULL) -> subprocess.Popen:
-    return subprocess.Popen([*testing.teachd_command(), *args], stdout=out, stderr=err, start_new_session=True)
+    return subprocess.Popen([*testing.teachd_command(), *args], stdout=out, stderr=err,
+                            start_new_session=True)
 
 
 def _wait(what, predicate, timeout_s: float, step_s: float = 0.05):
@@ -83,8 +84,8 @@ def test_rig_client_survives_a_daemon_crash_and_its_own(tmp_path):
                 rig = _teachd(*rig_args, out=out, err=log)
             _wait("the first level", lambda: level_file.exists(), 60)
             animal = _teachd("animal", "--subject", SUBJECT, "--levels", "5", "--eps", "0", "--seed", "5",
-                             "--trials", str(TRIALS), "--trials-per-session", "150", "--out", str(trials_file),
-                             "--level-file", str(level_file), "--delay", "0.008")
+                             "--trials", str(TRIALS), "--trials-per-session", "150",
+                             "--out", str(trials_file), "--level-file", str(level_file), "--delay", "0.008")
             with TeachdClient(server.url, server.key) as client:
                 # Mid-run: the daemon holds some trials and the animal has hundreds still to write.
                 _wait("a run under way", lambda: _lines(trials_file) >= 100
@@ -124,10 +125,11 @@ def test_rig_client_survives_a_daemon_crash_and_its_own(tmp_path):
     # The in-process replay of the transcript, in the order the animal wrote it.
     config = resolve_config(StudentConfig(curriculum=student.curriculum, teacher=student.teacher,
                                           estimator=student.estimator, decide_every=student.decide_every,
-                                          count_omission=student.count_omission, count_abort=student.count_abort,
-                                          seed=student.seed))
+                                          count_omission=student.count_omission,
+                                          count_abort=student.count_abort, seed=student.seed))
     decisions, verdicts, _ = Engine(config).replay([TrialObservation(r.level, r.outcome) for r in records])
-    assert [(d.seq, d.level, d.action) for d in stored_decisions] == [(d.seq, d.level, d.action) for d in decisions]
+    assert ([(d.seq, d.level, d.action) for d in stored_decisions]
+            == [(d.seq, d.level, d.action) for d in decisions])
     assert any(v.verdict != "counted" for v in verdicts)  # omissions and late-level trials were really there
 
     received = [json.loads(line) for line in answers.read_text().splitlines()]

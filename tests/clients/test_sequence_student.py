@@ -39,7 +39,7 @@ def in_process(monkeypatch, teachers=TEACHERS, params=None, repeats=None
 
     class Recording(SequenceStudents):  # the real class, not an earlier call's recording one
         def train(self, at):
-            for seed, level in zip(self.seeds.tolist(), np.asarray(at).tolist()):
+            for seed, level in zip(self.seeds.tolist(), np.asarray(at).tolist(), strict=True):
                 levels.setdefault((current["teacher"], seed), []).append(int(level))
             return super().train(at)
 
@@ -47,8 +47,9 @@ def in_process(monkeypatch, teachers=TEACHERS, params=None, repeats=None
     out = []
     for name in teachers:
         current["teacher"] = name
-        out += [c.as_dict() for c in bench.run_teacher(name, LEVELS, EPS, repeats or (1 if params else REPEATS),
-                                                         cap=CAP, teacher_params=params)]
+        run_cells = bench.run_teacher(name, LEVELS, EPS, repeats or (1 if params else REPEATS), cap=CAP,
+                                      teacher_params=params)
+        out += [c.as_dict() for c in run_cells]
     return out, levels
 
 

@@ -54,6 +54,7 @@ def test_forgetting_between_sessions():
 def test_cli_appends_jsonl_and_follows_the_level_file(tmp_path):
     out, level = tmp_path / "trials.jsonl", tmp_path / "level.txt"
     level.write_text("3\n")
-    assert main(["animal", "--levels", "4", "--trials", "7", "--out", str(out), "--level-file", str(level)]) == 0
+    assert main(["animal", "--levels", "4", "--trials", "7", "--out", str(out),
+                 "--level-file", str(level)]) == 0
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(rows) == 7 and all(r["level"] == 3 for r in rows)

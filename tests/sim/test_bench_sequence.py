@@ -32,7 +32,8 @@ def test_cli_writes_the_documented_json(tmp_path):
 
 
 def _means(name, levels, eps):
-    return {(c.N, c.eps): (np.mean(c.interactions), sum(c.capped)) for c in run_teacher(name, levels, eps, 10)}
+    cells = run_teacher(name, levels, eps, 10)
+    return {(c.N, c.eps): (np.mean(c.interactions), sum(c.capped)) for c in cells}
 
 
 def test_adaptive_trains_every_cell_and_incremental_fails_at_low_eps():
@@ -42,7 +43,8 @@ def test_adaptive_trains_every_cell_and_incremental_fails_at_low_eps():
     assert incremental[(10, -2.0)][1] == 10
 
 
-@pytest.mark.parametrize("name", ["matiisen-online", "matiisen-naive", "matiisen-window", "matiisen-sampling"])
+@pytest.mark.parametrize("name",
+                         ["matiisen-online", "matiisen-naive", "matiisen-window", "matiisen-sampling"])
 def test_every_matiisen_teacher_trails_adaptive_at_low_eps(name):
     adaptive = _means("adaptive", [3, 5, 10], [-2, -1])
     other = _means(name, [3, 5, 10], [-2, -1])

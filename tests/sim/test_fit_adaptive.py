@@ -24,8 +24,9 @@ def test_search_spaces():
 
 def test_cli_writes_the_result(tmp_path):
     out = tmp_path / "tree.json"
-    assert main(["fit-adaptive", "--levels", "3", "--eps", "0", "--repeats", "2", "--cap", "60", "--rounds", "1",
-                 "--de-maxiter", "1", "--de-popsize", "2", "--workers", "1", "--out", str(out)]) == 0
+    assert main(["fit-adaptive", "--levels", "3", "--eps", "0", "--repeats", "2", "--cap", "60",
+                 "--rounds", "1", "--de-maxiter", "1", "--de-popsize", "2", "--workers", "1",
+                 "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert set(doc) >= {"teacher", "objective", "start", "held_out", "history", "wall_s"}
 

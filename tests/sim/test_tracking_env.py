@@ -10,10 +10,11 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 
-from gymnasium.utils.env_checker import check_env
+# Below the skip: these need gymnasium.
+from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from sim.tracking import Plume, PlumeEnv, PlumeParams, TrailEnv, TrailParams, sample_trail
-from sim.tracking.trail import compass_heading
+from sim.tracking import Plume, PlumeEnv, PlumeParams, TrailEnv, TrailParams, sample_trail  # noqa: E402
+from sim.tracking.trail import compass_heading  # noqa: E402
 
 
 @pytest.mark.parametrize("cls", [TrailEnv, PlumeEnv])
@@ -130,7 +131,8 @@ def test_trail_odour_is_the_gaussian_profile_and_breaks_are_silent():
     assert t.odour(*mid_break) < 0.05  # the nearest emitter is about 4.5 units away
     assert t.odour(*t.end) == pytest.approx(1.0)
     # The bucketed nearest-point search equals the k-d tree's answer everywhere.
-    pts = np.concatenate([rng.uniform(-100, 100, (3000, 2)), t.centre[::20] + rng.normal(0, 3, (len(t.centre[::20]), 2))])
+    near = t.centre[::20] + rng.normal(0, 3, (len(t.centre[::20]), 2))
+    pts = np.concatenate([rng.uniform(-100, 100, (3000, 2)), near])
     fast = np.array([t.odour(x, y) for x, y in pts])
     assert np.allclose(fast, t.odour_field(pts), atol=1e-12)
     assert t.odour(on[0] + 60, on[1] + 60) == 0.0 or t.odour_field(np.array([on + 60])) > 0
