@@ -34,6 +34,16 @@ class Settings(BaseSettings):
     sqlite_busy_timeout_s: float = Field(5.0, ge=0.0, le=600.0)
     sqlite_synchronous: Literal["full", "normal"] = Field(
         "normal", description="normal: acknowledged writes survive a crash of teachd; full: a power cut too (slower)")
+    decision_wait_s: float = Field(2.0, ge=0.0, le=60.0,
+                                   description="how long a trial post waits for its decision; longer, it answers "
+                                   "decision_pending and the client picks the decision up with "
+                                   "GET .../assignment?wait=S")
+    max_simulations: int = Field(200_000, ge=1, le=1_000_000,
+                                 description="compute budget per decision: planner simulations one decision may "
+                                 "run (POMCP's simulations); a student asking for more is refused")
+    compute_threads: int = Field(0, ge=0, le=256, description="threads that run teachers (0: one per core)")
+    tenant_compute_threads: int = Field(0, ge=0, le=256, description="compute threads one tenant may hold at "
+                                        "once (0: all of them; tenants take turns either way)")
     threads: int = Field(40, ge=1, le=1024, description="threads for blocking work (database, teacher steps)")
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     access_log: bool = False

@@ -31,6 +31,12 @@ LOCK_WAIT_SECONDS = Histogram("teachd_db_lock_wait_seconds",
                               "time to obtain a student's write lock (row lock or SQLite writer)",
                               buckets=_LATENCY_BUCKETS)
 
+SNAPSHOT_CONFLICTS = Counter("teachd_snapshot_conflicts",
+                             "decisions recomputed because the student's snapshot moved while they computed",
+                             ["use_case"])
+DECISIONS_PENDING = Counter("teachd_decisions_pending",
+                            "trial posts answered before their decision (it outran the wait budget)")
+
 WRITE_BATCH = Histogram("teachd_sqlite_write_batch_size", "transactions per SQLite group commit",
                         buckets=(1, 2, 4, 8, 16, 32, 64))
 

@@ -1,9 +1,14 @@
 """The FastAPI application: ``create_app(settings)``; uvicorn runs it as a factory.
 
 Startup (lifespan) opens the store and refuses to serve a database whose
-schema is not this version's (the message says to run ``teachd migrate``).
-Endpoints that touch the database or run a teacher are sync functions, so they
-run in the thread pool and a slow decision (POMCP) never blocks the event loop.
+schema is not this version's (the message says to run ``teachd migrate``),
+then starts the application layer (``server.service.TeachingService``) and
+settles any student whose trials a stopped process left unjudged.
+
+Every request goes through one middleware stack (``Metrics``, ``BodyLimit``,
+``Authentication``) and one route. Endpoints that only read are sync functions
+(the thread pool); the use cases are async and never block the event loop:
+the store's writes run on its writer, teachers in the compute pool.
 """
 
 from __future__ import annotations
@@ -19,10 +24,10 @@ from starlette.concurrency import run_in_threadpool
 
 from .. import logs
 from ..config import Settings
+from ..service import ServiceOptions, TeachingService
 from ..store import DatabaseOptions, Principal, Store, display_url
 from . import problems
-from .auth import Authenticator
-from .hot import HotTrials
+from .auth import Authentication, Authenticator
 from .middleware import BodyLimit, Metrics
 from .openapi import install_openapi
 from .routers import decisions, health, students, teachers, trials
@@ -53,6 +58,8 @@ async def lifespan(app: FastAPI):
     anyio.to_thread.current_default_thread_limiter().total_tokens = settings.threads
     app.state.store = store
     app.state.auth = Authenticator(store, settings.key_cache_s, dev_principal)
+    service = app.state.service = TeachingService(store, service_options(settings))
+    await service.recover()
     # What exists now (modules, numba's and pydantic's machinery: ~150,000 objects) lives as long as the
     # process. Frozen, the collector never walks it again: a full collection took ~75 ms before, a pause of
     # every request in flight (the p99 at 64 clients, docs/benchmarks.md "Daemon load").
@@ -62,20 +69,15 @@ async def lifespan(app: FastAPI):
     try:
         yield
     finally:
+        await service.close()
         if owns_store:
             store.close()
 
 
-class TeachdApp(FastAPI):
-    """FastAPI, with the trial posts that carry the load served ahead of all of FastAPI (``hot``)."""
-
-    _hot: HotTrials | None = None
-
-    async def __call__(self, scope, receive, send) -> None:
-        hot = self._hot
-        if hot is None:
-            hot = self._hot = HotTrials(super().__call__, self, self.state.settings.max_body_bytes)
-        await hot(scope, receive, send)
+def service_options(settings: Settings) -> ServiceOptions:
+    return ServiceOptions(wait_s=settings.decision_wait_s, max_simulations=settings.max_simulations,
+                          compute_threads=settings.compute_threads or None,
+                          tenant_compute_threads=settings.tenant_compute_threads or None)
 
 
 def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
@@ -83,15 +85,17 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     settings = settings or Settings()
     if not logging.getLogger().handlers:  # a worker process of `serve --workers N` starts with bare logging
         logs.configure(settings.log_level)
-    app = TeachdApp(title="teachd", version=_package_version("teachd"), lifespan=lifespan,
-                  summary="Teacher-as-a-service: report trial outcomes, get the next level.",
-                  description="Errors are RFC 9457 problem details (application/problem+json). "
-                  "Every /v1 call needs `Authorization: Bearer <key>`.")
+    app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan,
+                summary="Teacher-as-a-service: report trial outcomes, get the next level.",
+                description="Errors are RFC 9457 problem details (application/problem+json). "
+                "Every /v1 call needs `Authorization: Bearer <key>`.")
     app.state.settings = settings
     app.state.store = store
     problems.install(app)
     for router in (students.router, trials.router, decisions.router, teachers.router, health.router):
         app.include_router(router)
+    # Outermost last: Metrics sees every answer, BodyLimit refuses a large body before a key is looked up.
+    app.add_middleware(Authentication, app_state=app.state)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(Metrics)
     install_openapi(app)

@@ -7,6 +7,11 @@ keyed by a hash of the key, bounded, and holds successes only (a stream of
 bad keys cannot grow it). Concurrent lookups of one key share one query.
 
 In ``--dev`` mode every request acts for the dev tenant and no key is read.
+
+``Authentication`` is the one place a key is read: a pure ASGI layer of the
+app's middleware stack, in front of every ``/v1`` route, that refuses a
+request without a valid key (401) before any route runs and hands the
+principal on in the request's scope (``principal_of``).
 """
 
 from __future__ import annotations
@@ -19,9 +24,14 @@ from threading import Lock
 
 from starlette.concurrency import run_in_threadpool
 
-from ..store import Principal, Store
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from ..store import Principal, Store, StoreError
+from .problems import problem, store_problem
 
 _CACHE_SIZE = 10_000
+_SCOPE_KEY = "teachd.principal"
+_CHALLENGE = {"WWW-Authenticate": "Bearer"}
 
 
 class Authenticator:
@@ -78,3 +88,48 @@ def bearer_key(header: str | None) -> str | None:
 
 def _digest(key: str) -> bytes:
     return hashlib.sha256(key.encode("utf-8", "surrogatepass")).digest()
+
+
+def principal_of(scope: Scope) -> Principal:
+    """The principal ``Authentication`` found for this request."""
+    return scope[_SCOPE_KEY]
+
+
+class Authentication:
+    """ASGI: every ``/v1`` request acts for the principal of its key (or ``--dev``'s); others get 401.
+
+    ``app_state`` is the application's state: it holds the ``Authenticator``
+    once the lifespan has started.
+    """
+
+    def __init__(self, app: ASGIApp, app_state):
+        self.app = app
+        self.app_state = app_state
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or not scope["path"].startswith("/v1/"):
+            return await self.app(scope, receive, send)
+        auth: Authenticator = self.app_state.auth
+        if auth.dev:
+            scope[_SCOPE_KEY] = auth.dev_principal
+            return await self.app(scope, receive, send)
+        header = None
+        for name, value in scope["headers"]:
+            if name == b"authorization":
+                header = value.decode("latin-1")
+                break
+        key = bearer_key(header)
+        if key is None:
+            return await problem(401, "missing-key", "send `Authorization: Bearer <key>`; create a key with "
+                                 "`teachd keys create --tenant NAME`", scope["path"], headers=_CHALLENGE
+                                 )(scope, receive, send)
+        try:
+            principal = await auth.principal(key)
+        except StoreError as exc:
+            return await store_problem(exc, scope["path"])(scope, receive, send)
+        if principal is None:
+            return await problem(401, "invalid-key", "the key is unknown or revoked; `teachd keys list` shows the "
+                                 "keys, `teachd keys create` makes one", scope["path"], headers=_CHALLENGE
+                                 )(scope, receive, send)
+        scope[_SCOPE_KEY] = principal
+        await self.app(scope, receive, send)

@@ -1,9 +1,10 @@
-"""Dependencies as ``Annotated`` aliases: who is calling (and the store), path and paging parameters.
+"""Dependencies as ``Annotated`` aliases: who is calling (with the store and the service), path and paging.
 
 One dependency per request, deliberately: FastAPI's per-dependency overhead is
-larger than what the dependencies themselves do, so the caller's key and the
-store come together (``CallerDep``). The bearer security scheme is declared in
-the OpenAPI document by ``openapi.py``.
+larger than what the dependencies themselves do, so the caller's principal,
+the store and the service come together (``CallerDep``). The key was checked
+already, by ``auth.Authentication`` in the middleware stack; the bearer
+security scheme is declared in the OpenAPI document by ``openapi.py``.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ from typing import Annotated
 
 from fastapi import Depends, Path, Query, Request
 
+from ..service import TeachingService
 from ..store import MAX_PAGE, Principal, Store
-from .auth import Authenticator, bearer_key
+from .auth import principal_of
 from .problems import ProblemError
 from .schemas.common import ID_DESCRIPTION, ID_PATTERN
 
@@ -23,10 +25,11 @@ BEARER_SCHEME = "bearer"
 
 @dataclass(frozen=True)
 class Caller:
-    """The authenticated caller and the store it acts on."""
+    """The authenticated caller, the store it reads and the service it acts through."""
 
     principal: Principal
     store: Store
+    service: TeachingService
 
     @property
     def tenant_id(self) -> int:
@@ -54,20 +57,8 @@ def reject_unknown_query(request: Request) -> None:
 
 async def get_caller(request: Request) -> Caller:
     reject_unknown_query(request)
-    auth: Authenticator = request.app.state.auth
-    store: Store = request.app.state.store
-    if auth.dev:
-        return Caller(auth.dev_principal, store)
-    challenge = {"WWW-Authenticate": "Bearer"}
-    key = bearer_key(request.headers.get("authorization"))
-    if key is None:
-        raise ProblemError(401, "missing-key", "send `Authorization: Bearer <key>`; create a key with "
-                           "`teachd keys create --tenant NAME`", challenge)
-    principal = await auth.principal(key)
-    if principal is None:
-        raise ProblemError(401, "invalid-key", "the key is unknown or revoked; `teachd keys list` shows the "
-                           "keys, `teachd keys create` makes one", challenge)
-    return Caller(principal, store)
+    state = request.app.state
+    return Caller(principal_of(request.scope), state.store, state.service)
 
 
 CallerDep = Annotated[Caller, Depends(get_caller)]

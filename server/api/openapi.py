@@ -15,6 +15,7 @@ from fastapi.openapi.utils import get_openapi
 from .deps import BEARER_SCHEME
 from .problems import MEDIA_TYPE
 from .schemas.common import Problem
+from .schemas.trials import TrialBatch
 
 _PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
 _DESCRIPTIONS = {
@@ -47,7 +48,10 @@ def build(app: FastAPI) -> dict[str, Any]:
     schemas = components.setdefault("schemas", {})
     schemas.pop("HTTPValidationError", None)
     schemas.pop("ValidationError", None)
-    schemas["Problem"] = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
+    for model in (Problem, TrialBatch):  # bodies that routes parse themselves, and the problem document
+        schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+        schemas.update(schema.pop("$defs", {}))
+        schemas[model.__name__] = schema
     for path, item in doc.get("paths", {}).items():
         for method, op in item.items():
             responses = op.setdefault("responses", {})
@@ -73,15 +77,3 @@ def install_openapi(app: FastAPI) -> None:
 
 def render_yaml(app: FastAPI) -> str:
     return yaml.safe_dump(app.openapi(), sort_keys=False, allow_unicode=True, width=120)
-
-
-def main() -> None:
-    """``python -m server.api.openapi > openapi.yaml`` (what ``make openapi`` runs)."""
-    import sys
-
-    from .app import create_app
-    sys.stdout.write(render_yaml(create_app()))
-
-
-if __name__ == "__main__":
-    main()

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from .. import logs
+from ..service import SyncTeaching
 from ..store import display_url
 from ._common import add_db_option, fail, open_store, settings_from, store_errors
 
@@ -108,14 +109,16 @@ def replay(args: argparse.Namespace) -> int:
     if bool(args.student) == bool(args.all):
         return fail("give a student id, or --all")
     store = _store(args)
+    teaching = None
     try:
         store.check_schema()
         targets = store.all_students(args.tenant) if args.all else _resolve(store, args.student, args.tenant)
         if isinstance(targets, int):
             return targets
+        teaching = SyncTeaching(store)
         worst = 0
         for tenant_id, student_id in targets:
-            report = store.replay(tenant_id, student_id, rebuild=args.rebuild)
+            report = teaching.replay(tenant_id, student_id, rebuild=args.rebuild)
             status = "ok" if report.ok else "DIFFERS"
             extra = " (snapshot rebuilt)" if report.rebuilt else ""
             print(f"{report.tenant}/{report.student_id}: {status}: {report.trials} trials, "
@@ -128,6 +131,8 @@ def replay(args: argparse.Namespace) -> int:
                 worst = 1
         return worst
     finally:
+        if teaching is not None:
+            teaching.close()
         store.close()
 
 

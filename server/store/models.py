@@ -7,8 +7,15 @@ Invariants the store keeps:
   order the trials were applied, and ``trial_id`` (the client's) is unique.
 * ``decisions`` is append-only; ``seq`` runs 0 (the first assignment), 1, 2...
   ``trial_count`` is the number of trials in the transcript when it was made.
-* ``student_states.version`` grows by one with every committed change to a
-  student; ``state`` is the engine state after exactly the stored transcript.
+* ``student_states.appended`` is the transcript's length (the last ``seq``);
+  ``state`` is the engine state after its first ``trial_count`` trials
+  (``trial_count <= appended``). The trials after ``trial_count`` are durable
+  and await the teacher: their ``verdict`` and ``assigned_level`` are null
+  until the decision over them is stored.
+* ``student_states.version`` grows by one with every change to the snapshot
+  (a decision, an override, trials judged, archiving); appending trials alone
+  does not change it. A decision is stored only if the version it was computed
+  from is still the stored one (optimistic concurrency, ``server.service``).
 * Nothing is ever deleted: archiving a student sets ``archived_at``.
 
 Integer keys are 64-bit on PostgreSQL and SQLite's rowid alias there.
@@ -22,6 +29,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    false,
     BigInteger,
     Boolean,
     Float,
@@ -94,7 +102,10 @@ class StudentState(Base):
     state: Mapped[str] = mapped_column(Text)
     level: Mapped[int] = mapped_column(Integer)
     decision_seq: Mapped[int] = mapped_column(Integer)
+    #: Trials judged by the teacher: the snapshot is the state after exactly these.
     trial_count: Mapped[int] = mapped_column(Integer)
+    #: Trials in the transcript; those after ``trial_count`` await the teacher.
+    appended: Mapped[int] = mapped_column(Integer)
     graduated: Mapped[bool] = mapped_column(Boolean)
     updated_at: Mapped[datetime]
 
@@ -114,8 +125,11 @@ class Trial(Base):
     #: Continuous curricula: the difficulty exactly as reported (null when only a level was).
     difficulty: Mapped[float | None] = mapped_column(Float)
     outcome: Mapped[str] = mapped_column(String(16))
-    verdict: Mapped[str] = mapped_column(String(16))
-    assigned_level: Mapped[int] = mapped_column(Integer)
+    #: How the teacher judged it (``VERDICTS``) and the assignment it met; null while it awaits the teacher.
+    verdict: Mapped[str | None] = mapped_column(String(16))
+    assigned_level: Mapped[int | None] = mapped_column(Integer)
+    #: The client marked a block end after this trial (the engine's rule 5).
+    block_end: Mapped[bool] = mapped_column(Boolean, server_default=false())
     started_at: Mapped[datetime | None]
     ended_at: Mapped[datetime | None]
     response_time_s: Mapped[float | None] = mapped_column(Float)

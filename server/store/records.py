@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any, Generic, TypeVar
 
+from ..teaching.engine import DecisionRecord
+
 T = TypeVar("T")
 
 
@@ -84,22 +86,6 @@ def _iso(value: datetime | None) -> str | None:
 
 
 @dataclass(frozen=True)
-class Assignment:
-    """The decision in force: ``level`` is what the student should be given next."""
-
-    level: int
-    decision: str
-    previous_level: int
-    estimate: dict[str, Any]
-    seq: int
-    graduated: bool
-    trial_count: int
-    reason: str | None = None
-    difficulty: float | None = None
-    increment: float | None = None
-
-
-@dataclass(frozen=True)
 class StudentRecord:
     student_id: str
     config: dict[str, Any]  # the resolved StudentConfig, JSON form
@@ -107,9 +93,65 @@ class StudentRecord:
     metadata: dict[str, Any]
     created_at: datetime
     archived_at: datetime | None
-    trial_count: int
+    trial_count: int  # trials in the transcript (some may await the teacher: ``judged`` fewer)
+    judged: int
     version: int
-    assignment: Assignment
+    assignment: DecisionRecord  # the decision in force
+
+
+@dataclass(frozen=True)
+class Head:
+    """A student's write head, read without a lock: the snapshot a decision is computed from.
+
+    ``state`` is the engine state after the first ``judged`` trials; the
+    transcript holds ``appended`` (the rest await the teacher). ``known``: the
+    ids of the batch being posted that are already stored, with their bodies'
+    hashes.
+    """
+
+    pk: int
+    config_sha256: str
+    archived: bool
+    version: int
+    state: str
+    judged: int
+    appended: int
+    known: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def settled(self) -> bool:
+        """No trial awaits the teacher."""
+        return self.judged == self.appended
+
+
+@dataclass(frozen=True)
+class PendingTrial:
+    """A stored trial awaiting the teacher: what the engine needs of it."""
+
+    seq: int
+    level: int
+    outcome: str
+    block_end: bool
+
+
+@dataclass(frozen=True)
+class Appended:
+    """Trials made durable (``append``): their positions ``first_seq``.., and the batch's repeats."""
+
+    first_seq: int
+    count: int
+    duplicates: int
+    head: Head  # as it was under the lock, before these trials
+
+
+@dataclass(frozen=True)
+class Step:
+    """What the teacher's work over trials stores: a verdict per trial judged (in order, from ``judged + 1``),
+    the decisions made, and the new engine state (whose ``trial_count`` is the new ``judged``)."""
+
+    verdicts: list[tuple[str, int]]  # (verdict, assigned level)
+    decisions: list[DecisionRecord]
+    state: dict[str, Any]
 
 
 @dataclass(frozen=True)
@@ -119,38 +161,14 @@ class TrialRecord:
     level: int
     difficulty: float | None  # as reported (continuous curricula); level is its grid index
     outcome: str
-    verdict: str
-    assigned_level: int
+    verdict: str | None  # None: awaiting the teacher
+    assigned_level: int | None
     started_at: datetime | None
     ended_at: datetime | None
     response_time_s: float | None
     rig_id: str | None
     params: dict[str, Any] | None
     received_at: datetime
-
-
-@dataclass(frozen=True)
-class DecisionEntry:
-    seq: int
-    action: str
-    level: int
-    previous_level: int
-    estimate: dict[str, Any]
-    graduated: bool
-    trial_count: int
-    reason: str | None
-    difficulty: float | None
-    increment: float | None
-    created_at: datetime
-
-
-@dataclass(frozen=True)
-class TrialsPosted:
-    accepted: int
-    duplicates: int
-    counted: int
-    decisions: list[DecisionEntry]
-    assignment: Assignment
 
 
 @dataclass(frozen=True)

@@ -8,15 +8,29 @@ import subprocess
 import threading
 import time
 import uuid
+from contextlib import contextmanager
 
 import pytest
 
 from clients.http import NO_RETRY, AsyncTeachdClient, NotFound, TeachdClient, TeachdError, Trial
 from clients.testing import teachd_command
+from server.service import SyncTeaching
 from server.store import Store
 
 from ..store.helpers import next_trial, student_body, teacher_names
 from .conftest import serve
+
+
+@contextmanager
+def replaying(db_url: str):
+    """The store of a server's database and the use cases over it (for replay)."""
+    store = Store(db_url)
+    teaching = SyncTeaching(store)
+    try:
+        yield store, teaching
+    finally:
+        teaching.close()
+        store.close()
 
 ADAPTIVE = {"curriculum": {"kind": "discrete", "levels": 6}, "teacher": {"name": "adaptive"}, "seed": 11}
 
@@ -67,13 +81,9 @@ def test_fifty_concurrent_clients_lose_no_trial_and_match_a_serial_replay(server
     assert [t.seq for t in stored] == list(range(1, 401))
 
     # The stored transcript replayed from the start (in the store) gives every stored decision ...
-    store = Store(server.db_url)
-    try:
-        tenant_id = store.find_student(sid)[0][0]
-        report = store.replay(tenant_id, sid)
+    with replaying(server.db_url) as (store, teaching):
+        report = teaching.replay(store.find_student(sid)[0][0], sid)
         assert report.ok, report.mismatches[:5]
-    finally:
-        store.close()
     # ... and so does posting it again, one trial at a time, to a new student with the same config.
     twin = new_id("serial")
     client.put_student(twin, **config)
@@ -140,13 +150,10 @@ def test_a_server_killed_with_sigkill_keeps_every_trial_it_acknowledged(backend)
             stored = {t.trial_id for w in range(8) for t in c.iter_trials(f"k{w}")}
         missing = set(acknowledged) - stored
         assert not missing, f"{len(missing)} acknowledged trials lost, e.g. {sorted(missing)[:5]}"
-        store = Store(server.db_url)
-        try:
+        with replaying(server.db_url) as (store, teaching):
             for w in range(8):
-                report = store.replay(store.find_student(f"k{w}")[0][0], f"k{w}")
+                report = teaching.replay(store.find_student(f"k{w}")[0][0], f"k{w}")
                 assert report.ok, report.mismatches[:5]
-        finally:
-            store.close()
 
 
 def test_replay_equals_the_snapshot_for_every_teacher(server, client):
@@ -192,9 +199,6 @@ def test_many_worker_processes_on_postgresql_serialise_one_student():
         asyncio.run(crowd())
         with TeachdClient(server.url, server.key) as c:
             assert c.get_student(sid).trial_count == 120
-        store = Store(server.db_url)
-        try:
-            report = store.replay(store.find_student(sid)[0][0], sid)
+        with replaying(server.db_url) as (store, teaching):
+            report = teaching.replay(store.find_student(sid)[0][0], sid)
             assert report.ok and report.decisions == 121, report.mismatches[:5]
-        finally:
-            store.close()

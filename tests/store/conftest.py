@@ -2,6 +2,7 @@
 
 import pytest
 
+from server.service import SyncTeaching
 from server.store import Store
 
 from .backends import BACKENDS, database_url
@@ -24,3 +25,11 @@ def store(db_url):
 @pytest.fixture
 def tenant(store):
     return store.ensure_tenant("lab")
+
+
+@pytest.fixture
+def teaching(store):
+    """The use cases over the same store, for synchronous tests."""
+    t = SyncTeaching(store)
+    yield t
+    t.close()

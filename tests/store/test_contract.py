@@ -66,54 +66,54 @@ def test_refuses_a_newer_schema(store):
 
 
 # -- students ---------------------------------------------------------------------------
-def test_put_student_creates_then_confirms_and_refuses_another_body(store, tenant):
-    record, created = store.put_student(tenant, "m1", config(), {"cage": 3})
-    assert created and record.assignment.decision == "init" and record.assignment.seq == 0
-    again, created = store.put_student(tenant, "m1", config(), {"cage": 3})
+def test_put_student_creates_then_confirms_and_refuses_another_body(store, teaching, tenant):
+    record, created = teaching.create_student(tenant, "m1", config(), {"cage": 3})
+    assert created and record.assignment.action == "init" and record.assignment.seq == 0
+    again, created = teaching.create_student(tenant, "m1", config(), {"cage": 3})
     assert not created and again.config_sha256 == record.config_sha256 and again.version == record.version
     with pytest.raises(Conflict, match="metadata"):
-        store.put_student(tenant, "m1", config(), {"cage": 4})
+        teaching.create_student(tenant, "m1", config(), {"cage": 4})
     with pytest.raises(Conflict, match="decide_every"):
-        store.put_student(tenant, "m1", config(decide_every=5), {"cage": 3})
+        teaching.create_student(tenant, "m1", config(decide_every=5), {"cage": 3})
 
 
-def test_defaults_are_resolved_so_explicit_and_implicit_bodies_match(store, tenant):
-    store.put_student(tenant, "m1", config(), {})
+def test_defaults_are_resolved_so_explicit_and_implicit_bodies_match(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
     explicit = StudentConfig.model_validate({
         "curriculum": {"kind": "discrete", "levels": 5}, "decide_every": 3, "count_omission": True, "seed": 7,
         "teacher": {"name": "adaptive", "params": {"graduate_tau": 0.95}},
         "estimator": {"name": "ema", "params": {"discount": 0.8}}})
-    _, created = store.put_student(tenant, "m1", explicit, {})
+    _, created = teaching.create_student(tenant, "m1", explicit, {})
     assert not created
 
 
-def test_bad_teacher_parameters_are_refused_naming_them_and_write_nothing(store, tenant):
+def test_bad_teacher_parameters_are_refused_naming_them_and_write_nothing(store, teaching, tenant):
     bad = StudentConfig.model_validate({**config().model_dump(), "teacher": {"name": "adaptive",
                                                                              "params": {"splits": [2, 0, 1]}}})
     with pytest.raises(InvalidInput, match="teacher.params: splits"):
-        store.put_student(tenant, "m1", bad, {})
+        teaching.create_student(tenant, "m1", bad, {})
     unknown = StudentConfig.model_validate({**config().model_dump(), "teacher": {"name": "nope"}})
     with pytest.raises(InvalidInput, match="unknown teacher"):
-        store.put_student(tenant, "m1", unknown, {})
+        teaching.create_student(tenant, "m1", unknown, {})
     assert count_rows(store, "students") == 0
 
 
-def test_archive_keeps_data_and_refuses_trials(store, tenant):
-    store.put_student(tenant, "m1", config(), {})
-    store.post_trials(tenant, "m1", [trial("t1")])
-    archived = store.archive_student(tenant, "m1")
+def test_archive_keeps_data_and_refuses_trials(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
+    teaching.post_trials(tenant, "m1", [trial("t1")])
+    archived = teaching.archive_student(tenant, "m1")
     assert archived.archived_at is not None and archived.trial_count == 1
-    assert store.archive_student(tenant, "m1").archived_at == archived.archived_at  # idempotent
+    assert teaching.archive_student(tenant, "m1").archived_at == archived.archived_at  # idempotent
     with pytest.raises(Conflict, match="archived"):
-        store.post_trials(tenant, "m1", [trial("t2")])
+        teaching.post_trials(tenant, "m1", [trial("t2")])
     assert store.list_trials(tenant, "m1").count == 1
     assert store.list_students(tenant).count == 0
     assert store.list_students(tenant, include_archived=True).count == 1
 
 
-def test_list_students_pages_by_id(store, tenant):
+def test_list_students_pages_by_id(store, teaching, tenant):
     for i in range(7):
-        store.put_student(tenant, f"s{i}", config(), {})
+        teaching.create_student(tenant, f"s{i}", config(), {})
     first = store.list_students(tenant, limit=3)
     assert [r.student_id for r in first.items] == ["s0", "s1", "s2"] and first.count == 7
     rest = store.list_students(tenant, after=first.next_after, limit=10)
@@ -121,10 +121,10 @@ def test_list_students_pages_by_id(store, tenant):
 
 
 # -- trials -----------------------------------------------------------------------------
-def test_same_batch_three_times_is_stored_once(store, tenant):
-    store.put_student(tenant, "m1", config(), {})
+def test_same_batch_three_times_is_stored_once(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
     batch = [trial(f"t{i}", response_time_s=0.3 + i, params={"contrast": i / 10}) for i in range(3)]
-    results = [store.post_trials(tenant, "m1", batch) for _ in range(3)]
+    results = [teaching.post_trials(tenant, "m1", batch) for _ in range(3)]
     assert [(r.accepted, r.duplicates) for r in results] == [(3, 0), (0, 3), (0, 3)]
     assert results[0].assignment == results[1].assignment == results[2].assignment
     assert count_rows(store, "trials") == 3
@@ -132,22 +132,22 @@ def test_same_batch_three_times_is_stored_once(store, tenant):
     assert [d.seq for d in store.list_decisions(tenant, "m1").items] == [0, 1]
 
 
-def test_a_repeated_id_with_another_body_is_refused_and_the_batch_writes_nothing(store, tenant):
-    store.put_student(tenant, "m1", config(), {})
-    store.post_trials(tenant, "m1", [trial("t1")])
+def test_a_repeated_id_with_another_body_is_refused_and_the_batch_writes_nothing(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
+    teaching.post_trials(tenant, "m1", [trial("t1")])
     before = store.get_student(tenant, "m1")
     with pytest.raises(Conflict, match="t1"):
-        store.post_trials(tenant, "m1", [trial("t2"), trial("t1", outcome="failure"), trial("t3")])
+        teaching.post_trials(tenant, "m1", [trial("t2"), trial("t1", outcome="failure"), trial("t3")])
     with pytest.raises(Conflict, match="twice in this batch"):
-        store.post_trials(tenant, "m1", [trial("t4"), trial("t4", outcome="failure")])
+        teaching.post_trials(tenant, "m1", [trial("t4"), trial("t4", outcome="failure")])
     after = store.get_student(tenant, "m1")
     assert after.version == before.version and count_rows(store, "trials") == 1
 
 
-def test_a_level_outside_the_curriculum_is_refused_and_writes_nothing(store, tenant):
-    store.put_student(tenant, "m1", config(levels=5), {})
+def test_a_level_outside_the_curriculum_is_refused_and_writes_nothing(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(levels=5), {})
     with pytest.raises(InvalidInput, match=r"trials\[1\].level: 6 is outside"):
-        store.post_trials(tenant, "m1", [trial("t1"), trial("t2", level=6)])
+        teaching.post_trials(tenant, "m1", [trial("t1"), trial("t2", level=6)])
     assert count_rows(store, "trials") == 0
 
 
@@ -157,22 +157,22 @@ def continuous_config(**extra) -> StudentConfig:
                                          "teacher": {"name": "adaptive-cont"}, "seed": 5, **extra})
 
 
-def test_a_continuous_trial_reports_its_difficulty_and_counts_at_its_grid_level(store, tenant):
-    store.put_student(tenant, "c1", continuous_config(), {})
-    first = store.get_assignment(tenant, "c1")
+def test_a_continuous_trial_reports_its_difficulty_and_counts_at_its_grid_level(store, teaching, tenant):
+    teaching.create_student(tenant, "c1", continuous_config(), {})
+    first = teaching.assignment(tenant, "c1")[0]
     assert first.difficulty == 1.0 and first.increment == 1.0 and first.level == 100
     batch = [trial("a", level=None, difficulty=1.0), trial("b", level=100, difficulty=0.996),
              trial("c", level=None, difficulty=1.004, outcome="failure")]
-    r = store.post_trials(tenant, "c1", batch)
+    r = teaching.post_trials(tenant, "c1", batch)
     assert r.counted == 3 and len(r.decisions) == 1
     assert r.decisions[0].difficulty is not None and r.assignment.increment is not None
     stored = store.list_trials(tenant, "c1").items
     assert [(t.level, t.difficulty, t.verdict) for t in stored] == [(100, 1.0, "counted"), (100, 0.996, "counted"),
                                                                     (100, 1.004, "counted")]
-    assert store.post_trials(tenant, "c1", batch).duplicates == 3  # the difficulty is part of the body's hash
+    assert teaching.post_trials(tenant, "c1", batch).duplicates == 3  # the difficulty is part of the body's hash
     with pytest.raises(Conflict, match="'a'"):
-        store.post_trials(tenant, "c1", [trial("a", level=None, difficulty=1.001)])
-    assert store.replay(tenant, "c1").ok
+        teaching.post_trials(tenant, "c1", [trial("a", level=None, difficulty=1.001)])
+    assert teaching.replay(tenant, "c1").ok
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -184,18 +184,18 @@ def test_a_continuous_trial_reports_its_difficulty_and_counts_at_its_grid_level(
     (trial("x", level=99, difficulty=1.0), r"trials\[1\]: level 99 and difficulty 1 \(grid level 100\) disagree"),
     (trial("x", level=301), r"trials\[1\].level: 301 is outside"),
 ])
-def test_an_unusable_difficulty_is_refused_naming_the_trial_and_writes_nothing(store, tenant, bad, message):
-    store.put_student(tenant, "c1", continuous_config(), {})
+def test_an_unusable_difficulty_is_refused_naming_the_trial_and_writes_nothing(store, teaching, tenant, bad, message):
+    teaching.create_student(tenant, "c1", continuous_config(), {})
     with pytest.raises(InvalidInput, match=message):
-        store.post_trials(tenant, "c1", [trial("ok", level=None, difficulty=1.0), bad])
+        teaching.post_trials(tenant, "c1", [trial("ok", level=None, difficulty=1.0), bad])
     assert count_rows(store, "trials") == 0 and store.get_student(tenant, "c1").version == 1
 
 
-def test_a_discrete_student_refuses_a_difficulty(store, tenant):
-    store.put_student(tenant, "m1", config(levels=5), {})
+def test_a_discrete_student_refuses_a_difficulty(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(levels=5), {})
     with pytest.raises(InvalidInput, match=r"trials\[0\].difficulty: this student's curriculum is discrete: "
                        "report level"):
-        store.post_trials(tenant, "m1", [trial("t1", level=1, difficulty=0.5)])
+        teaching.post_trials(tenant, "m1", [trial("t1", level=1, difficulty=0.5)])
     assert count_rows(store, "trials") == 0
 
 
@@ -209,31 +209,31 @@ def test_a_level_only_body_hashes_as_before_difficulty_existed():
     assert trial("t1", level=2, difficulty=0.02).body_sha256() != trial("t1", level=2).body_sha256()
 
 
-def test_engine_rules_block_counting_and_off_level(store, tenant):
-    store.put_student(tenant, "m1", config(count_omission=False), {})
-    r = store.post_trials(tenant, "m1", [trial("a"), trial("b", level=3), trial("c", outcome="omission"),
+def test_engine_rules_block_counting_and_off_level(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(count_omission=False), {})
+    r = teaching.post_trials(tenant, "m1", [trial("a"), trial("b", level=3), trial("c", outcome="omission"),
                                          trial("d", outcome="abort"), trial("e"), trial("f", outcome="failure")])
     assert r.accepted == 6 and r.counted == 3 and len(r.decisions) == 1 and r.decisions[0].trial_count == 6
     verdicts = [t.verdict for t in store.list_trials(tenant, "m1").items]
     assert verdicts == ["counted", "off_level", "not_counted", "not_counted", "counted", "counted"]
 
 
-def test_override_is_a_decision_applied_once_per_id(store, tenant):
-    store.put_student(tenant, "m1", config(), {})
-    store.post_trials(tenant, "m1", [trial("a"), trial("b")])
-    a = store.override(tenant, "m1", 4, "trainer moved it", request_id="o-1")
-    assert (a.level, a.decision, a.reason, a.previous_level) == (4, "override", "trainer moved it", 1)
-    assert store.override(tenant, "m1", 4, "trainer moved it", request_id="o-1").seq == a.seq
-    r = store.post_trials(tenant, "m1", [trial("c", level=4), trial("d", level=4), trial("e", level=4)])
+def test_override_is_a_decision_applied_once_per_id(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
+    teaching.post_trials(tenant, "m1", [trial("a"), trial("b")])
+    a = teaching.override(tenant, "m1", 4, "trainer moved it", request_id="o-1")
+    assert (a.level, a.action, a.reason, a.previous_level) == (4, "override", "trainer moved it", 1)
+    assert teaching.override(tenant, "m1", 4, "trainer moved it", request_id="o-1").seq == a.seq
+    r = teaching.post_trials(tenant, "m1", [trial("c", level=4), trial("d", level=4), trial("e", level=4)])
     assert r.counted == 3 and len(r.decisions) == 1  # the pending a, b on level 1 were dropped
     with pytest.raises(InvalidInput, match="outside"):
-        store.override(tenant, "m1", 9, "too far")
-    assert store.replay(tenant, "m1").ok
+        teaching.override(tenant, "m1", 9, "too far")
+    assert teaching.replay(tenant, "m1").ok
 
 
-def test_pages_of_trials_and_decisions_are_oldest_first(store, tenant):
-    store.put_student(tenant, "m1", config(decide_every=1), {})
-    store.post_trials(tenant, "m1", [trial(f"t{i}", level=1, outcome="failure") for i in range(25)])
+def test_pages_of_trials_and_decisions_are_oldest_first(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(decide_every=1), {})
+    teaching.post_trials(tenant, "m1", [trial(f"t{i}", level=1, outcome="failure") for i in range(25)])
     page = store.list_trials(tenant, "m1", after=0, limit=10)
     assert [t.seq for t in page.items] == list(range(1, 11)) and page.next_after == 10 and page.count == 25
     last = store.list_trials(tenant, "m1", after=20, limit=10)
@@ -243,14 +243,14 @@ def test_pages_of_trials_and_decisions_are_oldest_first(store, tenant):
 
 
 # -- concurrency ---------------------------------------------------------------------------
-def test_concurrent_writers_for_one_student_lose_nothing_and_match_a_replay(store, tenant):
-    store.put_student(tenant, "m1", config(), {})
+def test_concurrent_writers_for_one_student_lose_nothing_and_match_a_replay(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
     errors = []
 
     def poster(w):
         try:
             for i in range(10):
-                store.post_trials(tenant, "m1", [trial(f"w{w}-{i}-{j}", outcome="success" if (w + i + j) % 3 else
+                teaching.post_trials(tenant, "m1", [trial(f"w{w}-{i}-{j}", outcome="success" if (w + i + j) % 3 else
                                                        "failure") for j in range(2)])
         except Exception as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
@@ -262,23 +262,23 @@ def test_concurrent_writers_for_one_student_lose_nothing_and_match_a_replay(stor
         t.join()
     assert errors == []
     assert store.get_student(tenant, "m1").trial_count == 320 == count_rows(store, "trials")
-    report = store.replay(tenant, "m1")
+    report = teaching.replay(tenant, "m1")
     assert report.ok, report.mismatches
     seqs = [t.seq for t in store.list_trials(tenant, "m1", limit=1000).items]
     assert seqs == list(range(1, 321))
 
 
 # -- tenants and keys -------------------------------------------------------------------------
-def test_another_tenant_sees_nothing(store, tenant):
+def test_another_tenant_sees_nothing(store, teaching, tenant):
     other = store.ensure_tenant("elsewhere")
-    store.put_student(tenant, "m1", config(), {})
-    for call in (lambda: store.get_student(other, "m1"), lambda: store.post_trials(other, "m1", [trial("x")]),
-                 lambda: store.override(other, "m1", 2, "no"), lambda: store.list_trials(other, "m1"),
-                 lambda: store.list_decisions(other, "m1"), lambda: store.archive_student(other, "m1")):
+    teaching.create_student(tenant, "m1", config(), {})
+    for call in (lambda: store.get_student(other, "m1"), lambda: teaching.post_trials(other, "m1", [trial("x")]),
+                 lambda: teaching.override(other, "m1", 2, "no"), lambda: store.list_trials(other, "m1"),
+                 lambda: store.list_decisions(other, "m1"), lambda: teaching.archive_student(other, "m1")):
         with pytest.raises(NotFound):
             call()
     assert store.list_students(other).count == 0
-    _, created = store.put_student(other, "m1", config(), {})  # ids are per tenant
+    _, created = teaching.create_student(other, "m1", config(), {})  # ids are per tenant
     assert created
 
 
@@ -299,30 +299,30 @@ def test_keys_are_stored_hashed_and_can_be_revoked(store):
 
 # -- replay -----------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", teacher_names())
-def test_replay_equals_the_snapshot_for_every_teacher(store, tenant, name):
+def test_replay_equals_the_snapshot_for_every_teacher(store, teaching, tenant, name):
     body = student_body(name)
     metadata = body.pop("metadata")
-    store.put_student(tenant, "s", StudentConfig.model_validate(body), metadata)
+    teaching.create_student(tenant, "s", StudentConfig.model_validate(body), metadata)
     n_levels = store.get_student(tenant, "s").assignment.level  # touch the read path
     rng = random.Random(name)
     levels = 50 if body["curriculum"]["kind"] == "continuous" else 5
     for i in range(40):
-        assigned = store.get_assignment(tenant, "s").level
-        store.post_trials(tenant, "s", [NewTrial(**next_trial(rng, "t", i, assigned, levels))],
+        assigned = teaching.assignment(tenant, "s")[0].level
+        teaching.post_trials(tenant, "s", [NewTrial(**next_trial(rng, "t", i, assigned, levels))],
                           block_end=i % 11 == 4)  # some find outcomes pending and decide early
         if i == 20:
-            store.override(tenant, "s", 2, "trainer")
-    report = store.replay(tenant, "s")
+            teaching.override(tenant, "s", 2, "trainer")
+    report = teaching.replay(tenant, "s")
     assert report.ok, report.mismatches
     assert report.trials == 40 and n_levels >= 1
 
 
-def test_replay_detects_and_rebuilds_a_damaged_snapshot(store, tenant):
-    store.put_student(tenant, "m1", config(), {})
-    store.post_trials(tenant, "m1", [trial(f"t{i}") for i in range(5)])
+def test_replay_detects_and_rebuilds_a_damaged_snapshot(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
+    teaching.post_trials(tenant, "m1", [trial(f"t{i}") for i in range(5)])
     with store.db.write() as conn:
         conn.execute(text("UPDATE student_states SET state = replace(state, '\"pending\":[1,1]', '\"pending\":[0]')"))
-    report = store.replay(tenant, "m1")
+    report = teaching.replay(tenant, "m1")
     assert any(m.startswith("snapshot") for m in report.mismatches)
-    rebuilt = store.replay(tenant, "m1", rebuild=True)
-    assert rebuilt.rebuilt and store.replay(tenant, "m1").ok
+    rebuilt = teaching.replay(tenant, "m1", rebuild=True)
+    assert rebuilt.rebuilt and teaching.replay(tenant, "m1").ok

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response
 
-from ...store import DecisionEntry
+from ...teaching.engine import DecisionRecord
 from ..deps import CallerDep, Limit, StudentId
 from ..responses import json_response
 from ..schemas.assignment import (
@@ -21,29 +21,36 @@ from .exports import Format, export_content, stream
 router = APIRouter(prefix="/v1/students/{student_id}", tags=["decisions"])
 
 
+MAX_WAIT_S = 60.0
+
+
 @router.get("/assignment", operation_id="get_assignment", response_model=AssignmentPublic)
-def get_assignment(student_id: StudentId, caller: CallerDep) -> Response:
-    """The level to run next, the decision that set it, and what it rested on."""
-    return json_response(AssignmentPublic.of(caller.store.get_assignment(caller.tenant_id, student_id)))
+async def get_assignment(student_id: StudentId, caller: CallerDep,
+                         wait: Annotated[float, Query(ge=0, le=MAX_WAIT_S, description="seconds to wait for a "
+                                                      "pending decision (trials stored but not yet judged) before "
+                                                      "answering; 0: answer at once")] = 0) -> Response:
+    """The level to run next, the decision that set it, and what it rested on; `decision_pending` while trials
+    await the teacher."""
+    decision, pending = await caller.service.assignment(caller.tenant_id, student_id, wait)
+    return json_response(AssignmentPublic.of(decision, pending))
 
 
 @router.post("/override", operation_id="post_override", response_model=AssignmentPublic)
-def post_override(student_id: StudentId, body: OverrideCreate, caller: CallerDep
-                  ) -> Response:
+async def post_override(student_id: StudentId, body: OverrideCreate, caller: CallerDep) -> Response:
     """A trainer sets the level (continuous curricula: or the difficulty, taken at its grid level), with a reason.
     Recorded as a decision; the teacher continues from it; outcomes pending on the old level are dropped. A
     repeated override_id is applied once."""
-    return json_response(AssignmentPublic.of(caller.store.override(
+    return json_response(AssignmentPublic.of(await caller.service.override(
         caller.tenant_id, student_id, body.level, body.reason, body.override_id, body.difficulty)))
 
 
 @router.post("/block-end", operation_id="post_block_end", response_model=AssignmentPublic)
-def post_block_end(student_id: StudentId, body: BlockEndCreate, caller: CallerDep) -> Response:
+async def post_block_end(student_id: StudentId, body: BlockEndCreate, caller: CallerDep) -> Response:
     """The end of a block (an RL rollout, a session): the teacher decides now on the counted outcomes pending,
     even fewer than decide_every; the decision's reason is "block end". None pending: nothing changes. Trials
     may carry the mark instead (`block_end` on POST .../trials). A repeated block_end_id is applied once."""
-    return json_response(AssignmentPublic.of(caller.store.end_block(caller.tenant_id, student_id,
-                                                                     body.block_end_id)))
+    return json_response(AssignmentPublic.of(await caller.service.end_block(caller.tenant_id, student_id,
+                                                                            body.block_end_id)))
 
 
 @router.get("/decisions", operation_id="list_decisions", response_model=DecisionList,
@@ -58,7 +65,7 @@ def list_decisions(student_id: StudentId, caller: CallerDep,
     start = -1 if after is None else after
     if format != "json":
         pages = caller.store.iter_pages(caller.store.list_decisions, caller.tenant_id, student_id, start)
-        return stream(pages, DecisionEntry, format, f"{student_id}-decisions")
+        return stream(pages, DecisionRecord, format, f"{student_id}-decisions")
     page = caller.store.list_decisions(caller.tenant_id, student_id, after=start, limit=limit)
     return json_response(DecisionList(items=[DecisionPublic.of(d) for d in page.items], count=page.count,
                                       next_after=page.next_after))

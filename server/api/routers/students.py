@@ -17,9 +17,10 @@ router = APIRouter(prefix="/v1/students", tags=["students"])
 @router.put("/{student_id}", operation_id="put_student", response_model=StudentPublic,
             responses={201: {"model": StudentPublic, "description": "created"},
                        200: {"description": "already there with the same body: nothing changed"}})
-def put_student(student_id: StudentId, body: StudentCreate, caller: CallerDep) -> Response:
+async def put_student(student_id: StudentId, body: StudentCreate, caller: CallerDep) -> Response:
     """Create the student, or confirm it: the same body again is a no-op (200), another body is 409."""
-    record, created = caller.store.put_student(caller.tenant_id, student_id, body.config(student_id), body.metadata)
+    record, created = await caller.service.create_student(caller.tenant_id, student_id, body.config(student_id),
+                                                          body.metadata)
     return json_response(StudentPublic.of(record), 201 if created else 200)
 
 
@@ -43,6 +44,6 @@ def list_students(caller: CallerDep,
 
 
 @router.delete("/{student_id}", operation_id="archive_student", response_model=StudentPublic)
-def archive_student(student_id: StudentId, caller: CallerDep) -> Response:
+async def archive_student(student_id: StudentId, caller: CallerDep) -> Response:
     """Archive the student: its data stays readable; it takes no more trials; its id is not reused."""
-    return json_response(StudentPublic.of(caller.store.archive_student(caller.tenant_id, student_id)))
+    return json_response(StudentPublic.of(await caller.service.archive_student(caller.tenant_id, student_id)))

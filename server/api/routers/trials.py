@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError
 
-from ...store import Store, TrialRecord
+from ...store import TrialRecord
 from ..deps import CallerDep, Limit, StudentId
 from ..responses import json_response
 from ..schemas.trials import TrialBatch, TrialList, TrialPublic, TrialsPostedPublic
@@ -14,20 +16,26 @@ from .exports import Format, export_content, stream
 
 router = APIRouter(prefix="/v1/students/{student_id}/trials", tags=["trials"])
 
+#: The body, declared here because the route parses it itself (``TrialBatch`` is in the document's schemas).
+_BODY = {"requestBody": {"required": True, "content": {"application/json": {
+    "schema": {"$ref": "#/components/schemas/TrialBatch"}}}}}
 
-@router.post("", operation_id="post_trials", response_model=TrialsPostedPublic)
-async def post_trials(student_id: StudentId, body: TrialBatch, caller: CallerDep
-                      ) -> Response:
+
+@router.post("", operation_id="post_trials", response_model=TrialsPostedPublic, openapi_extra=_BODY)
+async def post_trials(student_id: StudentId, request: Request, caller: CallerDep) -> Response:
     """Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
-    another body is 409, and nothing of the batch is written). Answers with the assignment in force after them."""
-    return json_response(await post_batch(caller.store, caller.tenant_id, student_id, body))
-
-
-async def post_batch(store: Store, tenant_id: int, student_id: str, batch: TrialBatch) -> TrialsPostedPublic:
-    """The work of a trial post, for this route and for ``server.api.hot``: awaited on the loop, run by the
-    store's writer (never blocks the loop; see server.store.writer)."""
-    tx = store.post_trials_tx(tenant_id, student_id, [t.record() for t in batch.trials], batch.block_end)
-    return TrialsPostedPublic.of(await store.write_async(tx))
+    another body is 409, and nothing of the batch is written). Answers with the assignment in force after them;
+    `decision_pending` when the teacher had not decided within the server's wait budget (then
+    GET .../assignment?wait=S picks the decision up)."""
+    # The busiest route: the body is parsed and validated in one step (pydantic's JSON parser), not as FastAPI's
+    # body parameter would (json.loads, then validation of the Python objects).
+    try:
+        batch = TrialBatch.model_validate_json(await request.body())
+    except ValidationError as exc:
+        raise RequestValidationError([{**e, "loc": ("body", *e.get("loc", ()))} for e in exc.errors()]) from None
+    posted = await caller.service.post_trials(caller.tenant_id, student_id, [t.record() for t in batch.trials],
+                                              batch.block_end)
+    return json_response(TrialsPostedPublic.of(posted))
 
 
 @router.get("", operation_id="list_trials", response_model=TrialList,

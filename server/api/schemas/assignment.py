@@ -7,8 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ...store import Assignment, DecisionEntry
-from ...teaching.engine import DECISION_ACTIONS
+from ...teaching.engine import DECISION_ACTIONS, DecisionRecord
 from .common import ClientId, Text
 
 Action = Literal[DECISION_ACTIONS]  # type: ignore[valid-type]
@@ -29,12 +28,14 @@ class AssignmentPublic(BaseModel):
     reason: str | None = Field(None, description="an override's reason")
     difficulty: float | None = Field(None, description="continuous curricula: the difficulty of level")
     increment: float | None = Field(None, description="continuous curricula: the current increment")
+    decision_pending: bool = Field(False, description="trials are stored that the teacher has not judged yet: "
+                                   "a newer decision may follow (GET .../assignment?wait=S waits for it)")
 
     @classmethod
-    def of(cls, a: Assignment) -> AssignmentPublic:
-        return cls(level=a.level, decision=a.decision, previous_level=a.previous_level, estimate=a.estimate,
-                   seq=a.seq, graduated=a.graduated, trial_count=a.trial_count, reason=a.reason,
-                   difficulty=a.difficulty, increment=a.increment)
+    def of(cls, d: DecisionRecord, pending: bool = False) -> AssignmentPublic:
+        return cls(level=d.level, decision=d.action, previous_level=d.previous_level, estimate=d.estimate,
+                   seq=d.seq, graduated=d.graduated, trial_count=d.trial_count, reason=d.reason,
+                   difficulty=d.difficulty, increment=d.increment, decision_pending=pending)
 
 
 class DecisionPublic(BaseModel):
@@ -51,7 +52,7 @@ class DecisionPublic(BaseModel):
     created_at: datetime
 
     @classmethod
-    def of(cls, d: DecisionEntry) -> DecisionPublic:
+    def of(cls, d: DecisionRecord) -> DecisionPublic:
         return cls(seq=d.seq, action=d.action, level=d.level, previous_level=d.previous_level, estimate=d.estimate,
                    graduated=d.graduated, trial_count=d.trial_count, reason=d.reason, difficulty=d.difficulty,
                    increment=d.increment, created_at=d.created_at)

@@ -7,7 +7,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ...store import NewTrial, TrialRecord, TrialsPosted
+from ...service import TrialsPosted
+from ...store import NewTrial, TrialRecord
 from ...teaching.engine import OUTCOMES, VERDICTS
 from .assignment import AssignmentPublic, DecisionPublic
 from .common import ClientId, JsonObject, Text, UtcDatetime
@@ -67,11 +68,16 @@ class TrialsPostedPublic(BaseModel):
     counted: int = Field(..., description="accepted trials that counted toward a block")
     decisions: list[DecisionPublic] = Field(..., description="decisions these trials led to, in order")
     assignment: AssignmentPublic
+    decision_pending: bool = Field(False, description="the trials are stored, but the teacher had not judged them "
+                                   "within the server's wait budget: counted and decisions say nothing yet and "
+                                   "assignment is the one that stood; GET .../assignment?wait=S picks up the new one")
 
     @classmethod
     def of(cls, r: TrialsPosted) -> TrialsPostedPublic:
         return cls(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
-                   decisions=[DecisionPublic.of(d) for d in r.decisions], assignment=AssignmentPublic.of(r.assignment))
+                   decisions=[DecisionPublic.of(d) for d in r.decisions],
+                   assignment=AssignmentPublic.of(r.assignment, r.decision_pending),
+                   decision_pending=r.decision_pending)
 
 
 class TrialPublic(BaseModel):
@@ -80,9 +86,11 @@ class TrialPublic(BaseModel):
     level: int = Field(..., description="the grid level the trial ran at (from difficulty when only that was sent)")
     difficulty: float | None = Field(None, description="continuous curricula: the difficulty as reported")
     outcome: Outcome
-    verdict: Verdict = Field(..., description="counted; off_level (run at a level other than the assignment); "
-                             "not_counted (an omission or abort the config does not count)")
-    assigned_level: int = Field(..., description="the assignment in force when the trial was applied")
+    verdict: Verdict | None = Field(..., description="counted; off_level (run at a level other than the "
+                                    "assignment); not_counted (an omission or abort the config does not count); "
+                                    "null while the trial awaits the teacher")
+    assigned_level: int | None = Field(..., description="the assignment in force when the trial was applied "
+                                       "(null while it awaits the teacher)")
     started_at: datetime | None
     ended_at: datetime | None
     response_time_s: float | None

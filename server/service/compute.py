@@ -1,0 +1,123 @@
+"""Where teachers compute: ``ComputePool``, off the event loop and off every database lock.
+
+A decision of POMCP costs tens of milliseconds to seconds of CPU; it must
+delay neither another student's writes nor the answers to other requests.
+So the use cases compute with no lock held (``server.service``) and hand the
+expensive work to this pool:
+
+* **Every core.** One thread per core. The planner's kernels are numba code
+  that releases the GIL, so threads give real parallelism without copying a
+  belief to another process.
+* **Below request handling.** Each thread lowers its own CPU priority (Linux
+  nice +10 per thread), so on a busy machine the event loop, which answers
+  every request, is scheduled first; the pool takes what it leaves.
+* **Fair across tenants.** Jobs queue per tenant and the threads take tenants
+  in turn, so a tenant with a thousand jobs queued delays another tenant's
+  job by at most the jobs already running; ``per_tenant`` caps the threads one
+  tenant may hold at once (default: all of them, so a lone tenant gets every
+  core).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any
+
+log = logging.getLogger(__name__)
+_NICE = 10
+
+
+class ComputePool:
+    def __init__(self, workers: int | None = None, per_tenant: int | None = None, nice: int = _NICE):
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self.per_tenant = max(1, min(per_tenant or self.workers, self.workers))
+        self.nice = nice
+        self._cond = threading.Condition()
+        self._queues: dict[Any, deque] = {}
+        self._turns: deque = deque()  # tenants with jobs queued, in turn
+        self._running: dict[Any, int] = {}
+        self._closed = False
+        self._threads: list[threading.Thread] = []
+
+    def submit(self, tenant: Any, fn: Callable[..., Any], *args: Any) -> Future:
+        """Run ``fn(*args)`` on a pool thread in ``tenant``'s turn; the future holds its result."""
+        future: Future = Future()
+        with self._cond:
+            if self._closed:
+                raise RuntimeError("the compute pool is closed")
+            if not self._threads:
+                self._start()
+            queue = self._queues.get(tenant)
+            if queue is None:
+                queue = self._queues[tenant] = deque()
+                self._turns.append(tenant)
+            queue.append((future, fn, args))
+            self._cond.notify()
+        return future
+
+    def queued(self) -> int:
+        with self._cond:
+            return sum(len(q) for q in self._queues.values())
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        for t in self._threads:
+            t.join(timeout=30)
+
+    def _start(self) -> None:
+        for i in range(self.workers):
+            t = threading.Thread(target=self._loop, name=f"teachd-compute-{i}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def _next(self):
+        """The next job (the caller holds the lock): the first tenant in turn below its cap."""
+        for _ in range(len(self._turns)):
+            tenant = self._turns.popleft()
+            queue = self._queues[tenant]
+            if self._running.get(tenant, 0) >= self.per_tenant:
+                self._turns.append(tenant)
+                continue
+            job = queue.popleft()
+            if queue:
+                self._turns.append(tenant)
+            else:
+                del self._queues[tenant]
+            self._running[tenant] = self._running.get(tenant, 0) + 1
+            return tenant, job
+        return None
+
+    def _loop(self) -> None:
+        try:  # Linux: nice is per thread; elsewhere this lowers the whole process, so only where it is per thread
+            if hasattr(os, "setpriority") and os.uname().sysname == "Linux":
+                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
+        except OSError:  # pragma: no cover - not permitted here: run at the normal priority
+            log.debug("could not lower the compute threads' priority")
+        while True:
+            with self._cond:
+                picked = self._next()
+                while picked is None:
+                    if self._closed:
+                        return
+                    self._cond.wait()
+                    picked = self._next()
+            tenant, (future, fn, args) = picked
+            try:
+                if future.set_running_or_notify_cancel():
+                    try:
+                        future.set_result(fn(*args))
+                    except BaseException as exc:  # noqa: BLE001 - handed to whoever awaits the future
+                        future.set_exception(exc)
+            finally:
+                with self._cond:
+                    self._running[tenant] -= 1
+                    if not self._running[tenant]:
+                        del self._running[tenant]
+                    self._cond.notify()

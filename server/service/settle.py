@@ -1,0 +1,124 @@
+"""Bringing a student's snapshot up to its transcript's end: ``Settler``.
+
+Trials are durable before the teacher judges them (``Store.append_tx``). A
+student whose transcript holds trials after its snapshot is *unsettled*;
+``Settler.settle`` judges them: it reads the snapshot and the trials after it
+(no lock), has the engine work over them in the ``ComputePool``, and stores
+the result with ``Store.commit_tx``, which writes only if the snapshot has not
+moved meanwhile; if it has, it reads again and recomputes. Decisions therefore
+come out exactly as a serial replay of the transcript gives them, however many
+workers race.
+
+One settle runs per student in a process (later callers await the running
+one). A settle may be given a *hint*: a computation already under way over
+exactly the trials that await (a post whose decision outran its wait budget);
+it is used when the snapshot is still the one it started from, and dropped
+otherwise. Every stored result wakes whoever waits on the student
+(``changed``); waiters in other processes poll.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from .. import metrics
+from ..store import Head, Step, Store
+from ..teaching.engine import Observed, TrialObservation
+from .engines import Engines
+
+log = logging.getLogger(__name__)
+CHUNK = 2000  # trials judged per round, at most
+_POLL_S = 0.2
+
+
+@dataclass(frozen=True)
+class Hint:
+    """Work already running over the trials ``head.judged + 1 .. head.judged + count`` from ``head``."""
+
+    head: Head
+    count: int
+    work: asyncio.Future
+
+
+def step_of(observed: Observed) -> Step:
+    return Step(verdicts=[(v.verdict, v.assigned_level) for v in observed.verdicts],
+                decisions=list(observed.decisions), state=observed.state)
+
+
+class Settler:
+    def __init__(self, store: Store, engines: Engines):
+        self.store = store
+        self.engines = engines
+        self._tasks: dict[int, asyncio.Task] = {}
+        self._changed: dict[int, asyncio.Event] = {}
+
+    def settle(self, tenant_id: int, pk: int, hint: Hint | None = None) -> asyncio.Task:
+        """The running settle of student ``pk``, started if none runs in this process."""
+        task = self._tasks.get(pk)
+        if task is None or task.done():
+            task = asyncio.ensure_future(self._run(tenant_id, pk, hint))
+            self._tasks[pk] = task
+            task.add_done_callback(lambda t, pk=pk: self._done(pk, t))
+        return task
+
+    def changed(self, pk: int) -> None:
+        """Wake whoever waits on student ``pk`` (its snapshot was just stored)."""
+        event = self._changed.pop(pk, None)
+        if event is not None:
+            event.set()
+
+    async def wait_changed(self, pk: int, timeout: float) -> None:
+        """Until the student's snapshot changes in this process, or ``timeout`` (at most a poll interval:
+        other processes' writes are seen by polling)."""
+        event = self._changed.get(pk)
+        if event is None:
+            event = self._changed[pk] = asyncio.Event()
+        try:
+            await asyncio.wait_for(event.wait(), min(timeout, _POLL_S))
+        except TimeoutError:
+            pass
+
+    async def close(self) -> None:
+        tasks = [t for t in self._tasks.values() if not t.done()]
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+
+    def _done(self, pk: int, task: asyncio.Task) -> None:
+        if self._tasks.get(pk) is task:
+            del self._tasks[pk]
+        if not task.cancelled() and task.exception() is not None:
+            log.error("settling a student failed; its trials stay stored and await the teacher",
+                      exc_info=task.exception(), extra={"student_pk": pk})
+
+    async def _run(self, tenant_id: int, pk: int, hint: Hint | None) -> Head:
+        while True:
+            head = await self.store.read_async(self.store.head_of, pk)
+            if head.settled:
+                return head
+            work: asyncio.Future[Observed]
+            if hint is not None and hint.head.version == head.version and hint.head.judged == head.judged:
+                work, hint = hint.work, None
+            else:
+                hint = None
+                trials = await self.store.read_async(self.store.backlog, pk, head.judged, CHUNK)
+                engine = await self.engines.get(head.config_sha256, pk)
+                state: dict[str, Any] = json.loads(head.state)
+                observations = [TrialObservation(t.level, t.outcome, block_end=t.block_end) for t in trials]
+                work = self.engines.run(tenant_id, engine, head.config_sha256, len(observations), engine.observe,
+                                        state, observations)
+            step = step_of(await work)
+            if await self.store.write_async(self.store.commit_tx(head, step)) is not None:
+                count_decisions(step)
+                self.changed(pk)
+            else:
+                metrics.child(metrics.SNAPSHOT_CONFLICTS, "settle").inc()
+
+
+def count_decisions(step: Step) -> None:
+    for d in step.decisions:
+        metrics.child(metrics.DECISIONS, d.action).inc()

@@ -1,0 +1,179 @@
+"""``TeachingService``: the use cases of teachd, each owning read -> decide -> conditional write.
+
+The API calls these and nothing else that writes; the store below them only
+persists. No use case holds a database lock while a teacher computes:
+
+* **create** a student: resolve its config (every default explicit), refuse
+  one over the compute budget, compute decision 0, store it all;
+* **post trials** (``trials``): durable, judged, answered within the wait
+  budget or marked ``decision_pending``;
+* **override** and **end a block**: a decision at the transcript's end, after
+  the trials that await the teacher are judged;
+* **read the assignment**, waiting for a pending decision (``wait_s``);
+* **archive**, **replay** (``replay``).
+
+The compute budget: a config whose one decision would run more than
+``max_simulations`` planner simulations is refused when the student is
+created (422, naming the parameter); the ``ComputePool`` shares the cores
+fairly between tenants and runs below request handling.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+from ..store import Conflict, InvalidInput, Store, StudentRecord, Unavailable
+from ..store.records import sha256_of
+from ..teaching.engine import ConfigError, DecisionRecord, Engine, StateError, StudentConfig, assignment_of, resolve_config
+from .compute import ComputePool
+from .engines import Engines
+from .replay import Replay
+from .settle import Settler, Step, count_decisions
+from .trials import ATTEMPTS, PostTrials
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ServiceOptions:
+    #: How long a post waits for its decision before answering ``decision_pending``.
+    wait_s: float = 2.0
+    #: Planner simulations one decision may run (POMCP's ``simulations``); more is refused at creation.
+    max_simulations: int = 200_000
+    #: Threads of the compute pool (None: one per core), and how many one tenant may hold at once.
+    compute_threads: int | None = None
+    tenant_compute_threads: int | None = None
+
+
+class TeachingService(PostTrials, Replay):
+    def __init__(self, store: Store, options: ServiceOptions = ServiceOptions()):
+        self.store = store
+        self.options = options
+        self.wait_s = options.wait_s
+        self.pool = ComputePool(options.compute_threads, options.tenant_compute_threads)
+        self.engines = Engines(store, self.pool)
+        self.settler = Settler(store, self.engines)
+
+    async def close(self) -> None:
+        await self.settler.close()
+        self.pool.close()
+
+    async def recover(self) -> int:
+        """Settle every student with trials awaiting the teacher (a process stopped before judging them)."""
+        unsettled = await self.store.read_async(self.store.unsettled)
+        for tenant_id, pk in unsettled:
+            self.settler.settle(tenant_id, pk)
+        if unsettled:
+            log.info("settling students with trials awaiting the teacher", extra={"students": len(unsettled)})
+        return len(unsettled)
+
+    # -- students ------------------------------------------------------------------------
+    async def create_student(self, tenant_id: int, student_id: str, config: StudentConfig,
+                             metadata: dict[str, Any]) -> tuple[StudentRecord, bool]:
+        """Create the student, or confirm it when the stored config and metadata are the same.
+
+        Returns (record, created). ``Conflict`` when the student exists with
+        another config or metadata, or is archived; ``InvalidInput`` when the
+        config cannot run or is over the compute budget (the message names the field).
+        """
+        try:
+            resolved = resolve_config(config)
+        except ConfigError as exc:
+            raise InvalidInput(str(exc)) from None
+        cfg = resolved.model_dump(mode="json")
+        sha = sha256_of(cfg)
+        engine = self.engines.cached(sha) or self.engines.build(sha, cfg)
+        self._check_budget(engine)
+        first, state = engine.start()
+        return await self.store.write_async(
+            self.store.insert_student_tx(tenant_id, student_id, cfg, sha, metadata, first, state))
+
+    def _check_budget(self, engine: Engine) -> None:
+        simulations = getattr(engine.teacher.config, "simulations", None)
+        limit = self.options.max_simulations
+        if simulations is not None and simulations > limit:
+            raise InvalidInput(f"teacher.params.simulations: {simulations} simulations per decision is over this "
+                               f"server's compute budget of {limit} (TEACHD_MAX_SIMULATIONS); ask for fewer, or "
+                               "bound the search by time_budget_ms as well", code="over-budget")
+
+    async def archive_student(self, tenant_id: int, student_id: str) -> StudentRecord:
+        return await self.store.write_async(self.store.archive_student_tx(tenant_id, student_id))
+
+    # -- decisions at the transcript's end -------------------------------------------------
+    async def override(self, tenant_id: int, student_id: str, level: int | None, reason: str,
+                       request_id: str | None = None, difficulty: float | None = None) -> DecisionRecord:
+        """A trainer sets the level, or on a continuous curriculum the difficulty (taken at its grid level, as a
+        trial's is); recorded as a decision after the trials stored so far; a repeated ``request_id`` is
+        applied once."""
+        def decide(engine: Engine, state: dict[str, Any]) -> tuple[DecisionRecord | None, dict[str, Any]]:
+            target = level
+            if difficulty is not None or level is None:
+                try:
+                    target = engine.grid_level(level, difficulty)
+                except ValueError as exc:
+                    raise InvalidInput(str(exc)) from None
+            try:
+                return engine.override(state, target, reason)
+            except ValueError as exc:
+                if isinstance(exc, StateError):
+                    raise
+                raise InvalidInput(f"level: {exc}") from None
+        decision = await self._decide_at_end(tenant_id, student_id, request_id, "overrides", decide)
+        log.info("override", extra={"tenant_id": tenant_id, "student_id": student_id, "level": decision.level})
+        return decision
+
+    async def end_block(self, tenant_id: int, student_id: str, request_id: str | None = None) -> DecisionRecord:
+        """A client marks the end of a block: the teacher decides now on the outcomes pending (the engine's
+        rule 5; none pending: nothing changes). A repeated ``request_id`` (one namespace with overrides' ids) is
+        applied once."""
+        return await self._decide_at_end(tenant_id, student_id, request_id, "block ends",
+                                         lambda engine, state: engine.end_block(state))
+
+    async def _decide_at_end(self, tenant_id: int, student_id: str, request_id: str | None, what: str,
+                             decide) -> DecisionRecord:
+        """One decision at the end of the transcript, once the trials awaiting the teacher are judged; the
+        assignment in force when the decision changes nothing (or its request id was applied)."""
+        for _ in range(ATTEMPTS):
+            head = await self.store.read_async(self.store.head, tenant_id, student_id)
+            if head.archived:
+                raise Conflict(f"student {student_id!r} is archived: it takes no {what}", code="archived")
+            state = json.loads(head.state)
+            if request_id is not None and await self.store.read_async(self.store.request_applied, head.pk,
+                                                                        request_id):
+                return assignment_of(state)
+            if not head.settled:
+                await self.settler.settle(tenant_id, head.pk)
+                continue
+            engine = await self.engines.get(head.config_sha256, head.pk)
+            try:
+                decision, new_state = decide(engine, state)
+            except StateError as exc:
+                raise Conflict(str(exc), code="state-format") from None
+            if decision is None:
+                return assignment_of(state)
+            step = Step(verdicts=[], decisions=[decision], state=new_state)
+            at = await self.store.write_async(self.store.commit_tx(head, step, request_id))
+            if at is not None:
+                count_decisions(step)
+                self.settler.changed(head.pk)
+                return replace(decision, created_at=at)
+        raise Unavailable("the student changed on every attempt; nothing was written: retry")
+
+    # -- reading the assignment ---------------------------------------------------------------
+    async def assignment(self, tenant_id: int, student_id: str, wait_s: float = 0.0
+                         ) -> tuple[DecisionRecord, bool]:
+        """The decision in force and whether trials still await the teacher; with ``wait_s``, first wait up to
+        that long for them to be judged."""
+        head = await self.store.read_async(self.store.head, tenant_id, student_id)
+        deadline = time.monotonic() + wait_s
+        if not head.settled and wait_s > 0:
+            self.settler.settle(tenant_id, head.pk)  # this process takes over if the poster's has gone
+            while not head.settled and (left := deadline - time.monotonic()) > 0:
+                await self.settler.wait_changed(head.pk, left)
+                head = await self.store.read_async(self.store.head_of, head.pk)
+        return assignment_of(json.loads(head.state)), not head.settled
+

@@ -1,0 +1,187 @@
+"""The trial post, the use case that carries nearly all the load (a part of ``TeachingService``).
+
+1. Read the student's head and which of the batch's ids are stored (no lock).
+2. If no trial awaits the teacher, the engine works over the new trials from
+   that head: here when it is cheap, in the ``ComputePool`` otherwise. If it
+   finishes within the wait budget, the trials, their verdicts, the decisions
+   and the new snapshot are stored in one write, conditional on the head
+   (``Store.append_commit_tx``); a head that moved meanwhile means read again.
+3. Otherwise (trials await already, the work outran the wait budget, or the
+   head moved: another post or an override came first), the trials are made
+   durable first (``Store.append_tx``) and the student is
+   settled (``Settler``), using the work under way when the head still allows.
+   If that ends within the wait budget the answer is the same as in 2;
+   else the answer acknowledges the trials with the assignment that stands and
+   ``decision_pending``, and the settle goes on; ``GET .../assignment?wait=S``
+   picks the new assignment up.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from datetime import datetime
+from typing import TYPE_CHECKING
+
+from .. import metrics
+from ..store import Conflict, Head, InvalidInput, NewTrial, Step, new_trials
+from ..teaching.engine import DecisionRecord, Engine, StateError, TrialObservation, assignment_of
+from .settle import Hint, count_decisions, step_of
+
+if TYPE_CHECKING:
+    from .teaching import TeachingService
+
+ATTEMPTS = 8  # reads of a head that keeps moving before a decision at the transcript's end is answered 503
+
+
+@dataclass(frozen=True)
+class TrialsPosted:
+    """The answer to a trial post."""
+
+    accepted: int
+    duplicates: int
+    counted: int
+    decisions: list[DecisionRecord]
+    assignment: DecisionRecord
+    #: The trials are stored, but the teacher had not judged them within the wait budget: ``counted`` and
+    #: ``decisions`` say nothing yet, ``assignment`` is the one that stood.
+    decision_pending: bool = False
+
+
+class PostTrials:
+    async def post_trials(self: TeachingService, tenant_id: int, student_id: str, trials: Sequence[NewTrial],
+                          block_end: bool = False) -> TrialsPosted:
+        """Append new trials in order and have the teacher judge them; ``block_end``: the batch ends a block
+        (the engine's rule 5)."""
+        batch = checked_batch(trials)
+        deadline = time.monotonic() + self.wait_s
+        ids = [t.trial_id for t, _ in batch]
+        work: asyncio.Future | None = None
+        head = await self.store.read_async(self.store.head, tenant_id, student_id, ids)
+        if head.archived:
+            raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
+        engine = await self.engines.get(head.config_sha256, head.pk)
+        resolved = resolve_levels(engine, batch)
+        fresh = new_trials(resolved, head.known)
+        if not fresh:
+            return self._repeats(head, len(trials))
+        if head.settled:
+            state = json.loads(head.state)
+            work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), engine.observe, state,
+                                    observations_of(fresh, block_end))
+            try:
+                observed = await asyncio.wait_for(asyncio.shield(work), max(0.0, deadline - time.monotonic()))
+            except TimeoutError:
+                pass  # the work goes on; the trials are made durable below
+            except StateError as exc:
+                raise Conflict(str(exc), code="state-format") from None
+            except ValueError as exc:
+                raise InvalidInput(str(exc)) from None
+            else:
+                step = step_of(observed)
+                at = await self.store.write_async(self.store.append_commit_tx(head, fresh, block_end, step))
+                if at is not None:
+                    self.settler.changed(head.pk)
+                    return self._applied(step, at, len(fresh), len(trials))
+                # The head moved (another post, an override): store the trials in turn, then judge them.
+                metrics.child(metrics.SNAPSHOT_CONFLICTS, "post").inc()
+                work = None
+        return await self._durable_first(tenant_id, student_id, resolved, block_end, len(trials), deadline,
+                                         head, work)
+
+    async def _durable_first(self: TeachingService, tenant_id: int, student_id: str,
+                             resolved: list[tuple[NewTrial, str]], block_end: bool, sent: int, deadline: float,
+                             read: Head, work: asyncio.Future | None) -> TrialsPosted:
+        if work is not None:  # its failure, if it fails, is the settle's to report (or nobody's, if unused)
+            work.add_done_callback(lambda f: f.cancelled() or f.exception())
+        appended = await self.store.write_async(self.store.append_tx(tenant_id, student_id, resolved, block_end))
+        if not appended.count:
+            return self._repeats(appended.head, sent)
+        _count(appended.count, sent - appended.count)
+        hint = None
+        head = appended.head
+        if (work is not None and head.settled and head.version == read.version
+                and appended.first_seq == read.appended + 1):
+            hint = Hint(head=head, count=appended.count, work=work)
+        settle = self.settler.settle(tenant_id, head.pk, hint)
+        last = appended.first_seq + appended.count - 1
+        try:
+            await asyncio.wait_for(asyncio.shield(settle), max(0.0, deadline - time.monotonic()))
+        except TimeoutError:
+            pass
+        if settle.done() and settle.exception() is None:
+            verdicts, decisions = await self.store.read_async(self.store.judged, head.pk, appended.first_seq, last)
+            now = await self.store.read_async(self.store.head_of, head.pk)
+            if all(v is not None for v in verdicts):
+                return TrialsPosted(accepted=appended.count, duplicates=sent - appended.count,
+                                    counted=sum(v == "counted" for v in verdicts), decisions=decisions,
+                                    assignment=assignment_of(json.loads(now.state)))
+        metrics.DECISIONS_PENDING.inc()
+        return TrialsPosted(accepted=appended.count, duplicates=sent - appended.count, counted=0, decisions=[],
+                            assignment=assignment_of(json.loads(head.state)), decision_pending=True)
+
+    def _repeats(self: TeachingService, head: Head, sent: int) -> TrialsPosted:
+        _count(0, sent)
+        return TrialsPosted(0, sent, 0, [], assignment_of(json.loads(head.state)), decision_pending=not head.settled)
+
+    def _applied(self: TeachingService, step: Step, at: datetime, accepted: int, sent: int) -> TrialsPosted:
+        _count(accepted, sent - accepted)
+        count_decisions(step)
+        return TrialsPosted(accepted=accepted, duplicates=sent - accepted,
+                            counted=sum(v == "counted" for v, _ in step.verdicts),
+                            decisions=[replace(d, created_at=at) for d in step.decisions],
+                            assignment=assignment_of(step.state))
+
+
+def checked_batch(trials: Sequence[NewTrial]) -> list[tuple[NewTrial, str]]:
+    """The batch without repeats of a trial id, each with its body's hash (same body: kept once; another
+    body: Conflict); refusals name the trial."""
+    if not trials:
+        raise InvalidInput("trials: send at least one trial")
+    seen: dict[str, str] = {}
+    out = []
+    for i, trial in enumerate(trials):
+        if trial.difficulty is not None and not math.isfinite(trial.difficulty):
+            raise InvalidInput(f"trials[{i}].difficulty: {trial.difficulty} is not a finite number; report the "
+                               "difficulty delivered")
+        digest = trial.body_sha256()
+        known = seen.get(trial.trial_id)
+        if known is None:
+            seen[trial.trial_id] = digest
+            out.append((trial, digest))
+        elif known != digest:
+            raise Conflict(f"trials[{i}]: trial_id {trial.trial_id!r} appears twice in this batch with different "
+                           "bodies", code="trial-id-reused")
+    return out
+
+
+def resolve_levels(engine: Engine, batch: list[tuple[NewTrial, str]]) -> list[tuple[NewTrial, str]]:
+    """Each trial with the grid level it ran at (from its level and/or difficulty); the digest is unchanged
+    (it hashes what the client sent). ``InvalidInput`` names the first bad trial, before anything is written."""
+    out = []
+    for i, (trial, digest) in enumerate(batch):
+        try:
+            level = engine.trial_level(trial.level, trial.difficulty)
+        except ValueError as exc:
+            message = str(exc)
+            where = f"trials[{i}]." if message.startswith(("level:", "difficulty:")) else f"trials[{i}]: "
+            raise InvalidInput(where + message) from None
+        out.append((trial if level == trial.level else replace(trial, level=level), digest))
+    return out
+
+
+def observations_of(trials: Sequence[tuple[NewTrial, str]], block_end: bool) -> list[TrialObservation]:
+    last = len(trials) - 1
+    return [TrialObservation(t.level, t.outcome, block_end=block_end and i == last)
+            for i, (t, _) in enumerate(trials)]
+
+
+def _count(accepted: int, duplicates: int) -> None:
+    if accepted:
+        metrics.child(metrics.TRIALS, "accepted").inc(accepted)
+    if duplicates:
+        metrics.child(metrics.TRIALS, "duplicate").inc(duplicates)

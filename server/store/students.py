@@ -1,0 +1,154 @@
+"""Students: create, read, list, archive (a part of ``Store``)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from typing import TYPE_CHECKING, Any
+
+from sqlalchemy import Connection, Row, func, insert, select, update
+
+from ..teaching.engine import DecisionRecord
+from .errors import Conflict, InvalidInput, NotFound
+from .records import Page, StudentRecord, canonical_json
+from .statements import ASSIGNMENT_COLUMNS, D, S, SELECT_STUDENT, ST, TENANTS, insert_ignore, student_query
+from .tenants import now
+from .transcript import check_limit, decision_row, dump_state
+
+if TYPE_CHECKING:
+    from .store import Store
+    from .writer import Tx
+
+log = logging.getLogger(__name__)
+
+
+class Students:
+    def insert_student_tx(self: Store, tenant_id: int, student_id: str, config: dict[str, Any], config_sha256: str,
+                          metadata: dict[str, Any], first: DecisionRecord, state: dict[str, Any]
+                          ) -> Tx[tuple[StudentRecord, bool]]:
+        """Create the student with its first decision and state, or confirm it when the stored config and
+        metadata are the same. The transaction returns (record, created); ``Conflict`` when the student exists
+        with another config or metadata, or is archived."""
+        try:
+            metadata = json.loads(canonical_json(metadata))  # strict JSON: a copy, and no NaN
+        except (TypeError, ValueError) as exc:
+            raise InvalidInput(f"metadata: not strict JSON ({exc})") from None
+
+        def tx(conn: Connection) -> tuple[StudentRecord, bool]:
+            existing = self.student_row(conn, tenant_id, student_id)
+            if existing is None:
+                created = now()
+                ins = insert_ignore(self.dialect, S).values(
+                    tenant_id=tenant_id, student_id=student_id, config=config, config_sha256=config_sha256,
+                    metadata=metadata, created_at=created).returning(S.c.id)
+                pk = conn.execute(ins).scalar()
+                if pk is not None:
+                    conn.execute(insert(ST).values(student_pk=pk, version=1, state=dump_state(state),
+                                                   level=first.level, decision_seq=0, trial_count=0, appended=0,
+                                                   graduated=False, updated_at=created))
+                    conn.execute(insert(D).values(decision_row(pk, first, created)))
+                    log.info("student created", extra={"tenant_id": tenant_id, "student_id": student_id})
+                    return record(self.require(conn, tenant_id, student_id)), True
+                existing = self.require(conn, tenant_id, student_id)  # created by a concurrent request
+            _confirm_same(existing, student_id, config, metadata)
+            return record(existing), False
+        return tx
+
+    def get_student(self: Store, tenant_id: int, student_id: str) -> StudentRecord:
+        with self.guard(), self.db.read() as conn:
+            return record(self.require(conn, tenant_id, student_id))
+
+    def student_config(self: Store, pk: int) -> dict[str, Any]:
+        """A student's stored (resolved) config, by its primary key."""
+        with self.guard(), self.db.read() as conn:
+            return conn.execute(select(S.c.config).where(S.c.id == pk)).scalar_one()
+
+    def list_students(self: Store, tenant_id: int, *, after: str | None = None, limit: int = 100,
+                      include_archived: bool = False) -> Page[StudentRecord]:
+        """Students by id (ascending); ``after`` is the last id of the previous page."""
+        limit = check_limit(limit)
+        where = [S.c.tenant_id == tenant_id]
+        if not include_archived:
+            where.append(S.c.archived_at.is_(None))
+        with self.guard(), self.db.read() as conn:
+            count = conn.execute(select(func.count()).select_from(S).where(*where)).scalar_one()
+            q = student_query().where(*where)
+            if after is not None:
+                q = q.where(S.c.student_id > after)
+            rows = conn.execute(q.order_by(S.c.student_id).limit(limit + 1)).all()
+        items = [record(r) for r in rows[:limit]]
+        return Page(items=items, count=count, next_after=items[-1].student_id if len(rows) > limit else None)
+
+    def archive_student(self: Store, tenant_id: int, student_id: str) -> StudentRecord:
+        """Archive (idempotent): it stays readable with all its data and takes no more trials."""
+        return self.write(self.archive_student_tx(tenant_id, student_id))
+
+    def archive_student_tx(self: Store, tenant_id: int, student_id: str) -> Tx[StudentRecord]:
+        def tx(conn: Connection) -> StudentRecord:
+            row = self.require(conn, tenant_id, student_id, lock=True)
+            if row.archived_at is None:
+                conn.execute(update(S).where(S.c.id == row.id).values(archived_at=now()))
+                conn.execute(update(ST).where(ST.c.student_pk == row.id).values(version=ST.c.version + 1))
+                row = self.require(conn, tenant_id, student_id)
+                log.info("student archived", extra={"tenant_id": tenant_id, "student_id": student_id})
+            return record(row)
+        return tx
+
+    def find_student(self: Store, student_id: str, tenant: str | None = None) -> list[tuple[int, str]]:
+        """(tenant id, tenant name) of every student with this id (in ``tenant`` if given)."""
+        q = (select(TENANTS.c.id, TENANTS.c.name).join(S, S.c.tenant_id == TENANTS.c.id)
+             .where(S.c.student_id == student_id))
+        if tenant is not None:
+            q = q.where(TENANTS.c.name == tenant)
+        with self.guard(), self.db.read() as conn:
+            return [(r[0], r[1]) for r in conn.execute(q)]
+
+    def all_students(self: Store, tenant: str | None = None) -> list[tuple[int, str]]:
+        """(tenant id, student id) of every student, archived too (in ``tenant`` if given)."""
+        q = select(S.c.tenant_id, S.c.student_id).order_by(S.c.tenant_id, S.c.student_id)
+        if tenant is not None:
+            q = q.join(TENANTS, TENANTS.c.id == S.c.tenant_id).where(TENANTS.c.name == tenant)
+        with self.guard(), self.db.read() as conn:
+            return [(r[0], r[1]) for r in conn.execute(q)]
+
+    def unsettled(self: Store) -> list[tuple[int, int]]:
+        """(tenant id, student pk) of every student with trials awaiting the teacher."""
+        with self.guard(), self.db.read() as conn:
+            return [(r[0], r[1]) for r in conn.execute(
+                select(S.c.tenant_id, S.c.id).join(ST, ST.c.student_pk == S.c.id)
+                .where(ST.c.trial_count < ST.c.appended))]
+
+    def student_row(self: Store, conn: Connection, tenant_id: int, student_id: str, lock: bool = False,
+                    with_state: bool = False) -> Row | None:
+        q = SELECT_STUDENT[(lock and self.db.locks_rows, with_state)]
+        return conn.execute(q, {"tenant_id": tenant_id, "student_id": student_id}).first()
+
+    def require(self: Store, conn: Connection, tenant_id: int, student_id: str, lock: bool = False,
+                with_state: bool = False) -> Row:
+        row = self.student_row(conn, tenant_id, student_id, lock, with_state)
+        if row is None:
+            raise not_found(student_id)
+        return row
+
+
+def not_found(student_id: str) -> NotFound:
+    return NotFound(f"no student {student_id!r}: create it with PUT /v1/students/{student_id}")
+
+
+def record(row: Row) -> StudentRecord:
+    assignment = DecisionRecord(*(getattr(row, f"a_{c.name}") for c in ASSIGNMENT_COLUMNS))
+    return StudentRecord(student_id=row.student_id, config=row.config, config_sha256=row.config_sha256,
+                         metadata=row.metadata, created_at=row.created_at, archived_at=row.archived_at,
+                         trial_count=row.appended, judged=row.trial_count, version=row.version,
+                         assignment=assignment)
+
+
+def _confirm_same(row: Row, student_id: str, cfg: dict[str, Any], metadata: dict[str, Any]) -> None:
+    if row.archived_at is not None:
+        raise Conflict(f"student {student_id!r} is archived; its id cannot be reused", code="archived")
+    differ = [k for k in sorted(set(cfg) | set(row.config)) if cfg.get(k) != row.config.get(k)]
+    if metadata != row.metadata:
+        differ.append("metadata")
+    if differ:
+        raise Conflict(f"student {student_id!r} exists with a different {', '.join(differ)}; a student's config "
+                       "is fixed: use a new student id", code="student-exists")

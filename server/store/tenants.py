@@ -1,0 +1,90 @@
+"""Tenants and their API keys (a part of ``Store``)."""
+
+from __future__ import annotations
+
+import logging
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING
+
+from sqlalchemy import Connection, insert, select, update
+
+from . import keys as keyring
+from .errors import InvalidInput, NotFound
+from .models import ApiKey, Tenant
+from .records import CreatedKey, KeyInfo, Principal
+
+if TYPE_CHECKING:
+    from .store import Store
+
+log = logging.getLogger(__name__)
+
+
+def now() -> datetime:
+    return datetime.now(UTC)
+
+
+class Tenants:
+    def ensure_tenant(self: Store, name: str) -> int:
+        """The tenant's id, creating it if new."""
+        if not name or len(name) > 64:
+            raise InvalidInput("a tenant name has 1 to 64 characters")
+        return self.write(lambda conn: tenant_id(conn, name, create=True))
+
+    def create_key(self: Store, tenant: str, label: str | None = None) -> CreatedKey:
+        """A new key for ``tenant`` (created if new). The full key is in the result only."""
+        key_id, secret, full = keyring.new_key()
+        created = now()
+
+        def tx(conn: Connection) -> None:
+            tid = tenant_id(conn, tenant, create=True)
+            conn.execute(insert(ApiKey).values(key_id=key_id, tenant_id=tid, secret_sha256=keyring.hash_secret(secret),
+                                               label=label, created_at=created))
+        self.write(tx)
+        log.info("key created", extra={"key_id": key_id, "tenant": tenant})
+        return CreatedKey(key=full, info=KeyInfo(key_id, tenant, label, created, None))
+
+    def list_keys(self: Store, tenant: str | None = None) -> list[KeyInfo]:
+        q = (select(ApiKey.key_id, Tenant.name, ApiKey.label, ApiKey.created_at, ApiKey.revoked_at)
+             .join(Tenant, Tenant.id == ApiKey.tenant_id).order_by(ApiKey.id))
+        if tenant is not None:
+            q = q.where(Tenant.name == tenant)
+        with self.guard(), self.db.read() as conn:
+            return [KeyInfo(*row) for row in conn.execute(q)]
+
+    def revoke_key(self: Store, key_id: str) -> KeyInfo:
+        def tx(conn: Connection) -> None:
+            row = conn.execute(select(ApiKey.id, ApiKey.revoked_at).where(ApiKey.key_id == key_id)).first()
+            if row is None:
+                raise NotFound(f"no key {key_id!r}; `teachd keys list` shows them")
+            if row.revoked_at is None:
+                conn.execute(update(ApiKey).where(ApiKey.id == row.id).values(revoked_at=now()))
+        self.write(tx)
+        log.info("key revoked", extra={"key_id": key_id})
+        return next(k for k in self.list_keys() if k.key_id == key_id)
+
+    def authenticate(self: Store, key: str) -> Principal | None:
+        """The principal of a valid, unrevoked key; None for anything else (never says which)."""
+        parsed = keyring.parse_key(key)
+        if parsed is None:
+            return None
+        key_id, secret = parsed
+        q = (select(ApiKey.secret_sha256, ApiKey.revoked_at, ApiKey.tenant_id, Tenant.name)
+             .join(Tenant, Tenant.id == ApiKey.tenant_id).where(ApiKey.key_id == key_id))
+        with self.guard(), self.db.read() as conn:
+            row = conn.execute(q).first()
+        if row is None or row.revoked_at is not None or not keyring.secret_matches(secret, row.secret_sha256):
+            return None
+        return Principal(tenant_id=row.tenant_id, tenant=row.name, key_id=key_id)
+
+    def tenant_name(self: Store, tenant_id: int) -> str:
+        with self.guard(), self.db.read() as conn:
+            return conn.execute(select(Tenant.name).where(Tenant.id == tenant_id)).scalar_one()
+
+
+def tenant_id(conn: Connection, name: str, create: bool) -> int:
+    tid = conn.execute(select(Tenant.id).where(Tenant.name == name)).scalar()
+    if tid is None:
+        if not create:
+            raise NotFound(f"no tenant {name!r}")
+        tid = conn.execute(insert(Tenant).values(name=name, created_at=now()).returning(Tenant.id)).scalar_one()
+    return tid

@@ -1,0 +1,255 @@
+"""The transcript: the write head, appends, conditional snapshot writes, pages (a part of ``Store``).
+
+The writes here are the primitives of ``server.service``'s use cases:
+
+* ``append_commit_tx``: new trials, their verdicts, the decisions they made and
+  the new snapshot, in one write, only if neither the snapshot's version nor
+  the transcript's length moved since the head was read (the common case: a
+  post to a student with nothing awaiting the teacher).
+* ``append_tx``: make trials durable before the teacher has judged them (their
+  verdicts null); positions are taken under the student's lock.
+* ``commit_tx``: the teacher's work over stored trials (verdicts, decisions, the
+  snapshot), only if the snapshot's version is the one it was computed from.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterator, Sequence
+from datetime import datetime
+from typing import TYPE_CHECKING, Any
+
+from sqlalchemy import Connection, select
+
+from .. import metrics
+from ..teaching.engine import DecisionRecord
+from .errors import Conflict, InvalidInput
+from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
+from .statements import DECISION_COLUMNS, SELECT_BACKLOG, TRIAL_COLUMNS, D, T
+from .tenants import now
+
+if TYPE_CHECKING:
+    from .store import Store
+    from .writer import Tx
+
+MAX_PAGE = 1000
+
+
+class Transcript:
+    # -- the write head -------------------------------------------------------------
+    def head(self: Store, tenant_id: int, student_id: str, trial_ids: Sequence[str] = ()) -> Head:
+        """The student's head, and which of ``trial_ids`` are stored already. Read without a lock: the head
+        first, then the ids, so an id stored between the two reads comes with a head that a conditional write
+        will find moved."""
+        from .students import not_found
+
+        with self.guard(), self.db.read() as conn:
+            row = self.sql.head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
+            if row is None:
+                raise not_found(student_id)
+            return _head(row, self._known(conn, row[0], trial_ids) if trial_ids else {})
+
+    def head_of(self: Store, pk: int) -> Head:
+        with self.guard(), self.db.read() as conn:
+            return _head(self.sql.head_by_pk.first(conn, {"pk": pk}), {})
+
+    def backlog(self: Store, pk: int, after: int, limit: int) -> list[PendingTrial]:
+        """Stored trials after position ``after`` (those awaiting the teacher), oldest first."""
+        with self.guard(), self.db.read() as conn:
+            rows = conn.execute(SELECT_BACKLOG, {"pk": pk, "after": after, "limit": limit}).all()
+        return [PendingTrial(*r) for r in rows]
+
+    def _known(self: Store, conn: Connection, pk: int, trial_ids: Sequence[str]) -> dict[str, str]:
+        if len(trial_ids) == 1:
+            return dict(self.sql.known_trial.all(conn, {"pk": pk, "trial_id": trial_ids[0]}))
+        ids = list(trial_ids) if self.dialect == "postgresql" else json.dumps(list(trial_ids))
+        return dict(self.sql.known_trials.all(conn, {"pk": pk, "ids": ids}))
+
+    # -- writes -------------------------------------------------------------------------
+    def append_commit_tx(self: Store, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool,
+                         step: Step) -> Tx[datetime | None]:
+        """Trials (each with its body's hash) judged by ``step``, stored with it in one write: the time stored
+        (the decisions' ``created_at``), or None (nothing written) when the head moved since it was read."""
+        def tx(conn: Connection) -> datetime | None:
+            at = now()
+            appended = head.appended + len(trials)
+            if not self._write_snapshot(conn, head, step.state, at, appended):
+                return None
+            self.sql.insert_trial.executemany(conn, _trial_rows(head, trials, block_end, step.verdicts, at))
+            self._insert_decisions(conn, head.pk, step.decisions, at)
+            return at
+        return tx
+
+    def append_tx(self: Store, tenant_id: int, student_id: str, trials: Sequence[tuple[NewTrial, str]],
+                  block_end: bool) -> Tx[Appended]:
+        """Store trials not yet judged, after the transcript's end (under the student's lock); repeats of
+        stored ids are acknowledged, another body under a stored id is ``Conflict`` (nothing written)."""
+        from .students import not_found
+
+        submitted = time.perf_counter()
+
+        def tx(conn: Connection) -> Appended:
+            row = self.sql.lock_head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
+            metrics.LOCK_WAIT_SECONDS.observe(time.perf_counter() - submitted)
+            if row is None:
+                raise not_found(student_id)
+            known = self._known(conn, row[0], [t.trial_id for t, _ in trials])
+            head = _head(row, known)
+            if head.archived:
+                raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
+            fresh = new_trials(trials, known)
+            if fresh:
+                at = now()
+                self.sql.insert_trial.executemany(conn, _trial_rows(head, fresh, block_end, None, at))
+                self.sql.bump_appended.execute(conn, {"pk": head.pk, "appended": head.appended + len(fresh)}).close()
+            return Appended(first_seq=head.appended + 1, count=len(fresh), duplicates=len(trials) - len(fresh),
+                            head=head)
+        return tx
+
+    def commit_tx(self: Store, head: Head, step: Step, request_id: str | None = None) -> Tx[datetime | None]:
+        """The teacher's work over the stored trials after ``head.judged``: their verdicts, the decisions, the
+        new snapshot; the time stored, or None (nothing written) when the snapshot moved since ``head`` was
+        read."""
+        def tx(conn: Connection) -> datetime | None:
+            at = now()
+            if not self._write_snapshot(conn, head, step.state, at):
+                return None
+            if step.verdicts:
+                self.sql.update_verdict.executemany(conn, [
+                    {"pk": head.pk, "at": head.judged + i + 1, "verdict": v, "assigned_level": level}
+                    for i, (v, level) in enumerate(step.verdicts)])
+            self._insert_decisions(conn, head.pk, step.decisions, at, request_id)
+            return at
+        return tx
+
+    def _write_snapshot(self: Store, conn: Connection, head: Head, state: dict[str, Any], at: datetime,
+                        appended: int | None = None) -> bool:
+        values = {"pk": head.pk, "expected": head.version, "version": head.version + 1, "state": dump_state(state),
+                  "level": state["level"], "decision_seq": state["seq"], "trial_count": state["trial_count"],
+                  "graduated": state["graduated"], "updated_at": at}
+        if appended is None:
+            cursor = self.sql.update_snapshot.execute(conn, values)
+        else:
+            values.update(appended=appended, expected_appended=head.appended)
+            cursor = self.sql.update_snapshot_appending.execute(conn, values)
+        written = cursor.rowcount == 1
+        cursor.close()
+        return written
+
+    def _insert_decisions(self: Store, conn: Connection, pk: int, decisions: Sequence[DecisionRecord],
+                          at: datetime, request_id: str | None = None) -> None:
+        if decisions:
+            self.sql.insert_decision.executemany(conn, [decision_row(pk, d, at, request_id) for d in decisions])
+
+    # -- reads ------------------------------------------------------------------------------
+    def request_applied(self: Store, pk: int, request_id: str) -> bool:
+        """Whether a decision with this client request id (an override's, a block end's) is stored."""
+        with self.guard(), self.db.read() as conn:
+            return conn.execute(select(D.c.seq).where(D.c.student_pk == pk, D.c.request_id == request_id)
+                                ).first() is not None
+
+    def judged(self: Store, pk: int, first_seq: int, last_seq: int) -> tuple[list[str | None], list[DecisionRecord]]:
+        """The verdicts of trials ``first_seq..last_seq`` and the decisions they made (those taken after one
+        of them), for the answer to a post whose trials were judged after they were stored."""
+        with self.guard(), self.db.read() as conn:
+            verdicts = conn.execute(select(T.c.verdict).where(T.c.student_pk == pk, T.c.seq >= first_seq,
+                                                              T.c.seq <= last_seq).order_by(T.c.seq)).scalars().all()
+            decisions = conn.execute(select(*DECISION_COLUMNS).where(
+                D.c.student_pk == pk, D.c.trial_count >= first_seq, D.c.trial_count <= last_seq,
+                D.c.action != "override").order_by(D.c.seq)).all()
+        return list(verdicts), [DecisionRecord(*d) for d in decisions]
+
+    def list_trials(self: Store, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100
+                    ) -> Page[TrialRecord]:
+        limit = check_limit(limit)
+        with self.guard(), self.db.read() as conn:
+            row = self.require(conn, tenant_id, student_id)
+            rows = conn.execute(select(*TRIAL_COLUMNS).where(T.c.student_pk == row.id, T.c.seq > after)
+                                .order_by(T.c.seq).limit(limit + 1)).all()
+        items = [TrialRecord(*r) for r in rows[:limit]]
+        return Page(items=items, count=row.appended, next_after=items[-1].seq if len(rows) > limit else None)
+
+    def list_decisions(self: Store, tenant_id: int, student_id: str, *, after: int = -1, limit: int = 100
+                       ) -> Page[DecisionRecord]:
+        limit = check_limit(limit)
+        with self.guard(), self.db.read() as conn:
+            row = self.require(conn, tenant_id, student_id)
+            rows = conn.execute(select(*DECISION_COLUMNS).where(D.c.student_pk == row.id, D.c.seq > after)
+                                .order_by(D.c.seq).limit(limit + 1)).all()
+        items = [DecisionRecord(*r) for r in rows[:limit]]
+        return Page(items=items, count=row.decision_seq + 1,
+                    next_after=items[-1].seq if len(rows) > limit else None)
+
+    def iter_pages(self: Store, lister: Callable[..., Page], tenant_id: int, student_id: str, after: int,
+                   page: int = MAX_PAGE) -> Iterator[list]:
+        """Every page after ``after``, each read in its own short transaction (for exports).
+
+        The first page is read before the generator is returned, so a missing
+        student raises here rather than in the middle of a streamed response.
+        """
+        first = lister(tenant_id, student_id, after=after, limit=page)
+
+        def pages():
+            current = first
+            while True:
+                yield current.items
+                if current.next_after is None:
+                    return
+                current = lister(tenant_id, student_id, after=current.next_after, limit=page)
+        return pages()
+
+    def transcript(self: Store, pk: int, judged: int) -> tuple[list[Any], list[DecisionRecord]]:
+        """The first ``judged`` trials (seq, level, outcome, verdict, assigned_level) and every decision, for
+        replay."""
+        with self.guard(), self.db.read() as conn:
+            trials = conn.execute(select(T.c.seq, T.c.level, T.c.outcome, T.c.verdict, T.c.assigned_level)
+                                  .where(T.c.student_pk == pk, T.c.seq <= judged).order_by(T.c.seq)).all()
+            stored = conn.execute(select(*DECISION_COLUMNS).where(D.c.student_pk == pk).order_by(D.c.seq)).all()
+        return list(trials), [DecisionRecord(*d) for d in stored]
+
+
+def new_trials(trials: Sequence[tuple[NewTrial, str]], known: dict[str, str]) -> list[tuple[NewTrial, str]]:
+    """The trials whose ids are not stored; ``Conflict`` for a stored id with another body."""
+    fresh = []
+    for trial, digest in trials:
+        stored = known.get(trial.trial_id)
+        if stored is None:
+            fresh.append((trial, digest))
+        elif stored != digest:
+            raise Conflict(f"trial_id {trial.trial_id!r} is already stored with a different body; a retry must "
+                           "resend the same body, a new trial needs a new id", code="trial-id-reused")
+    return fresh
+
+
+def _head(row: Any, known: dict[str, str]) -> Head:
+    pk, sha, archived_at, version, state, judged, appended = row
+    return Head(pk=pk, config_sha256=sha, archived=archived_at is not None, version=version, state=state,
+                judged=judged, appended=appended, known=known)
+
+
+def _trial_rows(head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool,
+                verdicts: Sequence[tuple[str, int]] | None, at: datetime) -> list[dict[str, Any]]:
+    last = len(trials) - 1
+    return [{"student_pk": head.pk, "seq": head.appended + i + 1, "trial_id": t.trial_id, "body_sha256": digest,
+             "level": t.level, "difficulty": t.difficulty, "outcome": t.outcome,
+             "verdict": verdicts[i][0] if verdicts else None, "assigned_level": verdicts[i][1] if verdicts else None,
+             "block_end": block_end and i == last, "started_at": t.started_at, "ended_at": t.ended_at,
+             "response_time_s": t.response_time_s, "rig_id": t.rig_id, "params": t.params, "received_at": at}
+            for i, (t, digest) in enumerate(trials)]
+
+
+def decision_row(pk: int, d: DecisionRecord, at: datetime, request_id: str | None = None) -> dict[str, Any]:
+    return {"student_pk": pk, "seq": d.seq, "action": d.action, "level": d.level, "previous_level": d.previous_level,
+            "estimate": d.estimate, "graduated": d.graduated, "trial_count": d.trial_count, "reason": d.reason,
+            "difficulty": d.difficulty, "increment": d.increment, "request_id": request_id, "created_at": at}
+
+
+def dump_state(state: dict[str, Any]) -> str:
+    return json.dumps(state, separators=(",", ":"))
+
+
+def check_limit(limit: int) -> int:
+    if not 1 <= limit <= MAX_PAGE:
+        raise InvalidInput(f"limit: {limit} is outside 1..{MAX_PAGE}")
+    return limit
