@@ -35,7 +35,7 @@ bench: $(STAMP)
 
 # The HTTP contract, regenerated from the app (tests/api/test_openapi.py checks the file matches).
 openapi: $(STAMP)
-	$(PY) -m server.api.openapi > openapi.yaml
+	$(PY) -m server.api.contract > openapi.yaml
 
 # ruff over all the code; mypy over the daemon (configured in pyproject.toml). .ci/run runs it before the tests.
 lint: $(STAMP)
