@@ -77,7 +77,8 @@ class InProcessLink(TeacherLink):
     """
 
     def __init__(self, spec: dict[str, Any]):
-        from server.teaching.engine import Engine, StudentConfig, resolve_config
+        from server.teaching.config import StudentConfig, resolve_config
+        from server.teaching.engine import Engine
 
         body = {k: v for k, v in spec.items() if k != "metadata"}
         self.engine = Engine(resolve_config(StudentConfig(**body)))
@@ -94,7 +95,7 @@ class InProcessLink(TeacherLink):
         return self._assignment()
 
     def post(self, trials):
-        from server.teaching.engine import TrialObservation
+        from server.teaching.records import TrialObservation
 
         if self.state is None:
             self.open()

@@ -4,12 +4,23 @@
 * ``ContinuousCurriculum``: a difficulty in ``(low, high]`` on a grid of
   ``resolution`` (thesis chapter 5: Delta x = 0.01), with a start and an initial
   increment. Teachers work on the grid index ``level`` in ``1..steps``; the
-  difficulty is ``low + level * resolution``.
+  difficulty is ``low + level * resolution`` (``difficulty_of``).
+
+Both are grids of levels ``1..size`` (``levels``, or ``steps``).
+``grid_level(level, difficulty, purpose)`` maps what a trial or an override
+gives (a level, a difficulty, or both) to a grid level, or refuses it with a
+``ValueError`` that names the field and, by ``purpose``, what to send instead.
+A difficulty maps to the nearest grid index ``round((difficulty - low) /
+resolution)``, which must lie in ``1..steps`` (the difficulty within half a grid
+step of ``(low, high]``; NaN and infinities lie outside); a level and a
+difficulty given together must name the same index. A discrete curriculum takes
+levels only.
 """
 
 from __future__ import annotations
 
 import math
+from enum import Enum
 from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -18,16 +29,62 @@ MAX_LEVELS = 1000
 MAX_STEPS = 100_000
 
 
-class DiscreteCurriculum(BaseModel):
+class Purpose(Enum):
+    """What a level or difficulty is given for; a refusal says what to send instead."""
+
+    SET = "set"  # an override: the level or difficulty to set
+    REPORT = "report"  # a trial: the level or difficulty it ran at
+
+    @property
+    def in_range(self) -> str:
+        """What to send instead of a difficulty outside the range."""
+        if self is Purpose.SET:
+            return "set a difficulty within it"
+        return "report the difficulty the rig delivered"
+
+
+class _Grid(BaseModel):
+    """What both kinds share: levels ``1..size`` and the mapping of a level and/or difficulty onto them."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    @property
+    def size(self) -> int:
+        """Number of grid levels: assignments are ``1..size``."""
+        raise NotImplementedError
+
+    def grid_level(self, level: int | None, difficulty: float | None, purpose: Purpose = Purpose.SET) -> int:
+        """The grid level that ``level``, ``difficulty`` or both name; ``ValueError`` names the field."""
+        if level is None and difficulty is None:
+            raise ValueError(f"give level or difficulty (the level or the difficulty to {purpose.value})")
+        if difficulty is None:
+            if not 1 <= level <= self.size:
+                raise ValueError(f"level: {level} is outside this student's levels 1..{self.size}")
+            return level
+        grid = self._grid_of(difficulty, purpose)
+        if level is not None and level != grid:
+            raise ValueError(f"level {level} and difficulty {difficulty:g} (grid level {grid}) disagree: "
+                             "send the difficulty alone, or a level and difficulty of the same grid point")
+        return grid
+
+    def _grid_of(self, difficulty: float, purpose: Purpose) -> int:
+        raise NotImplementedError
+
+
+class DiscreteCurriculum(_Grid):
     kind: Literal["discrete"] = "discrete"
     levels: int = Field(..., ge=1, le=MAX_LEVELS, description="number of levels; level N is the target task")
 
+    @property
+    def size(self) -> int:
+        return self.levels
 
-class ContinuousCurriculum(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    def _grid_of(self, difficulty: float, purpose: Purpose) -> int:
+        raise ValueError(f"difficulty: this student's curriculum is discrete: {purpose.value} level "
+                         f"(1..{self.size}), not difficulty")
 
+
+class ContinuousCurriculum(_Grid):
     kind: Literal["continuous"] = "continuous"
     low: float = Field(0.0, description="difficulty below the first grid point")
     high: float = Field(..., description="target difficulty (the final task)")
@@ -50,8 +107,24 @@ class ContinuousCurriculum(BaseModel):
     def steps(self) -> int:
         return round((self.high - self.low) / self.resolution)
 
+    @property
+    def size(self) -> int:
+        return self.steps
+
     def to_steps(self, difficulty: float) -> float:
         return (difficulty - self.low) / self.resolution
+
+    def difficulty_of(self, level: int) -> float:
+        """The difficulty of grid level ``level``: ``low + level * resolution``."""
+        return self.low + level * self.resolution
+
+    def _grid_of(self, difficulty: float, purpose: Purpose) -> int:
+        steps = self.to_steps(difficulty) if math.isfinite(difficulty) else math.nan
+        grid = round(steps) if math.isfinite(steps) else 0  # a huge difficulty: outside, not OverflowError
+        if not 1 <= grid <= self.steps:
+            raise ValueError(f"difficulty: {difficulty:g} is outside this student's range ({self.low:g}, "
+                             f"{self.high:g}] (grid step {self.resolution:g}): {purpose.in_range}")
+        return grid
 
     @property
     def start_steps(self) -> float:

@@ -14,7 +14,9 @@ import httpx
 
 from clients.http import TeachdClient
 from clients.lab_rig.daemon import RIG_RETRY
-from server.teaching.engine import Engine, StudentConfig, TrialObservation, resolve_config
+from server.teaching.config import StudentConfig, resolve_config
+from server.teaching.engine import Engine
+from server.teaching.records import TrialObservation
 
 
 class FakeDaemon:

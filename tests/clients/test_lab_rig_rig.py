@@ -10,7 +10,9 @@ import pytest
 from clients.lab_rig import RecordError, RecordOptions, Rig, RigError, Spool, SubjectConfig
 from clients.lab_rig import daemon as rig_daemon
 from server.cli import main as teachd
-from server.teaching.engine import Engine, StudentConfig, TrialObservation, resolve_config
+from server.teaching.config import StudentConfig, resolve_config
+from server.teaching.engine import Engine
+from server.teaching.records import TrialObservation
 
 from .fake_daemon import FakeDaemon
 

@@ -65,7 +65,7 @@ def _spec(teacher="adaptive", decide_every=4, **kw):
 
 
 def test_student_spec_resolves_for_every_daemon_teacher():
-    from server.teaching.engine import StudentConfig, resolve_config
+    from server.teaching.config import StudentConfig, resolve_config
     from server.teaching.teachers import PRESETS, TEACHERS
 
     for name in [*TEACHERS, *PRESETS]:

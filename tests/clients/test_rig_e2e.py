@@ -32,7 +32,9 @@ import pytest
 
 from clients.http import TeachdClient
 from clients.lab_rig.records import parse_record
-from server.teaching.engine import Engine, StudentConfig, TrialObservation, resolve_config
+from server.teaching.config import StudentConfig, resolve_config
+from server.teaching.engine import Engine
+from server.teaching.records import TrialObservation
 
 testing = pytest.importorskip("clients.testing")
 

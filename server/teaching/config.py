@@ -1,0 +1,135 @@
+"""A student's config: what it is taught with, resolved once when the student is created.
+
+* ``StudentConfig``: the curriculum, teacher, estimator, block size and counting
+  rules, and the seed. Fixed when the student is created (``default_seed``
+  derives a seed from the student's id for configs that give none).
+* ``resolve_config`` makes every default explicit (teacher and estimator
+  parameters in full), so a stored config never depends on this version's
+  defaults. Resolving twice gives the same config.
+* ``build_teacher``: the teacher a config describes. Both refuse a config that
+  cannot run with ``ConfigError``, whose message names the field and what to do.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .curriculum import Curriculum
+from .estimators import ESTIMATORS
+from .teachers import PRESETS, TEACHERS, Teacher, make_teacher
+
+MAX_DECIDE_EVERY = 1000
+
+
+class ConfigError(ValueError):
+    """A student config that cannot be run: the message names the field and what to do."""
+
+
+class TeacherSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(..., min_length=1, max_length=64,
+                      description="teacher name as `teachd bench` uses it (see GET /v1/teachers)")
+    params: dict[str, Any] = Field(default_factory=dict, description="teacher parameters; omitted ones take defaults")
+
+
+class EstimatorSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(..., min_length=1, max_length=64, description="estimator name (see GET /v1/teachers)")
+    params: dict[str, Any] = Field(default_factory=dict, description="estimator parameters")
+
+
+class StudentConfig(BaseModel):
+    """What a student is taught with. Immutable once the student exists."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    curriculum: Curriculum
+    teacher: TeacherSpec
+    estimator: EstimatorSpec | None = Field(
+        None, description="for teachers that take one; null: the teacher's default (or none)")
+    decide_every: int = Field(3, ge=1, le=MAX_DECIDE_EVERY, description="counted trials per decision (a block)")
+    count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
+    count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
+    seed: int = Field(..., ge=0, le=2**62, description="the student's seed: all teacher randomness derives from it")
+
+
+def default_seed(student_id: str) -> int:
+    """A seed derived from a student's id, for configs that give none: stable across versions and hosts."""
+    return int.from_bytes(hashlib.sha256(student_id.encode()).digest()[:4], "big")
+
+
+def build_teacher(config: StudentConfig) -> Teacher:
+    """The teacher a config describes; ConfigError names a bad name or parameter and where it is."""
+    spec, est = config.teacher, config.estimator
+    preset = PRESETS.get(spec.name, {})
+    cls = TEACHERS.get(preset.get("teacher", spec.name))
+    if cls is None:
+        known = ", ".join(sorted([*TEACHERS, *PRESETS]))
+        raise ConfigError(f"teacher.name: unknown teacher {spec.name!r}; known: {known}")
+    if getattr(cls, "simulation_only", False):
+        raise ConfigError(f"teacher.name: {spec.name!r} needs the simulated student's hidden state; it runs in "
+                          "simulations only, not for a real student")
+    if getattr(cls, "curriculum_kind", "discrete") != config.curriculum.kind:
+        raise ConfigError(f"teacher.name: teacher {spec.name!r} works on {cls.curriculum_kind} curricula, "
+                          f"not {config.curriculum.kind}")
+    try:
+        params = cls.Config.model_validate({**preset.get("params", {}), **spec.params})
+    except ValidationError as exc:
+        raise ConfigError(f"teacher.params: {_short(exc)} (see GET /v1/teachers for {spec.name!r})") from None
+    est_name = est.name if est else preset.get("estimator")
+    if cls.default_estimator is None and est_name is not None:
+        raise ConfigError(f"estimator: teacher {spec.name!r} takes no estimator; send null")
+    est_name = est_name or cls.default_estimator
+    if est_name is not None:
+        if est_name not in ESTIMATORS:
+            raise ConfigError(f"estimator.name: unknown estimator {est_name!r}; known: {', '.join(sorted(ESTIMATORS))}")
+        try:
+            ESTIMATORS[est_name].Config.model_validate(est.params if est else {})
+        except ValidationError as exc:
+            raise ConfigError(f"estimator.params: {_short(exc)} (see GET /v1/teachers for {est_name!r})") from None
+    try:
+        return make_teacher(spec.name, params.model_dump(), est_name, est.params if est else None)
+    except (ValidationError, ValueError) as exc:  # a constraint across parameters
+        raise ConfigError(f"teacher: {exc}") from None
+
+
+def _short(exc: ValidationError) -> str:
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(x) for x in err.get("loc", ())) or "(root)"
+        parts.append(f"{loc}: {err.get('msg')}")
+    return "; ".join(parts)
+
+
+def resolve_config(config: StudentConfig) -> StudentConfig:
+    """The same config with every default made explicit; ConfigError when it cannot run.
+
+    Resolving twice gives the same config, so a client that repeats its request
+    body is recognised however much of it it left to defaults.
+    """
+    teacher = build_teacher(config)
+    estimator = None
+    if teacher.estimator is not None:
+        estimator = EstimatorSpec(name=teacher.estimator.name,
+                                  params=teacher.estimator.config.model_dump(mode="json"))
+    return config.model_copy(update={
+        "teacher": TeacherSpec(name=config.teacher.name, params=teacher.config.model_dump(mode="json")),
+        "estimator": estimator,
+    })
+
+
+__all__ = [
+    "MAX_DECIDE_EVERY",
+    "ConfigError",
+    "EstimatorSpec",
+    "StudentConfig",
+    "TeacherSpec",
+    "build_teacher",
+    "default_seed",
+    "resolve_config",
+]
