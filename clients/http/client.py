@@ -13,7 +13,7 @@ import asyncio
 import time
 import uuid
 from collections.abc import AsyncIterator, Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Self
 
 import httpx
@@ -21,6 +21,9 @@ import httpx
 from .errors import ApiError, Conflict, NotFound, Unavailable
 from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
 from .retry import DEFAULT_RETRY, RetryPolicy, retryable_error, retryable_status
+
+#: How long ``post_trials`` waits, by default, for a decision the server had not made when it answered.
+DEFAULT_WAIT_PENDING_S = 30.0
 
 TrialLike = Trial | dict[str, Any]
 
@@ -104,8 +107,10 @@ class _Requests:
                      json=body)
 
     @staticmethod
-    def get_assignment(student_id: str) -> _Call:
-        return _Call("GET", f"/v1/students/{student_id}/assignment", lambda r: Assignment.from_json(r.json()))
+    def get_assignment(student_id: str, wait_s: float = 0.0) -> _Call:
+        params = {"wait": f"{wait_s:g}"} if wait_s > 0 else None
+        return _Call("GET", f"/v1/students/{student_id}/assignment", lambda r: Assignment.from_json(r.json()),
+                     params=params)
 
     @staticmethod
     def override(student_id: str, level: int | None, reason: str, override_id: str | None = None,
@@ -160,7 +165,16 @@ def _raise_for(r: httpx.Response) -> None:
     raise cls(r.status_code, detail, code, problem)
 
 
+def _with(posted: TrialsPosted, assignment: Assignment) -> TrialsPosted:
+    """A pending post's answer with the assignment waited for."""
+    return replace(posted, assignment=assignment, decision_pending=assignment.decision_pending)
+
+
 class _Base:
+    def _wait_slice(self, left: float) -> float:
+        """How long one long poll may wait: within what is left, and within the request timeout."""
+        return max(0.1, min(left, self._timeout - 1.0, 60.0))
+
     def __init__(self, url: str, key: str | None, timeout_s: float, retry: RetryPolicy):
         self.url = url.rstrip("/")
         self.retry = retry
@@ -244,17 +258,24 @@ class TeachdClient(_Base):
         return self._run(_Requests.archive_student(student_id))
 
     def post_trials(self, student_id: str, trials: Iterable[TrialLike], *,
-                    block_end: bool = False) -> TrialsPosted:
+                    block_end: bool = False, wait_pending_s: float = DEFAULT_WAIT_PENDING_S) -> TrialsPosted:
         """Post trials in order; ids missing from dicts are made now, so retries resend the same ones.
-        ``block_end``: they end a block, so the teacher decides now on what is pending."""
-        return self._run(_Requests.post_trials(student_id, trials, block_end))
+        ``block_end``: they end a block, so the teacher decides now on what is pending.
+        ``wait_pending_s``: when the server answers before its decision (``decision_pending``), wait up to
+        this long for the new assignment (0: return at once)."""
+        posted = self._run(_Requests.post_trials(student_id, trials, block_end))
+        deadline = time.monotonic() + wait_pending_s
+        while posted.decision_pending and (left := deadline - time.monotonic()) > 0:
+            posted = _with(posted, self.get_assignment(student_id, wait_s=self._wait_slice(left)))
+        return posted
 
     def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
         """One trial; a continuous curriculum's may give ``level=None, difficulty=...``."""
         return self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
 
-    def get_assignment(self, student_id: str) -> Assignment:
-        return self._run(_Requests.get_assignment(student_id))
+    def get_assignment(self, student_id: str, wait_s: float = 0.0) -> Assignment:
+        """The assignment; ``wait_s``: if a decision is pending, wait up to that long for it (server-side)."""
+        return self._run(_Requests.get_assignment(student_id, wait_s))
 
     def override(self, student_id: str, level: int | None, reason: str, override_id: str | None = None, *,
                  difficulty: float | None = None) -> Assignment:
@@ -362,16 +383,21 @@ class AsyncTeachdClient(_Base):
     async def archive_student(self, student_id: str) -> Student:
         return await self._run(_Requests.archive_student(student_id))
 
-    async def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False
-                          ) -> TrialsPosted:
-        return await self._run(_Requests.post_trials(student_id, trials, block_end))
+    async def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False,
+                          wait_pending_s: float = DEFAULT_WAIT_PENDING_S) -> TrialsPosted:
+        """``TeachdClient.post_trials``, awaited."""
+        posted = await self._run(_Requests.post_trials(student_id, trials, block_end))
+        deadline = time.monotonic() + wait_pending_s
+        while posted.decision_pending and (left := deadline - time.monotonic()) > 0:
+            posted = _with(posted, await self.get_assignment(student_id, wait_s=self._wait_slice(left)))
+        return posted
 
     async def post_trial(self, student_id: str, level: int | None, outcome: str,
                          **fields: Any) -> TrialsPosted:
         return await self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
 
-    async def get_assignment(self, student_id: str) -> Assignment:
-        return await self._run(_Requests.get_assignment(student_id))
+    async def get_assignment(self, student_id: str, wait_s: float = 0.0) -> Assignment:
+        return await self._run(_Requests.get_assignment(student_id, wait_s))
 
     async def override(self, student_id: str, level: int | None, reason: str,
                        override_id: str | None = None, *, difficulty: float | None = None) -> Assignment:

@@ -67,6 +67,8 @@ class Assignment:
     reason: str | None = None
     difficulty: float | None = None
     increment: float | None = None
+    #: Trials are stored that the teacher has not judged yet: a newer decision may follow.
+    decision_pending: bool = False
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> Assignment:
@@ -102,8 +104,8 @@ class TrialRecord:
     trial_id: str
     level: int
     outcome: str
-    verdict: str
-    assigned_level: int
+    verdict: str | None  # None while the trial awaits the teacher
+    assigned_level: int | None
     received_at: datetime | None = None
     started_at: datetime | None = None
     ended_at: datetime | None = None
@@ -155,12 +157,17 @@ class TrialsPosted:
     counted: int
     decisions: list[Decision]
     assignment: Assignment
+    #: The server answered before the teacher had judged these trials (its wait budget ran out): ``counted``
+    #: and ``decisions`` say nothing yet. The clients then wait for the assignment (``wait_pending_s``) and
+    #: put it here; still True if it did not come in time.
+    decision_pending: bool = False
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> TrialsPosted:
         return cls(accepted=doc["accepted"], duplicates=doc["duplicates"], counted=doc.get("counted", 0),
                    decisions=[Decision.from_json(d) for d in doc.get("decisions", [])],
-                   assignment=Assignment.from_json(doc["assignment"]))
+                   assignment=Assignment.from_json(doc["assignment"]),
+                   decision_pending=bool(doc.get("decision_pending", False)))
 
 
 @dataclass(frozen=True)

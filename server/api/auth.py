@@ -23,7 +23,6 @@ from collections import OrderedDict
 from threading import Lock
 
 from starlette.concurrency import run_in_threadpool
-
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from ..store import Principal, Store, StoreError

@@ -50,11 +50,11 @@ def compare(stored: Sequence[DecisionRecord], replayed: Sequence[DecisionRecord]
     out = []
     if len(stored) != len(replayed):
         out.append(f"decisions: {len(stored)} stored, {len(replayed)} replayed")
-    for s, r in zip(stored, replayed):
+    for s, r in zip(stored, replayed, strict=False):  # a difference in number is reported above
         for f in _FIELDS:
             if getattr(s, f) != getattr(r, f):
                 out.append(f"decision {s.seq}: {f} stored {getattr(s, f)!r}, replayed {getattr(r, f)!r}")
-    for t, v in zip(trials, verdicts):
+    for t, v in zip(trials, verdicts, strict=True):
         if (t.verdict, t.assigned_level) != (v.verdict, v.assigned_level):
             out.append(f"trial {t.seq}: stored {t.verdict} at {t.assigned_level}, replayed {v.verdict} at "
                        f"{v.assigned_level}")

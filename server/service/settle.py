@@ -20,6 +20,7 @@ otherwise. Every stored result wakes whoever waits on the student
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import logging
 from dataclasses import dataclass
@@ -77,10 +78,8 @@ class Settler:
         event = self._changed.get(pk)
         if event is None:
             event = self._changed[pk] = asyncio.Event()
-        try:
+        with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(event.wait(), min(timeout, _POLL_S))
-        except TimeoutError:
-            pass
 
     async def close(self) -> None:
         tasks = [t for t in self._tasks.values() if not t.done()]

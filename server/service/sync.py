@@ -17,11 +17,11 @@ from .teaching import ServiceOptions, TeachingService
 
 
 class SyncTeaching:
-    def __init__(self, store: Store, options: ServiceOptions = ServiceOptions()):
+    def __init__(self, store: Store, options: ServiceOptions | None = None):
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._loop.run_forever, name="teachd-sync-service", daemon=True)
         self._thread.start()
-        self.service: TeachingService = self._call(_make, store, options)
+        self.service: TeachingService = self._call(_make, store, options or ServiceOptions())
 
     def _call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         return asyncio.run_coroutine_threadsafe(fn(*args, **kwargs), self._loop).result()

@@ -28,7 +28,15 @@ from typing import Any
 
 from ..store import Conflict, InvalidInput, Store, StudentRecord, Unavailable
 from ..store.records import sha256_of
-from ..teaching.engine import ConfigError, DecisionRecord, Engine, StateError, StudentConfig, assignment_of, resolve_config
+from ..teaching.engine import (
+    ConfigError,
+    DecisionRecord,
+    Engine,
+    StateError,
+    StudentConfig,
+    assignment_of,
+    resolve_config,
+)
 from .compute import ComputePool
 from .engines import Engines
 from .replay import Replay
@@ -50,7 +58,8 @@ class ServiceOptions:
 
 
 class TeachingService(PostTrials, Replay):
-    def __init__(self, store: Store, options: ServiceOptions = ServiceOptions()):
+    def __init__(self, store: Store, options: ServiceOptions | None = None):
+        options = options or ServiceOptions()
         self.store = store
         self.options = options
         self.wait_s = options.wait_s

@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import time
@@ -109,10 +110,8 @@ class PostTrials:
             hint = Hint(head=head, count=appended.count, work=work)
         settle = self.settler.settle(tenant_id, head.pk, hint)
         last = appended.first_seq + appended.count - 1
-        try:
+        with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(asyncio.shield(settle), max(0.0, deadline - time.monotonic()))
-        except TimeoutError:
-            pass
         if settle.done() and settle.exception() is None:
             verdicts, decisions = await self.store.read_async(self.store.judged, head.pk, appended.first_seq, last)
             now = await self.store.read_async(self.store.head_of, head.pk)

@@ -42,7 +42,7 @@ class Prepared:
         row = list(self._get(values))
         for i, process in self._processed:
             row[i] = process(row[i])
-        return row if self.positional else dict(zip(self.names, row))
+        return row if self.positional else dict(zip(self.names, row, strict=True))
 
     def execute(self, conn: Connection, values: dict[str, Any]):
         """Run once; returns the driver's cursor (fetch from it)."""

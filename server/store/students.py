@@ -11,7 +11,7 @@ from sqlalchemy import Connection, Row, func, insert, select, update
 from ..teaching.engine import DecisionRecord
 from .errors import Conflict, InvalidInput, NotFound
 from .records import Page, StudentRecord, canonical_json
-from .statements import ASSIGNMENT_COLUMNS, D, S, SELECT_STUDENT, ST, TENANTS, insert_ignore, student_query
+from .statements import ASSIGNMENT_COLUMNS, SELECT_STUDENT, ST, TENANTS, D, S, insert_ignore, student_query
 from .tenants import now
 from .transcript import check_limit, decision_row, dump_state
 

@@ -26,6 +26,7 @@ wait for itself on SQLite).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import queue
 import threading
@@ -148,10 +149,8 @@ class GroupCommitWriter:
                 for _, deliver in batch:
                     deliver(False, failure)
                 if conn is not None:
-                    try:
+                    with contextlib.suppress(Exception):  # the connection is being discarded anyway
                         conn.close()
-                    except Exception:  # noqa: BLE001, S110 - the connection is being discarded anyway
-                        pass
                     conn = None
             if stop:
                 break

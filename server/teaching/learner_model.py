@@ -69,7 +69,7 @@ def run_episode(q_r, eps, level, u, lr=LEARNING_RATE, reward=REWARD, k_step: int
     halts = (u >= p) | ~inside
     # Index of the first halt; a learner that never halts inside its level
     # reaches the end (the sentinel column makes argmax find ``level``).
-    sentinel = np.ones(halts.shape[:-1] + (1,), dtype=bool)
+    sentinel = np.ones((*halts.shape[:-1], 1), dtype=bool)
     moves = np.argmax(np.concatenate([halts, sentinel], axis=-1), axis=-1)
     moves = np.minimum(moves, level)
     success = moves >= level

@@ -15,6 +15,7 @@ block end the client marked has ``reason`` ``BLOCK_END``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any, Literal
 
 #: The ``reason`` of a decision taken at a block end that the client marked (rule 5 of ``engine``).
@@ -56,7 +57,12 @@ class Verdict:
 
 @dataclass(frozen=True)
 class DecisionRecord:
-    """One decision, as stored and as served. ``trial_count``: trials in the transcript when it was made."""
+    """One decision: the engine makes it, the store keeps it, the API serves it (the one record of a decision).
+
+    ``trial_count``: trials in the transcript when it was made. ``created_at``:
+    when it was stored (set by the store; the engine, which has no clock, leaves
+    it None, and it is not part of the engine state).
+    """
 
     seq: int
     action: str
@@ -69,6 +75,7 @@ class DecisionRecord:
     #: Continuous curricula only: the difficulty of ``level`` and the teacher's current increment.
     difficulty: float | None = None
     increment: float | None = None
+    created_at: datetime | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"seq": self.seq, "action": self.action, "level": self.level, "previous_level": self.previous_level,

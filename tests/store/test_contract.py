@@ -90,7 +90,7 @@ def test_defaults_are_resolved_so_explicit_and_implicit_bodies_match(store, teac
 def test_bad_teacher_parameters_are_refused_naming_them_and_write_nothing(store, teaching, tenant):
     bad = StudentConfig.model_validate({**config().model_dump(), "teacher": {"name": "adaptive",
                                                                              "params": {"splits": [2, 0, 1]}}})
-    with pytest.raises(InvalidInput, match="teacher.params: splits"):
+    with pytest.raises(InvalidInput, match=r"teacher\.params: splits"):
         teaching.create_student(tenant, "m1", bad, {})
     unknown = StudentConfig.model_validate({**config().model_dump(), "teacher": {"name": "nope"}})
     with pytest.raises(InvalidInput, match="unknown teacher"):

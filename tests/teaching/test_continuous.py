@@ -12,7 +12,8 @@ from sim.sequence import SequenceStudents
 def buffered_episode(q_r, eps, level, u, k, lr=0.1, reward=10.0):
     """The reference's K-step episode, written the slow, obvious way with an explicit buffer."""
     q = list(q_r)
-    sig = lambda x: 1 / (1 + np.exp(-x))
+    def sig(x):
+        return 1 / (1 + np.exp(-x))
     old = list(q_r)  # values are read before this episode's updates, as in the buffered code
     buffer, s = [], 0
     while True:

@@ -81,7 +81,7 @@ def test_replay_reproduces_every_decision_and_the_state():
     for i in range(60):
         t = T(s["level"] if rng.random() < 0.9 else 1, rng.choice(["success", "success", "failure", "omission"]))
         r = e.observe(s, [t], block_end=i % 7 == 3)
-        s, trials, decisions = r.state, trials + [t], decisions + r.decisions
+        s, trials, decisions = r.state, [*trials, t], decisions + r.decisions
         if i in (20, 21):
             d, s = e.override(s, 3, "x")
             overrides.append(Override(s["trial_count"], 3, "x"))

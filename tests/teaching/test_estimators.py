@@ -100,7 +100,7 @@ def test_particle_filter_prior_and_serialisation():
     est = ParticleFilterEstimator()
     s = est.init_batch(np.array([10]), np.array([5]))
     assert s["q"].shape == (1, 1000, 10) and s["q"].dtype == np.float32
-    assert -5.0 <= s["eps"].min() and s["eps"].max() < 5.0
+    assert s["eps"].min() >= -5.0 and s["eps"].max() < 5.0
     assert abs(float(s["eps"].mean())) < 0.3  # U(-5, 5): sd of the mean of 1000 is 0.09
     s = _update(est, s, 1, [1, 0, 1])
     doc = json.loads(json.dumps(codec.to_json(s)))

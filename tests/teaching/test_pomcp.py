@@ -159,7 +159,8 @@ def test_oracle_sees_the_true_state_and_trains_students():
 
 
 def test_the_daemon_side_never_imports_sim():
-    code = "import sys, server.teaching.teachers; assert not any(m == 'sim' or m.startswith('sim.') for m in sys.modules)"
+    code = ("import sys, server.teaching.teachers; "
+            "assert not any(m == 'sim' or m.startswith('sim.') for m in sys.modules)")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

@@ -27,7 +27,7 @@ def test_one_key_per_student_gives_the_same_numbers_in_any_batch():
 
 def test_uniform_and_normal_moments():
     u = rng.uniform(rng.key(np.arange(100)), (1000,))
-    assert 0.0 <= u.min() and u.max() < 1.0
+    assert u.min() >= 0.0 and u.max() < 1.0
     # 100 000 uniforms: mean within 5 standard errors (0.0009 each) of 1/2, variance of 1/12 within 2%.
     assert abs(u.mean() - 0.5) < 0.0046
     assert abs(u.var() - 1 / 12) < 0.02 / 12

@@ -138,7 +138,7 @@ class MatiisenWindowTeacher(_BoltzmannTeacher):
 
     def _init(self, n_levels, seeds):
         q, level = self._init_common(n_levels, seeds)
-        shape = q.shape + (self.config.k,)
+        shape = (*q.shape, self.config.k)
         return {"level": level, "q": q, "times": np.zeros(shape), "scores": np.zeros(shape),
                 "filled": np.zeros(q.shape, dtype=np.int64)}
 
