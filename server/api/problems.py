@@ -110,7 +110,7 @@ def install(app: FastAPI) -> None:
             allowed = _allowed_methods(request)
             headers = {**(headers or {}), "Allow": ", ".join(allowed)}
             detail = f"{request.method} is not allowed on {request.url.path}; allowed: {', '.join(allowed)}"
-        return problem(exc.status_code, code, detail, request.url.path, headers=headers)
+        return problem(exc.status_code, code, detail, request.url.path, headers=dict(headers) if headers else None)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):

@@ -7,9 +7,10 @@ post), ``settle`` (judging trials stored before the teacher saw them),
 ``sync`` (the same use cases for synchronous callers).
 """
 
+from .base import ServiceOptions
 from .compute import ComputePool
 from .sync import SyncTeaching
-from .teaching import ServiceOptions, TeachingService
+from .teaching import TeachingService
 from .trials import TrialsPosted
 
 __all__ = ["ComputePool", "ServiceOptions", "SyncTeaching", "TeachingService", "TrialsPosted"]

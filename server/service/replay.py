@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..store import Conflict, ReplayReport, Step
 from ..store.transcript import dump_state
 from ..teaching.engine import BLOCK_END, DecisionRecord, Override, TrialObservation
-
-if TYPE_CHECKING:
-    from .teaching import TeachingService
+from .base import ServiceCore
 
 _FIELDS = ("action", "level", "previous_level", "estimate", "graduated", "trial_count", "reason", "difficulty",
            "increment")
 
 
-class Replay:
-    async def replay(self: TeachingService, tenant_id: int, student_id: str, rebuild: bool = False) -> ReplayReport:
+class Replay(ServiceCore):
+    async def replay(self, tenant_id: int, student_id: str, rebuild: bool = False) -> ReplayReport:
         """Recompute every decision and the snapshot from the judged transcript; compare.
 
         ``rebuild``: when the snapshot differs (or cannot be read), replace it

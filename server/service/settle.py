@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import json
 import logging
 from dataclasses import dataclass
@@ -63,7 +64,7 @@ class Settler:
         if task is None or task.done():
             task = asyncio.ensure_future(self._run(tenant_id, pk, hint))
             self._tasks[pk] = task
-            task.add_done_callback(lambda t, pk=pk: self._done(pk, t))
+            task.add_done_callback(functools.partial(self._done, pk))
         return task
 
     def changed(self, pk: int) -> None:

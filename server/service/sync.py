@@ -13,7 +13,8 @@ from collections.abc import Callable
 from typing import Any
 
 from ..store import Store
-from .teaching import ServiceOptions, TeachingService
+from .base import ServiceOptions
+from .teaching import TeachingService
 
 
 class SyncTeaching:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 from ..store import Conflict, InvalidInput, Store, StudentRecord, Unavailable
@@ -37,6 +37,7 @@ from ..teaching.engine import (
     assignment_of,
     resolve_config,
 )
+from .base import ServiceOptions
 from .compute import ComputePool
 from .engines import Engines
 from .replay import Replay
@@ -44,17 +45,6 @@ from .settle import Settler, Step, count_decisions
 from .trials import ATTEMPTS, PostTrials
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class ServiceOptions:
-    #: How long a post waits for its decision before answering ``decision_pending``.
-    wait_s: float = 2.0
-    #: Planner simulations one decision may run (POMCP's ``simulations``); more is refused at creation.
-    max_simulations: int = 200_000
-    #: Threads of the compute pool (None: one per core), and how many one tenant may hold at once.
-    compute_threads: int | None = None
-    tenant_compute_threads: int | None = None
 
 
 class TeachingService(PostTrials, Replay):
@@ -119,12 +109,10 @@ class TeachingService(PostTrials, Replay):
         trial's is); recorded as a decision after the trials stored so far; a repeated ``request_id`` is
         applied once."""
         def decide(engine: Engine, state: dict[str, Any]) -> tuple[DecisionRecord | None, dict[str, Any]]:
-            target = level
-            if difficulty is not None or level is None:
-                try:
-                    target = engine.grid_level(level, difficulty)
-                except ValueError as exc:
-                    raise InvalidInput(str(exc)) from None
+            try:
+                target = engine.grid_level(level, difficulty) if difficulty is not None or level is None else level
+            except ValueError as exc:
+                raise InvalidInput(str(exc)) from None
             try:
                 return engine.override(state, target, reason)
             except ValueError as exc:

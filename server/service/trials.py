@@ -26,15 +26,12 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime
-from typing import TYPE_CHECKING
 
 from .. import metrics
 from ..store import Conflict, Head, InvalidInput, NewTrial, Step, new_trials
 from ..teaching.engine import DecisionRecord, Engine, StateError, TrialObservation, assignment_of
+from .base import ServiceCore
 from .settle import Hint, count_decisions, step_of
-
-if TYPE_CHECKING:
-    from .teaching import TeachingService
 
 ATTEMPTS = 8  # reads of a head that keeps moving before a decision at the transcript's end is answered 503
 
@@ -53,8 +50,8 @@ class TrialsPosted:
     decision_pending: bool = False
 
 
-class PostTrials:
-    async def post_trials(self: TeachingService, tenant_id: int, student_id: str, trials: Sequence[NewTrial],
+class PostTrials(ServiceCore):
+    async def post_trials(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial],
                           block_end: bool = False) -> TrialsPosted:
         """Append new trials in order and have the teacher judge them; ``block_end``: the batch ends a block
         (the engine's rule 5)."""
@@ -94,7 +91,7 @@ class PostTrials:
         return await self._durable_first(tenant_id, student_id, resolved, block_end, len(trials), deadline,
                                          head, work)
 
-    async def _durable_first(self: TeachingService, tenant_id: int, student_id: str,
+    async def _durable_first(self, tenant_id: int, student_id: str,
                              resolved: list[tuple[NewTrial, str]], block_end: bool, sent: int, deadline: float,
                              read: Head, work: asyncio.Future | None) -> TrialsPosted:
         if work is not None:  # its failure, if it fails, is the settle's to report (or nobody's, if unused)
@@ -123,11 +120,11 @@ class PostTrials:
         return TrialsPosted(accepted=appended.count, duplicates=sent - appended.count, counted=0, decisions=[],
                             assignment=assignment_of(json.loads(head.state)), decision_pending=True)
 
-    def _repeats(self: TeachingService, head: Head, sent: int) -> TrialsPosted:
+    def _repeats(self, head: Head, sent: int) -> TrialsPosted:
         _count(0, sent)
         return TrialsPosted(0, sent, 0, [], assignment_of(json.loads(head.state)), decision_pending=not head.settled)
 
-    def _applied(self: TeachingService, step: Step, at: datetime, accepted: int, sent: int) -> TrialsPosted:
+    def _applied(self, step: Step, at: datetime, accepted: int, sent: int) -> TrialsPosted:
         _count(accepted, sent - accepted)
         count_decisions(step)
         return TrialsPosted(accepted=accepted, duplicates=sent - accepted,
@@ -175,8 +172,11 @@ def resolve_levels(engine: Engine, batch: list[tuple[NewTrial, str]]) -> list[tu
 
 def observations_of(trials: Sequence[tuple[NewTrial, str]], block_end: bool) -> list[TrialObservation]:
     last = len(trials) - 1
-    return [TrialObservation(t.level, t.outcome, block_end=block_end and i == last)
-            for i, (t, _) in enumerate(trials)]
+    out = []
+    for i, (t, _) in enumerate(trials):
+        assert t.level is not None, "levels are resolved before the engine sees a trial"
+        out.append(TrialObservation(t.level, t.outcome, block_end=block_end and i == last))
+    return out
 
 
 def _count(accepted: int, duplicates: int) -> None:

@@ -73,6 +73,7 @@ class Database:
         self.url = normalise_url(url)
         self.options = options
         self.dialect = self.url.get_backend_name()
+        self._writer: threading.Lock | None = None
         if self.dialect == "sqlite":
             if self.url.database in (None, "", ":memory:"):
                 raise ValueError("an in-memory SQLite database cannot be shared between connections; "
@@ -87,7 +88,6 @@ class Database:
             self.engine = create_engine(self.url, echo=options.echo, pool_size=options.pool_size,
                                         max_overflow=options.max_overflow, pool_timeout=options.pool_timeout_s,
                                         pool_pre_ping=True)
-            self._writer = None
 
     @property
     def locks_rows(self) -> bool:

@@ -30,7 +30,9 @@ def alembic_config() -> Config:
 
 
 def head_revision() -> str:
-    return ScriptDirectory.from_config(alembic_config()).get_current_head()
+    head = ScriptDirectory.from_config(alembic_config()).get_current_head()
+    assert head is not None, "the package ships its migrations"
+    return head
 
 
 def current_revision(conn: Connection) -> str | None:
@@ -57,6 +59,7 @@ def upgrade(db: Database, revision: str = "head") -> tuple[str | None, str]:
         cfg.attributes["connection"] = conn
         command.upgrade(cfg, revision)
         after = current_revision(conn)
+    assert after is not None, "an upgrade stamps a revision"
     log.info("migrated", extra={"db": display_url(db.url), "from_revision": before, "to_revision": after})
     return before, after
 

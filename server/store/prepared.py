@@ -14,28 +14,35 @@ NULL checks). Everything else goes through SQLAlchemy as usual.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from operator import itemgetter
-from typing import Any
+from typing import Any, cast
 
 from sqlalchemy import Connection
 from sqlalchemy.engine import Dialect
 from sqlalchemy.sql import ClauseElement
+from sqlalchemy.sql.compiler import SQLCompiler
 
 
 class Prepared:
     def __init__(self, statement: ClauseElement, dialect: Dialect, column_keys: Sequence[str] | None = None):
-        compiled = statement.compile(dialect=dialect, column_keys=list(column_keys) if column_keys else None)
+        compiled = cast(SQLCompiler, statement.compile(dialect=dialect,
+                                                       column_keys=list(column_keys) if column_keys else None))
         self.sql = compiled.string
         self.positional = bool(compiled.positional)
-        self.names = list(compiled.positiontup) if self.positional else list(compiled.binds)
+        self.names = list(compiled.positiontup or ()) if self.positional else list(compiled.binds)
         self.processors = [(name, compiled.binds[name].type.dialect_impl(dialect).bind_processor(dialect))
                            for name in self.names]
         # The values in order in one C call, then the processors of the few columns that have one.
+        self._get: Callable[[dict[str, Any]], Any]
         if len(self.names) > 1:
             self._get = itemgetter(*self.names)
         else:  # itemgetter of one name gives the value itself, of none is an error
-            self._get = lambda values, names=tuple(self.names): tuple(values[n] for n in names)
+            names = tuple(self.names)
+
+            def get(values: dict[str, Any]) -> tuple:
+                return tuple(values[n] for n in names)
+            self._get = get
         self._processed = [(i, p) for i, (_, p) in enumerate(self.processors) if p is not None]
 
     def _params(self, values: dict[str, Any]):
@@ -46,12 +53,12 @@ class Prepared:
 
     def execute(self, conn: Connection, values: dict[str, Any]):
         """Run once; returns the driver's cursor (fetch from it)."""
-        cursor = conn.connection.driver_connection.cursor()
+        cursor = driver(conn).cursor()
         cursor.execute(self.sql, self._params(values))
         return cursor
 
     def executemany(self, conn: Connection, rows: Sequence[dict[str, Any]]) -> None:
-        cursor = conn.connection.driver_connection.cursor()
+        cursor = driver(conn).cursor()
         cursor.executemany(self.sql, [self._params(r) for r in rows])
         cursor.close()
 
@@ -66,3 +73,10 @@ class Prepared:
         rows = cursor.fetchall()
         cursor.close()
         return rows
+
+
+def driver(conn: Connection) -> Any:
+    """The DB-API connection under a SQLAlchemy one (always there while the connection is open)."""
+    raw = conn.connection.driver_connection
+    assert raw is not None, "the connection is closed"
+    return raw

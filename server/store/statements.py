@@ -5,14 +5,16 @@
 
 from __future__ import annotations
 
-from sqlalchemy import String, and_, any_, bindparam, column, func, insert, select, update
+from typing import cast
+
+from sqlalchemy import String, Table, and_, any_, bindparam, column, func, insert, select, update
 from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.sql import Select
 
 from .models import Decision, Student, StudentState, Tenant, Trial
 from .prepared import Prepared
 
-S, ST, T, D = Student.__table__, StudentState.__table__, Trial.__table__, Decision.__table__
-TENANTS = Tenant.__table__
+S, ST, T, D, TENANTS = (cast(Table, m.__table__) for m in (Student, StudentState, Trial, Decision, Tenant))
 
 ASSIGNMENT_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
                       D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at]
@@ -63,7 +65,7 @@ def _known_trials(dialect: str):
     if dialect == "postgresql":
         ids = any_(bindparam("ids", type_=postgresql.ARRAY(String)))
         return select(T.c.trial_id, T.c.body_sha256).where(T.c.student_pk == bindparam("pk"), T.c.trial_id == ids)
-    each = select(column("value")).select_from(func.json_each(bindparam("ids", type_=String)))
+    each: Select = select(column("value")).select_from(func.json_each(bindparam("ids", type_=String)))
     return select(T.c.trial_id, T.c.body_sha256).where(T.c.student_pk == bindparam("pk"), T.c.trial_id.in_(each))
 
 

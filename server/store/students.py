@@ -9,21 +9,21 @@ from typing import TYPE_CHECKING, Any
 from sqlalchemy import Connection, Row, func, insert, select, update
 
 from ..teaching.engine import DecisionRecord
-from .errors import Conflict, InvalidInput, NotFound
+from .core import StoreCore
+from .errors import Conflict, InvalidInput
 from .records import Page, StudentRecord, canonical_json
-from .statements import ASSIGNMENT_COLUMNS, SELECT_STUDENT, ST, TENANTS, D, S, insert_ignore, student_query
+from .statements import ASSIGNMENT_COLUMNS, ST, TENANTS, D, S, insert_ignore, student_query
 from .tenants import now
 from .transcript import check_limit, decision_row, dump_state
 
 if TYPE_CHECKING:
-    from .store import Store
     from .writer import Tx
 
 log = logging.getLogger(__name__)
 
 
-class Students:
-    def insert_student_tx(self: Store, tenant_id: int, student_id: str, config: dict[str, Any], config_sha256: str,
+class Students(StoreCore):
+    def insert_student_tx(self, tenant_id: int, student_id: str, config: dict[str, Any], config_sha256: str,
                           metadata: dict[str, Any], first: DecisionRecord, state: dict[str, Any]
                           ) -> Tx[tuple[StudentRecord, bool]]:
         """Create the student with its first decision and state, or confirm it when the stored config and
@@ -54,16 +54,16 @@ class Students:
             return record(existing), False
         return tx
 
-    def get_student(self: Store, tenant_id: int, student_id: str) -> StudentRecord:
+    def get_student(self, tenant_id: int, student_id: str) -> StudentRecord:
         with self.guard(), self.db.read() as conn:
             return record(self.require(conn, tenant_id, student_id))
 
-    def student_config(self: Store, pk: int) -> dict[str, Any]:
+    def student_config(self, pk: int) -> dict[str, Any]:
         """A student's stored (resolved) config, by its primary key."""
         with self.guard(), self.db.read() as conn:
             return conn.execute(select(S.c.config).where(S.c.id == pk)).scalar_one()
 
-    def list_students(self: Store, tenant_id: int, *, after: str | None = None, limit: int = 100,
+    def list_students(self, tenant_id: int, *, after: str | None = None, limit: int = 100,
                       include_archived: bool = False) -> Page[StudentRecord]:
         """Students by id (ascending); ``after`` is the last id of the previous page."""
         limit = check_limit(limit)
@@ -79,11 +79,11 @@ class Students:
         items = [record(r) for r in rows[:limit]]
         return Page(items=items, count=count, next_after=items[-1].student_id if len(rows) > limit else None)
 
-    def archive_student(self: Store, tenant_id: int, student_id: str) -> StudentRecord:
+    def archive_student(self, tenant_id: int, student_id: str) -> StudentRecord:
         """Archive (idempotent): it stays readable with all its data and takes no more trials."""
         return self.write(self.archive_student_tx(tenant_id, student_id))
 
-    def archive_student_tx(self: Store, tenant_id: int, student_id: str) -> Tx[StudentRecord]:
+    def archive_student_tx(self, tenant_id: int, student_id: str) -> Tx[StudentRecord]:
         def tx(conn: Connection) -> StudentRecord:
             row = self.require(conn, tenant_id, student_id, lock=True)
             if row.archived_at is None:
@@ -94,7 +94,7 @@ class Students:
             return record(row)
         return tx
 
-    def find_student(self: Store, student_id: str, tenant: str | None = None) -> list[tuple[int, str]]:
+    def find_student(self, student_id: str, tenant: str | None = None) -> list[tuple[int, str]]:
         """(tenant id, tenant name) of every student with this id (in ``tenant`` if given)."""
         q = (select(TENANTS.c.id, TENANTS.c.name).join(S, S.c.tenant_id == TENANTS.c.id)
              .where(S.c.student_id == student_id))
@@ -103,7 +103,7 @@ class Students:
         with self.guard(), self.db.read() as conn:
             return [(r[0], r[1]) for r in conn.execute(q)]
 
-    def all_students(self: Store, tenant: str | None = None) -> list[tuple[int, str]]:
+    def all_students(self, tenant: str | None = None) -> list[tuple[int, str]]:
         """(tenant id, student id) of every student, archived too (in ``tenant`` if given)."""
         q = select(S.c.tenant_id, S.c.student_id).order_by(S.c.tenant_id, S.c.student_id)
         if tenant is not None:
@@ -111,28 +111,12 @@ class Students:
         with self.guard(), self.db.read() as conn:
             return [(r[0], r[1]) for r in conn.execute(q)]
 
-    def unsettled(self: Store) -> list[tuple[int, int]]:
+    def unsettled(self) -> list[tuple[int, int]]:
         """(tenant id, student pk) of every student with trials awaiting the teacher."""
         with self.guard(), self.db.read() as conn:
             return [(r[0], r[1]) for r in conn.execute(
                 select(S.c.tenant_id, S.c.id).join(ST, ST.c.student_pk == S.c.id)
                 .where(ST.c.trial_count < ST.c.appended))]
-
-    def student_row(self: Store, conn: Connection, tenant_id: int, student_id: str, lock: bool = False,
-                    with_state: bool = False) -> Row | None:
-        q = SELECT_STUDENT[(lock and self.db.locks_rows, with_state)]
-        return conn.execute(q, {"tenant_id": tenant_id, "student_id": student_id}).first()
-
-    def require(self: Store, conn: Connection, tenant_id: int, student_id: str, lock: bool = False,
-                with_state: bool = False) -> Row:
-        row = self.student_row(conn, tenant_id, student_id, lock, with_state)
-        if row is None:
-            raise not_found(student_id)
-        return row
-
-
-def not_found(student_id: str) -> NotFound:
-    return NotFound(f"no student {student_id!r}: create it with PUT /v1/students/{student_id}")
 
 
 def record(row: Row) -> StudentRecord:

@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import logging
 from datetime import UTC, datetime
-from typing import TYPE_CHECKING
 
 from sqlalchemy import Connection, insert, select, update
 
 from . import keys as keyring
+from .core import StoreCore
 from .errors import InvalidInput, NotFound
 from .models import ApiKey, Tenant
 from .records import CreatedKey, KeyInfo, Principal
-
-if TYPE_CHECKING:
-    from .store import Store
 
 log = logging.getLogger(__name__)
 
@@ -23,14 +20,14 @@ def now() -> datetime:
     return datetime.now(UTC)
 
 
-class Tenants:
-    def ensure_tenant(self: Store, name: str) -> int:
+class Tenants(StoreCore):
+    def ensure_tenant(self, name: str) -> int:
         """The tenant's id, creating it if new."""
         if not name or len(name) > 64:
             raise InvalidInput("a tenant name has 1 to 64 characters")
         return self.write(lambda conn: tenant_id(conn, name, create=True))
 
-    def create_key(self: Store, tenant: str, label: str | None = None) -> CreatedKey:
+    def create_key(self, tenant: str, label: str | None = None) -> CreatedKey:
         """A new key for ``tenant`` (created if new). The full key is in the result only."""
         key_id, secret, full = keyring.new_key()
         created = now()
@@ -43,7 +40,7 @@ class Tenants:
         log.info("key created", extra={"key_id": key_id, "tenant": tenant})
         return CreatedKey(key=full, info=KeyInfo(key_id, tenant, label, created, None))
 
-    def list_keys(self: Store, tenant: str | None = None) -> list[KeyInfo]:
+    def list_keys(self, tenant: str | None = None) -> list[KeyInfo]:
         q = (select(ApiKey.key_id, Tenant.name, ApiKey.label, ApiKey.created_at, ApiKey.revoked_at)
              .join(Tenant, Tenant.id == ApiKey.tenant_id).order_by(ApiKey.id))
         if tenant is not None:
@@ -51,7 +48,7 @@ class Tenants:
         with self.guard(), self.db.read() as conn:
             return [KeyInfo(*row) for row in conn.execute(q)]
 
-    def revoke_key(self: Store, key_id: str) -> KeyInfo:
+    def revoke_key(self, key_id: str) -> KeyInfo:
         def tx(conn: Connection) -> None:
             row = conn.execute(select(ApiKey.id, ApiKey.revoked_at).where(ApiKey.key_id == key_id)).first()
             if row is None:
@@ -62,7 +59,7 @@ class Tenants:
         log.info("key revoked", extra={"key_id": key_id})
         return next(k for k in self.list_keys() if k.key_id == key_id)
 
-    def authenticate(self: Store, key: str) -> Principal | None:
+    def authenticate(self, key: str) -> Principal | None:
         """The principal of a valid, unrevoked key; None for anything else (never says which)."""
         parsed = keyring.parse_key(key)
         if parsed is None:
@@ -76,7 +73,7 @@ class Tenants:
             return None
         return Principal(tenant_id=row.tenant_id, tenant=row.name, key_id=key_id)
 
-    def tenant_name(self: Store, tenant_id: int) -> str:
+    def tenant_name(self, tenant_id: int) -> str:
         with self.guard(), self.db.read() as conn:
             return conn.execute(select(Tenant.name).where(Tenant.id == tenant_id)).scalar_one()
 

@@ -24,50 +24,48 @@ from sqlalchemy import Connection, select
 
 from .. import metrics
 from ..teaching.engine import DecisionRecord
+from .core import StoreCore, not_found
 from .errors import Conflict, InvalidInput
 from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
 from .statements import DECISION_COLUMNS, SELECT_BACKLOG, TRIAL_COLUMNS, D, T
 from .tenants import now
 
 if TYPE_CHECKING:
-    from .store import Store
     from .writer import Tx
 
 MAX_PAGE = 1000
 
 
-class Transcript:
+class Transcript(StoreCore):
     # -- the write head -------------------------------------------------------------
-    def head(self: Store, tenant_id: int, student_id: str, trial_ids: Sequence[str] = ()) -> Head:
+    def head(self, tenant_id: int, student_id: str, trial_ids: Sequence[str] = ()) -> Head:
         """The student's head, and which of ``trial_ids`` are stored already. Read without a lock: the head
         first, then the ids, so an id stored between the two reads comes with a head that a conditional write
         will find moved."""
-        from .students import not_found
-
         with self.guard(), self.db.read() as conn:
             row = self.sql.head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
             if row is None:
                 raise not_found(student_id)
             return _head(row, self._known(conn, row[0], trial_ids) if trial_ids else {})
 
-    def head_of(self: Store, pk: int) -> Head:
+    def head_of(self, pk: int) -> Head:
         with self.guard(), self.db.read() as conn:
             return _head(self.sql.head_by_pk.first(conn, {"pk": pk}), {})
 
-    def backlog(self: Store, pk: int, after: int, limit: int) -> list[PendingTrial]:
+    def backlog(self, pk: int, after: int, limit: int) -> list[PendingTrial]:
         """Stored trials after position ``after`` (those awaiting the teacher), oldest first."""
         with self.guard(), self.db.read() as conn:
             rows = conn.execute(SELECT_BACKLOG, {"pk": pk, "after": after, "limit": limit}).all()
         return [PendingTrial(*r) for r in rows]
 
-    def _known(self: Store, conn: Connection, pk: int, trial_ids: Sequence[str]) -> dict[str, str]:
+    def _known(self, conn: Connection, pk: int, trial_ids: Sequence[str]) -> dict[str, str]:
         if len(trial_ids) == 1:
             return dict(self.sql.known_trial.all(conn, {"pk": pk, "trial_id": trial_ids[0]}))
         ids = list(trial_ids) if self.dialect == "postgresql" else json.dumps(list(trial_ids))
         return dict(self.sql.known_trials.all(conn, {"pk": pk, "ids": ids}))
 
     # -- writes -------------------------------------------------------------------------
-    def append_commit_tx(self: Store, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool,
+    def append_commit_tx(self, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool,
                          step: Step) -> Tx[datetime | None]:
         """Trials (each with its body's hash) judged by ``step``, stored with it in one write: the time stored
         (the decisions' ``created_at``), or None (nothing written) when the head moved since it was read."""
@@ -81,12 +79,10 @@ class Transcript:
             return at
         return tx
 
-    def append_tx(self: Store, tenant_id: int, student_id: str, trials: Sequence[tuple[NewTrial, str]],
+    def append_tx(self, tenant_id: int, student_id: str, trials: Sequence[tuple[NewTrial, str]],
                   block_end: bool) -> Tx[Appended]:
         """Store trials not yet judged, after the transcript's end (under the student's lock); repeats of
         stored ids are acknowledged, another body under a stored id is ``Conflict`` (nothing written)."""
-        from .students import not_found
-
         submitted = time.perf_counter()
 
         def tx(conn: Connection) -> Appended:
@@ -107,7 +103,7 @@ class Transcript:
                             head=head)
         return tx
 
-    def commit_tx(self: Store, head: Head, step: Step, request_id: str | None = None) -> Tx[datetime | None]:
+    def commit_tx(self, head: Head, step: Step, request_id: str | None = None) -> Tx[datetime | None]:
         """The teacher's work over the stored trials after ``head.judged``: their verdicts, the decisions, the
         new snapshot; the time stored, or None (nothing written) when the snapshot moved since ``head`` was
         read."""
@@ -123,7 +119,7 @@ class Transcript:
             return at
         return tx
 
-    def _write_snapshot(self: Store, conn: Connection, head: Head, state: dict[str, Any], at: datetime,
+    def _write_snapshot(self, conn: Connection, head: Head, state: dict[str, Any], at: datetime,
                         appended: int | None = None) -> bool:
         values = {"pk": head.pk, "expected": head.version, "version": head.version + 1, "state": dump_state(state),
                   "level": state["level"], "decision_seq": state["seq"], "trial_count": state["trial_count"],
@@ -137,19 +133,19 @@ class Transcript:
         cursor.close()
         return written
 
-    def _insert_decisions(self: Store, conn: Connection, pk: int, decisions: Sequence[DecisionRecord],
+    def _insert_decisions(self, conn: Connection, pk: int, decisions: Sequence[DecisionRecord],
                           at: datetime, request_id: str | None = None) -> None:
         if decisions:
             self.sql.insert_decision.executemany(conn, [decision_row(pk, d, at, request_id) for d in decisions])
 
     # -- reads ------------------------------------------------------------------------------
-    def request_applied(self: Store, pk: int, request_id: str) -> bool:
+    def request_applied(self, pk: int, request_id: str) -> bool:
         """Whether a decision with this client request id (an override's, a block end's) is stored."""
         with self.guard(), self.db.read() as conn:
             return conn.execute(select(D.c.seq).where(D.c.student_pk == pk, D.c.request_id == request_id)
                                 ).first() is not None
 
-    def judged(self: Store, pk: int, first_seq: int, last_seq: int) -> tuple[list[str | None], list[DecisionRecord]]:
+    def judged(self, pk: int, first_seq: int, last_seq: int) -> tuple[list[str | None], list[DecisionRecord]]:
         """The verdicts of trials ``first_seq..last_seq`` and the decisions they made (those taken after one
         of them), for the answer to a post whose trials were judged after they were stored."""
         with self.guard(), self.db.read() as conn:
@@ -160,7 +156,7 @@ class Transcript:
                 D.c.action != "override").order_by(D.c.seq)).all()
         return list(verdicts), [DecisionRecord(*d) for d in decisions]
 
-    def list_trials(self: Store, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100
+    def list_trials(self, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100
                     ) -> Page[TrialRecord]:
         limit = check_limit(limit)
         with self.guard(), self.db.read() as conn:
@@ -170,7 +166,7 @@ class Transcript:
         items = [TrialRecord(*r) for r in rows[:limit]]
         return Page(items=items, count=row.appended, next_after=items[-1].seq if len(rows) > limit else None)
 
-    def list_decisions(self: Store, tenant_id: int, student_id: str, *, after: int = -1, limit: int = 100
+    def list_decisions(self, tenant_id: int, student_id: str, *, after: int = -1, limit: int = 100
                        ) -> Page[DecisionRecord]:
         limit = check_limit(limit)
         with self.guard(), self.db.read() as conn:
@@ -181,7 +177,7 @@ class Transcript:
         return Page(items=items, count=row.decision_seq + 1,
                     next_after=items[-1].seq if len(rows) > limit else None)
 
-    def iter_pages(self: Store, lister: Callable[..., Page], tenant_id: int, student_id: str, after: int,
+    def iter_pages(self, lister: Callable[..., Page], tenant_id: int, student_id: str, after: int,
                    page: int = MAX_PAGE) -> Iterator[list]:
         """Every page after ``after``, each read in its own short transaction (for exports).
 
@@ -199,7 +195,7 @@ class Transcript:
                 current = lister(tenant_id, student_id, after=current.next_after, limit=page)
         return pages()
 
-    def transcript(self: Store, pk: int, judged: int) -> tuple[list[Any], list[DecisionRecord]]:
+    def transcript(self, pk: int, judged: int) -> tuple[list[Any], list[DecisionRecord]]:
         """The first ``judged`` trials (seq, level, outcome, verdict, assigned_level) and every decision, for
         replay."""
         with self.guard(), self.db.read() as conn:

@@ -40,6 +40,7 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 from .. import metrics
 from .database import Database
 from .errors import StoreError, Unavailable
+from .prepared import driver
 
 log = logging.getLogger(__name__)
 R = TypeVar("R")
@@ -163,17 +164,17 @@ class GroupCommitWriter:
         with conn.begin():
             # Savepoints straight through the driver: SQLAlchemy's begin_nested costs ~10x more, and
             # transaction functions never manage transactions themselves.
-            driver = conn.connection.driver_connection
+            raw = driver(conn)
             for tx, deliver in batch:
-                driver.execute("SAVEPOINT tx")
+                raw.execute("SAVEPOINT tx")
                 try:
                     result = tx(conn)
                 except BaseException as exc:  # noqa: BLE001 - handed to the caller, the batch goes on
-                    driver.execute("ROLLBACK TO tx")
-                    driver.execute("RELEASE tx")
+                    raw.execute("ROLLBACK TO tx")
+                    raw.execute("RELEASE tx")
                     outcomes.append((deliver, False, exc))
                 else:
-                    driver.execute("RELEASE tx")
+                    raw.execute("RELEASE tx")
                     outcomes.append((deliver, True, result))
         for deliver, ok, value in outcomes:  # after COMMIT: only now is a write acknowledged
             deliver(ok, value)

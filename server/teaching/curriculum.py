@@ -55,9 +55,9 @@ class _Grid(BaseModel):
 
     def grid_level(self, level: int | None, difficulty: float | None, purpose: Purpose = Purpose.SET) -> int:
         """The grid level that ``level``, ``difficulty`` or both name; ``ValueError`` names the field."""
-        if level is None and difficulty is None:
-            raise ValueError(f"give level or difficulty (the level or the difficulty to {purpose.value})")
         if difficulty is None:
+            if level is None:
+                raise ValueError(f"give level or difficulty (the level or the difficulty to {purpose.value})")
             if not 1 <= level <= self.size:
                 raise ValueError(f"level: {level} is outside this student's levels 1..{self.size}")
             return level

@@ -37,6 +37,8 @@ class Estimator(ABC):
 
     name: ClassVar[str]
     Config: ClassVar[type[EstimatorConfig]]
+    #: An instance of ``Config``; each subclass narrows the type to its own config class.
+    config: EstimatorConfig
 
     def __init__(self, config: EstimatorConfig | dict | None = None):
         self.config = config if isinstance(config, self.Config) else self.Config.model_validate(config or {})
@@ -77,6 +79,7 @@ class EMAEstimator(Estimator):
 
     name = "ema"
     Config = EMAConfig
+    config: EMAConfig
 
     def init_batch(self, n_levels, seeds):
         return {"avg": np.zeros(len(n_levels))}
@@ -112,6 +115,7 @@ class BetaWindowEstimator(Estimator):
 
     name = "beta"
     Config = BetaWindowConfig
+    config: BetaWindowConfig
 
     @property
     def k_low(self) -> int:
@@ -190,6 +194,7 @@ class ParticleFilterEstimator(Estimator):
 
     name = "particle"
     Config = ParticleFilterConfig
+    config: ParticleFilterConfig
 
     def init_batch(self, n_levels, seeds):
         b, m, n_max = len(n_levels), self.config.n_particles, int(np.max(n_levels))

@@ -59,7 +59,7 @@ def daemon(request, tmp_path):
     settings = getattr(request, "param_settings", {})
     with database_url(request.param, tmp_path) as url:
         store, key, app = _start(url, settings)
-        with TestClient(app) as client:
+        with TestClient(app, raise_server_exceptions=False) as client:  # a bug is answered 500, as in production
             yield Daemon(client, key, store, app)
         store.close()
 
@@ -271,7 +271,7 @@ class Gate:
         gate = self
 
         def observe(engine, state, trials, block_end=False):
-            if engine.levels == levels:
+            if engine.config.curriculum.size == levels:
                 gate.calls += 1
                 if gate.calls == 1:
                     gate.entered.set()

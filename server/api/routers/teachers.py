@@ -30,9 +30,10 @@ def catalogue() -> Catalogue:
                                     params_schema=cls.Config.model_json_schema(),
                                     defaults=cls.Config().model_dump(mode="json")))
     for name, preset in sorted(PRESETS.items()):
-        cls = TEACHERS.get(preset["teacher"])
-        if cls is None:
+        base = TEACHERS.get(preset["teacher"])
+        if base is None:
             continue
+        cls = base
         est = preset.get("estimator", cls.default_estimator)
         extra = ", ".join(f"{k}" for k in preset.get("params", {}))
         teachers.append(TeacherInfo(

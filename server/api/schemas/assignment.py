@@ -53,6 +53,7 @@ class DecisionPublic(BaseModel):
 
     @classmethod
     def of(cls, d: DecisionRecord) -> DecisionPublic:
+        assert d.created_at is not None, "a decision served is a stored one"
         return cls(seq=d.seq, action=d.action, level=d.level, previous_level=d.previous_level, estimate=d.estimate,
                    graduated=d.graduated, trial_count=d.trial_count, reason=d.reason, difficulty=d.difficulty,
                    increment=d.increment, created_at=d.created_at)

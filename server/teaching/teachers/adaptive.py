@@ -34,6 +34,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from ..estimators import Estimator
 from .base import DECREMENT, INCREMENT, STAY, Teacher, TeacherConfig
 
 Leaf = Literal["decrement", "stay", "increment"]
@@ -86,7 +87,9 @@ class AdaptiveConfig(TeacherConfig):
 class AdaptiveTeacher(Teacher):
     name = "adaptive"
     Config = AdaptiveConfig
+    config: AdaptiveConfig
     default_estimator = "ema"
+    estimator: Estimator
 
     def _init(self, n_levels, seeds):
         b = len(n_levels)

@@ -85,6 +85,10 @@ class Teacher(ABC):
     #: The curriculum kind the teacher works on.
     curriculum_kind: ClassVar[str] = "discrete"
     final_discount: ClassVar[float] = 0.8
+    #: An instance of ``Config``; each subclass narrows the type to its own config class.
+    config: TeacherConfig
+    #: None exactly when ``default_estimator`` is; teachers that take one narrow the type to ``Estimator``.
+    estimator: Estimator | None
 
     def __init__(self, params: TeacherConfig | dict | None = None, estimator: Estimator | str | None = None,
                  estimator_params: dict | None = None):
@@ -137,16 +141,16 @@ class Teacher(ABC):
         if outcomes.ndim != 2 or outcomes.shape[0] != len(state["level"]) or outcomes.shape[1] < 1:
             raise ValueError("outcomes must have shape (students, trials) with at least one trial")
         level, n = state["level"], state["levels"]
-        est = self.estimator_state(state)
-        if est is not None:
-            est = self.estimator.update_batch(est, level, outcomes, state["step"])
+        estimator, est = self.estimator, self.estimator_state(state)  # est is None exactly when estimator is
+        if estimator is not None and est is not None:
+            est = estimator.update_batch(est, level, outcomes, state["step"])
         next_level, estimate, fields = self._step(state, est, outcomes)
         next_level = np.clip(np.asarray(next_level, dtype=np.int64), 1, n)
 
         on_final = level == n
         final_avg = state["final_avg"]
-        if est is not None:
-            final_mastered = self.estimator.mastered(est, self.config.graduate_tau)
+        if estimator is not None and est is not None:
+            final_mastered = estimator.mastered(est, self.config.graduate_tau)
         else:
             d = self.final_discount
             for x in outcomes.T.astype(np.float64):
@@ -178,15 +182,13 @@ class Teacher(ABC):
         if curriculum.kind != self.curriculum_kind:
             raise ValueError(f"teacher {self.name!r} teaches {self.curriculum_kind} curricula, "
                              f"not {curriculum.kind} ones")
-        if isinstance(curriculum, ContinuousCurriculum):
-            state = self.init_batch(np.array([curriculum.steps]), np.array([seed]),
-                                    start=np.array([curriculum.start_steps]),
-                                    increment=np.array([curriculum.increment_steps]))
-            state["low"] = np.array([curriculum.low])
-            state["resolution"] = np.array([curriculum.resolution])
-        else:
-            state = self.init_batch(np.array([curriculum.levels]), np.array([seed]))
-        return state_codec.to_json(state)
+        return state_codec.to_json(self._init_one(curriculum, seed))
+
+    def _init_one(self, curriculum: DiscreteCurriculum | ContinuousCurriculum, seed: int) -> BatchState:
+        """The initial batch-of-one state on ``curriculum``, of this teacher's ``curriculum_kind``."""
+        if not isinstance(curriculum, DiscreteCurriculum):
+            raise TypeError(f"teacher {self.name!r} has no initial state for a {curriculum.kind} curriculum")
+        return self.init_batch(np.array([curriculum.levels]), np.array([seed]))
 
     def step(self, state: dict[str, Any], outcomes) -> tuple[Decision, dict[str, Any]]:
         row = np.asarray(list(outcomes), dtype=np.int64)

@@ -10,11 +10,13 @@ and initial increment of one effective unit (100 steps), as the reference.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..curriculum import ContinuousCurriculum
+from ..estimators import Estimator
 from .adaptive import MOVES, describe_branch, tree_leaf
 from .adaptive import Leaf as Move
 from .base import Teacher, TeacherConfig
@@ -38,6 +40,16 @@ class ContinuousTeacher(Teacher):
     def _init(self, n_levels, seeds):
         return {"level": np.ones(len(n_levels), dtype=np.int64)}
 
+    def _init_one(self, curriculum, seed):
+        if not isinstance(curriculum, ContinuousCurriculum):
+            raise TypeError(f"teacher {self.name!r} has no initial state for a {curriculum.kind} curriculum")
+        state = self.init_batch(np.array([curriculum.steps]), np.array([seed]),
+                                start=np.array([curriculum.start_steps]),
+                                increment=np.array([curriculum.increment_steps]))
+        state["low"] = np.array([curriculum.low])
+        state["resolution"] = np.array([curriculum.resolution])
+        return state
+
     @staticmethod
     def _level(x, n_levels):
         return np.clip(np.rint(x).astype(np.int64), 1, n_levels)
@@ -53,7 +65,9 @@ class IncrementalContinuousTeacher(ContinuousTeacher):
 
     name = "incremental-cont"
     Config = IncrementalConfig
+    config: IncrementalConfig
     default_estimator = "ema"
+    estimator: Estimator
 
     def _step(self, state, est, outcomes):
         advance = self.estimator.mastered(est, self.config.tau)
@@ -71,19 +85,21 @@ class Leaf(BaseModel):
 
 
 #: The reference code's tree (``run_adp_cont``): it made the thesis figures.
-REFERENCE_TREE = {"splits": (0.7, 0.0), "shrink_factor": 0.65, "grow_factor": 1.5,
-                  "leaves": ({"move": "decrement", "step": "shrink"}, {"move": "stay", "step": "grow"},
-                             {"move": "decrement", "step": "keep"}, {"move": "increment", "step": "keep"})}
+REFERENCE_TREE: dict[str, Any] = {
+    "splits": (0.7, 0.0), "shrink_factor": 0.65, "grow_factor": 1.5,
+    "leaves": ({"move": "decrement", "step": "shrink"}, {"move": "stay", "step": "grow"},
+               {"move": "decrement", "step": "keep"}, {"move": "increment", "step": "keep"})}
 #: Thesis B.4 as written: shrink to 60% on (s > 0.7, ds < 0), grow by 50% on (s > 0.7, ds > 0).
-THESIS_TREE = {"splits": (0.7, 0.0), "shrink_factor": 0.6, "grow_factor": 1.5,
-               "leaves": ({"move": "decrement", "step": "keep"}, {"move": "stay", "step": "keep"},
-                          {"move": "decrement", "step": "shrink"}, {"move": "increment", "step": "grow"})}
+THESIS_TREE: dict[str, Any] = {
+    "splits": (0.7, 0.0), "shrink_factor": 0.6, "grow_factor": 1.5,
+    "leaves": ({"move": "decrement", "step": "keep"}, {"move": "stay", "step": "keep"},
+               {"move": "decrement", "step": "shrink"}, {"move": "increment", "step": "grow"})}
 
 
 class AdaptiveContinuousConfig(TeacherConfig):
     splits: tuple[float, float] = Field(REFERENCE_TREE["splits"], description="thresholds on s and on ds")
     leaves: tuple[Leaf, Leaf, Leaf, Leaf] = Field(
-        tuple(Leaf(**leaf) for leaf in REFERENCE_TREE["leaves"]),
+        cast("tuple[Leaf, Leaf, Leaf, Leaf]", tuple(Leaf(**leaf) for leaf in REFERENCE_TREE["leaves"])),
         description="move and increment change for (s<=a, ds<=b), (s<=a, ds>b), (s>a, ds<=b), (s>a, ds>b)")
     shrink_factor: float = Field(REFERENCE_TREE["shrink_factor"], gt=0.0, lt=1.0)
     grow_factor: float = Field(REFERENCE_TREE["grow_factor"], gt=1.0, le=100.0)
@@ -107,7 +123,9 @@ class AdaptiveContinuousTeacher(ContinuousTeacher):
 
     name = "adaptive-cont"
     Config = AdaptiveContinuousConfig
+    config: AdaptiveContinuousConfig
     default_estimator = "ema"
+    estimator: Estimator
 
     def _init(self, n_levels, seeds):
         b = len(n_levels)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
+from ..estimators import Estimator
 from .base import Teacher, TeacherConfig
 
 
@@ -22,7 +23,9 @@ class IncrementalConfig(TeacherConfig):
 class IncrementalTeacher(Teacher):
     name = "incremental"
     Config = IncrementalConfig
+    config: IncrementalConfig
     default_estimator = "ema"
+    estimator: Estimator
 
     def _init(self, n_levels, seeds):
         return {"level": np.ones(len(n_levels), dtype=np.int64)}

@@ -53,6 +53,8 @@ def _score(outcomes: np.ndarray) -> np.ndarray:
 
 
 class _BoltzmannTeacher(Teacher):
+    config: OnlineConfig | NaiveConfig | WindowConfig
+
     def _u(self, seeds, step):
         return rng.uniform(rng.key(seeds, rng.STREAM_TEACHER, step))
 
@@ -75,6 +77,7 @@ class MatiisenOnlineTeacher(_BoltzmannTeacher):
 
     name = "matiisen-online"
     Config = OnlineConfig
+    config: OnlineConfig
 
     def _init(self, n_levels, seeds):
         q, level = self._init_common(n_levels, seeds)
@@ -102,6 +105,7 @@ class MatiisenNaiveTeacher(_BoltzmannTeacher):
 
     name = "matiisen-naive"
     Config = NaiveConfig
+    config: NaiveConfig
 
     def _init(self, n_levels, seeds):
         q, level = self._init_common(n_levels, seeds)
@@ -135,6 +139,7 @@ class MatiisenWindowTeacher(_BoltzmannTeacher):
 
     name = "matiisen-window"
     Config = WindowConfig
+    config: WindowConfig
 
     def _init(self, n_levels, seeds):
         q, level = self._init_common(n_levels, seeds)
@@ -173,6 +178,7 @@ class MatiisenSamplingTeacher(Teacher):
 
     name = "matiisen-sampling"
     Config = SamplingConfig
+    config: SamplingConfig
 
     def _init(self, n_levels, seeds):
         b, n_max = len(n_levels), int(np.max(n_levels))

@@ -134,6 +134,7 @@ class PomcpTeacher(Teacher):
 
     name = "pomcp"
     Config = PomcpConfig
+    config: PomcpConfig
     default_estimator = None
     needs_student_state: ClassVar[bool] = False
 

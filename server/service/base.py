@@ -1,0 +1,30 @@
+"""What the use cases share (``ServiceCore``) and how they are tuned (``ServiceOptions``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..store import Store
+from .engines import Engines
+from .settle import Settler
+
+
+@dataclass(frozen=True)
+class ServiceOptions:
+    #: How long a post waits for its decision before answering ``decision_pending``.
+    wait_s: float = 2.0
+    #: Planner simulations one decision may run (POMCP's ``simulations``); more is refused at creation.
+    max_simulations: int = 200_000
+    #: Threads of the compute pool (None: one per core), and how many one tenant may hold at once.
+    compute_threads: int | None = None
+    tenant_compute_threads: int | None = None
+
+
+class ServiceCore:
+    """The parts of ``TeachingService`` every use case works with (set by its constructor)."""
+
+    store: Store
+    options: ServiceOptions
+    engines: Engines
+    settler: Settler
+    wait_s: float
