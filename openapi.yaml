@@ -251,7 +251,11 @@ paths:
       summary: Post Trials
       description: 'Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
 
-        another body is 409, and nothing of the batch is written). Answers with the assignment in force after them.'
+        another body is 409, and nothing of the batch is written). Answers with the assignment in force after them;
+
+        `decision_pending` when the teacher had not decided within the server''s wait budget (then
+
+        GET .../assignment?wait=S picks the decision up).'
       operationId: post_trials
       parameters:
       - name: student_id
@@ -265,12 +269,6 @@ paths:
           title: Student Id
         description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
           a letter or digit)'
-      requestBody:
-        required: true
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/TrialBatch'
       responses:
         '200':
           description: Successful Response
@@ -313,6 +311,12 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/TrialBatch'
       security:
       - bearer: []
     get:
@@ -410,7 +414,9 @@ paths:
       tags:
       - decisions
       summary: Get Assignment
-      description: The level to run next, the decision that set it, and what it rested on.
+      description: 'The level to run next, the decision that set it, and what it rested on; `decision_pending` while trials
+
+        await the teacher.'
       operationId: get_assignment
       parameters:
       - name: student_id
@@ -424,6 +430,19 @@ paths:
           title: Student Id
         description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
           a letter or digit)'
+      - name: wait
+        in: query
+        required: false
+        schema:
+          type: number
+          maximum: 60.0
+          minimum: 0
+          description: 'seconds to wait for a pending decision (trials stored but not yet judged) before answering; 0: answer
+            at once'
+          default: 0
+          title: Wait
+        description: 'seconds to wait for a pending decision (trials stored but not yet judged) before answering; 0: answer
+          at once'
       responses:
         '200':
           description: Successful Response
@@ -829,6 +848,12 @@ components:
           - type: 'null'
           title: Increment
           description: 'continuous curricula: the current increment'
+        decision_pending:
+          type: boolean
+          title: Decision Pending
+          description: 'trials are stored that the teacher has not judged yet: a newer decision may follow (GET .../assignment?wait=S
+            waits for it)'
+          default: false
       type: object
       required:
       - level
@@ -1379,102 +1404,6 @@ components:
       required:
       - name
       title: TeacherSpec
-    TrialBatch:
-      properties:
-        trials:
-          items:
-            $ref: '#/components/schemas/TrialCreate'
-          type: array
-          maxItems: 1000
-          minItems: 1
-          title: Trials
-          description: applied in order; 1 to 1000
-        block_end:
-          type: boolean
-          title: Block End
-          description: 'these trials end a block (an RL rollout, a session): after them the teacher decides at once on the
-            counted outcomes pending, even fewer than decide_every (none: no decision). The decision''s reason is "block end".
-            A batch of repeats only decides nothing'
-          default: false
-      additionalProperties: false
-      type: object
-      required:
-      - trials
-      title: TrialBatch
-    TrialCreate:
-      properties:
-        trial_id:
-          type: string
-          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
-          title: Trial Id
-          description: 'the client''s id: a repeat is acknowledged, never applied twice'
-        level:
-          anyOf:
-          - type: integer
-            maximum: 100000.0
-            minimum: 1.0
-          - type: 'null'
-          title: Level
-          description: 'the level actually delivered (continuous curricula: the grid index); give level, difficulty or both'
-        difficulty:
-          anyOf:
-          - type: number
-          - type: 'null'
-          title: Difficulty
-          description: 'continuous curricula: the difficulty actually delivered; it counts at the nearest grid level round((difficulty
-            - low) / resolution), which must lie within the curriculum''s (low, high]; with level, both must name the same
-            grid level. Discrete curricula: send level instead'
-        outcome:
-          type: string
-          enum:
-          - success
-          - failure
-          - omission
-          - abort
-          title: Outcome
-          description: success, failure, omission (no response) or abort; the student's config says whether omission and abort
-            count as failures
-        started_at:
-          anyOf:
-          - type: string
-            format: date-time
-          - type: 'null'
-          title: Started At
-          description: ISO 8601; without a zone, UTC
-        ended_at:
-          anyOf:
-          - type: string
-            format: date-time
-          - type: 'null'
-          title: Ended At
-        response_time_s:
-          anyOf:
-          - type: number
-            maximum: 10000000.0
-            minimum: 0.0
-          - type: 'null'
-          title: Response Time S
-        rig_id:
-          anyOf:
-          - type: string
-            maxLength: 128
-            minLength: 1
-          - type: 'null'
-          title: Rig Id
-        params:
-          anyOf:
-          - additionalProperties: true
-            type: object
-          - type: 'null'
-          title: Params
-          description: free JSON object (stimulus, reward, ...), stored verbatim
-      additionalProperties: false
-      type: object
-      required:
-      - trial_id
-      - outcome
-      title: TrialCreate
-      description: One trial as the rig ran it. Put any other field the rig records under ``params``.
     TrialList:
       properties:
         items:
@@ -1525,18 +1454,22 @@ components:
           - abort
           title: Outcome
         verdict:
-          type: string
-          enum:
-          - counted
-          - off_level
-          - not_counted
+          anyOf:
+          - type: string
+            enum:
+            - counted
+            - off_level
+            - not_counted
+          - type: 'null'
           title: Verdict
           description: counted; off_level (run at a level other than the assignment); not_counted (an omission or abort the
-            config does not count)
+            config does not count); null while the trial awaits the teacher
         assigned_level:
-          type: integer
+          anyOf:
+          - type: integer
+          - type: 'null'
           title: Assigned Level
-          description: the assignment in force when the trial was applied
+          description: the assignment in force when the trial was applied (null while it awaits the teacher)
         started_at:
           anyOf:
           - type: string
@@ -1606,6 +1539,13 @@ components:
           description: decisions these trials led to, in order
         assignment:
           $ref: '#/components/schemas/AssignmentPublic'
+        decision_pending:
+          type: boolean
+          title: Decision Pending
+          description: 'the trials are stored, but the teacher had not judged them within the server''s wait budget: counted
+            and decisions say nothing yet and assignment is the one that stood; GET .../assignment?wait=S picks up the new
+            one'
+          default: false
       type: object
       required:
       - accepted
@@ -1614,6 +1554,109 @@ components:
       - decisions
       - assignment
       title: TrialsPostedPublic
+    TrialCreate:
+      additionalProperties: false
+      description: One trial as the rig ran it. Put any other field the rig records under ``params``.
+      properties:
+        trial_id:
+          description: 'the client''s id: a repeat is acknowledged, never applied twice'
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          title: Trial Id
+          type: string
+        level:
+          anyOf:
+          - maximum: 100000
+            minimum: 1
+            type: integer
+          - type: 'null'
+          default: null
+          description: 'the level actually delivered (continuous curricula: the grid index); give level, difficulty or both'
+          title: Level
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          default: null
+          description: 'continuous curricula: the difficulty actually delivered; it counts at the nearest grid level round((difficulty
+            - low) / resolution), which must lie within the curriculum''s (low, high]; with level, both must name the same
+            grid level. Discrete curricula: send level instead'
+          title: Difficulty
+        outcome:
+          description: success, failure, omission (no response) or abort; the student's config says whether omission and abort
+            count as failures
+          enum:
+          - success
+          - failure
+          - omission
+          - abort
+          title: Outcome
+          type: string
+        started_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          default: null
+          description: ISO 8601; without a zone, UTC
+          title: Started At
+        ended_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          default: null
+          title: Ended At
+        response_time_s:
+          anyOf:
+          - maximum: 10000000.0
+            minimum: 0.0
+            type: number
+          - type: 'null'
+          default: null
+          title: Response Time S
+        rig_id:
+          anyOf:
+          - maxLength: 128
+            minLength: 1
+            type: string
+          - type: 'null'
+          default: null
+          title: Rig Id
+        params:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          default: null
+          description: free JSON object (stimulus, reward, ...), stored verbatim
+          title: Params
+      required:
+      - trial_id
+      - outcome
+      title: TrialCreate
+      type: object
+    TrialBatch:
+      additionalProperties: false
+      properties:
+        trials:
+          description: applied in order; 1 to 1000
+          items:
+            $ref: '#/components/schemas/TrialCreate'
+          maxItems: 1000
+          minItems: 1
+          title: Trials
+          type: array
+        block_end:
+          default: false
+          description: 'these trials end a block (an RL rollout, a session): after them the teacher decides at once on the
+            counted outcomes pending, even fewer than decide_every (none: no decision). The decision''s reason is "block end".
+            A batch of repeats only decides nothing'
+          title: Block End
+          type: boolean
+      required:
+      - trials
+      title: TrialBatch
+      type: object
   securitySchemes:
     bearer:
       type: http

@@ -81,7 +81,7 @@ class PostTrials(ServiceCore):
                 raise InvalidInput(str(exc)) from None
             else:
                 step = step_of(observed)
-                at = await self.store.write_async(self.store.append_commit_tx(head, fresh, block_end, step))
+                at = await self.store.append_commit(head, fresh, block_end, step)
                 if at is not None:
                     self.settler.changed(head.pk)
                     return self._applied(step, at, len(fresh), len(trials))

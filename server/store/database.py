@@ -28,7 +28,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy.engine import make_url
@@ -108,6 +108,15 @@ class Database:
         """One read transaction: a consistent snapshot (WAL on SQLite, READ COMMITTED statements on PostgreSQL)."""
         with self.engine.connect() as conn, conn.begin():
             yield conn
+
+    @contextmanager
+    def autocommit(self) -> Iterator[Any]:
+        """A driver connection in autocommit mode: each statement its own transaction, no BEGIN or COMMIT to
+        send (PostgreSQL's one-statement reads and writes, ``postgres``)."""
+        with self.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+            raw = conn.connection.driver_connection
+            assert raw is not None
+            yield raw
 
     def dispose(self) -> None:
         self.engine.dispose()

@@ -20,10 +20,12 @@ from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
+import anyio.to_thread
 from sqlalchemy import Connection, select
 
 from .. import metrics
 from ..teaching.engine import DecisionRecord
+from . import postgres
 from .core import StoreCore, not_found
 from .errors import Conflict, InvalidInput
 from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
@@ -42,6 +44,13 @@ class Transcript(StoreCore):
         """The student's head, and which of ``trial_ids`` are stored already. Read without a lock: the head
         first, then the ids, so an id stored between the two reads comes with a head that a conditional write
         will find moved."""
+        if self.dialect == "postgresql":
+            with self.guard(), self.db.autocommit() as raw:
+                found = raw.execute(postgres.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
+                                                    "ids": list(trial_ids)}, prepare=True).fetchone()
+            if found is None:
+                raise not_found(student_id)
+            return _head(found[:7], dict(found[7]))
         with self.guard(), self.db.read() as conn:
             row = self.sql.head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
             if row is None:
@@ -65,6 +74,21 @@ class Transcript(StoreCore):
         return dict(self.sql.known_trials.all(conn, {"pk": pk, "ids": ids}))
 
     # -- writes -------------------------------------------------------------------------
+    async def append_commit(self, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool, step: Step
+                            ) -> datetime | None:
+        """``append_commit_tx``, run: on PostgreSQL as one statement (``postgres.APPEND_COMMIT``)."""
+        if self.dialect != "postgresql":
+            return await self.write_async(self.append_commit_tx(head, trials, block_end, step))
+        at = now()
+        params = postgres.append_commit_params(head.pk, head.version, head.appended, trials, block_end, step.verdicts,
+                                               step.decisions, step.state, dump_state(step.state), at)
+
+        def run() -> datetime | None:
+            with self.guard(), self.db.autocommit() as raw:
+                written = raw.execute(postgres.APPEND_COMMIT, params, prepare=True).fetchone()[0]
+            return at if written else None
+        return await anyio.to_thread.run_sync(run)
+
     def append_commit_tx(self, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool,
                          step: Step) -> Tx[datetime | None]:
         """Trials (each with its body's hash) judged by ``step``, stored with it in one write: the time stored

@@ -116,9 +116,9 @@ def test_the_trial_post_refuses_as_every_route_does(daemon):
 def test_unavailable_is_503_with_retry_after(daemon, monkeypatch):
     daemon.put("busy")
 
-    async def unavailable(tx):
+    async def unavailable(*args):
         raise Unavailable("the database is busy or unreachable; nothing was written: retry shortly")
-    monkeypatch.setattr(daemon.store, "write_async", unavailable)
+    monkeypatch.setattr(daemon.store, "append_commit", unavailable)
     r = daemon.post("busy", {"trials": [trial("a")]})
     assert r.status_code == 503 and r.headers["retry-after"] == "1" and r.json()["code"] == "database-unavailable"
 
@@ -128,7 +128,7 @@ def test_a_bug_is_a_logged_500_problem(daemon, monkeypatch, caplog):
 
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
-    monkeypatch.setattr(daemon.store, "append_commit_tx", broken)
+    monkeypatch.setattr(daemon.store, "append_commit", broken)
     r = daemon.post("bug", {"trials": [trial("a")]})
     assert r.status_code == 500 and r.json()["code"] == "internal-error"
     assert any(rec.exc_info and "boom" in str(rec.exc_info[1]) for rec in caplog.records)
