@@ -25,7 +25,7 @@ from sqlalchemy import Connection, select
 
 from .. import metrics
 from ..teaching.engine import DecisionRecord
-from . import postgres
+from . import direct
 from .core import StoreCore, not_found
 from .errors import Conflict, InvalidInput
 from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
@@ -46,16 +46,17 @@ class Transcript(StoreCore):
         will find moved."""
         if self.dialect == "postgresql":
             with self.guard(), self.db.autocommit() as raw:
-                found = raw.execute(postgres.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
+                found = raw.execute(direct.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
                                                     "ids": list(trial_ids)}, prepare=True).fetchone()
             if found is None:
                 raise not_found(student_id)
             return _head(found[:7], dict(found[7]))
-        with self.guard(), self.db.read() as conn:
-            row = self.sql.head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
-            if row is None:
-                raise not_found(student_id)
-            return _head(row, self._known(conn, row[0], trial_ids) if trial_ids else {})
+        with self.guard():
+            found = self.db.reader().execute(direct.SQLITE_HEAD, (json.dumps(list(trial_ids)), tenant_id,
+                                                                 student_id)).fetchone()
+        if found is None:
+            raise not_found(student_id)
+        return _head(found[:7], dict(json.loads(found[7])))
 
     def head_of(self, pk: int) -> Head:
         with self.guard(), self.db.read() as conn:
@@ -76,16 +77,16 @@ class Transcript(StoreCore):
     # -- writes -------------------------------------------------------------------------
     async def append_commit(self, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool, step: Step
                             ) -> datetime | None:
-        """``append_commit_tx``, run: on PostgreSQL as one statement (``postgres.APPEND_COMMIT``)."""
+        """``append_commit_tx``, run: on PostgreSQL as one statement (``direct.APPEND_COMMIT``)."""
         if self.dialect != "postgresql":
             return await self.write_async(self.append_commit_tx(head, trials, block_end, step))
         at = now()
-        params = postgres.append_commit_params(head.pk, head.version, head.appended, trials, block_end, step.verdicts,
+        params = direct.append_commit_params(head.pk, head.version, head.appended, trials, block_end, step.verdicts,
                                                step.decisions, step.state, dump_state(step.state), at)
 
         def run() -> datetime | None:
             with self.guard(), self.db.autocommit() as raw:
-                written = raw.execute(postgres.APPEND_COMMIT, params, prepare=True).fetchone()[0]
+                written = raw.execute(direct.APPEND_COMMIT, params, prepare=True).fetchone()[0]
             return at if written else None
         return await anyio.to_thread.run_sync(run)
 

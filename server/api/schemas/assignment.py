@@ -33,9 +33,11 @@ class AssignmentPublic(BaseModel):
 
     @classmethod
     def of(cls, d: DecisionRecord, pending: bool = False) -> AssignmentPublic:
-        return cls(level=d.level, decision=d.action, previous_level=d.previous_level, estimate=d.estimate,
-                   seq=d.seq, graduated=d.graduated, trial_count=d.trial_count, reason=d.reason,
-                   difficulty=d.difficulty, increment=d.increment, decision_pending=pending)
+        # Built from the engine's own record: nothing to validate (model_construct), only to serialise.
+        return cls.model_construct(level=d.level, decision=d.action, previous_level=d.previous_level,
+                                   estimate=d.estimate, seq=d.seq, graduated=d.graduated, trial_count=d.trial_count,
+                                   reason=d.reason, difficulty=d.difficulty, increment=d.increment,
+                                   decision_pending=pending)
 
 
 class DecisionPublic(BaseModel):
@@ -54,9 +56,10 @@ class DecisionPublic(BaseModel):
     @classmethod
     def of(cls, d: DecisionRecord) -> DecisionPublic:
         assert d.created_at is not None, "a decision served is a stored one"
-        return cls(seq=d.seq, action=d.action, level=d.level, previous_level=d.previous_level, estimate=d.estimate,
-                   graduated=d.graduated, trial_count=d.trial_count, reason=d.reason, difficulty=d.difficulty,
-                   increment=d.increment, created_at=d.created_at)
+        return cls.model_construct(seq=d.seq, action=d.action, level=d.level, previous_level=d.previous_level,
+                                   estimate=d.estimate, graduated=d.graduated, trial_count=d.trial_count,
+                                   reason=d.reason, difficulty=d.difficulty, increment=d.increment,
+                                   created_at=d.created_at)
 
 
 class DecisionList(BaseModel):

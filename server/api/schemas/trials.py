@@ -74,10 +74,10 @@ class TrialsPostedPublic(BaseModel):
 
     @classmethod
     def of(cls, r: TrialsPosted) -> TrialsPostedPublic:
-        return cls(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
-                   decisions=[DecisionPublic.of(d) for d in r.decisions],
-                   assignment=AssignmentPublic.of(r.assignment, r.decision_pending),
-                   decision_pending=r.decision_pending)
+        return cls.model_construct(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
+                                   decisions=[DecisionPublic.of(d) for d in r.decisions],
+                                   assignment=AssignmentPublic.of(r.assignment, r.decision_pending),
+                                   decision_pending=r.decision_pending)
 
 
 class TrialPublic(BaseModel):

@@ -1,4 +1,4 @@
-"""PostgreSQL's trial post in two round trips: the head read and the conditional write, one statement each.
+"""The trial post's read and write as hand-written statements: one statement (one round trip) each.
 
 Through SQLAlchemy the post costs a pool ping, BEGIN, two SELECTs and COMMIT
 to read, then BEGIN, UPDATE, one INSERT per table and COMMIT to write: about
@@ -14,6 +14,11 @@ statement is its own transaction) and prepared by psycopg:
   The rows travel as arrays (``unnest``), so the text is one for any batch
   size and a 1000-trial post is still one statement.
 
+SQLite reads the head with ``SQLITE_HEAD`` on a connection the reading thread
+keeps (``Database.reader``): a SQLAlchemy checkout, BEGIN and COMMIT cost more
+than the two lookups themselves. Its writes stay in the group-committing
+writer, where the statements are ``Prepared`` ones.
+
 Values are stored exactly as the SQLAlchemy models store them (JSON as
 ``json.dumps`` text, aware UTC timestamps), so every other query reads them
 back unchanged; the shared suite runs through both paths.
@@ -28,6 +33,14 @@ from typing import Any
 
 from ..teaching.engine import DecisionRecord
 from .records import NewTrial
+
+SQLITE_HEAD = """
+SELECT s.id, s.config_sha256, s.archived_at, st.version, st.state, st.trial_count, st.appended,
+       (SELECT json_group_array(json_array(t.trial_id, t.body_sha256))
+          FROM trials t WHERE t.student_pk = s.id AND t.trial_id IN (SELECT value FROM json_each(?)))
+  FROM students s JOIN student_states st ON st.student_pk = s.id
+ WHERE s.tenant_id = ? AND s.student_id = ?
+"""
 
 HEAD = """
 SELECT s.id, s.config_sha256, s.archived_at, st.version, st.state, st.trial_count, st.appended,
