@@ -44,6 +44,8 @@ class Settings(BaseSettings):
     compute_threads: int = Field(0, ge=0, le=256, description="threads that run teachers (0: one per core)")
     tenant_compute_threads: int = Field(0, ge=0, le=256, description="compute threads one tenant may hold at "
                                         "once (0: all of them; tenants take turns either way)")
+    compute_nice: int = Field(10, ge=0, le=19, description="how much lower than request handling the compute "
+                              "threads run (Linux nice, per thread); 0: the same priority")
     threads: int = Field(40, ge=1, le=1024, description="threads for blocking work (database, teacher steps)")
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     access_log: bool = False

@@ -170,6 +170,13 @@ def _with(posted: TrialsPosted, assignment: Assignment) -> TrialsPosted:
     return replace(posted, assignment=assignment, decision_pending=assignment.decision_pending)
 
 
+def _made(posted: TrialsPosted, decisions: list[Decision]) -> TrialsPosted:
+    """A pending post's answer, completed once the decision came: the teacher's decisions since the assignment
+    that stood (those these trials led to, when this client is the student's only writer). ``counted`` stays
+    what the server knew when it answered (0): the stored trials' verdicts say it."""
+    return replace(posted, decisions=decisions)
+
+
 class _Base:
     def _wait_slice(self, left: float) -> float:
         """How long one long poll may wait: within what is left, and within the request timeout."""
@@ -263,10 +270,13 @@ class TeachdClient(_Base):
         ``block_end``: they end a block, so the teacher decides now on what is pending.
         ``wait_pending_s``: when the server answers before its decision (``decision_pending``), wait up to
         this long for the new assignment (0: return at once)."""
-        posted = self._run(_Requests.post_trials(student_id, trials, block_end))
-        deadline = time.monotonic() + wait_pending_s
+        first = self._run(_Requests.post_trials(student_id, trials, block_end))
+        posted, deadline = first, time.monotonic() + wait_pending_s
         while posted.decision_pending and (left := deadline - time.monotonic()) > 0:
             posted = _with(posted, self.get_assignment(student_id, wait_s=self._wait_slice(left)))
+        if first.decision_pending and not posted.decision_pending:
+            since = self.list_decisions(student_id, after=first.assignment.seq, limit=1000).items
+            posted = _made(posted, [d for d in since if d.action != "override"])
         return posted
 
     def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
@@ -386,10 +396,13 @@ class AsyncTeachdClient(_Base):
     async def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False,
                           wait_pending_s: float = DEFAULT_WAIT_PENDING_S) -> TrialsPosted:
         """``TeachdClient.post_trials``, awaited."""
-        posted = await self._run(_Requests.post_trials(student_id, trials, block_end))
-        deadline = time.monotonic() + wait_pending_s
+        first = await self._run(_Requests.post_trials(student_id, trials, block_end))
+        posted, deadline = first, time.monotonic() + wait_pending_s
         while posted.decision_pending and (left := deadline - time.monotonic()) > 0:
             posted = _with(posted, await self.get_assignment(student_id, wait_s=self._wait_slice(left)))
+        if first.decision_pending and not posted.decision_pending:
+            since = (await self.list_decisions(student_id, after=first.assignment.seq, limit=1000)).items
+            posted = _made(posted, [d for d in since if d.action != "override"])
         return posted
 
     async def post_trial(self, student_id: str, level: int | None, outcome: str,

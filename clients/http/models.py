@@ -159,7 +159,7 @@ class TrialsPosted:
     assignment: Assignment
     #: The server answered before the teacher had judged these trials (its wait budget ran out): ``counted``
     #: and ``decisions`` say nothing yet. The clients then wait for the assignment (``wait_pending_s``) and
-    #: put it here; still True if it did not come in time.
+    #: put it here, with the decisions made since in ``decisions``; still True if it did not come in time.
     decision_pending: bool = False
 
     @classmethod

@@ -18,6 +18,8 @@ class ServiceOptions:
     #: Threads of the compute pool (None: one per core), and how many one tenant may hold at once.
     compute_threads: int | None = None
     tenant_compute_threads: int | None = None
+    #: How much lower than request handling the compute threads run (Linux nice, per thread).
+    compute_nice: int = 10
 
 
 class ServiceCore:

@@ -29,11 +29,11 @@ from concurrent.futures import Future
 from typing import Any
 
 log = logging.getLogger(__name__)
-_NICE = 10
+NICE = 10
 
 
 class ComputePool:
-    def __init__(self, workers: int | None = None, per_tenant: int | None = None, nice: int = _NICE):
+    def __init__(self, workers: int | None = None, per_tenant: int | None = None, nice: int = NICE):
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.per_tenant = max(1, min(per_tenant or self.workers, self.workers))
         self.nice = nice
@@ -96,7 +96,7 @@ class ComputePool:
 
     def _loop(self) -> None:
         try:  # Linux: nice is per thread; elsewhere this lowers the whole process, so only where it is per thread
-            if hasattr(os, "setpriority") and os.uname().sysname == "Linux":
+            if self.nice and hasattr(os, "setpriority") and os.uname().sysname == "Linux":
                 os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
         except OSError:  # pragma: no cover - not permitted here: run at the normal priority
             log.debug("could not lower the compute threads' priority")

@@ -24,7 +24,7 @@ class Replay(ServiceCore):
         still awaiting the teacher are not part of the comparison.
         """
         store = self.store
-        head = await store.read_async(store.head, tenant_id, student_id)
+        head = await store.head(tenant_id, student_id)
         tenant = await store.read_async(store.tenant_name, tenant_id)
         trials, stored = await store.read_async(store.transcript, head.pk, head.judged)
         engine = await self.engines.get(head.config_sha256, head.pk)

@@ -53,7 +53,7 @@ class TeachingService(PostTrials, Replay):
         self.store = store
         self.options = options
         self.wait_s = options.wait_s
-        self.pool = ComputePool(options.compute_threads, options.tenant_compute_threads)
+        self.pool = ComputePool(options.compute_threads, options.tenant_compute_threads, options.compute_nice)
         self.engines = Engines(store, self.pool)
         self.settler = Settler(store, self.engines)
 
@@ -135,7 +135,7 @@ class TeachingService(PostTrials, Replay):
         """One decision at the end of the transcript, once the trials awaiting the teacher are judged; the
         assignment in force when the decision changes nothing (or its request id was applied)."""
         for _ in range(ATTEMPTS):
-            head = await self.store.read_async(self.store.head, tenant_id, student_id)
+            head = await self.store.head(tenant_id, student_id)
             if head.archived:
                 raise Conflict(f"student {student_id!r} is archived: it takes no {what}", code="archived")
             state = json.loads(head.state)
@@ -165,7 +165,7 @@ class TeachingService(PostTrials, Replay):
                          ) -> tuple[DecisionRecord, bool]:
         """The decision in force and whether trials still await the teacher; with ``wait_s``, first wait up to
         that long for them to be judged."""
-        head = await self.store.read_async(self.store.head, tenant_id, student_id)
+        head = await self.store.head(tenant_id, student_id)
         deadline = time.monotonic() + wait_s
         if not head.settled and wait_s > 0:
             self.settler.settle(tenant_id, head.pk)  # this process takes over if the poster's has gone

@@ -59,7 +59,7 @@ class PostTrials(ServiceCore):
         deadline = time.monotonic() + self.wait_s
         ids = [t.trial_id for t, _ in batch]
         work: asyncio.Future | None = None
-        head = await self.store.read_async(self.store.head, tenant_id, student_id, ids)
+        head = await self.store.head(tenant_id, student_id, ids)
         if head.archived:
             raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
         engine = await self.engines.get(head.config_sha256, head.pk)

@@ -74,9 +74,6 @@ class Database:
         self.options = options
         self.dialect = self.url.get_backend_name()
         self._writer: threading.Lock | None = None
-        self._readers = threading.local()
-        self._readers_lock = threading.Lock()
-        self._reader_proxies: list[Any] = []
         if self.dialect == "sqlite":
             if self.url.database in (None, "", ":memory:"):
                 raise ValueError("an in-memory SQLite database cannot be shared between connections; "
@@ -112,17 +109,6 @@ class Database:
         with self.engine.connect() as conn, conn.begin():
             yield conn
 
-    def reader(self) -> Any:
-        """SQLite: this thread's own driver connection for one-statement reads (autocommit, WAL: it never waits
-        for the writer). Kept for the thread's life, so a read costs no pool checkout, BEGIN or COMMIT."""
-        raw = getattr(self._readers, "conn", None)
-        if raw is None:
-            proxy = self.engine.raw_connection()
-            with self._readers_lock:
-                self._reader_proxies.append(proxy)
-            raw = self._readers.conn = proxy.driver_connection
-        return raw
-
     @contextmanager
     def autocommit(self) -> Iterator[Any]:
         """A driver connection in autocommit mode: each statement its own transaction, no BEGIN or COMMIT to
@@ -133,10 +119,6 @@ class Database:
             yield raw
 
     def dispose(self) -> None:
-        with self._readers_lock:
-            for proxy in self._reader_proxies:
-                proxy.close()
-            self._reader_proxies.clear()
         self.engine.dispose()
 
 

@@ -14,10 +14,9 @@ statement is its own transaction) and prepared by psycopg:
   The rows travel as arrays (``unnest``), so the text is one for any batch
   size and a 1000-trial post is still one statement.
 
-SQLite reads the head with ``SQLITE_HEAD`` on a connection the reading thread
-keeps (``Database.reader``): a SQLAlchemy checkout, BEGIN and COMMIT cost more
-than the two lookups themselves. Its writes stay in the group-committing
-writer, where the statements are ``Prepared`` ones.
+SQLite reads the head with ``SQLITE_HEAD`` on the group-committing writer's
+connection (whose page cache stays warm) and writes with its ``Prepared``
+statements there.
 
 Values are stored exactly as the SQLAlchemy models store them (JSON as
 ``json.dumps`` text, aware UTC timestamps), so every other query reads them

@@ -28,6 +28,7 @@ from ..teaching.engine import DecisionRecord
 from . import direct
 from .core import StoreCore, not_found
 from .errors import Conflict, InvalidInput
+from .prepared import driver
 from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
 from .statements import DECISION_COLUMNS, SELECT_BACKLOG, TRIAL_COLUMNS, D, T
 from .tenants import now
@@ -40,23 +41,29 @@ MAX_PAGE = 1000
 
 class Transcript(StoreCore):
     # -- the write head -------------------------------------------------------------
-    def head(self, tenant_id: int, student_id: str, trial_ids: Sequence[str] = ()) -> Head:
-        """The student's head, and which of ``trial_ids`` are stored already. Read without a lock: the head
-        first, then the ids, so an id stored between the two reads comes with a head that a conditional write
-        will find moved."""
+    async def head(self, tenant_id: int, student_id: str, trial_ids: Sequence[str] = ()) -> Head:
+        """The student's head, and which of ``trial_ids`` are stored already, in one statement (``direct``).
+
+        No lock is taken: a decision computed from the head is stored only if the head has not moved
+        (``append_commit``, ``commit_tx``). PostgreSQL: on a pool thread, in autocommit. SQLite: on the
+        writer's connection, between its writes. A separate reading connection would find its page cache
+        dropped after every write (WAL readers drop it whenever the database changed): 87 us a read instead
+        of 29 (measured here), where the writer's cache is always warm.
+        """
         if self.dialect == "postgresql":
-            with self.guard(), self.db.autocommit() as raw:
-                found = raw.execute(direct.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
-                                                    "ids": list(trial_ids)}, prepare=True).fetchone()
-            if found is None:
-                raise not_found(student_id)
-            return _head(found[:7], dict(found[7]))
-        with self.guard():
-            found = self.db.reader().execute(direct.SQLITE_HEAD, (json.dumps(list(trial_ids)), tenant_id,
-                                                                 student_id)).fetchone()
+            def read() -> Any:
+                with self.guard(), self.db.autocommit() as raw:
+                    return raw.execute(direct.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
+                                                     "ids": list(trial_ids)}, prepare=True).fetchone()
+            found = await anyio.to_thread.run_sync(read)
+            known = found[7] if found is not None else None
+        else:
+            found = await self.write_async(lambda conn: driver(conn).execute(
+                direct.SQLITE_HEAD, (json.dumps(list(trial_ids)), tenant_id, student_id)).fetchone())
+            known = json.loads(found[7]) if found is not None else None
         if found is None:
             raise not_found(student_id)
-        return _head(found[:7], dict(json.loads(found[7])))
+        return _head(found[:7], dict(known or ()))
 
     def head_of(self, pk: int) -> Head:
         with self.guard(), self.db.read() as conn:

@@ -33,6 +33,7 @@ def test_post_trials_waits_for_a_pending_decision(server):
         followed = c.post_trials("p1", three("b", waited.level))  # the default: wait for the decision
         assert followed.accepted == 3 and not followed.decision_pending
         assert followed.assignment.seq == 2 and followed.assignment.trial_count == 6
+        assert [(d.seq, d.trial_count) for d in followed.decisions] == [(2, 6)]  # filled in once it came
         assert [d.seq for d in c.iter_decisions("p1")] == [0, 1, 2]
 
 
