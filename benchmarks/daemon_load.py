@@ -25,76 +25,23 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
-import time
 import uuid
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
-from urllib.parse import quote
 
 import httpx
 
-from clients.testing import free_port, teachd_command
+from clients.testing import free_port
 
 from . import loadgen
-
-SERVER_CPU, CLIENT_CPU = 0, 1
-
-
-@dataclass
-class Target:
-    name: str
-    url: str
-    key: str | None
-    process: subprocess.Popen
-    cleanup: list = field(default_factory=list)
-    content_type: str = loadgen.JSON
-
-    def cpu_s(self) -> float:
-        fields = Path(f"/proc/{self.process.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-    def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(15)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-        for step in self.cleanup:
-            step()
-
-
-def _pin(pid: int, cpu: int) -> None:
-    """Pin a process that has just started (one thread yet: the ones it starts inherit the mask)."""
-    if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > cpu:
-        os.sched_setaffinity(pid, {cpu})
-
-
-def _wait_ready(url: str, process: subprocess.Popen, path: str = "/readyz", timeout_s: float = 60) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            raise RuntimeError(f"server at {url} exited with {process.returncode}")
-        try:
-            if httpx.get(url + path, timeout=1).status_code in (200, 404, 405):
-                return
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.1)
-    raise RuntimeError(f"server at {url} not ready in {timeout_s} s")
-
-
-def _run(args: list[str], env: dict) -> str:
-    done = subprocess.run([*teachd_command(), *args], capture_output=True, text=True, env=env, check=False)
-    if done.returncode != 0:
-        raise RuntimeError(f"teachd {args[0]}: {done.stderr}")
-    return done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""
+from .servers import CLIENT_CPU, SERVER_CPU, Target, bench_env, machine, postgres_schema, start_teachd
+from .servers import pin as _pin
+from .servers import wait_ready as _wait_ready
 
 
 def start_bare(workdir: Path) -> Target:
@@ -107,37 +54,6 @@ def start_bare(workdir: Path) -> Target:
     url = f"http://127.0.0.1:{port}"
     _wait_ready(url, proc, "/docs")
     return Target("bare", url, None, proc)
-
-
-def start_teachd(name: str, db_url: str, workdir: Path, env: dict, cleanup=()) -> Target:
-    _run(["migrate", "--db", db_url], env)
-    key = _run(["keys", "create", "--tenant", "bench", "--db", db_url], env)
-    port = free_port()
-    log = open(workdir / f"{name}.log", "wb")  # noqa: SIM115 - the child holds it for its lifetime
-    proc = subprocess.Popen([*teachd_command(), "serve", "--host", "127.0.0.1", "--port", str(port), "--db", db_url],
-                            stdout=log, stderr=subprocess.STDOUT, env=env)
-    _pin(proc.pid, SERVER_CPU)
-    url = f"http://127.0.0.1:{port}"
-    _wait_ready(url, proc)
-    return Target(name, url, key, proc, list(cleanup))
-
-
-def postgres_schema(admin_url: str) -> tuple[str, callable]:
-    import psycopg
-    from sqlalchemy.engine import make_url
-
-    u = make_url(admin_url)
-    schema = f"teachd_bench_{uuid.uuid4().hex[:8]}"
-    conninfo = {"host": u.host or "localhost", "port": u.port or 5432, "user": u.username,
-                "password": u.password, "dbname": u.database, "autocommit": True}
-    with psycopg.connect(**conninfo) as conn:
-        conn.execute(f'CREATE SCHEMA "{schema}"')
-
-    def drop():
-        with psycopg.connect(**conninfo) as conn:
-            conn.execute(f'DROP SCHEMA IF EXISTS "{schema}" CASCADE')
-    sep = "&" if "?" in admin_url else "?"
-    return f"{admin_url}{sep}options={quote(f'-csearch_path={schema}')}", drop
 
 
 def make_students(target: Target, prefix: str, n: int) -> list[str]:
@@ -175,19 +91,6 @@ def measure(targets: list[Target], clients: int, seconds: float, rounds: int) ->
     return out
 
 
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpus": os.cpu_count(), "cpu_model": cpu, "python": platform.python_version(),
-            "loadavg": os.getloadavg(), "platform": platform.platform()}
-
-
 def table(results: dict[int, dict[str, dict]]) -> str:
     lines = ["| clients | target | requests/s | vs bare | p50 ms | p99 ms | server CPU µs/request | errors |",
              "|---:|---|---:|---:|---:|---:|---:|---:|"]
@@ -213,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > CLIENT_CPU:
         os.sched_setaffinity(0, {CLIENT_CPU})
-    env = {k: v for k, v in os.environ.items() if not k.startswith("TEACHD_")}
+    env = bench_env()
     workdir = Path(tempfile.mkdtemp(prefix="teachd-bench-"))
     targets: list[Target] = []
     before = machine()
