@@ -245,80 +245,6 @@ paths:
       security:
       - bearer: []
   /v1/students/{student_id}/trials:
-    post:
-      tags:
-      - trials
-      summary: Post Trials
-      description: 'Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
-
-        another body is 409, and nothing of the batch is written). Answers with the assignment in force after them;
-
-        `decision_pending` when the teacher had not decided within the server''s wait budget (then
-
-        GET .../assignment?wait=S picks the decision up).'
-      operationId: post_trials
-      parameters:
-      - name: student_id
-        in: path
-        required: true
-        schema:
-          type: string
-          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
-          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
-            a letter or digit)'
-          title: Student Id
-        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
-          a letter or digit)'
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/TrialsPostedPublic'
-        '422':
-          description: 'invalid input: the problem''s errors name each field'
-          content:
-            application/problem+json:
-              schema: *id001
-        '400':
-          description: the body is not parseable
-          content:
-            application/problem+json:
-              schema: *id001
-        '401':
-          description: no key, or an unknown or revoked one
-          content:
-            application/problem+json:
-              schema: *id001
-        '404':
-          description: no such student for this key's tenant
-          content:
-            application/problem+json:
-              schema: *id001
-        '409':
-          description: contradicts what is stored
-          content:
-            application/problem+json:
-              schema: *id001
-        '413':
-          description: the body is too large
-          content:
-            application/problem+json:
-              schema: *id001
-        '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
-          content:
-            application/problem+json:
-              schema: *id001
-      requestBody:
-        required: true
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/TrialBatch'
-      security:
-      - bearer: []
     get:
       tags:
       - trials
@@ -399,6 +325,80 @@ paths:
               schema: *id001
         '404':
           description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'the database is busy or unreachable: nothing was written; retry'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+    post:
+      tags:
+      - trials
+      summary: Post Trials
+      description: 'Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
+
+        another body is 409, and nothing of the batch is written). Answers with the assignment in force after them;
+
+        `decision_pending` when the teacher had not decided within the server''s wait budget (then
+
+        GET .../assignment?wait=S picks the decision up).'
+      operationId: post_trials
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          title: Student Id
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/TrialBatch'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TrialsPostedPublic'
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
           content:
             application/problem+json:
               schema: *id001
@@ -793,13 +793,15 @@ paths:
 components:
   schemas:
     AssignmentPublic:
+      description: What the student should be given next, and why.
       properties:
         level:
-          type: integer
-          title: Level
           description: the level to run next (1-based)
+          title: Level
+          type: integer
         decision:
-          type: string
+          description: 'how the level was reached: init (the first assignment), increment, stay, decrement, graduate, or override
+            (a trainer''s)'
           enum:
           - init
           - increment
@@ -808,53 +810,54 @@ components:
           - graduate
           - override
           title: Decision
-          description: 'how the level was reached: init (the first assignment), increment, stay, decrement, graduate, or override
-            (a trainer''s)'
+          type: string
         previous_level:
-          type: integer
           title: Previous Level
+          type: integer
         estimate:
           additionalProperties: true
-          type: object
-          title: Estimate
           description: 'what the decision rested on: the success-rate estimate, the tree branch, the belief summary (teacher-specific)'
+          title: Estimate
+          type: object
         seq:
-          type: integer
-          title: Seq
           description: 'decision number: 0 is the first assignment, +1 per decision'
-        graduated:
-          type: boolean
-          title: Graduated
-          description: the teacher judged the final level mastered (stays true)
-        trial_count:
+          title: Seq
           type: integer
-          title: Trial Count
+        graduated:
+          description: the teacher judged the final level mastered (stays true)
+          title: Graduated
+          type: boolean
+        trial_count:
           description: trials in the transcript when the decision was made
+          title: Trial Count
+          type: integer
         reason:
           anyOf:
           - type: string
           - type: 'null'
-          title: Reason
+          default: null
           description: an override's reason
+          title: Reason
         difficulty:
           anyOf:
           - type: number
           - type: 'null'
-          title: Difficulty
+          default: null
           description: 'continuous curricula: the difficulty of level'
+          title: Difficulty
         increment:
           anyOf:
           - type: number
           - type: 'null'
-          title: Increment
+          default: null
           description: 'continuous curricula: the current increment'
+          title: Increment
         decision_pending:
-          type: boolean
-          title: Decision Pending
+          default: false
           description: 'trials are stored that the teacher has not judged yet: a newer decision may follow (GET .../assignment?wait=S
             waits for it)'
-          default: false
-      type: object
+          title: Decision Pending
+          type: boolean
       required:
       - level
       - decision
@@ -864,7 +867,7 @@ components:
       - graduated
       - trial_count
       title: AssignmentPublic
-      description: What the student should be given next, and why.
+      type: object
     BlockEndCreate:
       properties:
         block_end_id:
@@ -960,10 +963,9 @@ components:
     DecisionPublic:
       properties:
         seq:
-          type: integer
           title: Seq
+          type: integer
         action:
-          type: string
           enum:
           - init
           - increment
@@ -972,43 +974,46 @@ components:
           - graduate
           - override
           title: Action
+          type: string
         level:
-          type: integer
           title: Level
-        previous_level:
           type: integer
+        previous_level:
           title: Previous Level
+          type: integer
         estimate:
           additionalProperties: true
-          type: object
           title: Estimate
+          type: object
         graduated:
-          type: boolean
           title: Graduated
+          type: boolean
         trial_count:
-          type: integer
-          title: Trial Count
           description: trials in the transcript when the decision was made
+          title: Trial Count
+          type: integer
         reason:
           anyOf:
           - type: string
           - type: 'null'
+          default: null
           title: Reason
         difficulty:
           anyOf:
           - type: number
           - type: 'null'
+          default: null
           title: Difficulty
         increment:
           anyOf:
           - type: number
           - type: 'null'
+          default: null
           title: Increment
         created_at:
-          type: string
           format: date-time
           title: Created At
-      type: object
+          type: string
       required:
       - seq
       - action
@@ -1019,6 +1024,7 @@ components:
       - trial_count
       - created_at
       title: DecisionPublic
+      type: object
     DiscreteCurriculum:
       properties:
         kind:
@@ -1517,43 +1523,6 @@ components:
       - params
       - received_at
       title: TrialPublic
-    TrialsPostedPublic:
-      properties:
-        accepted:
-          type: integer
-          title: Accepted
-          description: trials new to the transcript
-        duplicates:
-          type: integer
-          title: Duplicates
-          description: trials whose id was already stored (acknowledged, not applied)
-        counted:
-          type: integer
-          title: Counted
-          description: accepted trials that counted toward a block
-        decisions:
-          items:
-            $ref: '#/components/schemas/DecisionPublic'
-          type: array
-          title: Decisions
-          description: decisions these trials led to, in order
-        assignment:
-          $ref: '#/components/schemas/AssignmentPublic'
-        decision_pending:
-          type: boolean
-          title: Decision Pending
-          description: 'the trials are stored, but the teacher had not judged them within the server''s wait budget: counted
-            and decisions say nothing yet and assignment is the one that stood; GET .../assignment?wait=S picks up the new
-            one'
-          default: false
-      type: object
-      required:
-      - accepted
-      - duplicates
-      - counted
-      - decisions
-      - assignment
-      title: TrialsPostedPublic
     TrialCreate:
       additionalProperties: false
       description: One trial as the rig ran it. Put any other field the rig records under ``params``.
@@ -1656,6 +1625,43 @@ components:
       required:
       - trials
       title: TrialBatch
+      type: object
+    TrialsPostedPublic:
+      properties:
+        accepted:
+          description: trials new to the transcript
+          title: Accepted
+          type: integer
+        duplicates:
+          description: trials whose id was already stored (acknowledged, not applied)
+          title: Duplicates
+          type: integer
+        counted:
+          description: accepted trials that counted toward a block
+          title: Counted
+          type: integer
+        decisions:
+          description: decisions these trials led to, in order
+          items:
+            $ref: '#/components/schemas/DecisionPublic'
+          title: Decisions
+          type: array
+        assignment:
+          $ref: '#/components/schemas/AssignmentPublic'
+        decision_pending:
+          default: false
+          description: 'the trials are stored, but the teacher had not judged them within the server''s wait budget: counted
+            and decisions say nothing yet and assignment is the one that stood; GET .../assignment?wait=S picks up the new
+            one'
+          title: Decision Pending
+          type: boolean
+      required:
+      - accepted
+      - duplicates
+      - counted
+      - decisions
+      - assignment
+      title: TrialsPostedPublic
       type: object
   securitySchemes:
     bearer:

@@ -93,6 +93,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.state.settings = settings
     app.state.store = store
     problems.install(app)
+    app.router.routes.append(trials.POST_TRIALS)  # first: the route that carries the load matches at once
     for router in (students.router, trials.router, decisions.router, teachers.router, health.router):
         app.include_router(router)
     # Outermost last: Metrics sees every answer, BodyLimit refuses a large body before a key is looked up.

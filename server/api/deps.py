@@ -9,10 +9,12 @@ security scheme is declared in the OpenAPI document by ``openapi.py``.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, Path, Query, Request
+from fastapi.exceptions import RequestValidationError
 
 from ..service import TeachingService
 from ..store import MAX_PAGE, Principal, Store
@@ -55,10 +57,26 @@ def reject_unknown_query(request: Request) -> None:
                            f"this endpoint takes {', '.join(sorted(names)) or 'none'}")
 
 
-async def get_caller(request: Request) -> Caller:
-    reject_unknown_query(request)
+def caller_of(request: Request) -> Caller:
+    """The caller of a request that passed ``Authentication``, with the store and the service."""
     state = request.app.state
     return Caller(principal_of(request.scope), state.store, state.service)
+
+
+async def get_caller(request: Request) -> Caller:
+    reject_unknown_query(request)
+    return caller_of(request)
+
+
+_STUDENT_ID = re.compile(ID_PATTERN)
+
+
+def check_student_id(student_id: str) -> str:
+    """What ``StudentId`` checks, for a route that reads its path itself: a 422 naming the pattern."""
+    if _STUDENT_ID.fullmatch(student_id) is None:
+        raise RequestValidationError([{"loc": ("path", "student_id"), "type": "string_pattern_mismatch",
+                                       "msg": f"String should match pattern '{ID_PATTERN}'", "input": student_id}])
+    return student_id
 
 
 CallerDep = Annotated[Caller, Depends(get_caller)]

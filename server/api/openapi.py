@@ -14,8 +14,9 @@ from fastapi.openapi.utils import get_openapi
 
 from .deps import BEARER_SCHEME
 from .problems import MEDIA_TYPE
+from .routers import trials
 from .schemas.common import Problem
-from .schemas.trials import TrialBatch
+from .schemas.trials import TrialBatch, TrialsPostedPublic
 
 _PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
 _DESCRIPTIONS = {
@@ -48,7 +49,8 @@ def build(app: FastAPI) -> dict[str, Any]:
     schemas = components.setdefault("schemas", {})
     schemas.pop("HTTPValidationError", None)
     schemas.pop("ValidationError", None)
-    for model in (Problem, TrialBatch):  # bodies that routes parse themselves, and the problem document
+    doc.setdefault("paths", {}).setdefault(trials.PATH, {})["post"] = dict(trials.OPERATION)
+    for model in (Problem, TrialBatch, TrialsPostedPublic):  # the problem document; the Starlette route's schemas
         schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
         schemas.update(schema.pop("$defs", {}))
         schemas[model.__name__] = schema

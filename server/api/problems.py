@@ -69,11 +69,20 @@ def _title(status: int) -> str:
 def _allowed_methods(request: Request) -> list[str]:
     from starlette.routing import Match
 
+    def leaves(routes):
+        """Every route with methods, inside the routers the app includes too."""
+        for route in routes:
+            if getattr(route, "methods", None):
+                yield route
+            inner = getattr(route, "original_router", None)  # FastAPI keeps an included router whole
+            if inner is not None:
+                yield from leaves(inner.routes)
+
     methods: set[str] = set()
-    for route in request.app.router.routes:
-        match, _ = route.matches({**request.scope, "method": "GET"}) if hasattr(route, "methods") else (None, None)
-        if match is not None and match != Match.NONE:
-            methods |= set(getattr(route, "methods", None) or ())
+    for route in leaves(request.app.router.routes):
+        match, _ = route.matches({**request.scope, "method": "GET"})
+        if match != Match.NONE:
+            methods |= set(route.methods)
     methods.discard("HEAD")  # served for every GET, but not part of the documented contract
     return sorted(methods)
 

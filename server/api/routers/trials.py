@@ -1,34 +1,46 @@
-"""/v1/students/{id}/trials: post a batch; read or export the transcript."""
+"""/v1/students/{id}/trials: post a batch; read or export the transcript.
+
+The post carries nearly all the load, one trial per request, so it is a plain
+Starlette route (``POST_TRIALS``) in the app's one router, behind the same
+middleware stack as every route: FastAPI's per-request machinery (dependency
+solving, parameter validation) costs more than the rest of the request on
+this route (an empty FastAPI route with a path parameter and one dependency:
+~250 us of CPU, against ~110 us for the same as a Starlette route, measured
+in-process). It checks what FastAPI would (the student id's pattern, no query
+string) with the same helpers and answers the same problems; ``OPERATION`` is
+its one declaration in the OpenAPI document.
+"""
 
 from __future__ import annotations
 
-from typing import Annotated
+import inspect
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
+from starlette.routing import Route
 
 from ...store import TrialRecord
-from ..deps import CallerDep, Limit, StudentId
+from ..deps import CallerDep, Limit, StudentId, caller_of, check_student_id, reject_unknown_query
 from ..responses import json_response
+from ..schemas.common import ID_DESCRIPTION, ID_PATTERN
 from ..schemas.trials import TrialBatch, TrialList, TrialPublic, TrialsPostedPublic
 from .exports import Format, export_content, stream
 
-router = APIRouter(prefix="/v1/students/{student_id}/trials", tags=["trials"])
-
-#: The body, declared here because the route parses it itself (``TrialBatch`` is in the document's schemas).
-_BODY = {"requestBody": {"required": True, "content": {"application/json": {
-    "schema": {"$ref": "#/components/schemas/TrialBatch"}}}}}
+PATH = "/v1/students/{student_id}/trials"
+router = APIRouter(prefix=PATH, tags=["trials"])
 
 
-@router.post("", operation_id="post_trials", response_model=TrialsPostedPublic, openapi_extra=_BODY)
-async def post_trials(student_id: StudentId, request: Request, caller: CallerDep) -> Response:
+async def post_trials(request: Request) -> Response:
     """Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
     another body is 409, and nothing of the batch is written). Answers with the assignment in force after them;
     `decision_pending` when the teacher had not decided within the server's wait budget (then
     GET .../assignment?wait=S picks the decision up)."""
-    # The busiest route: the body is parsed and validated in one step (pydantic's JSON parser), not as FastAPI's
-    # body parameter would (json.loads, then validation of the Python objects).
+    student_id = check_student_id(request.path_params["student_id"])
+    reject_unknown_query(request)
+    caller = caller_of(request)
+    # Parsed and validated in one step by pydantic's JSON parser.
     try:
         batch = TrialBatch.model_validate_json(await request.body())
     except ValidationError as exc:
@@ -36,6 +48,32 @@ async def post_trials(student_id: StudentId, request: Request, caller: CallerDep
     posted = await caller.service.post_trials(caller.tenant_id, student_id, [t.record() for t in batch.trials],
                                               batch.block_end)
     return json_response(TrialsPostedPublic.of(posted))
+
+
+class _NamedRoute(Route):
+    """A Starlette route that puts itself in the scope, as FastAPI's router does for its own routes only: the
+    metrics (and 405's Allow) read the route template from there."""
+
+    async def handle(self, scope, receive, send) -> None:
+        scope["route"] = self
+        await super().handle(scope, receive, send)
+
+
+POST_TRIALS = _NamedRoute(PATH, post_trials, methods=["POST"], name="post_trials")
+
+#: The route's operation in the OpenAPI document (``openapi.build`` adds it; its schemas are components).
+OPERATION: dict[str, Any] = {
+    "tags": ["trials"], "summary": "Post Trials", "description": inspect.cleandoc(post_trials.__doc__ or ""),
+    "operationId": "post_trials",
+    "parameters": [{"name": "student_id", "in": "path", "required": True,
+                    "schema": {"type": "string", "pattern": ID_PATTERN, "title": "Student Id",
+                               "description": f"the client's id of the student: {ID_DESCRIPTION}"},
+                    "description": f"the client's id of the student: {ID_DESCRIPTION}"}],
+    "requestBody": {"required": True,
+                    "content": {"application/json": {"schema": {"$ref": "#/components/schemas/TrialBatch"}}}},
+    "responses": {"200": {"description": "Successful Response", "content": {"application/json": {
+        "schema": {"$ref": "#/components/schemas/TrialsPostedPublic"}}}}},
+}
 
 
 @router.get("", operation_id="list_trials", response_model=TrialList,
