@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from ..store import Store
 from .engines import Engines
+from .heads import HeadCache
 from .settle import Settler
 
 
@@ -29,4 +30,5 @@ class ServiceCore:
     options: ServiceOptions
     engines: Engines
     settler: Settler
+    heads: HeadCache
     wait_s: float

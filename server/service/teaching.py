@@ -40,6 +40,7 @@ from ..teaching.engine import (
 from .base import ServiceOptions
 from .compute import ComputePool
 from .engines import Engines
+from .heads import HeadCache
 from .replay import Replay
 from .settle import Settler, Step, count_decisions
 from .trials import ATTEMPTS, PostTrials
@@ -56,6 +57,7 @@ class TeachingService(PostTrials, Replay):
         self.pool = ComputePool(options.compute_threads, options.tenant_compute_threads, options.compute_nice)
         self.engines = Engines(store, self.pool)
         self.settler = Settler(store, self.engines)
+        self.heads = HeadCache()
 
     async def close(self) -> None:
         await self.settler.close()
@@ -154,6 +156,7 @@ class TeachingService(PostTrials, Replay):
                 return assignment_of(state)
             step = Step(verdicts=[], decisions=[decision], state=new_state)
             at = await self.store.write_async(self.store.commit_tx(head, step, request_id))
+            self.heads.drop(tenant_id, student_id)
             if at is not None:
                 count_decisions(step)
                 self.settler.changed(head.pk)

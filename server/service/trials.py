@@ -1,6 +1,7 @@
 """The trial post, the use case that carries nearly all the load (a part of ``TeachingService``).
 
-1. Read the student's head and which of the batch's ids are stored (no lock).
+1. Read the student's head and which of the batch's ids are stored (no lock),
+   unless this process stored that head last (``HeadCache``).
 2. If no trial awaits the teacher, the engine works over the new trials from
    that head: here when it is cheap, in the ``ComputePool`` otherwise. If it
    finishes within the wait budget, the trials, their verdicts, the decisions
@@ -28,7 +29,7 @@ from dataclasses import dataclass, replace
 from datetime import datetime
 
 from .. import metrics
-from ..store import Conflict, Head, InvalidInput, NewTrial, Step, new_trials
+from ..store import AlreadyStored, Conflict, Head, InvalidInput, NewTrial, Step, new_trials
 from ..teaching.engine import DecisionRecord, Engine, StateError, TrialObservation, assignment_of
 from .base import ServiceCore
 from .settle import Hint, count_decisions, step_of
@@ -58,36 +59,50 @@ class PostTrials(ServiceCore):
         batch = checked_batch(trials)
         deadline = time.monotonic() + self.wait_s
         ids = [t.trial_id for t, _ in batch]
+        cached = self.heads.get(tenant_id, student_id)
         work: asyncio.Future | None = None
-        head = await self.store.head(tenant_id, student_id, ids)
-        if head.archived:
-            raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
-        engine = await self.engines.get(head.config_sha256, head.pk)
-        resolved = resolve_levels(engine, batch)
-        fresh = new_trials(resolved, head.known)
-        if not fresh:
-            return self._repeats(head, len(trials))
-        if head.settled:
-            state = json.loads(head.state)
+        while True:
+            if cached is not None:  # the head this process stored last: its version is checked on writing
+                head, state = cached
+            else:
+                head = await self.store.head(tenant_id, student_id, ids)
+                state = json.loads(head.state)
+            if head.archived:
+                raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
+            engine = await self.engines.get(head.config_sha256, head.pk)
+            resolved = resolve_levels(engine, batch)
+            fresh = new_trials(resolved, head.known)
+            if not fresh:
+                return self._repeats(head, len(trials))
+            if not head.settled:
+                break
             work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), engine.observe, state,
                                     observations_of(fresh, block_end))
             try:
                 observed = await asyncio.wait_for(asyncio.shield(work), max(0.0, deadline - time.monotonic()))
             except TimeoutError:
-                pass  # the work goes on; the trials are made durable below
+                break  # the work goes on; the trials are made durable below
             except StateError as exc:
                 raise Conflict(str(exc), code="state-format") from None
             except ValueError as exc:
                 raise InvalidInput(str(exc)) from None
-            else:
-                step = step_of(observed)
+            step = step_of(observed)
+            try:
                 at = await self.store.append_commit(head, fresh, block_end, step)
-                if at is not None:
-                    self.settler.changed(head.pk)
-                    return self._applied(step, at, len(fresh), len(trials))
+            except AlreadyStored:  # a trial id the cached head did not know of: read the head and its ids
+                at = None
+            if at is not None:
+                self.heads.stored(tenant_id, student_id, head, step.state, head.appended + len(fresh))
+                self.settler.changed(head.pk)
+                return self._applied(step, at, len(fresh), len(trials))
+            self.heads.drop(tenant_id, student_id)
+            work = None
+            if cached is None:
                 # The head moved (another post, an override): store the trials in turn, then judge them.
                 metrics.child(metrics.SNAPSHOT_CONFLICTS, "post").inc()
-                work = None
+                break
+            cached = None
+        self.heads.drop(tenant_id, student_id)
         return await self._durable_first(tenant_id, student_id, resolved, block_end, len(trials), deadline,
                                          head, work)
 

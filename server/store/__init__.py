@@ -5,7 +5,7 @@
 """
 
 from .database import DatabaseOptions, display_url, normalise_url
-from .errors import Conflict, InvalidInput, NotFound, SchemaMismatch, StoreError, Unavailable
+from .errors import AlreadyStored, Conflict, InvalidInput, NotFound, SchemaMismatch, StoreError, Unavailable
 from .records import (
     Appended,
     CreatedKey,
@@ -25,6 +25,7 @@ from .transcript import new_trials
 
 __all__ = [
     "MAX_PAGE",
+    "AlreadyStored",
     "Appended",
     "Conflict",
     "CreatedKey",

@@ -73,6 +73,11 @@ class StoreCore:
             if exc.connection_invalidated:
                 raise Unavailable("the database connection was lost; nothing was written: retry") from exc
             raise
+        except self.db.dbapi.DataError as exc:  # the same, from a statement run on the driver itself (``direct``)
+            raise InvalidInput(f"a value is out of range for the database: {str(exc).splitlines()[0]}") from exc
+        except (self.db.dbapi.OperationalError, self.db.dbapi.InterfaceError) as exc:
+            log.warning("database unavailable", extra={"error": str(exc).splitlines()[0]})
+            raise Unavailable("the database is busy or unreachable; nothing was written: retry shortly") from exc
 
     # -- schema -----------------------------------------------------------------------
     def check_schema(self) -> str:

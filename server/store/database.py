@@ -90,6 +90,12 @@ class Database:
                                         pool_pre_ping=True)
 
     @property
+    def dbapi(self) -> Any:
+        """The driver's DB-API module (its exception classes: statements run on the driver directly raise
+        them rather than SQLAlchemy's)."""
+        return self.engine.dialect.loaded_dbapi
+
+    @property
     def locks_rows(self) -> bool:
         """True where ``FOR UPDATE`` locks rows (PostgreSQL); SQLite locks the database instead."""
         return self.dialect == "postgresql"

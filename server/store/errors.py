@@ -29,6 +29,13 @@ class Conflict(StoreError):
     code = "conflict"
 
 
+class AlreadyStored(Conflict):
+    """A write that assumed its trials new met one already stored (the database's unique key); nothing was
+    written. The caller reads which are stored, and acknowledges those as repeats."""
+
+    code = "trial-already-stored"
+
+
 class InvalidInput(StoreError):
     """Well-formed but impossible for this student (a level beyond its curriculum, a bad teacher parameter)."""
 

@@ -27,7 +27,7 @@ from .. import metrics
 from ..teaching.engine import DecisionRecord
 from . import direct
 from .core import StoreCore, not_found
-from .errors import Conflict, InvalidInput
+from .errors import AlreadyStored, Conflict, InvalidInput
 from .prepared import driver
 from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
 from .statements import DECISION_COLUMNS, SELECT_BACKLOG, TRIAL_COLUMNS, D, T
@@ -84,18 +84,25 @@ class Transcript(StoreCore):
     # -- writes -------------------------------------------------------------------------
     async def append_commit(self, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool, step: Step
                             ) -> datetime | None:
-        """``append_commit_tx``, run: on PostgreSQL as one statement (``direct.APPEND_COMMIT``)."""
-        if self.dialect != "postgresql":
-            return await self.write_async(self.append_commit_tx(head, trials, block_end, step))
-        at = now()
-        params = direct.append_commit_params(head.pk, head.version, head.appended, trials, block_end, step.verdicts,
-                                               step.decisions, step.state, dump_state(step.state), at)
+        """``append_commit_tx``, run: on PostgreSQL as one statement (``direct.APPEND_COMMIT``).
 
-        def run() -> datetime | None:
-            with self.guard(), self.db.autocommit() as raw:
-                written = raw.execute(direct.APPEND_COMMIT, params, prepare=True).fetchone()[0]
-            return at if written else None
-        return await anyio.to_thread.run_sync(run)
+        ``AlreadyStored`` (nothing written) when one of the trials' ids is stored already: the head's ``known``
+        was not read (a cached head), so the database's unique key is what tells.
+        """
+        try:
+            if self.dialect != "postgresql":
+                return await self.write_async(self.append_commit_tx(head, trials, block_end, step))
+            at = now()
+            params = direct.append_commit_params(head.pk, head.version, head.appended, trials, block_end,
+                                                 step.verdicts, step.decisions, step.state, dump_state(step.state), at)
+
+            def run() -> datetime | None:
+                with self.guard(), self.db.autocommit() as raw:
+                    written = raw.execute(direct.APPEND_COMMIT, params, prepare=True).fetchone()[0]
+                return at if written else None
+            return await anyio.to_thread.run_sync(run)
+        except self.db.dbapi.IntegrityError:
+            raise AlreadyStored("a trial id of the batch is stored already") from None
 
     def append_commit_tx(self, head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: bool,
                          step: Step) -> Tx[datetime | None]:

@@ -1,0 +1,55 @@
+"""``HeadCache``: the head this process last stored for each student, so its next post need not read it.
+
+Nearly every post of a student follows the previous one on the same worker,
+so the head it would read (snapshot, version, transcript length) is the one
+this process just wrote. A cached head is never trusted: the write it leads
+to is conditional on its version and transcript length, and a trial id it
+does not know of is refused by the database's unique key; either way the post
+drops the entry and reads the head (``post_trials``). Bounded; least recently
+used first out.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import OrderedDict
+from threading import Lock
+from typing import Any
+
+from ..store import Head
+from ..store.transcript import dump_state
+
+SIZE = 4096
+
+
+class HeadCache:
+    def __init__(self, size: int = SIZE):
+        self.size = size
+        self._heads: OrderedDict[tuple[int, str], tuple[Head, dict[str, Any]]] = OrderedDict()
+        self._lock = Lock()
+
+    def get(self, tenant_id: int, student_id: str) -> tuple[Head, dict[str, Any]] | None:
+        """(head, its engine state parsed), or None."""
+        with self._lock:
+            found = self._heads.get((tenant_id, student_id))
+            if found is not None:
+                self._heads.move_to_end((tenant_id, student_id))
+            return found
+
+    def stored(self, tenant_id: int, student_id: str, head: Head, state: dict[str, Any], appended: int) -> None:
+        """``state`` was just stored over ``head`` (transcript now ``appended`` long, nothing awaiting)."""
+        new = Head(pk=head.pk, config_sha256=head.config_sha256, archived=False, version=head.version + 1,
+                   state=dump_state(state), judged=appended, appended=appended)
+        with self._lock:
+            self._heads[(tenant_id, student_id)] = (new, state)
+            self._heads.move_to_end((tenant_id, student_id))
+            while len(self._heads) > self.size:
+                self._heads.popitem(last=False)
+
+    def put(self, tenant_id: int, student_id: str, head: Head) -> None:
+        with self._lock:
+            self._heads[(tenant_id, student_id)] = (head, json.loads(head.state))
+
+    def drop(self, tenant_id: int, student_id: str) -> None:
+        with self._lock:
+            self._heads.pop((tenant_id, student_id), None)
