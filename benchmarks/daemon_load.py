@@ -1,16 +1,15 @@
-"""Load benchmark of ``teachd serve`` (issue 4, Must show 3). Loopback only; bounded in time.
+"""Load benchmark of ``teachd serve`` (issue 4, Must show 3; issue 11, Must show 2 and 3). Loopback only; bounded.
 
     .venv/bin/python -m benchmarks.daemon_load                       # SQLite and the bare endpoint
     .venv/bin/python -m benchmarks.daemon_load --postgres postgresql+psycopg://postgres@127.0.0.1:5432/test
 
-Targets, each one uvicorn worker pinned to CPU 0:
+Targets, pinned to CPU 0:
 
-* ``bare``: a FastAPI POST that parses the same body (``benchmarks.bare_app``) and answers a constant;
-* ``sqlite``: teachd on a fresh SQLite file (the default settings);
-* ``postgres``: teachd on a fresh schema of the given PostgreSQL database (when ``--postgres`` is given);
-* ``sqlite-route`` (with ``--route``): the ``sqlite`` server again, but each request sent as
-  ``application/vnd.teachd+json``, which ``server.api.hot.HotTrials`` leaves to FastAPI's route: what the
-  same daemon serves without its hot path.
+* ``bare``: a FastAPI POST that parses the same body (``benchmarks.bare_app``) and answers a constant
+  (one uvicorn worker);
+* ``sqlite``: teachd on a fresh SQLite file (the default settings, one worker);
+* ``postgres``: teachd on a fresh schema of the given PostgreSQL database (when ``--postgres`` is given),
+  with ``--postgres-workers`` worker processes (default 2; the PostgreSQL server itself is not pinned).
 
 The load generator (``benchmarks.loadgen``: closed loop, one keep-alive connection and one student per
 client, one trial per request, Adaptive teacher) runs in this process, pinned to CPU 1. For each number
@@ -31,7 +30,6 @@ import subprocess
 import sys
 import tempfile
 import uuid
-from dataclasses import replace
 from pathlib import Path
 
 import httpx
@@ -110,8 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--postgres", default=os.environ.get("TEACHD_BENCH_POSTGRES_URL"),
                    help="a PostgreSQL database to benchmark on (a fresh schema is made and dropped)")
-    p.add_argument("--route", action="store_true",
-                   help="also measure the SQLite server through FastAPI's route (target sqlite-route)")
+    p.add_argument("--postgres-workers", type=int, default=2,
+                   help="worker processes of the PostgreSQL target (teachd serve --workers)")
     p.add_argument("--out", default="results/daemon_load.json")
     args = p.parse_args(argv)
     if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > CLIENT_CPU:
@@ -123,12 +121,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         targets.append(start_bare(workdir))
         targets.append(start_teachd("sqlite", f"sqlite:///{workdir / 'bench.db'}", workdir, env))
-        if args.route:  # the same process and database, another media type: no second server to compete
-            targets.append(replace(targets[-1], name="sqlite-route", cleanup=[],
-                                   content_type="application/vnd.teachd+json"))
         if args.postgres:
             url, drop = postgres_schema(args.postgres)
-            targets.append(start_teachd("postgres", url, workdir, env, cleanup=[drop]))
+            targets.append(start_teachd("postgres", url, workdir, env, cleanup=[drop],
+                                        extra_args=["--workers", str(args.postgres_workers)]))
         results = {c: measure(targets, c, args.seconds, args.rounds) for c in args.clients}
     finally:
         for t in targets:

@@ -11,13 +11,11 @@ used first out.
 
 from __future__ import annotations
 
-import json
 from collections import OrderedDict
 from threading import Lock
 from typing import Any
 
-from ..store import Head
-from ..store.transcript import dump_state
+from ..store import Head, Step
 
 SIZE = 4096
 
@@ -36,19 +34,15 @@ class HeadCache:
                 self._heads.move_to_end((tenant_id, student_id))
             return found
 
-    def stored(self, tenant_id: int, student_id: str, head: Head, state: dict[str, Any], appended: int) -> None:
-        """``state`` was just stored over ``head`` (transcript now ``appended`` long, nothing awaiting)."""
+    def stored(self, tenant_id: int, student_id: str, head: Head, step: Step, appended: int) -> None:
+        """``step`` was just stored over ``head`` (transcript now ``appended`` long, nothing awaiting)."""
         new = Head(pk=head.pk, config_sha256=head.config_sha256, archived=False, version=head.version + 1,
-                   state=dump_state(state), judged=appended, appended=appended)
+                   state=step.state_text, judged=appended, appended=appended)
         with self._lock:
-            self._heads[(tenant_id, student_id)] = (new, state)
+            self._heads[(tenant_id, student_id)] = (new, step.state)
             self._heads.move_to_end((tenant_id, student_id))
             while len(self._heads) > self.size:
                 self._heads.popitem(last=False)
-
-    def put(self, tenant_id: int, student_id: str, head: Head) -> None:
-        with self._lock:
-            self._heads[(tenant_id, student_id)] = (head, json.loads(head.state))
 
     def drop(self, tenant_id: int, student_id: str) -> None:
         with self._lock:

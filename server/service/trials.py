@@ -78,8 +78,9 @@ class PostTrials(ServiceCore):
                 break
             work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), engine.observe, state,
                                     observations_of(fresh, block_end))
-            try:
-                observed = await asyncio.wait_for(asyncio.shield(work), max(0.0, deadline - time.monotonic()))
+            try:  # (work done here already needs no timer)
+                observed = work.result() if work.done() else await asyncio.wait_for(
+                    asyncio.shield(work), max(0.0, deadline - time.monotonic()))
             except TimeoutError:
                 break  # the work goes on; the trials are made durable below
             except StateError as exc:
@@ -92,7 +93,7 @@ class PostTrials(ServiceCore):
             except AlreadyStored:  # a trial id the cached head did not know of: read the head and its ids
                 at = None
             if at is not None:
-                self.heads.stored(tenant_id, student_id, head, step.state, head.appended + len(fresh))
+                self.heads.stored(tenant_id, student_id, head, step, head.appended + len(fresh))
                 self.settler.changed(head.pk)
                 return self._applied(step, at, len(fresh), len(trials))
             self.heads.drop(tenant_id, student_id)

@@ -10,6 +10,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from datetime import datetime
+from functools import cached_property
 from typing import Any, Generic, TypeVar
 
 from ..teaching.engine import DecisionRecord
@@ -152,6 +153,11 @@ class Step:
     verdicts: list[tuple[str, int]]  # (verdict, assigned level)
     decisions: list[DecisionRecord]
     state: dict[str, Any]
+
+    @cached_property
+    def state_text(self) -> str:
+        """The state as stored: JSON text, byte for byte what replay compares (made once, however many use it)."""
+        return json.dumps(self.state, separators=(",", ":"))
 
 
 @dataclass(frozen=True)

@@ -94,7 +94,7 @@ class Transcript(StoreCore):
                 return await self.write_async(self.append_commit_tx(head, trials, block_end, step))
             at = now()
             params = direct.append_commit_params(head.pk, head.version, head.appended, trials, block_end,
-                                                 step.verdicts, step.decisions, step.state, dump_state(step.state), at)
+                                                 step.verdicts, step.decisions, step.state, step.state_text, at)
 
             def run() -> datetime | None:
                 with self.guard(), self.db.autocommit() as raw:
@@ -111,7 +111,7 @@ class Transcript(StoreCore):
         def tx(conn: Connection) -> datetime | None:
             at = now()
             appended = head.appended + len(trials)
-            if not self._write_snapshot(conn, head, step.state, at, appended):
+            if not self._write_snapshot(conn, head, step, at, appended):
                 return None
             self.sql.insert_trial.executemany(conn, _trial_rows(head, trials, block_end, step.verdicts, at))
             self._insert_decisions(conn, head.pk, step.decisions, at)
@@ -148,7 +148,7 @@ class Transcript(StoreCore):
         read."""
         def tx(conn: Connection) -> datetime | None:
             at = now()
-            if not self._write_snapshot(conn, head, step.state, at):
+            if not self._write_snapshot(conn, head, step, at):
                 return None
             if step.verdicts:
                 self.sql.update_verdict.executemany(conn, [
@@ -158,9 +158,10 @@ class Transcript(StoreCore):
             return at
         return tx
 
-    def _write_snapshot(self, conn: Connection, head: Head, state: dict[str, Any], at: datetime,
+    def _write_snapshot(self, conn: Connection, head: Head, step: Step, at: datetime,
                         appended: int | None = None) -> bool:
-        values = {"pk": head.pk, "expected": head.version, "version": head.version + 1, "state": dump_state(state),
+        state = step.state
+        values = {"pk": head.pk, "expected": head.version, "version": head.version + 1, "state": step.state_text,
                   "level": state["level"], "decision_seq": state["seq"], "trial_count": state["trial_count"],
                   "graduated": state["graduated"], "updated_at": at}
         if appended is None:
