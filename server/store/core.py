@@ -15,6 +15,7 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 from . import migrate
 from .database import DEFAULT_OPTIONS, Database, DatabaseOptions
 from .errors import InvalidInput, NotFound, StoreError, Unavailable
+from .pgasync import AsyncStatements
 from .statements import SELECT_STUDENT, Statements
 from .writer import Tx, writer_for
 
@@ -29,12 +30,16 @@ class StoreCore:
         self.db = Database(url, options)
         self.writer = writer_for(self.db)
         self.sql = Statements(self.db.engine.dialect, self.db.locks_rows)
+        #: PostgreSQL: the trial post's statements, on the event loop.
+        self.pg = AsyncStatements(self.db.url) if self.dialect == "postgresql" else None
 
     @property
     def dialect(self) -> str:
         return self.db.dialect
 
     def close(self) -> None:
+        if self.pg is not None:
+            self.pg.close()
         self.writer.close()
         self.db.dispose()
 

@@ -20,7 +20,6 @@ from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
-import anyio.to_thread
 from sqlalchemy import Connection, select
 
 from .. import metrics
@@ -45,17 +44,15 @@ class Transcript(StoreCore):
         """The student's head, and which of ``trial_ids`` are stored already, in one statement (``direct``).
 
         No lock is taken: a decision computed from the head is stored only if the head has not moved
-        (``append_commit``, ``commit_tx``). PostgreSQL: on a pool thread, in autocommit. SQLite: on the
+        (``append_commit``, ``commit_tx``). PostgreSQL: on the event loop (``pgasync``). SQLite: on the
         writer's connection, between its writes. A separate reading connection would find its page cache
         dropped after every write (WAL readers drop it whenever the database changed): 87 us a read instead
         of 29 (measured here), where the writer's cache is always warm.
         """
-        if self.dialect == "postgresql":
-            def read() -> Any:
-                with self.guard(), self.db.autocommit() as raw:
-                    return raw.execute(direct.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
-                                                     "ids": list(trial_ids)}, prepare=True).fetchone()
-            found = await anyio.to_thread.run_sync(read)
+        if self.pg is not None:
+            with self.guard():
+                found = await self.pg.fetchone(direct.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
+                                                             "ids": list(trial_ids)})
             known = found[7] if found is not None else None
         else:
             found = await self.write_async(lambda conn: driver(conn).execute(
@@ -90,17 +87,14 @@ class Transcript(StoreCore):
         was not read (a cached head), so the database's unique key is what tells.
         """
         try:
-            if self.dialect != "postgresql":
+            if self.pg is None:
                 return await self.write_async(self.append_commit_tx(head, trials, block_end, step))
             at = now()
             params = direct.append_commit_params(head.pk, head.version, head.appended, trials, block_end,
                                                  step.verdicts, step.decisions, step.state, step.state_text, at)
-
-            def run() -> datetime | None:
-                with self.guard(), self.db.autocommit() as raw:
-                    written = raw.execute(direct.APPEND_COMMIT, params, prepare=True).fetchone()[0]
-                return at if written else None
-            return await anyio.to_thread.run_sync(run)
+            with self.guard():
+                found = await self.pg.fetchone(direct.APPEND_COMMIT, params)
+            return at if found is not None and found[0] else None
         except self.db.dbapi.IntegrityError:
             raise AlreadyStored("a trial id of the batch is stored already") from None
 
