@@ -11,11 +11,14 @@ expensive work to this pool:
 * **Below request handling.** Each thread lowers its own CPU priority (Linux
   nice +10 per thread), so on a busy machine the event loop, which answers
   every request, is scheduled first; the pool takes what it leaves.
-* **Fair across tenants.** Jobs queue per tenant and the threads take tenants
-  in turn, so a tenant with a thousand jobs queued delays another tenant's
-  job by at most the jobs already running; ``per_tenant`` caps the threads one
-  tenant may hold at once (default: all of them, so a lone tenant gets every
-  core).
+* **Cheap work first.** A job expected to take under ``QUICK_S`` of CPU (an
+  Adaptive decision over a large batch, say) waits in a queue of its own that
+  the threads serve before any planning: it never queues behind POMCP.
+* **Fair across tenants.** Other jobs queue per tenant and the threads take
+  tenants in turn, so a tenant with a thousand jobs queued delays another
+  tenant's job by at most the jobs already running; ``per_tenant`` caps the
+  threads one tenant may hold at once (default: all of them, so a lone tenant
+  gets every core).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 NICE = 10
+QUICK_S = 0.005
 
 
 class ComputePool:
@@ -40,18 +44,24 @@ class ComputePool:
         self._cond = threading.Condition()
         self._queues: dict[Any, deque] = {}
         self._turns: deque = deque()  # tenants with jobs queued, in turn
+        self._quick: deque = deque()  # (tenant, job) expected to be cheap: served first
         self._running: dict[Any, int] = {}
         self._closed = False
         self._threads: list[threading.Thread] = []
 
-    def submit(self, tenant: Any, fn: Callable[..., Any], *args: Any) -> Future:
-        """Run ``fn(*args)`` on a pool thread in ``tenant``'s turn; the future holds its result."""
+    def submit(self, tenant: Any, fn: Callable[..., Any], *args: Any, cost: float | None = None) -> Future:
+        """Run ``fn(*args)`` on a pool thread in ``tenant``'s turn (``cost``: the CPU seconds expected, if
+        known; under ``QUICK_S``, ahead of every turn); the future holds its result."""
         future: Future = Future()
         with self._cond:
             if self._closed:
                 raise RuntimeError("the compute pool is closed")
             if not self._threads:
                 self._start()
+            if cost is not None and cost < QUICK_S:
+                self._quick.append((tenant, (future, fn, args)))
+                self._cond.notify()
+                return future
             queue = self._queues.get(tenant)
             if queue is None:
                 queue = self._queues[tenant] = deque()
@@ -62,7 +72,7 @@ class ComputePool:
 
     def queued(self) -> int:
         with self._cond:
-            return sum(len(q) for q in self._queues.values())
+            return len(self._quick) + sum(len(q) for q in self._queues.values())
 
     def close(self) -> None:
         with self._cond:
@@ -78,7 +88,11 @@ class ComputePool:
             self._threads.append(t)
 
     def _next(self):
-        """The next job (the caller holds the lock): the first tenant in turn below its cap."""
+        """The next job (the caller holds the lock): a quick one, else the first tenant in turn below its cap."""
+        if self._quick:
+            tenant, job = self._quick.popleft()
+            self._running[tenant] = self._running.get(tenant, 0) + 1
+            return tenant, job
         for _ in range(len(self._turns)):
             tenant = self._turns.popleft()
             queue = self._queues[tenant]

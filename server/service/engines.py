@@ -3,9 +3,11 @@
 An ``Engine`` holds no student state, only a config and the teacher built
 from it, so one per config hash serves every student with that config, on
 every thread. ``Engines`` also keeps, per config, a moving average of the
-seconds one trial's work takes: work expected to finish within
-``INLINE_S`` runs where it is asked for (a pool hand-off costs more than an
-Adaptive decision), anything else in the ``ComputePool``.
+CPU seconds one trial's work takes (the computing thread's own CPU time: wall
+time would count the waits of a busy machine as cost): work expected to
+finish within ``INLINE_S`` runs where it is asked for (a pool hand-off costs
+more than an Adaptive decision); anything else goes to the ``ComputePool``,
+with its expected cost, so that cheap work overtakes planning there.
 """
 
 from __future__ import annotations
@@ -75,14 +77,16 @@ class Engines:
             except Exception as exc:  # noqa: BLE001 - the caller awaits it like the pool's
                 future.set_exception(exc)
             return future
-        return asyncio.wrap_future(self.pool.submit(tenant, self._timed, engine, sha, trials, fn, *args))
+        expected = None if cost is None else cost * max(trials, 1)
+        return asyncio.wrap_future(self.pool.submit(tenant, self._timed, engine, sha, trials, fn, *args,
+                                                    cost=expected))
 
     def _timed(self, engine: Engine, sha: str, trials: int, fn: Callable[..., R], *args: Any) -> R:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         result = fn(*args)
-        seconds = time.perf_counter() - t0
-        metrics.child(metrics.ENGINE_SECONDS, engine.config.teacher.name).observe(seconds)
-        per_trial = seconds / max(trials, 1)
+        cpu = time.thread_time() - c0
+        metrics.child(metrics.ENGINE_SECONDS, engine.config.teacher.name).observe(time.perf_counter() - t0)
+        per_trial = cpu / max(trials, 1)
         previous = self._cost.get(sha)
         self._cost[sha] = per_trial if previous is None else previous + _ALPHA * (per_trial - previous)
         return result
