@@ -29,7 +29,7 @@ from typing import Any
 
 from .. import metrics
 from ..store import Head, Step, Store
-from ..teaching.engine import Observed, TrialObservation
+from ..teaching.engine import Engine, Observed, TrialObservation
 from .engines import Engines
 
 log = logging.getLogger(__name__)
@@ -49,6 +49,16 @@ class Hint:
 def step_of(observed: Observed) -> Step:
     return Step(verdicts=[(v.verdict, v.assigned_level) for v in observed.verdicts],
                 decisions=list(observed.decisions), state=observed.state)
+
+
+def judge(engine: Engine, state: dict[str, Any] | str, observations: list[TrialObservation]) -> Step:
+    """The engine's work over trials, as what is stored. Everything that costs in proportion to the state's
+    size (a planner's belief: tens of kB) happens here, in the computing thread: parsing the stored state,
+    and making the new one's JSON text; not on the event loop or in the SQLite writer, which every other
+    request waits on."""
+    step = step_of(engine.observe(json.loads(state) if isinstance(state, str) else state, observations))
+    _ = step.state_text
+    return step
 
 
 class Settler:
@@ -100,18 +110,17 @@ class Settler:
             head = await self.store.read_async(self.store.head_of, pk)
             if head.settled:
                 return head
-            work: asyncio.Future[Observed]
+            work: asyncio.Future[Step]
             if hint is not None and hint.head.version == head.version and hint.head.judged == head.judged:
                 work, hint = hint.work, None
             else:
                 hint = None
                 trials = await self.store.read_async(self.store.backlog, pk, head.judged, CHUNK)
                 engine = await self.engines.get(head.config_sha256, pk)
-                state: dict[str, Any] = json.loads(head.state)
                 observations = [TrialObservation(t.level, t.outcome, block_end=t.block_end) for t in trials]
-                work = self.engines.run(tenant_id, engine, head.config_sha256, len(observations), engine.observe,
-                                        state, observations)
-            step = step_of(await work)
+                work = self.engines.run(tenant_id, engine, head.config_sha256, len(observations), judge, engine,
+                                        head.state, observations)
+            step = await work
             if await self.store.write_async(self.store.commit_tx(head, step)) is not None:
                 count_decisions(step)
                 self.changed(pk)

@@ -27,12 +27,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime
+from typing import Any
 
 from .. import metrics
 from ..store import AlreadyStored, Conflict, Head, InvalidInput, NewTrial, Step, new_trials
 from ..teaching.engine import DecisionRecord, Engine, StateError, TrialObservation, assignment_of
 from .base import ServiceCore
-from .settle import Hint, count_decisions, step_of
+from .settle import Hint, count_decisions, judge
 
 ATTEMPTS = 8  # reads of a head that keeps moving before a decision at the transcript's end is answered 503
 
@@ -61,12 +62,13 @@ class PostTrials(ServiceCore):
         ids = [t.trial_id for t, _ in batch]
         cached = self.heads.get(tenant_id, student_id)
         work: asyncio.Future | None = None
+        state: dict[str, Any] | str
         while True:
             if cached is not None:  # the head this process stored last: its version is checked on writing
                 head, state = cached
             else:
                 head = await self.store.head(tenant_id, student_id, ids)
-                state = json.loads(head.state)
+                state = head.state  # parsed by the work (judge), off the event loop
             if head.archived:
                 raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
             engine = await self.engines.get(head.config_sha256, head.pk)
@@ -76,10 +78,10 @@ class PostTrials(ServiceCore):
                 return self._repeats(head, len(trials))
             if not head.settled:
                 break
-            work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), engine.observe, state,
+            work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), judge, engine, state,
                                     observations_of(fresh, block_end))
             try:  # (work done here already needs no timer)
-                observed = work.result() if work.done() else await asyncio.wait_for(
+                step = work.result() if work.done() else await asyncio.wait_for(
                     asyncio.shield(work), max(0.0, deadline - time.monotonic()))
             except TimeoutError:
                 break  # the work goes on; the trials are made durable below
@@ -87,7 +89,6 @@ class PostTrials(ServiceCore):
                 raise Conflict(str(exc), code="state-format") from None
             except ValueError as exc:
                 raise InvalidInput(str(exc)) from None
-            step = step_of(observed)
             try:
                 at = await self.store.append_commit(head, fresh, block_end, step)
             except AlreadyStored:  # a trial id the cached head did not know of: read the head and its ids
