@@ -14,8 +14,8 @@ the store's writes run on its writer, teachers in the compute pool.
 from __future__ import annotations
 
 import gc
-import sys
 import logging
+import sys
 from contextlib import asynccontextmanager
 from importlib.metadata import version as _package_version
 
