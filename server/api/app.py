@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import gc
 import logging
-import sys
 from contextlib import asynccontextmanager
 from importlib.metadata import version as _package_version
 
@@ -34,7 +33,6 @@ from .openapi import install_openapi
 from .routers import decisions, health, students, teachers, trials
 
 log = logging.getLogger(__name__)
-SWITCH_INTERVAL_S = 0.001
 
 DEV_BANNER = ("\n" + "!" * 78 + "\n!!  teachd --dev: NO AUTHENTICATION. Every request acts for tenant {tenant!r}.\n"
               "!!  Loopback only; never expose this server. Run without --dev and use `teachd keys`.\n" + "!" * 78)
@@ -67,9 +65,6 @@ async def lifespan(app: FastAPI):
     # every request in flight (the p99 at 64 clients, docs/benchmarks.md "Daemon load").
     gc.collect()
     gc.freeze()
-    # A thread computing a teacher holds the GIL between its compiled kernels (a belief's JSON, say); with
-    # Python's default 5 ms switch interval every request waiting on the event loop would wait that long.
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
     log.info("ready", extra={"db": display_url(store.db.url), "schema_revision": revision, "dev": settings.dev})
     try:
         yield
