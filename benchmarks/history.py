@@ -25,10 +25,8 @@ database (dropped at the end), every student Adaptive on 10 levels with ``decide
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -37,7 +35,7 @@ from pathlib import Path
 
 from . import wire
 from .mixed_load import Client, student_body
-from .servers import Target, bench_env, machine, postgres_schema, start_teachd
+from .servers import Target, bench_env, finish, machine, postgres_schema, start_teachd
 
 LEVELS = 10
 TARGETS = {"history_ratio": 1.2, "students_ratio": 1.2, "ingest_trials_per_s": 10_000}
@@ -251,17 +249,7 @@ def main(argv: list[str] | None = None) -> int:
             if target is not None:
                 target.stop()
             shutil.rmtree(workdir, ignore_errors=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-    doc = {"machine_before": before, "machine_after": machine(), "commit": commit, "args": vars(args),
-           "results": results, "targets": TARGETS}
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(tables(results, args))
-    print(f"\nmachine: {before['cpus']} CPUs ({before['cpu_model']}); commit {commit}; load average before "
-          f"{before['loadavg'][0]:.2f}, after {doc['machine_after']['loadavg'][0]:.2f}"
-          + (f"; raw: {args.out}" if args.out else ""))
+    finish(args.out, before, tables(results, args), args=vars(args), results=results, targets=TARGETS)
     return 0
 
 

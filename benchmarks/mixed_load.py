@@ -39,7 +39,6 @@ import json
 import os
 import random
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -48,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import wire
-from .servers import Target, bench_env, machine, postgres_schema, start_teachd
+from .servers import Target, bench_env, finish, machine, postgres_schema, start_teachd
 
 TARGETS = {"p99_ratio": 2.0, "throughput_ratio": 0.8, "pomcp_speedup": 1.7}
 
@@ -374,17 +373,8 @@ def main(argv: list[str] | None = None) -> int:
         result["workers"] = workers
         result["ratios"] = ratios(result, single)
         results[backend] = result
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-    doc = {"machine_before": before, "machine_after": machine(), "commit": commit, "args": vars(args),
-           "single_core": single, "results": results, "targets": TARGETS}
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(tables(results, single))
-    print(f"\nmachine: {before['cpus']} CPUs ({before['cpu_model']}); commit {commit}; load average before "
-          f"{before['loadavg'][0]:.2f}, after {doc['machine_after']['loadavg'][0]:.2f}"
-          + (f"; raw: {args.out}" if args.out else ""))
+    finish(args.out, before, tables(results, single), args=vars(args), single_core=single, results=results,
+           targets=TARGETS)
     return 0
 
 

@@ -7,6 +7,7 @@ drops again.
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import subprocess
@@ -94,6 +95,22 @@ def teachd_run(args: list[str], env: dict) -> str:
     if done.returncode != 0:
         raise RuntimeError(f"teachd {args[0]}: {done.stderr}")
     return done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""
+
+
+def finish(out: str | None, before: dict, table: str, **doc) -> dict:
+    """The end of a benchmark run: the raw results (with the machine before and after, and the commit) to
+    ``out`` if given, the table and the machine line printed."""
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    full = {"machine_before": before, "machine_after": machine(), "commit": commit, **doc}
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(json.dumps(full, indent=2))
+    print(table)
+    print(f"\nmachine: {before['cpus']} CPUs ({before['cpu_model']}); commit {commit}; load average before "
+          f"{before['loadavg'][0]:.2f}, after {full['machine_after']['loadavg'][0]:.2f}"
+          + (f"; raw: {out}" if out else ""))
+    return full
 
 
 def bench_env() -> dict:
