@@ -1,7 +1,7 @@
 """Bearer keys: who a request acts for.
 
 A verified key is trusted for ``key_cache_s`` seconds (default 5) before it is
-checked against the database again, so the hot path costs no query; a revoked
+checked against the database again, so a trial post costs no key query; a revoked
 key therefore stops working within that time on every worker. The cache is
 keyed by a hash of the key, bounded, and holds successes only (a stream of
 bad keys cannot grow it). Concurrent lookups of one key share one query.

@@ -89,7 +89,7 @@ def test_unknown_student_and_route_are_404(http):
 
 
 def test_a_client_gone_mid_body_writes_nothing_and_the_server_goes_on(server, http):
-    """A rig that dies while sending a trial (the hot path has the key cached, so it reads the body itself)."""
+    """A rig that dies while sending a trial (its key is cached, so the body is read at once)."""
     import socket
     from urllib.parse import urlsplit
 
