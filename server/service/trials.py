@@ -106,11 +106,13 @@ class PostTrials(ServiceCore):
             cached = None
         self.heads.drop(tenant_id, student_id)
         return await self._durable_first(tenant_id, student_id, resolved, block_end, len(trials), deadline,
-                                         head, work)
+                                         head, work, len(fresh))
 
     async def _durable_first(self, tenant_id: int, student_id: str,
                              resolved: list[tuple[NewTrial, str]], block_end: bool, sent: int, deadline: float,
-                             read: Head, work: asyncio.Future | None) -> TrialsPosted:
+                             read: Head, work: asyncio.Future | None, computed: int) -> TrialsPosted:
+        """Store the trials, then judge them (``Settler``); ``work``: the engine's work under way over the
+        ``computed`` trials new to ``read``, used when exactly those were stored, right after ``read``."""
         if work is not None:  # its failure, if it fails, is the settle's to report (or nobody's, if unused)
             work.add_done_callback(lambda f: f.cancelled() or f.exception())
         appended = await self.store.write_async(self.store.append_tx(tenant_id, student_id, resolved, block_end))
@@ -120,7 +122,7 @@ class PostTrials(ServiceCore):
         hint = None
         head = appended.head
         if (work is not None and head.settled and head.version == read.version
-                and appended.first_seq == read.appended + 1):
+                and appended.first_seq == read.appended + 1 and appended.count == computed):
             hint = Hint(head=head, count=appended.count, work=work)
         settle = self.settler.settle(tenant_id, head.pk, hint)
         last = appended.first_seq + appended.count - 1

@@ -376,3 +376,42 @@ def test_a_configuration_over_the_compute_budget_is_refused(daemon):
     assert problem["code"] == "over-budget" and "teacher.params.simulations" in problem["detail"]
     assert "200000" in problem["detail"] and "TEACHD_MAX_SIMULATIONS" in problem["detail"]
     assert daemon.client.get("/v1/students/big", headers=daemon.headers()).status_code == 404
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_work_over_a_repeat_is_not_reused_for_the_trials_actually_stored(backend, tmp_path, monkeypatch):
+    """A post from a cached head assumes its trials new; when its slow work outruns the wait budget and one
+    trial turns out stored already, the work (over both) is dropped and the one new trial is judged alone."""
+    slow = threading.Event()
+    real = Engine.observe
+
+    def observe(engine, state, trials, block_end=False):
+        if slow.is_set():
+            time.sleep(0.6)
+        return real(engine, state, trials, block_end)
+    monkeypatch.setattr(Engine, "observe", observe)
+    with database_url(backend, tmp_path) as url:
+        store = Store(url)
+        store.migrate()
+        teaching = SyncTeaching(store)
+        teaching.service.wait_s = 0.2
+        try:
+            from server.store import NewTrial
+            from tests.store.test_contract import config
+
+            tenant = store.ensure_tenant("lab")
+            teaching.create_student(tenant, "rep", config(levels=8, decide_every=2), {})
+            assert teaching.post_trials(tenant, "rep", [NewTrial("a", 1, "success")]).accepted == 1
+            slow.set()
+            posted = teaching.post_trials(tenant, "rep", [NewTrial("a", 1, "success"), NewTrial("b", 1, "success")])
+            assert (posted.accepted, posted.duplicates, posted.decision_pending) == (1, 1, True)
+            slow.clear()
+            decision, pending = teaching.assignment(tenant, "rep", 10)
+            assert not pending and decision.seq == 1 and decision.trial_count == 2
+            assert [t.trial_id for t in store.list_trials(tenant, "rep").items] == ["a", "b"]
+            report = teaching.replay(tenant, "rep")
+            assert report.ok and report.trials == 2, report.mismatches
+        finally:
+            slow.clear()
+            teaching.close()
+            store.close()
