@@ -2,12 +2,16 @@
 
 An ``Engine`` holds no student state, only a config and the teacher built
 from it, so one per config hash serves every student with that config, on
-every thread. ``Engines`` also keeps, per config, a moving average of the
-CPU seconds one trial's work takes (the computing thread's own CPU time: wall
-time would count the waits of a busy machine as cost): work expected to
-finish within ``INLINE_S`` runs where it is asked for (a pool hand-off costs
+every thread. ``Engines`` also keeps, per config, moving averages of the CPU
+seconds (the computing thread's own: wall time would count a busy machine's
+waits as cost) of a trial's work that decides nothing and of a decision. Work
+that cannot cost more than ``INLINE_S`` even if every block it could complete
+decides (``expected_cost``) runs where it is asked for (a pool hand-off costs
 more than an Adaptive decision); anything else goes to the ``ComputePool``,
-with its expected cost, so that cheap work overtakes planning there.
+with its expected cost, so that cheap work overtakes planning there. Counting
+decisions apart matters: a planner whose blocks are long spends nearly nothing
+on most trials, and an average per trial would let its next decision run on
+the event loop.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from ..teaching.engine import Engine, StudentConfig
 from .compute import ComputePool
 
 R = TypeVar("R")
-INLINE_S = 0.0005
+INLINE_S = 0.002  # at most this long a post holds the event loop for its teacher
 _SIZE = 1024
 _ALPHA = 0.2  # weight of the newest sample in the moving average
 
@@ -35,7 +39,9 @@ class Engines:
         self.store = store
         self.pool = pool
         self._engines: OrderedDict[str, Engine] = OrderedDict()
-        self._cost: dict[str, float] = {}  # config hash -> seconds per trial of work
+        # Per config hash, moving averages of CPU seconds: a trial's work that decides nothing, and a decision.
+        self._trial_cost: dict[str, float] = {}
+        self._decision_cost: dict[str, float] = {}
         self._lock = Lock()
 
     def cached(self, sha: str) -> Engine | None:
@@ -65,19 +71,28 @@ class Engines:
                 self._engines.popitem(last=False)
         return engine
 
+    def expected_cost(self, engine: Engine, sha: str, trials: int) -> float | None:
+        """CPU seconds the work over ``trials`` trials may take: every trial's own cost, and as many decisions
+        as the trials could complete (one per ``decide_every``, and one more for a block already part full or
+        ended early), each at the config's cost of a decision. None until both are measured."""
+        trial, decision = self._trial_cost.get(sha), self._decision_cost.get(sha)
+        if trial is None or decision is None:
+            return None
+        decisions = trials // engine.config.decide_every + 1
+        return trial * trials + decision * decisions
+
     def run(self, tenant: Any, engine: Engine, sha: str, trials: int, fn: Callable[..., R], *args: Any
             ) -> asyncio.Future[R]:
-        """``fn(*args)``, work over ``trials`` trials of ``engine``: done already when cheap enough to run here,
-        else running in the pool (its future, for the event loop)."""
-        cost = self._cost.get(sha)
-        if cost is not None and cost * max(trials, 1) <= INLINE_S:
+        """``fn(*args)``, work over ``trials`` trials of ``engine``: done already when it cannot cost more than
+        ``INLINE_S`` (``expected_cost``), else running in the pool (its future, for the event loop)."""
+        expected = self.expected_cost(engine, sha, trials)
+        if expected is not None and expected <= INLINE_S:
             future: asyncio.Future[R] = asyncio.get_running_loop().create_future()
             try:
                 future.set_result(self._timed(engine, sha, trials, fn, *args))
             except Exception as exc:  # noqa: BLE001 - the caller awaits it like the pool's
                 future.set_exception(exc)
             return future
-        expected = None if cost is None else cost * max(trials, 1)
         return asyncio.wrap_future(self.pool.submit(tenant, self._timed, engine, sha, trials, fn, *args,
                                                     cost=expected))
 
@@ -86,7 +101,14 @@ class Engines:
         result = fn(*args)
         cpu = time.thread_time() - c0
         metrics.child(metrics.ENGINE_SECONDS, engine.config.teacher.name).observe(time.perf_counter() - t0)
-        per_trial = cpu / max(trials, 1)
-        previous = self._cost.get(sha)
-        self._cost[sha] = per_trial if previous is None else previous + _ALPHA * (per_trial - previous)
+        decisions = len(getattr(result, "decisions", ()))
+        if decisions:  # a decision's cost, including its trials' (an upper bound: what inlining needs)
+            _average(self._decision_cost, sha, cpu / decisions)
+        else:
+            _average(self._trial_cost, sha, cpu / max(trials, 1))
         return result
+
+
+def _average(costs: dict[str, float], sha: str, sample: float) -> None:
+    previous = costs.get(sha)
+    costs[sha] = sample if previous is None else previous + _ALPHA * (sample - previous)
