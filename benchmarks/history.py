@@ -35,7 +35,7 @@ from pathlib import Path
 
 from . import wire
 from .mixed_load import Client, student_body
-from .servers import Target, bench_env, finish, machine, postgres_schema, start_teachd
+from .servers import Target, finish, machine, start_backend
 
 LEVELS = 10
 TARGETS = {"history_ratio": 1.2, "students_ratio": 1.2, "ingest_trials_per_s": 10_000}
@@ -133,21 +133,6 @@ async def bench_backend(target: Target, args) -> dict:
     return out
 
 
-def start(backend: str, args, workdir: Path) -> Target:
-    env, extra = bench_env(), ["--workers", "1"]
-    if backend == "sqlite":
-        return start_teachd("sqlite", f"sqlite:///{workdir / 'history.db'}", workdir, env, cpu=None,
-                            extra_args=extra)
-    if not args.postgres:
-        raise SystemExit("--backend postgres needs --postgres URL (or TEACHD_BENCH_POSTGRES_URL)")
-    url, drop = postgres_schema(args.postgres)
-    try:
-        return start_teachd("postgres", url, workdir, env, cleanup=[drop], cpu=None, extra_args=extra)
-    except BaseException:
-        drop()
-        raise
-
-
 def _ratio(a: dict, b: dict, key: str) -> float:
     return a[key] / b[key] if b[key] else float("nan")
 
@@ -238,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         workdir = Path(tempfile.mkdtemp(prefix="teachd-history-"))
         target = None
         try:
-            target = start(backend, args, workdir)
+            target = start_backend(backend, args.postgres, 1, workdir, "history.db")
             results[backend] = wire.run(bench_backend(target, args))
         except BaseException:
             if target is not None:

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import wire
-from .servers import Target, bench_env, finish, machine, postgres_schema, start_teachd
+from .servers import Target, finish, machine, start_backend
 
 TARGETS = {"p99_ratio": 2.0, "throughput_ratio": 0.8, "pomcp_speedup": 1.7}
 
@@ -238,21 +238,6 @@ async def run_phase(target: Target, adaptive: list[Client], pomcp: list[Client],
 # ---------------------------------------------------------------------------------------------- one backend
 
 
-def start(backend: str, workers: int, args, workdir: Path) -> Target:
-    env, extra = bench_env(), ["--workers", str(workers)]
-    if backend == "sqlite":
-        return start_teachd("sqlite", f"sqlite:///{workdir / 'mixed.db'}", workdir, env, cpu=None,
-                            extra_args=extra)
-    if not args.postgres:
-        raise SystemExit("--backend postgres needs --postgres URL (or TEACHD_BENCH_POSTGRES_URL)")
-    url, drop = postgres_schema(args.postgres)
-    try:
-        return start_teachd("postgres", url, workdir, env, cleanup=[drop], cpu=None, extra_args=extra)
-    except BaseException:
-        drop()
-        raise
-
-
 async def bench_backend(target: Target, args) -> dict:
     tag = uuid.uuid4().hex[:4]
     adaptive_bodies = {f"ad-{tag}-{i}": student_body("adaptive", {}, args.levels, 3, args.seed + i)
@@ -359,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         workdir = Path(tempfile.mkdtemp(prefix="teachd-mixed-"))
         target = None
         try:
-            target = start(backend, workers, args, workdir)
+            target = start_backend(backend, args.postgres, workers, workdir, "mixed.db")
             result = wire.run(bench_backend(target, args))
         except BaseException:
             if target is not None:

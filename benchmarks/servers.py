@@ -113,6 +113,22 @@ def finish(out: str | None, before: dict, table: str, **doc) -> dict:
     return full
 
 
+def start_backend(backend: str, postgres_url: str | None, workers: int, workdir: Path, db_name: str) -> Target:
+    """``teachd serve --workers N``, not pinned, on a fresh SQLite file (``db_name``) or a fresh schema of the
+    PostgreSQL database at ``postgres_url`` (dropped when the target stops)."""
+    env, extra = bench_env(), ["--workers", str(workers)]
+    if backend == "sqlite":
+        return start_teachd("sqlite", f"sqlite:///{workdir / db_name}", workdir, env, cpu=None, extra_args=extra)
+    if not postgres_url:
+        raise SystemExit("--backend postgres needs --postgres URL (or TEACHD_BENCH_POSTGRES_URL)")
+    url, drop = postgres_schema(postgres_url)
+    try:
+        return start_teachd("postgres", url, workdir, env, cleanup=[drop], cpu=None, extra_args=extra)
+    except BaseException:
+        drop()
+        raise
+
+
 def bench_env() -> dict:
     """This process's environment without the TEACHD_ settings (the servers get only their flags)."""
     return {k: v for k, v in os.environ.items() if not k.startswith("TEACHD_")}
