@@ -8,6 +8,7 @@ from __future__ import annotations
 import threading
 import time
 import warnings
+from contextlib import contextmanager
 
 import pytest
 
@@ -18,9 +19,10 @@ with warnings.catch_warnings():  # Starlette 1.x would rather its TestClient ran
 from server.api.app import create_app
 from server.config import Settings
 from server.service import SyncTeaching
-from server.store import Store, Unavailable
+from server.store import NewTrial, Store, Unavailable
 from server.teaching.engine import Engine
 from tests.store.backends import BACKENDS, database_url
+from tests.store.test_contract import config
 
 STUDENT = {"curriculum": {"kind": "discrete", "levels": 4}, "teacher": {"name": "adaptive"}, "seed": 5}
 
@@ -261,6 +263,21 @@ def test_a_block_end_alone_decides_on_what_is_pending_once_per_id(daemon):
 
 
 # -- decisions off the lock ----------------------------------------------------------------------
+@contextmanager
+def teaching_on(backend: str, tmp_path, wait_s: float):
+    """A migrated store on ``backend``, the use cases over it with this wait budget, and a tenant."""
+    with database_url(backend, tmp_path) as url:
+        store = Store(url)
+        store.migrate()
+        teaching = SyncTeaching(store)
+        teaching.service.wait_s = wait_s
+        try:
+            yield store, teaching, store.ensure_tenant("lab")
+        finally:
+            teaching.close()
+            store.close()
+
+
 class Gate:
     """Makes the engine's first ``observe`` on a student of ``levels`` levels wait until released."""
 
@@ -330,16 +347,8 @@ def test_a_decision_racing_a_newer_trial_is_stored_as_a_serial_replay_gives_it(b
     """While one post's decision computes (no lock held), another post of the same student is stored; every
     trial is kept once, in order, and the decisions are exactly those of a serial replay."""
     gate = Gate(monkeypatch, levels=6)
-    with database_url(backend, tmp_path) as url:
-        store = Store(url)
-        store.migrate()
-        teaching = SyncTeaching(store)
-        teaching.service.wait_s = 30
+    with teaching_on(backend, tmp_path, wait_s=30) as (store, teaching, tenant):
         try:
-            from server.store import NewTrial
-            from tests.store.test_contract import config
-
-            tenant = store.ensure_tenant("lab")
             teaching.create_student(tenant, "race", config(levels=6, decide_every=2), {})
             results = {}
             first = threading.Thread(target=lambda: results.setdefault("first", teaching.post_trials(
@@ -363,8 +372,6 @@ def test_a_decision_racing_a_newer_trial_is_stored_as_a_serial_replay_gives_it(b
             assert report.ok and report.trials == 4 and report.decisions == 3, report.mismatches
         finally:
             gate.release.set()
-            teaching.close()
-            store.close()
 
 
 def test_a_configuration_over_the_compute_budget_is_refused(daemon):
@@ -390,16 +397,8 @@ def test_work_over_a_repeat_is_not_reused_for_the_trials_actually_stored(backend
             time.sleep(0.6)
         return real(engine, state, trials, block_end)
     monkeypatch.setattr(Engine, "observe", observe)
-    with database_url(backend, tmp_path) as url:
-        store = Store(url)
-        store.migrate()
-        teaching = SyncTeaching(store)
-        teaching.service.wait_s = 0.2
+    with teaching_on(backend, tmp_path, wait_s=0.2) as (store, teaching, tenant):
         try:
-            from server.store import NewTrial
-            from tests.store.test_contract import config
-
-            tenant = store.ensure_tenant("lab")
             teaching.create_student(tenant, "rep", config(levels=8, decide_every=2), {})
             assert teaching.post_trials(tenant, "rep", [NewTrial("a", 1, "success")]).accepted == 1
             slow.set()
@@ -413,5 +412,3 @@ def test_work_over_a_repeat_is_not_reused_for_the_trials_actually_stored(backend
             assert report.ok and report.trials == 2, report.mismatches
         finally:
             slow.clear()
-            teaching.close()
-            store.close()
