@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..store import Conflict, ReplayReport, Step
-from ..store.transcript import dump_state
+from ..store.records import dump_state
 from ..teaching.engine import BLOCK_END, DecisionRecord, Override, TrialObservation
 from .base import ServiceCore
 

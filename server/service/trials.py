@@ -97,14 +97,14 @@ class PostTrials(ServiceCore):
                 self.heads.stored(tenant_id, student_id, head, step, head.appended + len(fresh))
                 self.settler.changed(head.pk)
                 return self._applied(step, at, len(fresh), len(trials))
-            self.heads.drop(tenant_id, student_id)
+            self.heads.drop(tenant_id, student_id)  # stale: the posts that read it would fail their write too
             work = None
             if cached is None:
                 # The head moved (another post, an override): store the trials in turn, then judge them.
                 metrics.child(metrics.SNAPSHOT_CONFLICTS, "post").inc()
                 break
             cached = None
-        self.heads.drop(tenant_id, student_id)
+        self.heads.drop(tenant_id, student_id)  # the trials will be appended: a cached head is stale now
         return await self._durable_first(tenant_id, student_id, resolved, block_end, len(trials), deadline,
                                          head, work, len(fresh))
 

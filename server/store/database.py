@@ -115,15 +115,6 @@ class Database:
         with self.engine.connect() as conn, conn.begin():
             yield conn
 
-    @contextmanager
-    def autocommit(self) -> Iterator[Any]:
-        """A driver connection in autocommit mode: each statement its own transaction, no BEGIN or COMMIT to
-        send (PostgreSQL's one-statement reads and writes, ``postgres``)."""
-        with self.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
-            raw = conn.connection.driver_connection
-            assert raw is not None
-            yield raw
-
     def dispose(self) -> None:
         self.engine.dispose()
 

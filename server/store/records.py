@@ -23,6 +23,11 @@ def canonical_json(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
 
 
+def dump_state(state: dict[str, Any]) -> str:
+    """An engine state as stored: JSON text, byte for byte what replay compares."""
+    return json.dumps(state, separators=(",", ":"))
+
+
 def sha256_of(value: Any) -> str:
     return hashlib.sha256(canonical_json(value).encode()).hexdigest()
 
@@ -156,8 +161,8 @@ class Step:
 
     @cached_property
     def state_text(self) -> str:
-        """The state as stored: JSON text, byte for byte what replay compares (made once, however many use it)."""
-        return json.dumps(self.state, separators=(",", ":"))
+        """The state as stored (``dump_state``), made once however many use it."""
+        return dump_state(self.state)
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,9 @@ from .prepared import Prepared
 
 S, ST, T, D, TENANTS = (cast(Table, m.__table__) for m in (Student, StudentState, Trial, Decision, Tenant))
 
-ASSIGNMENT_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
-                      D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at]
 #: A decision as stored, in ``DecisionRecord``'s field order.
-DECISION_COLUMNS = ASSIGNMENT_COLUMNS
+DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
+                    D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at]
 TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict, T.c.assigned_level,
                  T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params, T.c.received_at]
 SNAPSHOT_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "graduated", "updated_at")
@@ -29,7 +28,7 @@ def student_query(with_state: bool = False):
     """A student with its snapshot's counters and the decision in force (columns prefixed ``a_``)."""
     cols = [S.c.id, S.c.student_id, S.c.config, S.c.config_sha256, S.c.metadata, S.c.created_at,
             S.c.archived_at, ST.c.version, ST.c.trial_count, ST.c.appended, ST.c.decision_seq,
-            *(c.label(f"a_{c.name}") for c in ASSIGNMENT_COLUMNS)]
+            *(c.label(f"a_{c.name}") for c in DECISION_COLUMNS)]
     if with_state:
         cols.append(ST.c.state)
     return (select(*cols).join(ST, ST.c.student_pk == S.c.id)
@@ -92,7 +91,6 @@ class Statements:
     """The statements of the trial post and of decisions, prepared for one dialect."""
 
     def __init__(self, dialect, locks_rows: bool):
-        self.head = Prepared(_HEAD, dialect)
         self.head_by_pk = Prepared(_HEAD_BY_PK, dialect)
         self.lock_head = Prepared(_LOCK_HEAD[locks_rows], dialect)
         self.known_trial = Prepared(_SELECT_KNOWN_TRIAL, dialect)

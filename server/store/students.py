@@ -11,10 +11,10 @@ from sqlalchemy import Connection, Row, func, insert, select, update
 from ..teaching.engine import DecisionRecord
 from .core import StoreCore
 from .errors import Conflict, InvalidInput
-from .records import Page, StudentRecord, canonical_json
-from .statements import ASSIGNMENT_COLUMNS, ST, TENANTS, D, S, insert_ignore, student_query
+from .records import Page, StudentRecord, canonical_json, dump_state
+from .statements import DECISION_COLUMNS, ST, TENANTS, D, S, insert_ignore, student_query
 from .tenants import now
-from .transcript import check_limit, decision_row, dump_state
+from .transcript import check_limit, decision_row
 
 if TYPE_CHECKING:
     from .writer import Tx
@@ -120,7 +120,7 @@ class Students(StoreCore):
 
 
 def record(row: Row) -> StudentRecord:
-    assignment = DecisionRecord(*(getattr(row, f"a_{c.name}") for c in ASSIGNMENT_COLUMNS))
+    assignment = DecisionRecord(*(getattr(row, f"a_{c.name}") for c in DECISION_COLUMNS))
     return StudentRecord(student_id=row.student_id, config=row.config, config_sha256=row.config_sha256,
                          metadata=row.metadata, created_at=row.created_at, archived_at=row.archived_at,
                          trial_count=row.appended, judged=row.trial_count, version=row.version,

@@ -275,10 +275,6 @@ def decision_row(pk: int, d: DecisionRecord, at: datetime, request_id: str | Non
             "difficulty": d.difficulty, "increment": d.increment, "request_id": request_id, "created_at": at}
 
 
-def dump_state(state: dict[str, Any]) -> str:
-    return json.dumps(state, separators=(",", ":"))
-
-
 def check_limit(limit: int) -> int:
     if not 1 <= limit <= MAX_PAGE:
         raise InvalidInput(f"limit: {limit} is outside 1..{MAX_PAGE}")
