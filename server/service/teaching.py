@@ -167,13 +167,15 @@ class TeachingService(PostTrials, Replay):
     async def assignment(self, tenant_id: int, student_id: str, wait_s: float = 0.0
                          ) -> tuple[DecisionRecord, bool]:
         """The decision in force and whether trials still await the teacher; with ``wait_s``, first wait up to
-        that long for them to be judged."""
-        head = await self.store.head(tenant_id, student_id)
+        that long for them to be judged. Read from the decision in force, not the engine state (a planner's
+        belief is tens of kB to parse)."""
+        record = await self.store.read_async(self.store.get_student, tenant_id, student_id)
         deadline = time.monotonic() + wait_s
-        if not head.settled and wait_s > 0:
-            self.settler.settle(tenant_id, head.pk)  # this process takes over if the poster's has gone
-            while not head.settled and (left := deadline - time.monotonic()) > 0:
-                await self.settler.wait_changed(head.pk, left)
-                head = await self.store.read_async(self.store.head_of, head.pk)
-        return assignment_of(json.loads(head.state)), not head.settled
+        if record.judged < record.trial_count and wait_s > 0:
+            pk = (await self.store.head(tenant_id, student_id)).pk
+            self.settler.settle(tenant_id, pk)  # this process takes over if the poster's has gone
+            while record.judged < record.trial_count and (left := deadline - time.monotonic()) > 0:
+                await self.settler.wait_changed(pk, left)
+                record = await self.store.read_async(self.store.get_student, tenant_id, student_id)
+        return record.assignment, record.judged < record.trial_count
 
