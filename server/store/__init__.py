@@ -5,7 +5,16 @@
 """
 
 from .database import DatabaseOptions, display_url, normalise_url
-from .errors import AlreadyStored, Conflict, InvalidInput, NotFound, SchemaMismatch, StoreError, Unavailable
+from .errors import (
+    AlreadyStored,
+    Conflict,
+    InvalidInput,
+    NotFound,
+    OutcomeUnknown,
+    SchemaMismatch,
+    StoreError,
+    Unavailable,
+)
 from .records import (
     Appended,
     CreatedKey,
@@ -35,6 +44,7 @@ __all__ = [
     "KeyInfo",
     "NewTrial",
     "NotFound",
+    "OutcomeUnknown",
     "Page",
     "PendingTrial",
     "Principal",

@@ -13,7 +13,7 @@ from sqlalchemy.exc import DataError, DBAPIError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from . import migrate
-from .database import DEFAULT_OPTIONS, Database, DatabaseOptions
+from .database import DEFAULT_OPTIONS, Database, DatabaseOptions, postgres_connect_args
 from .errors import InvalidInput, NotFound, StoreError, Unavailable
 from .pgasync import AsyncStatements
 from .statements import SELECT_STUDENT, Statements
@@ -31,7 +31,8 @@ class StoreCore:
         self.writer = writer_for(self.db)
         self.sql = Statements(self.db.engine.dialect, self.db.locks_rows)
         #: PostgreSQL: the trial post's statements, on the event loop.
-        self.pg = AsyncStatements(self.db.url) if self.dialect == "postgresql" else None
+        self.pg = AsyncStatements(self.db.url, postgres_connect_args(self.db.url, options), options.call_timeout_s
+                                  ) if self.dialect == "postgresql" else None
 
     @property
     def dialect(self) -> str:
@@ -64,7 +65,8 @@ class StoreCore:
 
     @contextmanager
     def guard(self) -> Iterator[None]:
-        """Database trouble becomes ``Unavailable`` (nothing written, retry); refusals pass through."""
+        """Database trouble becomes ``Unavailable`` (nothing written, retry); refusals pass through, and so does
+        ``OutcomeUnknown`` (a write that may be stored: raised where the COMMIT or the one statement failed)."""
         try:
             yield
         except StoreError:

@@ -20,19 +20,34 @@ Two things differ, and both live here:
   busy handler sleeps and polls, which under contention costs milliseconds per
   waiter, while a queue hands the lock over at once. Across processes the busy
   timeout still applies.
+
+PostgreSQL connections are bounded in time (``postgres_connect_args``): a
+connect timeout, the server's ``statement_timeout`` and
+``idle_in_transaction_session_timeout``, TCP keepalives and
+``tcp_user_timeout``; a pooled connection is pinged on checkout, under a
+deadline; and every transaction runs under a client-side deadline a little
+past the statement timeout (``deadlines``), for the partition in which the
+server never hears of a statement to time it out. A COMMIT that fails for a
+lost connection raises ``OutcomeUnknown``: the server may have committed.
 """
 
 from __future__ import annotations
 
+import contextlib
+import math
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from sqlalchemy import Connection, Engine, create_engine, event
+from sqlalchemy import Connection, Engine, RootTransaction, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.engine.url import URL
+from sqlalchemy.exc import DBAPIError, DisconnectionError
+
+from .deadlines import WATCHDOG
+from .errors import OutcomeUnknown
 
 Synchronous = Literal["full", "normal"]
 
@@ -61,9 +76,44 @@ class DatabaseOptions:
     max_overflow: int = 16
     pool_timeout_s: float = 10.0
     echo: bool = False
+    # PostgreSQL (see the module docstring); 0 turns a server-side timeout off.
+    connect_timeout_s: float = 5.0
+    statement_timeout_s: float = 10.0
+    idle_in_transaction_timeout_s: float = 30.0
+    keepalives_idle_s: int = 10
+
+    @property
+    def call_timeout_s(self) -> float | None:
+        """How long teachd waits for one PostgreSQL call before it gives up on the connection: the server's
+        statement timeout and a grace for the server's own answer to arrive (None: no statement timeout)."""
+        return self.statement_timeout_s + DEADLINE_GRACE_S if self.statement_timeout_s > 0 else None
 
 
+DEADLINE_GRACE_S = 2.0
 DEFAULT_OPTIONS = DatabaseOptions()
+
+
+def postgres_connect_args(url: URL, options: DatabaseOptions) -> dict[str, Any]:
+    """libpq's connection parameters that bound every wait: the connect timeout, TCP keepalives, the kernel's
+    limit on unacknowledged data, and the server-side timeouts (as ``-c`` options after any the URL gives)."""
+    server = []
+    if options.statement_timeout_s > 0:
+        server.append(f"-c statement_timeout={int(options.statement_timeout_s * 1000)}")
+    if options.idle_in_transaction_timeout_s > 0:
+        server.append(f"-c idle_in_transaction_session_timeout={int(options.idle_in_transaction_timeout_s * 1000)}")
+    given = url.query.get("options")
+    args: dict[str, Any] = {
+        # libpq counts whole seconds, and treats fewer than 2 as 2
+        "connect_timeout": max(2, math.ceil(options.connect_timeout_s)),
+        "keepalives": 1, "keepalives_idle": options.keepalives_idle_s,
+        "keepalives_interval": max(1, options.keepalives_idle_s // 3), "keepalives_count": 3,
+    }
+    if options.call_timeout_s is not None:
+        args["tcp_user_timeout"] = int(options.call_timeout_s * 1000)
+    given_list = [given] if isinstance(given, str) else list(given or ())
+    if given_list or server:
+        args["options"] = " ".join(given_list + server)
+    return args
 
 
 class Database:
@@ -87,7 +137,8 @@ class Database:
         else:
             self.engine = create_engine(self.url, echo=options.echo, pool_size=options.pool_size,
                                         max_overflow=options.max_overflow, pool_timeout=options.pool_timeout_s,
-                                        pool_pre_ping=True)
+                                        connect_args=postgres_connect_args(self.url, options))
+            _ping_on_checkout(self.engine, options)
 
     @property
     def dbapi(self) -> Any:
@@ -101,22 +152,74 @@ class Database:
         return self.dialect == "postgresql"
 
     @contextmanager
-    def write(self) -> Iterator[Connection]:
-        """One write transaction: commits on success, rolls back on any exception."""
-        with self._writer if self._writer is not None else nullcontext(), self.engine.connect() as conn:
+    def write(self, bounded: bool = True) -> Iterator[Connection]:
+        """One write transaction: commits on success, rolls back on any exception. ``OutcomeUnknown`` when the
+        connection to PostgreSQL fails during the COMMIT. ``bounded=False`` (migrations): no statement
+        timeout, no deadline."""
+        with self._writer if self._writer is not None else nullcontext(), self.engine.connect() as conn, \
+                self._deadline(conn, bounded):
             if self.dialect == "sqlite":
                 conn.execution_options(sqlite_begin="BEGIN IMMEDIATE")
-            with conn.begin():
+            tx = conn.begin()
+            try:
+                if not bounded and self.dialect == "postgresql":
+                    conn.exec_driver_sql("SET LOCAL statement_timeout = 0")
                 yield conn
+            except BaseException:
+                with contextlib.suppress(Exception):  # the connection may be gone; the body's error is the news
+                    tx.rollback()
+                raise
+            self._commit(tx)
 
     @contextmanager
     def read(self) -> Iterator[Connection]:
         """One read transaction: a consistent snapshot (WAL on SQLite, READ COMMITTED statements on PostgreSQL)."""
-        with self.engine.connect() as conn, conn.begin():
+        with self.engine.connect() as conn, self._deadline(conn, True), conn.begin():
             yield conn
+
+    def _deadline(self, conn: Connection, bounded: bool) -> contextlib.AbstractContextManager:
+        if self.dialect != "postgresql" or not bounded:
+            return nullcontext()
+        driver = conn.connection.driver_connection
+        assert driver is not None, "a checked-out connection has its driver connection"
+        return WATCHDOG.deadline(driver.fileno(), self.options.call_timeout_s)
+
+    def _commit(self, tx: RootTransaction) -> None:
+        try:
+            tx.commit()
+        except DBAPIError as exc:
+            # SQLite commits a local file: a COMMIT that fails has written nothing. PostgreSQL: an error the
+            # server reports (a serialization failure, a deferred constraint) means it rolled back; a connection
+            # lost once the COMMIT was sent leaves the outcome with the server.
+            sqlstate = getattr(exc.orig, "sqlstate", None)
+            if self.dialect == "postgresql" and (sqlstate is None or sqlstate.startswith(("08", "57P"))):
+                raise OutcomeUnknown("the connection to the database was lost during COMMIT: the write may or "
+                                     "may not be stored. Retry with the same trial ids (a stored trial is "
+                                     "acknowledged again, never applied twice)") from exc
+            raise
 
     def dispose(self) -> None:
         self.engine.dispose()
+
+
+def _ping_on_checkout(engine: Engine, options: DatabaseOptions) -> None:
+    """The pool's pre-ping, under a deadline (SQLAlchemy's own ``pool_pre_ping`` would wait forever on a
+    partition). A connection that fails it is replaced (``DisconnectionError``: the pool reconnects); a fresh
+    connection needs no ping."""
+
+    @event.listens_for(engine, "connect")
+    def _fresh(_dbapi_connection, record):
+        record.info["fresh"] = True
+
+    @event.listens_for(engine, "checkout")
+    def _ping(dbapi_connection, record, _proxy):
+        if record.info.pop("fresh", False):
+            return
+        try:
+            with WATCHDOG.deadline(dbapi_connection.fileno(), options.connect_timeout_s):
+                engine.dialect.do_ping(dbapi_connection)
+        except Exception as exc:  # any failure: this connection is not to be used
+            raise DisconnectionError(f"the pooled connection failed its ping: {exc}") from exc
 
 
 def _configure_sqlite(engine: Engine, options: DatabaseOptions) -> None:

@@ -48,6 +48,15 @@ class Unavailable(StoreError):
     code = "database-unavailable"
 
 
+class OutcomeUnknown(Unavailable):
+    """The connection failed after a write was sent (during its COMMIT, or while the one autocommit statement
+    ran): the write may or may not be stored, and no one can tell until the database answers again. The caller
+    retries with the same trial ids, which is safe because trials are idempotent by id (a stored one is
+    acknowledged again, never applied twice)."""
+
+    code = "outcome-unknown"
+
+
 class SchemaMismatch(StoreError):
     """The database schema is not the one this code needs; the message names the command to run."""
 

@@ -53,7 +53,7 @@ def is_empty(conn: Connection) -> bool:
 
 def upgrade(db: Database, revision: str = "head") -> tuple[str | None, str]:
     """Migrate to ``revision``; returns (revision before, revision after)."""
-    with db.write() as conn:
+    with db.write(bounded=False) as conn:  # a migration may take longer than any statement timeout
         before = current_revision(conn)
         cfg = alembic_config()
         cfg.attributes["connection"] = conn

@@ -6,9 +6,18 @@ the hand-off to the thread (anyio's), the checkout and its ping cost more CPU
 than the statement. ``AsyncStatements`` keeps a few autocommit connections
 per event loop instead, each statement prepared once per connection.
 
-A connection that fails is closed and not reused; the caller's ``guard``
-turns the error into ``Unavailable`` (503: retry; every write is idempotent
-by its trial ids).
+Every call is bounded: the connection parameters of ``database`` (connect
+timeout, keepalives, the server's statement timeout), and a deadline over the
+whole call (waiting for a connection, connecting, the statement, its answer)
+for the partition in which the server never hears of the statement.
+
+A connection that fails is closed and not reused. What a failure means for the
+caller: before the statement was sent, or a statement the server refused, or
+a read: nothing was written (the caller's ``guard`` answers ``Unavailable``);
+a write (``writes=True``: one autocommit statement is its own transaction)
+whose connection failed or whose deadline passed once it was sent:
+``OutcomeUnknown``, the server may have committed it (retry with the same
+trial ids: every write is idempotent by them).
 """
 
 from __future__ import annotations
@@ -20,33 +29,53 @@ from typing import Any
 
 from sqlalchemy.engine.url import URL
 
+from .errors import OutcomeUnknown, Unavailable
+
 _SIZE = 8
 
 
-def conninfo(url: URL) -> dict[str, Any]:
-    """psycopg's connection arguments for a SQLAlchemy URL (``options`` and other query parameters kept)."""
+def conninfo(url: URL, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """psycopg's connection arguments for a SQLAlchemy URL (``options`` and other query parameters kept),
+    with ``extra`` on top."""
     args: dict[str, Any] = url.translate_connect_args(username="user", database="dbname")
     args.update({k: v for k, v in url.query.items() if isinstance(v, str)})
+    args.update(extra or {})
     return args
 
 
 class AsyncStatements:
-    def __init__(self, url: URL, size: int = _SIZE):
-        self.args = conninfo(url)
+    def __init__(self, url: URL, connect_args: Mapping[str, Any] | None = None, timeout_s: float | None = None,
+                 size: int = _SIZE):
+        self.args = conninfo(url, connect_args)
         self.size = size
+        self.timeout_s = timeout_s
         self._pools: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, _Pool] = weakref.WeakKeyDictionary()
 
-    async def fetchone(self, sql: str, params: Mapping[str, Any]) -> tuple | None:
+    async def fetchone(self, sql: str, params: Mapping[str, Any], writes: bool = False) -> tuple | None:
         loop = asyncio.get_running_loop()
         pool = self._pools.get(loop)
         if pool is None:
             pool = self._pools[loop] = _Pool(self.args, self.size)
-        return await pool.fetchone(sql, params)
+        sent = [False]
+        try:
+            async with asyncio.timeout(self.timeout_s):
+                return await pool.fetchone(sql, params, writes, sent)
+        except TimeoutError:
+            if writes and sent[0]:
+                raise _unknown(f"no answer within {self.timeout_s:g} s") from None
+            raise Unavailable(f"the database did not answer within {self.timeout_s:g} s; nothing was written: "
+                              "retry shortly") from None
 
     def close(self) -> None:
         for pool in list(self._pools.values()):
             pool.close()
         self._pools.clear()
+
+
+def _unknown(why: str) -> OutcomeUnknown:
+    return OutcomeUnknown(f"the connection to the database failed while the write ran ({why}): it may or may "
+                          "not be stored. Retry with the same trial ids (a stored trial is acknowledged again, "
+                          "never applied twice)")
 
 
 class _Pool:
@@ -57,22 +86,28 @@ class _Pool:
         self.idle: list[Any] = []
         self.slots = asyncio.Semaphore(size)
 
-    async def fetchone(self, sql: str, params: Mapping[str, Any]) -> tuple | None:
+    async def fetchone(self, sql: str, params: Mapping[str, Any], writes: bool, sent: list[bool]
+                       ) -> tuple | None:
+        """``sent[0]`` turns True once the statement may have reached the server."""
         import psycopg
 
         async with self.slots:
             conn = self.idle.pop() if self.idle else await psycopg.AsyncConnection.connect(
                 autocommit=True, **self.args)
             try:
+                sent[0] = True
                 cursor = await conn.execute(sql, params, prepare=True)
                 row = await cursor.fetchone()
-            except psycopg.Error:
+            except psycopg.Error as exc:
                 if conn.broken or conn.closed:
                     conn.pgconn.finish()
-                else:
+                    if writes:
+                        raise _unknown(str(exc).strip().splitlines()[0] if str(exc).strip() else "connection lost"
+                                       ) from exc
+                else:  # the server refused the statement and rolled it back; the connection is fine
                     self.idle.append(conn)
                 raise
-            except BaseException:  # cancelled mid-statement: the connection's state is unknown
+            except BaseException:  # cancelled mid-statement (a deadline, a client gone): its state is unknown
                 conn.pgconn.finish()
                 raise
             self.idle.append(conn)

@@ -93,7 +93,7 @@ class Transcript(StoreCore):
             params = direct.append_commit_params(head.pk, head.version, head.appended, trials, block_end,
                                                  step.verdicts, step.decisions, step.state, step.state_text, at)
             with self.guard():
-                found = await self.pg.fetchone(direct.APPEND_COMMIT, params)
+                found = await self.pg.fetchone(direct.APPEND_COMMIT, params, writes=True)
             return at if found is not None and found[0] else None
         except self.db.dbapi.IntegrityError:
             raise AlreadyStored("a trial id of the batch is stored already") from None

@@ -146,7 +146,7 @@ class GroupCommitWriter:
                     conn = self.db.engine.connect().execution_options(sqlite_begin="BEGIN IMMEDIATE")
                 self._run_batch(conn, batch)
             except BaseException as exc:  # noqa: BLE001 - BEGIN or COMMIT failed: none of the batch is stored
-                failure = _as_unavailable(exc)
+                failure = _as_unavailable(exc, self.db)
                 for _, deliver in batch:
                     deliver(False, failure)
                 if conn is not None:
@@ -189,11 +189,18 @@ def _resolve(future: asyncio.Future, ok: bool, value: Any) -> None:
         future.set_exception(value)
 
 
-def _as_unavailable(exc: BaseException) -> BaseException:
+def _as_unavailable(exc: BaseException, db: Database) -> BaseException:
+    """What the callers of a failed batch are told. SQLite's busy or locked database (another process holds the
+    write lock past the busy timeout), raised by SQLAlchemy or, from the BEGIN that the ``begin`` hook runs on
+    the driver itself, by sqlite3: ``Unavailable``, logged as a warning (an expected condition, not a bug)."""
     if isinstance(exc, StoreError):
         return exc
-    if isinstance(exc, (OperationalError, PoolTimeout)):
-        log.warning("sqlite write batch failed", extra={"error": str(exc).splitlines()[0]})
+    if isinstance(exc, (OperationalError, PoolTimeout, db.dbapi.OperationalError)):
+        reason = str(exc).splitlines()[0]
+        log.warning("sqlite write batch failed", extra={"error": reason})
+        if "locked" in reason or "busy" in reason:
+            return Unavailable(f"the database is locked by another writer (waited {db.options.sqlite_busy_timeout_s:g}"
+                               " s); nothing was written: retry shortly")
         return Unavailable("the database is busy or unreachable; nothing was written: retry shortly")
     log.error("sqlite write batch failed", exc_info=exc)
     return exc
