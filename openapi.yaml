@@ -76,7 +76,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -123,7 +125,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -175,7 +179,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -238,7 +244,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -329,7 +337,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -403,7 +413,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -466,7 +478,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -539,7 +553,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -612,7 +628,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -704,7 +722,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
@@ -735,7 +755,9 @@ paths:
             application/problem+json:
               schema: *id001
         '503':
-          description: 'the database is busy or unreachable: nothing was written; retry'
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
           content:
             application/problem+json:
               schema: *id001
