@@ -31,6 +31,15 @@ class Settings(BaseSettings):
                                "(a revoked key stops working within this time)")
     db_pool_size: int = Field(16, ge=1, le=512)
     db_max_overflow: int = Field(16, ge=0, le=512)
+    db_connect_timeout_s: float = Field(5.0, ge=1.0, le=600.0, description="PostgreSQL: how long connecting may "
+                                        "take (whole seconds, at least 2); `teachd serve` gives up starting after it")
+    db_statement_timeout_s: float = Field(10.0, ge=0.0, le=3600.0, description="PostgreSQL: the server cancels a "
+                                          "statement that runs longer, and teachd gives up on a call with no "
+                                          "answer 2 s after (a partition): 503 (0: neither; migrations: none)")
+    db_idle_in_transaction_timeout_s: float = Field(30.0, ge=0.0, le=3600.0, description="PostgreSQL: the "
+                                                    "server ends a session idle inside a transaction this long")
+    db_keepalives_idle_s: int = Field(10, ge=1, le=3600, description="PostgreSQL: TCP keepalives start after "
+                                      "this long idle (3 probes, a third of it apart)")
     sqlite_busy_timeout_s: float = Field(5.0, ge=0.0, le=600.0)
     sqlite_synchronous: Literal["full", "normal"] = Field(
         "normal", description="normal: acknowledged writes survive a crash of teachd; full: a power cut too (slower)")

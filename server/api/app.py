@@ -41,7 +41,10 @@ DEV_BANNER = ("\n" + "!" * 78 + "\n!!  teachd --dev: NO AUTHENTICATION. Every re
 def store_for(settings: Settings) -> Store:
     return Store(settings.db_url, DatabaseOptions(
         sqlite_busy_timeout_s=settings.sqlite_busy_timeout_s, sqlite_synchronous=settings.sqlite_synchronous,
-        pool_size=settings.db_pool_size, max_overflow=settings.db_max_overflow))
+        pool_size=settings.db_pool_size, max_overflow=settings.db_max_overflow,
+        connect_timeout_s=settings.db_connect_timeout_s, statement_timeout_s=settings.db_statement_timeout_s,
+        idle_in_transaction_timeout_s=settings.db_idle_in_transaction_timeout_s,
+        keepalives_idle_s=settings.db_keepalives_idle_s))
 
 
 @asynccontextmanager
