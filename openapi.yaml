@@ -192,7 +192,10 @@ paths:
       tags:
       - students
       summary: List Students
-      description: The tenant's students, by id.
+      description: 'The tenant''s students, by id. A page ends at `limit` students or when it carries about the server''s
+        page
+
+        budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues.'
       operationId: list_students
       parameters:
       - name: after
@@ -257,7 +260,9 @@ paths:
       tags:
       - trials
       summary: List Trials
-      description: The transcript, oldest first.
+      description: 'The transcript, oldest first. A page ends at `limit` trials or when it carries about the server''s page
+
+        budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues.'
       operationId: list_trials
       parameters:
       - name: student_id
@@ -927,7 +932,6 @@ components:
           type: string
           const: continuous
           title: Kind
-          default: continuous
         low:
           type: number
           title: Low
@@ -958,6 +962,7 @@ components:
       additionalProperties: false
       type: object
       required:
+      - kind
       - high
       title: ContinuousCurriculum
     DecisionList:
@@ -1053,7 +1058,6 @@ components:
           type: string
           const: discrete
           title: Kind
-          default: discrete
         levels:
           type: integer
           maximum: 1000.0
@@ -1063,6 +1067,7 @@ components:
       additionalProperties: false
       type: object
       required:
+      - kind
       - levels
       title: DiscreteCurriculum
     EstimatorInfo:
@@ -1122,6 +1127,17 @@ components:
       - status
       title: Health
     OverrideCreate:
+      anyOf:
+      - properties:
+          level:
+            type: integer
+        required:
+        - level
+      - properties:
+          difficulty:
+            type: number
+        required:
+        - difficulty
       properties:
         level:
           anyOf:
@@ -1264,7 +1280,9 @@ components:
       - curriculum
       - teacher
       title: StudentCreate
-      description: PUT body. Repeating the same body is a no-op; another body for an existing id is 409.
+      description: 'PUT body. Repeating the same body is a no-op; another body for an existing id is 409. Strict types (the
+
+        curriculum''s too): a number is not taken from a string or a boolean.'
     StudentList:
       properties:
         items:
@@ -1547,7 +1565,21 @@ components:
       title: TrialPublic
     TrialCreate:
       additionalProperties: false
-      description: One trial as the rig ran it. Put any other field the rig records under ``params``.
+      anyOf:
+      - properties:
+          level:
+            type: integer
+        required:
+        - level
+      - properties:
+          difficulty:
+            type: number
+        required:
+        - difficulty
+      description: 'One trial as the rig ran it. Put any other field the rig records under ``params``.
+
+
+        Strict types: a number is not taken from a string or a boolean, nor a time from a number (ISO 8601 text).'
       properties:
         trial_id:
           description: 'the client''s id: a repeat is acknowledged, never applied twice'

@@ -26,6 +26,15 @@ class Settings(BaseSettings):
     dev_tenant: str = "dev"
     max_body_bytes: int = Field(1_048_576, ge=1024, le=64 * 1_048_576,
                                 description="largest request body accepted; larger gets 413")
+    max_json_depth: int = Field(32, ge=1, le=128, description="deepest nesting of objects and arrays in one "
+                                "free-form JSON field (a trial's params, a student's metadata); deeper gets 422")
+    max_json_members: int = Field(10_000, ge=1, le=1_000_000, description="keys and items in all in one "
+                                  "free-form JSON field; more gets 422")
+    max_json_bytes: int = Field(65_536, ge=64, le=64 * 1_048_576, description="largest free-form JSON field, "
+                                "as UTF-8 JSON; larger gets 422")
+    max_page_bytes: int = Field(4 * 1_048_576, ge=1024, le=1024 * 1_048_576, description="about the most a page "
+                                "of a list (students, trials, decisions) carries: a page ends when its budget is "
+                                "spent (at least one item), with the cursor of the next")
     key_cache_s: float = Field(5.0, ge=0.0, le=300.0,
                                description="how long a verified key is trusted before it is checked again "
                                "(a revoked key stops working within this time)")

@@ -31,6 +31,7 @@ from .auth import Authentication, Authenticator
 from .middleware import BodyLimit, Metrics
 from .openapi import install_openapi
 from .routers import decisions, health, students, teachers, trials
+from .schemas.common import JsonLimits, set_json_limits
 
 log = logging.getLogger(__name__)
 
@@ -95,6 +96,8 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
                 "Every /v1 call needs `Authorization: Bearer <key>`.")
     app.state.settings = settings
     app.state.store = store
+    set_json_limits(JsonLimits(depth=settings.max_json_depth, members=settings.max_json_members,
+                               bytes=settings.max_json_bytes))
     problems.install(app)
     app.router.routes.append(trials.POST_TRIALS)  # first: the route that carries the load matches at once
     for router in (students.router, trials.router, decisions.router, teachers.router, health.router):

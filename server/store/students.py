@@ -14,12 +14,14 @@ from .errors import Conflict, InvalidInput
 from .records import Page, StudentRecord, canonical_json, dump_state
 from .statements import DECISION_COLUMNS, ST, TENANTS, D, S, insert_ignore, student_query
 from .tenants import now
-from .transcript import check_limit, decision_row
+from .transcript import check_limit, decision_row, json_bytes, read_page
 
 if TYPE_CHECKING:
     from .writer import Tx
 
 log = logging.getLogger(__name__)
+#: What a student in a list carries besides its JSON columns, about (ids, counters, times, the assignment).
+STUDENT_BYTES = 600
 
 
 class Students(StoreCore):
@@ -64,20 +66,23 @@ class Students(StoreCore):
             return conn.execute(select(S.c.config).where(S.c.id == pk)).scalar_one()
 
     def list_students(self, tenant_id: int, *, after: str | None = None, limit: int = 100,
-                      include_archived: bool = False) -> Page[StudentRecord]:
-        """Students by id (ascending); ``after`` is the last id of the previous page."""
+                      include_archived: bool = False, max_bytes: int | None = None) -> Page[StudentRecord]:
+        """Students by id (ascending); ``after`` is the last id of the previous page. ``limit`` at most and,
+        given ``max_bytes``, ending once their size (metadata, config, assignment) passes it (``read_page``)."""
         limit = check_limit(limit)
         where = [S.c.tenant_id == tenant_id]
         if not include_archived:
             where.append(S.c.archived_at.is_(None))
+        size = (json_bytes(self.dialect, S.c.metadata) + json_bytes(self.dialect, S.c.config)
+                + json_bytes(self.dialect, D.c.estimate) + STUDENT_BYTES)
         with self.guard(), self.db.read() as conn:
             count = conn.execute(select(func.count()).select_from(S).where(*where)).scalar_one()
             q = student_query().where(*where)
             if after is not None:
                 q = q.where(S.c.student_id > after)
-            rows = conn.execute(q.order_by(S.c.student_id).limit(limit + 1)).all()
-        items = [record(r) for r in rows[:limit]]
-        return Page(items=items, count=count, next_after=items[-1].student_id if len(rows) > limit else None)
+            rows, more = read_page(conn, q, S.c.student_id, limit, max_bytes, size)
+        items = [record(r) for r in rows]
+        return Page(items=items, count=count, next_after=items[-1].student_id if more else None)
 
     def archive_student(self, tenant_id: int, student_id: str) -> StudentRecord:
         """Archive (idempotent): it stays readable with all its data and takes no more trials."""

@@ -10,6 +10,9 @@ The writes here are the primitives of ``server.service``'s use cases:
   verdicts null); positions are taken under the student's lock.
 * ``commit_tx``: the teacher's work over stored trials (verdicts, decisions, the
   snapshot), only if the snapshot's version is the one it was computed from.
+
+Pages (``list_trials``, ``list_decisions``, and ``Students.list_students``) are
+bounded by count and, given ``max_bytes``, by size (``read_page``).
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Connection, select
+from sqlalchemy import Connection, LargeBinary, Row, Text, cast, func, select
+from sqlalchemy.sql import ColumnElement, Select
 
 from .. import metrics
 from ..teaching.engine import DecisionRecord
@@ -36,6 +40,8 @@ if TYPE_CHECKING:
     from .writer import Tx
 
 MAX_PAGE = 1000
+#: What an item of a page carries besides its free-form JSON, about (its fixed fields, as JSON).
+TRIAL_BYTES, DECISION_BYTES = 300, 300
 
 
 class Transcript(StoreCore):
@@ -190,35 +196,40 @@ class Transcript(StoreCore):
                 D.c.action != "override").order_by(D.c.seq)).all()
         return list(verdicts), [DecisionRecord(*d) for d in decisions]
 
-    def list_trials(self, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100
-                    ) -> Page[TrialRecord]:
+    def list_trials(self, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100,
+                    max_bytes: int | None = None) -> Page[TrialRecord]:
+        """Trials after position ``after``, oldest first: ``limit`` at most, and, given ``max_bytes``, ending
+        once their size passes it (``read_page``)."""
         limit = check_limit(limit)
         with self.guard(), self.db.read() as conn:
             row = self.require(conn, tenant_id, student_id)
-            rows = conn.execute(select(*TRIAL_COLUMNS).where(T.c.student_pk == row.id, T.c.seq > after)
-                                .order_by(T.c.seq).limit(limit + 1)).all()
-        items = [TrialRecord(*r) for r in rows[:limit]]
-        return Page(items=items, count=row.appended, next_after=items[-1].seq if len(rows) > limit else None)
+            q = select(*TRIAL_COLUMNS).where(T.c.student_pk == row.id, T.c.seq > after)
+            rows, more = read_page(conn, q, T.c.seq, limit, max_bytes,
+                                   json_bytes(self.dialect, T.c.params) + TRIAL_BYTES)
+        items = [TrialRecord(*r[:len(TRIAL_COLUMNS)]) for r in rows]
+        return Page(items=items, count=row.appended, next_after=items[-1].seq if more else None)
 
-    def list_decisions(self, tenant_id: int, student_id: str, *, after: int = -1, limit: int = 100
-                       ) -> Page[DecisionRecord]:
+    def list_decisions(self, tenant_id: int, student_id: str, *, after: int = -1, limit: int = 100,
+                       max_bytes: int | None = None) -> Page[DecisionRecord]:
+        """Decisions after ``after`` (a seq), as ``list_trials``."""
         limit = check_limit(limit)
         with self.guard(), self.db.read() as conn:
             row = self.require(conn, tenant_id, student_id)
-            rows = conn.execute(select(*DECISION_COLUMNS).where(D.c.student_pk == row.id, D.c.seq > after)
-                                .order_by(D.c.seq).limit(limit + 1)).all()
-        items = [DecisionRecord(*r) for r in rows[:limit]]
-        return Page(items=items, count=row.decision_seq + 1,
-                    next_after=items[-1].seq if len(rows) > limit else None)
+            q = select(*DECISION_COLUMNS).where(D.c.student_pk == row.id, D.c.seq > after)
+            rows, more = read_page(conn, q, D.c.seq, limit, max_bytes,
+                                   json_bytes(self.dialect, D.c.estimate) + DECISION_BYTES)
+        items = [DecisionRecord(*r[:len(DECISION_COLUMNS)]) for r in rows]
+        return Page(items=items, count=row.decision_seq + 1, next_after=items[-1].seq if more else None)
 
     def iter_pages(self, lister: Callable[..., Page], tenant_id: int, student_id: str, after: int,
-                   page: int = MAX_PAGE) -> Iterator[list]:
-        """Every page after ``after``, each read in its own short transaction (for exports).
+                   page: int = MAX_PAGE, max_bytes: int | None = None) -> Iterator[list]:
+        """Every page after ``after``, each read in its own short transaction (for exports), each bounded by
+        ``page`` items and ``max_bytes``, so an export holds one page in memory whatever its length.
 
         The first page is read before the generator is returned, so a missing
         student raises here rather than in the middle of a streamed response.
         """
-        first = lister(tenant_id, student_id, after=after, limit=page)
+        first = lister(tenant_id, student_id, after=after, limit=page, max_bytes=max_bytes)
 
         def pages():
             current = first
@@ -226,7 +237,7 @@ class Transcript(StoreCore):
                 yield current.items
                 if current.next_after is None:
                     return
-                current = lister(tenant_id, student_id, after=current.next_after, limit=page)
+                current = lister(tenant_id, student_id, after=current.next_after, limit=page, max_bytes=max_bytes)
         return pages()
 
     def transcript(self, pk: int, judged: int) -> tuple[list[Any], list[DecisionRecord]]:
@@ -273,6 +284,36 @@ def decision_row(pk: int, d: DecisionRecord, at: datetime, request_id: str | Non
     return {"student_pk": pk, "seq": d.seq, "action": d.action, "level": d.level, "previous_level": d.previous_level,
             "estimate": d.estimate, "graduated": d.graduated, "trial_count": d.trial_count, "reason": d.reason,
             "difficulty": d.difficulty, "increment": d.increment, "request_id": request_id, "created_at": at}
+
+
+def json_bytes(dialect: str, column: Any) -> ColumnElement[int]:
+    """The size of a JSON column's value as stored text, in bytes (0 for NULL), computed by the database."""
+    if dialect == "postgresql":
+        return func.coalesce(func.octet_length(cast(column, Text)), 0)
+    return func.coalesce(func.length(cast(column, LargeBinary)), 0)
+
+
+def read_page(conn: Connection, q: Select, key: Any, limit: int, max_bytes: int | None, size: ColumnElement[int]
+              ) -> tuple[Sequence[Row], bool]:
+    """The rows of ``q`` after its cursor, by ``key``: ``limit`` at most and, given ``max_bytes``, only those
+    that start within the budget (the row that spends it is the page's last; a page has one row at least); and
+    whether more rows follow.
+
+    The budget is applied by the database (a running sum of each row's ``size`` over the ``limit + 1`` next
+    rows), so rows past it are never fetched: a page of large rows costs memory for the page only.
+    """
+    q = q.order_by(key).limit(limit + 1)
+    if max_bytes is None:
+        rows = conn.execute(q).all()
+        return rows[:limit], len(rows) > limit
+    inner = q.add_columns(size.label("page_bytes")).subquery()
+    ordered = inner.c[key.name]
+    before = func.sum(inner.c.page_bytes).over(order_by=ordered) - inner.c.page_bytes
+    ranked = select(*inner.c, before.label("page_before"), func.count().over().label("page_rows")).subquery()
+    keep = [c for c in ranked.c if c.name not in ("page_bytes", "page_before")]
+    rows = conn.execute(select(*keep).where(ranked.c.page_before < max_bytes).order_by(ranked.c[key.name])).all()
+    more = len(rows) > limit or (bool(rows) and len(rows) < rows[0].page_rows)
+    return rows[:limit], more
 
 
 def check_limit(limit: int) -> int:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from enum import Enum
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -43,10 +43,20 @@ class Purpose(Enum):
         return "report the difficulty the rig delivered"
 
 
-class _Grid(BaseModel):
-    """What both kinds share: levels ``1..size`` and the mapping of a level and/or difficulty onto them."""
+def _kind_required(schema: dict[str, Any]) -> None:
+    """In JSON Schema, ``kind`` is required: the union picks its member by it, so a body must name it (the default
+    is for Python callers, who name the class instead)."""
+    schema["properties"]["kind"].pop("default", None)
+    schema["required"] = ["kind", *(name for name in schema.get("required", []) if name != "kind")]
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+
+class _Grid(BaseModel):
+    """What both kinds share: levels ``1..size`` and the mapping of a level and/or difficulty onto them.
+
+    Strict: a number is never taken from a string or a boolean (an int is a float, as JSON has one number type).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, json_schema_extra=_kind_required)
 
     @property
     def size(self) -> int:

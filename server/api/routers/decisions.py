@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query, Request, Response
 
 from ...teaching.engine import DecisionRecord
 from ..deps import CallerDep, Limit, StudentId
@@ -55,7 +55,7 @@ async def post_block_end(student_id: StudentId, body: BlockEndCreate, caller: Ca
 
 @router.get("/decisions", operation_id="list_decisions", response_model=DecisionList,
             responses={200: {"content": export_content(DecisionList)}})
-def list_decisions(student_id: StudentId, caller: CallerDep,
+def list_decisions(student_id: StudentId, caller: CallerDep, request: Request,
                    after: Annotated[int | None, Query(ge=0, le=2**31 - 1, description="last seq of the previous "
                                                       "page; omit to start at decision 0")] = None,
                    limit: Limit = 100,
@@ -63,9 +63,11 @@ def list_decisions(student_id: StudentId, caller: CallerDep,
                                                    "after `after`, streamed")] = "json"):
     """Every decision, oldest first: 0 is the first assignment."""
     start = -1 if after is None else after
+    budget = request.app.state.settings.max_page_bytes
     if format != "json":
-        pages = caller.store.iter_pages(caller.store.list_decisions, caller.tenant_id, student_id, start)
+        pages = caller.store.iter_pages(caller.store.list_decisions, caller.tenant_id, student_id, start,
+                                        max_bytes=budget)
         return stream(pages, DecisionRecord, format, f"{student_id}-decisions")
-    page = caller.store.list_decisions(caller.tenant_id, student_id, after=start, limit=limit)
+    page = caller.store.list_decisions(caller.tenant_id, student_id, after=start, limit=limit, max_bytes=budget)
     return json_response(DecisionList(items=[DecisionPublic.of(d) for d in page.items], count=page.count,
                                       next_after=page.next_after))

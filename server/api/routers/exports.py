@@ -1,16 +1,25 @@
-"""``?format=jsonl|csv``: a whole transcript, streamed page by page (each page its own short read)."""
+"""``?format=jsonl|csv``: a whole transcript, streamed page by page (each page its own short read, bounded by
+count and bytes).
+
+Every row is written whole: a stored value that cannot be written as it is (free-form JSON nested deeper than
+the encoder goes, a NaN, stored before teachd bounded such fields) is written as ``unshown`` text instead, so an
+export never stops with half a body on a bad row.
+"""
 
 from __future__ import annotations
 
 import csv
 import io
 import json
+import math
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, fields
+from dataclasses import fields
 from datetime import datetime
 from typing import Any, Literal
 
 from fastapi.responses import StreamingResponse
+
+from ..schemas.common import unshown
 
 Format = Literal["json", "jsonl", "csv"]
 MEDIA = {"jsonl": "application/x-ndjson", "csv": "text/csv; charset=utf-8"}
@@ -28,14 +37,30 @@ def stream(pages: Iterator[list], record_type: type, fmt: str, filename: str,
     names = [f.name for f in fields(record_type)]
     encode = _jsonl if fmt == "jsonl" else _csv(names)
 
+    def row(item: Any) -> bytes:
+        values = {name: getattr(item, name) for name in names}  # not asdict: it deep-copies, recursively
+        try:
+            return encode(values)
+        except (ValueError, RecursionError):
+            return encode({k: _writable(v) for k, v in values.items()})
+
     def body() -> Iterator[bytes]:
         if fmt == "csv":
             yield _csv_row(names)
         for items in pages:
-            yield b"".join(encode(asdict(item)) for item in items)
+            yield b"".join(row(item) for item in items)
 
     return StreamingResponse(body(), media_type=MEDIA[fmt],
                              headers={"Content-Disposition": f'attachment; filename="{filename}.{fmt}"'})
+
+
+def _writable(value: Any) -> Any:
+    """A stored value that could not be written, as it can be."""
+    if isinstance(value, (dict, list)):
+        return unshown(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _plain(value: Any) -> Any:
@@ -43,7 +68,8 @@ def _plain(value: Any) -> Any:
 
 
 def _jsonl(row: dict[str, Any]) -> bytes:
-    return (json.dumps({k: _plain(v) for k, v in row.items()}, separators=(",", ":")) + "\n").encode()
+    return (json.dumps({k: _plain(v) for k, v in row.items()}, separators=(",", ":"), allow_nan=False) + "\n"
+            ).encode()
 
 
 def _csv(names: list[str]) -> Callable[[dict[str, Any]], bytes]:
@@ -51,7 +77,7 @@ def _csv(names: list[str]) -> Callable[[dict[str, Any]], bytes]:
         cells = []
         for name in names:
             v = row[name]
-            cells.append(json.dumps(v, separators=(",", ":")) if isinstance(v, (dict, list)) else
+            cells.append(json.dumps(v, separators=(",", ":"), allow_nan=False) if isinstance(v, (dict, list)) else
                          "" if v is None else _plain(v))
         return _csv_row(cells)
     return encode

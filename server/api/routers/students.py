@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query, Request, Response
 
 from ..deps import CallerDep, Limit, StudentId
 from ..responses import json_response
@@ -31,14 +31,16 @@ def get_student(student_id: StudentId, caller: CallerDep) -> Response:
 
 
 @router.get("", operation_id="list_students", response_model=StudentList)
-def list_students(caller: CallerDep,
+def list_students(caller: CallerDep, request: Request,
                   after: Annotated[str | None, Query(pattern=ID_PATTERN, description="last student_id of the "
                                                      "previous page")] = None,
                   limit: Limit = 100,
                   archived: Annotated[bool, Query(description="include archived students")] = False
                   ) -> Response:
-    """The tenant's students, by id."""
-    page = caller.store.list_students(caller.tenant_id, after=after, limit=limit, include_archived=archived)
+    """The tenant's students, by id. A page ends at `limit` students or when it carries about the server's page
+    budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues."""
+    page = caller.store.list_students(caller.tenant_id, after=after, limit=limit, include_archived=archived,
+                                      max_bytes=request.app.state.settings.max_page_bytes)
     return json_response(StudentList(items=[StudentPublic.of(r) for r in page.items], count=page.count,
                                      next_after=page.next_after))
 

@@ -78,15 +78,18 @@ OPERATION: dict[str, Any] = {
 
 @router.get("", operation_id="list_trials", response_model=TrialList,
             responses={200: {"content": export_content(TrialList)}})
-def list_trials(student_id: StudentId, caller: CallerDep,
+def list_trials(student_id: StudentId, caller: CallerDep, request: Request,
                 after: Annotated[int, Query(ge=0, le=2**31 - 1, description="last seq of the previous page")] = 0,
                 limit: Limit = 100,
                 format: Annotated[Format, Query(description="json: one page; jsonl or csv: every trial after "
                                                 "`after`, streamed")] = "json"):
-    """The transcript, oldest first."""
+    """The transcript, oldest first. A page ends at `limit` trials or when it carries about the server's page
+    budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues."""
+    budget = request.app.state.settings.max_page_bytes
     if format != "json":
-        pages = caller.store.iter_pages(caller.store.list_trials, caller.tenant_id, student_id, after)
+        pages = caller.store.iter_pages(caller.store.list_trials, caller.tenant_id, student_id, after,
+                                        max_bytes=budget)
         return stream(pages, TrialRecord, format, f"{student_id}-trials")
-    page = caller.store.list_trials(caller.tenant_id, student_id, after=after, limit=limit)
+    page = caller.store.list_trials(caller.tenant_id, student_id, after=after, limit=limit, max_bytes=budget)
     return json_response(TrialList(items=[TrialPublic.of(t) for t in page.items], count=page.count,
                                    next_after=page.next_after))

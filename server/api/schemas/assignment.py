@@ -8,7 +8,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ...teaching.engine import DECISION_ACTIONS, DecisionRecord
-from .common import ClientId, Text
+from .common import LEVEL_OR_DIFFICULTY, ClientId, Text
 
 Action = Literal[DECISION_ACTIONS]  # type: ignore[valid-type]
 
@@ -72,7 +72,7 @@ class OverrideCreate(BaseModel):
     """A trainer sets the level (or, on a continuous curriculum, the difficulty). Recorded as a decision; the
     teacher continues from it."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra=LEVEL_OR_DIFFICULTY)
 
     level: int | None = Field(None, ge=1, le=100_000, description="the level to set (within the curriculum; on "
                               "a continuous one, the grid index)")
@@ -95,7 +95,7 @@ class OverrideCreate(BaseModel):
 class BlockEndCreate(BaseModel):
     """A client marks the end of a block (an RL rollout, a session): the teacher decides now."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     block_end_id: ClientId | None = Field(None, description="the client's id of this mark: a retry with the same "
                                           "id is applied once (ids are shared with overrides')")

@@ -1,13 +1,30 @@
-"""Shapes shared by every resource: problems (errors), identifiers, strict JSON values."""
+"""Shapes shared by every resource: problems (errors), identifiers, strict JSON values.
+
+Free-form JSON (a trial's ``params``, a student's ``metadata``, teacher and
+estimator ``params``) is bounded on the way in (``JsonLimits``: depth, members,
+bytes; checked while the request is validated, so before anything is written)
+and guarded on the way out (``Shown``: a value stored before those limits that
+an answer cannot carry comes back as its JSON text instead of failing the answer).
+"""
 
 from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    StringConstraints,
+    WrapSerializer,
+)
+from pydantic_core import PydanticCustomError, PydanticSerializationError, to_json
 
 ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$"
 ID_DESCRIPTION = "1-128 characters: letters, digits and . _ : @ ~ + = - (starting with a letter or digit)"
@@ -39,10 +56,92 @@ def strict_json(value: Any) -> Any:
     return value
 
 
+@dataclass(frozen=True)
+class JsonLimits:
+    """What one free-form JSON field may hold (``TEACHD_MAX_JSON_*``). Depth counts the objects and arrays a
+    value nests (``{"a": [1]}`` is 2 deep); members, the keys and items of all of them; bytes, its UTF-8 JSON."""
+
+    depth: int = 32
+    members: int = 10_000
+    bytes: int = 65_536
+
+
+#: Set once per process by ``create_app`` from the settings: request models are module-level classes, and FastAPI
+#: validates a body without a per-app context.
+_limits = JsonLimits()
+
+
+def set_json_limits(limits: JsonLimits) -> None:
+    global _limits
+    _limits = limits
+
+
+def check_json(value: Any, limits: JsonLimits | None = None) -> Any:
+    """``value`` if it is within the limits and strict JSON, else a validation error that names the limit.
+
+    The walk is iterative, so a value nested deeper than Python's recursion limit is refused, not a crash, and stops
+    once it has counted more members than the limit.
+    """
+    limits = limits or _limits
+    stack: list[tuple[Any, int]] = [(value, 1)]
+    members = deepest = 0
+    while stack:
+        item, depth = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else None
+        if children is None:
+            continue
+        deepest = max(deepest, depth)
+        members += len(item)
+        if members > limits.members:
+            raise PydanticCustomError("json_too_many_members", "over {limit} keys and items in all; at most "
+                                      "{limit} (TEACHD_MAX_JSON_MEMBERS)", {"limit": limits.members})
+        stack.extend((child, depth + 1) for child in children)
+    if deepest > limits.depth:
+        raise PydanticCustomError("json_too_deep", "nested {depth} deep; at most {limit} levels "
+                                  "(TEACHD_MAX_JSON_DEPTH)", {"depth": deepest, "limit": limits.depth})
+    try:
+        size = len(json.dumps(value, allow_nan=False, ensure_ascii=False, separators=(",", ":")).encode("utf-8"))
+    except ValueError as exc:
+        raise ValueError(f"not strict JSON: {exc}") from None
+    if size > limits.bytes:
+        raise PydanticCustomError("json_too_large", "{size} bytes as JSON; at most {limit} (TEACHD_MAX_JSON_BYTES)",
+                                  {"size": size, "limit": limits.bytes})
+    return value
+
+
+def unshown(value: Any) -> dict[str, Any]:
+    """What an answer carries in place of a stored free-form value that it cannot carry as it is (nested deeper
+    than the serialiser goes, a lone surrogate, a NaN: stored before ``check_json`` bounded such fields): its JSON
+    text, so reading what is stored never fails on what is stored."""
+    try:
+        text: str | None = json.dumps(value)  # ASCII: escapes what UTF-8 cannot carry
+    except (ValueError, RecursionError):
+        text = None
+    return {"$unshown": "stored before teachd bounded free-form JSON: its JSON text is under json", "json": text}
+
+
+def _shown(value: Any, handler: SerializerFunctionWrapHandler) -> Any:
+    try:
+        to_json(value)  # a lone surrogate fails only here, at the end of the answer
+        return handler(value)  # too deep within the answer fails here
+    except PydanticSerializationError:
+        return unshown(value)
+
+
 ClientId = Annotated[str, StringConstraints(pattern=ID_PATTERN), Field(description=ID_DESCRIPTION)]
 Text = Annotated[str, AfterValidator(_printable), AfterValidator(strict_json)]
 UtcDatetime = Annotated[datetime, AfterValidator(_utc)]
-JsonObject = Annotated[dict[str, Any], AfterValidator(strict_json)]
+#: Free-form JSON in a request: strict JSON within ``JsonLimits``.
+JsonObject = Annotated[dict[str, Any], AfterValidator(check_json)]
+#: Free-form JSON in an answer, as stored (or ``unshown``).
+Shown = Annotated[dict[str, Any], WrapSerializer(_shown, return_type=dict[str, Any], when_used="json")]
+
+
+#: The rule "level, difficulty or both" of trials and overrides, in JSON Schema (the models' validators say it
+#: in Python): one of them present and not null.
+LEVEL_OR_DIFFICULTY: dict[str, Any] = {"anyOf": [
+    {"required": ["level"], "properties": {"level": {"type": "integer"}}},
+    {"required": ["difficulty"], "properties": {"difficulty": {"type": "number"}}}]}
 
 
 class Problem(BaseModel):

@@ -5,18 +5,20 @@ from __future__ import annotations
 from datetime import datetime
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic_core import PydanticCustomError
 
 from ...store import StudentRecord
 from ...teaching.curriculum import Curriculum
 from ...teaching.engine import MAX_DECIDE_EVERY, EstimatorSpec, StudentConfig, TeacherSpec, default_seed
 from .assignment import AssignmentPublic
-from .common import JsonObject, strict_json
+from .common import JsonObject, Shown, check_json
 
 
 class StudentCreate(BaseModel):
-    """PUT body. Repeating the same body is a no-op; another body for an existing id is 409."""
+    """PUT body. Repeating the same body is a no-op; another body for an existing id is 409. Strict types (the
+    curriculum's too): a number is not taken from a string or a boolean."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     curriculum: Curriculum
     teacher: TeacherSpec
@@ -30,9 +32,14 @@ class StudentCreate(BaseModel):
 
     @model_validator(mode="after")
     def _params_are_json(self):
-        strict_json(self.teacher.params)
-        if self.estimator is not None:
-            strict_json(self.estimator.params)
+        for name, spec in (("teacher", self.teacher), ("estimator", self.estimator)):
+            if spec is not None:
+                try:
+                    check_json(spec.params)
+                except PydanticCustomError as exc:
+                    raise PydanticCustomError(exc.type, f"{name}.params: {exc.message()}") from None
+                except ValueError as exc:
+                    raise ValueError(f"{name}.params: {exc}") from None
         return self
 
     def config(self, student_id: str) -> StudentConfig:
@@ -51,7 +58,7 @@ class StudentPublic(BaseModel):
     count_omission: bool
     count_abort: bool
     seed: int
-    metadata: dict
+    metadata: Shown
     config_sha256: str = Field(..., description="hash of the resolved config: check it on resume")
     created_at: datetime
     archived: bool

@@ -11,7 +11,7 @@ from ...service import TrialsPosted
 from ...store import NewTrial, TrialRecord
 from ...teaching.engine import OUTCOMES, VERDICTS
 from .assignment import AssignmentPublic, DecisionPublic
-from .common import ClientId, JsonObject, Text, UtcDatetime
+from .common import LEVEL_OR_DIFFICULTY, ClientId, JsonObject, Shown, Text, UtcDatetime
 
 MAX_BATCH = 1000
 Outcome = Literal[OUTCOMES]  # type: ignore[valid-type]
@@ -19,9 +19,11 @@ Verdict = Literal[VERDICTS]  # type: ignore[valid-type]
 
 
 class TrialCreate(BaseModel):
-    """One trial as the rig ran it. Put any other field the rig records under ``params``."""
+    """One trial as the rig ran it. Put any other field the rig records under ``params``.
 
-    model_config = ConfigDict(extra="forbid")
+    Strict types: a number is not taken from a string or a boolean, nor a time from a number (ISO 8601 text)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra=LEVEL_OR_DIFFICULTY)
 
     trial_id: ClientId = Field(..., description="the client's id: a repeat is acknowledged, never applied twice")
     level: int | None = Field(None, ge=1, le=100_000, description="the level actually delivered (continuous "
@@ -52,7 +54,7 @@ class TrialCreate(BaseModel):
 
 
 class TrialBatch(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     trials: list[TrialCreate] = Field(..., min_length=1, max_length=MAX_BATCH,
                                       description=f"applied in order; 1 to {MAX_BATCH}")
@@ -95,7 +97,7 @@ class TrialPublic(BaseModel):
     ended_at: datetime | None
     response_time_s: float | None
     rig_id: str | None
-    params: dict | None
+    params: Shown | None
     received_at: datetime
 
     @classmethod
