@@ -18,6 +18,7 @@ _MODULES = [
     "sim.bench.trajectory",
     "sim.bench.latency",
     "sim.bench.tracking",
+    "sim.zoo.cli",
 ]
 
 
