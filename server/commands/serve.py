@@ -11,7 +11,7 @@ import tempfile
 
 from .. import logs
 from ..config import DEFAULT_PORT
-from ..store import SchemaMismatch, display_url
+from ..store import SchemaMismatch, Unavailable, display_url
 from ._common import add_db_option, fail, open_store, settings_from, store_errors
 
 log = logging.getLogger("teachd.serve")
@@ -57,6 +57,10 @@ def serve(args: argparse.Namespace) -> int:
         store.check_schema()
     except SchemaMismatch as exc:
         return fail(exc.message)
+    except Unavailable as exc:  # bounded by the connect timeout and the statement deadline: no hang at start
+        cause = str(exc.__cause__ or exc).strip().splitlines()[0]
+        return fail(f"cannot reach the database at {display_url(settings.db_url)}: {cause}. Is it running and "
+                    "reachable from here? (TEACHD_DB_CONNECT_TIMEOUT_S sets how long to try)")
     finally:
         store.close()
     if store.dialect == "sqlite" and settings.workers > 1:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 from starlette.concurrency import run_in_threadpool
@@ -12,6 +14,8 @@ from ..problems import MEDIA_TYPE, ProblemError
 from ..schemas.common import Problem
 
 router = APIRouter(tags=["health"])
+#: /readyz answers within this, whatever the database does (a load balancer's probe has a timeout of its own).
+READY_BUDGET_S = 0.9
 
 
 class Health(BaseModel):
@@ -31,10 +35,22 @@ async def livez() -> Health:
 async def readyz(request: Request) -> Health:
     """Ready for traffic: the database answers and its schema is this version's."""
     try:
-        revision = await run_in_threadpool(request.app.state.store.check_schema)
+        revision = await asyncio.wait_for(asyncio.shield(_schema_check(request.app.state)), READY_BUDGET_S)
+    except TimeoutError:
+        raise ProblemError(503, "not-ready", f"the database did not answer within {READY_BUDGET_S:g} s") from None
     except StoreError as exc:
         raise ProblemError(503, "not-ready", exc.message) from None
     return Health(status="ready", schema_revision=revision)
+
+
+def _schema_check(state) -> asyncio.Future:
+    """The schema check in flight, or a new one: probes that come while the database is slow wait for the same
+    check (bounded by the store's own deadline) rather than pile up a thread each."""
+    check = getattr(state, "readiness_check", None)
+    if check is None or check.done():
+        check = state.readiness_check = asyncio.ensure_future(run_in_threadpool(state.store.check_schema))
+        check.add_done_callback(lambda f: f.cancelled() or f.exception())  # retrieved, even if no one waits
+    return check
 
 
 @router.get("/metrics", operation_id="metrics",
