@@ -14,6 +14,7 @@ its one declaration in the OpenAPI document.
 from __future__ import annotations
 
 import inspect
+import re
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
@@ -24,7 +25,7 @@ from starlette.routing import Route
 from ...store import TrialRecord
 from ..deps import CallerDep, Limit, StudentId, caller_of, check_student_id, reject_unknown_query
 from ..responses import json_response
-from ..schemas.common import ID_DESCRIPTION, ID_PATTERN
+from ..schemas.common import ID_DESCRIPTION, ID_PATTERN, json_limits, json_path_at
 from ..schemas.trials import TrialBatch, TrialList, TrialPublic, TrialsPostedPublic
 from .exports import Format, export_content, stream
 
@@ -41,13 +42,33 @@ async def post_trials(request: Request) -> Response:
     reject_unknown_query(request)
     caller = caller_of(request)
     # Parsed and validated in one step by pydantic's JSON parser.
+    body = await request.body()
     try:
-        batch = TrialBatch.model_validate_json(await request.body())
+        batch = TrialBatch.model_validate_json(body)
     except ValidationError as exc:
-        raise RequestValidationError([{**e, "loc": ("body", *e.get("loc", ()))} for e in exc.errors()]) from None
+        raise RequestValidationError([_located(e, body) for e in exc.errors()]) from None
     posted = await caller.service.post_trials(caller.tenant_id, student_id, [t.record() for t in batch.trials],
                                               batch.block_end)
     return json_response(TrialsPostedPublic.of(posted))
+
+
+_PARSER_DEPTH = re.compile(r"recursion limit exceeded at line (\d+) column (\d+)")
+
+
+def _located(error: Any, body: bytes) -> dict[str, Any]:
+    """A validation error as the problem lists it. The JSON parser gives up on nesting past its own limit
+    (about 200 levels) before the models can check theirs: that error is said as theirs, naming the trial's field
+    (``trials.3.params``) and the limit, not as "invalid JSON" at a column."""
+    found = _PARSER_DEPTH.search(str(error.get("msg", ""))) if error.get("type") == "json_invalid" else None
+    if found is None:
+        return {**error, "loc": ("body", *error.get("loc", ()))}
+    line, column = int(found[1]), int(found[2])
+    offset = sum(len(text) + 1 for text in body.split(b"\n")[:line - 1]) + column - 1
+    path = json_path_at(body, offset)
+    field, inner = path[:3], len(path) - 3  # trials, index, field; then the levels within the field
+    depth = json_limits().depth
+    return {"loc": ("body", *field), "type": "json_too_deep",
+            "msg": f"nested over {inner} deep; at most {depth} levels (TEACHD_MAX_JSON_DEPTH)"}
 
 
 class _NamedRoute(Route):

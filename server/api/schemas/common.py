@@ -76,6 +76,10 @@ def set_json_limits(limits: JsonLimits) -> None:
     _limits = limits
 
 
+def json_limits() -> JsonLimits:
+    return _limits
+
+
 def check_json(value: Any, limits: JsonLimits | None = None) -> Any:
     """``value`` if it is within the limits and strict JSON, else a validation error that names the limit.
 
@@ -107,6 +111,34 @@ def check_json(value: Any, limits: JsonLimits | None = None) -> Any:
         raise PydanticCustomError("json_too_large", "{size} bytes as JSON; at most {limit} (TEACHD_MAX_JSON_BYTES)",
                                   {"size": size, "limit": limits.bytes})
     return value
+
+
+def json_path_at(doc: bytes, offset: int) -> list[str | int]:
+    """The keys and indexes leading to the value open at byte ``offset`` of the JSON text ``doc`` (read up to
+    there): where a parser that gave up at ``offset`` was (``["trials", 3, "params", "a", 0]``)."""
+    stack: list[list[Any]] = []  # per open container: [is an array, its key or index, a key is expected next]
+    i = 0
+    while i < min(offset, len(doc)):
+        c = doc[i]
+        if c == 0x22:  # a string: skipped whole (with its escapes); in an object where a key is due, the key
+            j = i + 1
+            while j < len(doc) and doc[j] != 0x22:
+                j += 2 if doc[j] == 0x5C else 1
+            if stack and stack[-1][2]:
+                stack[-1][1:] = [doc[i + 1:j].decode("utf-8", "replace"), False]
+            i = j + 1
+            continue
+        if c in b"{[":
+            stack.append([c == 0x5B, 0 if c == 0x5B else None, c == 0x7B])
+        elif c in b"}]" and stack:
+            stack.pop()
+        elif c == 0x2C and stack:  # a comma: the next item, or the next key
+            if stack[-1][0]:
+                stack[-1][1] += 1
+            else:
+                stack[-1][2] = True
+        i += 1
+    return [frame[1] for frame in stack if frame[1] is not None]
 
 
 def unshown(value: Any) -> dict[str, Any]:
