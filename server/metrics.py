@@ -27,6 +27,8 @@ TRIALS = Counter("teachd_trials", "trial records received", ["result"])  # accep
 DECISIONS = Counter("teachd_decisions", "decisions recorded", ["action"])
 ENGINE_SECONDS = Histogram("teachd_engine_seconds", "time in the teaching engine per request", ["teacher"],
                            buckets=_LATENCY_BUCKETS)
+ENGINE_JOBS = Counter("teachd_engine_jobs", "teacher work by where it ran: inline (the event loop), thread (a "
+                      "compute thread), process (a compute thread's child process)", ["where"])
 LOCK_WAIT_SECONDS = Histogram("teachd_db_lock_wait_seconds",
                               "time to obtain a student's write lock (row lock or SQLite writer)",
                               buckets=_LATENCY_BUCKETS)

@@ -82,7 +82,7 @@ def service_options(settings: Settings) -> ServiceOptions:
     return ServiceOptions(wait_s=settings.decision_wait_s, max_simulations=settings.max_simulations,
                           compute_threads=settings.compute_threads or None,
                           tenant_compute_threads=settings.tenant_compute_threads or None,
-                          compute_nice=settings.compute_nice)
+                          compute_nice=settings.compute_nice, compute_processes=settings.compute_processes)
 
 
 def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:

@@ -21,6 +21,8 @@ class ServiceOptions:
     tenant_compute_threads: int | None = None
     #: How much lower than request handling the compute threads run (Linux nice, per thread).
     compute_nice: int = 10
+    #: Whether expensive teacher work (a planner's decisions) runs in the compute threads' child processes.
+    compute_processes: bool = True
 
 
 class ServiceCore:

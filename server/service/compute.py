@@ -5,12 +5,14 @@ delay neither another student's writes nor the answers to other requests.
 So the use cases compute with no lock held (``server.service``) and hand the
 expensive work to this pool:
 
-* **Every core.** One thread per core. The planner's kernels are numba code
-  that releases the GIL, so threads give real parallelism without copying a
-  belief to another process.
-* **Below request handling.** Each thread lowers its own CPU priority (Linux
-  nice +10 per thread), so on a busy machine the event loop, which answers
-  every request, is scheduled first; the pool takes what it leaves.
+* **Every core.** One thread per core. Work that may be computed elsewhere
+  (``remote``: an engine's work measured expensive, see ``Engines``) goes to
+  the thread's own child process (``ChildProcess``, when ``processes``), so a
+  planner shares no GIL with request handling; until the child is ready, and
+  for every other job, the thread computes it itself.
+* **Below request handling.** Each thread, and each child process, lowers its
+  CPU priority (Linux nice +10), so on a busy machine the event loop, which
+  answers every request, is scheduled first; the pool takes what it leaves.
 * **Cheap work first.** A job expected to take under ``QUICK_S`` of CPU (an
   Adaptive decision over a large batch, say) waits in a queue of its own that
   the threads serve before any planning: it never queues behind POMCP.
@@ -31,16 +33,21 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
+from .processes import ChildProcess
+
 log = logging.getLogger(__name__)
 NICE = 10
 QUICK_S = 0.005
 
 
 class ComputePool:
-    def __init__(self, workers: int | None = None, per_tenant: int | None = None, nice: int = NICE):
+    def __init__(self, workers: int | None = None, per_tenant: int | None = None, nice: int = NICE,
+                 processes: bool = False):
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.per_tenant = max(1, min(per_tenant or self.workers, self.workers))
         self.nice = nice
+        self.processes = processes
+        self._children = [ChildProcess(nice, f"teachd-compute-{i}") for i in range(self.workers)]
         self._cond = threading.Condition()
         self._queues: dict[Any, deque] = {}
         self._turns: deque = deque()  # tenants with jobs queued, in turn
@@ -49,24 +56,27 @@ class ComputePool:
         self._closed = False
         self._threads: list[threading.Thread] = []
 
-    def submit(self, tenant: Any, fn: Callable[..., Any], *args: Any, cost: float | None = None) -> Future:
+    def submit(self, tenant: Any, fn: Callable[..., Any], *args: Any, cost: float | None = None,
+               remote: Callable[[ChildProcess], Any] | None = None) -> Future:
         """Run ``fn(*args)`` on a pool thread in ``tenant``'s turn (``cost``: the CPU seconds expected, if
-        known; under ``QUICK_S``, ahead of every turn); the future holds its result."""
+        known; under ``QUICK_S``, ahead of every turn); the future holds its result. ``remote``: the same work
+        computed by a ready child process, used instead when the pool has ``processes``."""
         future: Future = Future()
+        job = (future, fn, args, remote if self.processes else None)
         with self._cond:
             if self._closed:
                 raise RuntimeError("the compute pool is closed")
             if not self._threads:
                 self._start()
             if cost is not None and cost < QUICK_S:
-                self._quick.append((tenant, (future, fn, args)))
+                self._quick.append((tenant, job))
                 self._cond.notify()
                 return future
             queue = self._queues.get(tenant)
             if queue is None:
                 queue = self._queues[tenant] = deque()
                 self._turns.append(tenant)
-            queue.append((future, fn, args))
+            queue.append(job)
             self._cond.notify()
         return future
 
@@ -80,10 +90,13 @@ class ComputePool:
             self._cond.notify_all()
         for t in self._threads:
             t.join(timeout=30)
+        for child in self._children:
+            child.stop()
 
     def _start(self) -> None:
         for i in range(self.workers):
-            t = threading.Thread(target=self._loop, name=f"teachd-compute-{i}", daemon=True)
+            t = threading.Thread(target=self._loop, args=(self._children[i],), name=f"teachd-compute-{i}",
+                                 daemon=True)
             t.start()
             self._threads.append(t)
 
@@ -108,7 +121,7 @@ class ComputePool:
             return tenant, job
         return None
 
-    def _loop(self) -> None:
+    def _loop(self, child: ChildProcess) -> None:
         try:  # Linux: nice is per thread; elsewhere this lowers the whole process, so only where it is per thread
             if self.nice and hasattr(os, "setpriority") and os.uname().sysname == "Linux":
                 os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
@@ -122,11 +135,11 @@ class ComputePool:
                         return
                     self._cond.wait()
                     picked = self._next()
-            tenant, (future, fn, args) = picked
+            tenant, (future, fn, args, remote) = picked
             try:
                 if future.set_running_or_notify_cancel():
                     try:
-                        future.set_result(fn(*args))
+                        future.set_result(remote(child) if remote is not None and child.ready() else fn(*args))
                     except BaseException as exc:  # noqa: BLE001 - handed to whoever awaits the future
                         future.set_exception(exc)
             finally:

@@ -8,7 +8,9 @@ waits as cost) of a trial's work that decides nothing and of a decision. Work
 that cannot cost more than ``INLINE_S`` even if every block it could complete
 decides (``expected_cost``) runs where it is asked for (a pool hand-off costs
 more than an Adaptive decision); anything else goes to the ``ComputePool``,
-with its expected cost, so that cheap work overtakes planning there. Counting
+with its expected cost, so that cheap work overtakes planning there; work expected to cost at least
+``REMOTE_S`` (a planner's decision) may be computed in a compute thread's child process (``ChildProcess``),
+which shares no GIL with request handling. Counting
 decisions apart matters: a planner whose blocks are long spends nearly nothing
 on most trials, and an average per trial would let its next decision run on
 the event loop.
@@ -17,6 +19,7 @@ the event loop.
 from __future__ import annotations
 
 import asyncio
+import functools
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -27,9 +30,11 @@ from .. import metrics
 from ..store import Conflict, Store
 from ..teaching.engine import Engine, StudentConfig
 from .compute import ComputePool
+from .processes import ChildProcess
 
 R = TypeVar("R")
 INLINE_S = 0.002  # at most this long a post holds the event loop for its teacher
+REMOTE_S = 0.010  # work expected to cost this much CPU is worth a child process (pickling costs ~0.1-1 ms)
 _SIZE = 1024
 _ALPHA = 0.2  # weight of the newest sample in the moving average
 
@@ -83,30 +88,46 @@ class Engines:
 
     def run(self, tenant: Any, engine: Engine, sha: str, trials: int, fn: Callable[..., R], *args: Any
             ) -> asyncio.Future[R]:
-        """``fn(*args)``, work over ``trials`` trials of ``engine``: done already when it cannot cost more than
-        ``INLINE_S`` (``expected_cost``), else running in the pool (its future, for the event loop)."""
+        """``fn(engine, *args)``, work over ``trials`` trials of ``engine`` (``fn``: a module-level function or
+        a method of ``Engine``, so that a child process can run it): done already when it cannot cost more
+        than ``INLINE_S`` (``expected_cost``), else running in the pool (its future, for the event loop)."""
         expected = self.expected_cost(engine, sha, trials)
+        here = functools.partial(self._measured, engine, sha, trials, "thread", _here, engine, fn, args)
         if expected is not None and expected <= INLINE_S:
             future: asyncio.Future[R] = asyncio.get_running_loop().create_future()
             try:
-                future.set_result(self._timed(engine, sha, trials, fn, *args))
+                future.set_result(self._measured(engine, sha, trials, "inline", _here, engine, fn, args))
             except Exception as exc:  # noqa: BLE001 - the caller awaits it like the pool's
                 future.set_exception(exc)
             return future
-        return asyncio.wrap_future(self.pool.submit(tenant, self._timed, engine, sha, trials, fn, *args,
-                                                    cost=expected))
+        remote = None  # worth a process: a config whose decisions are measured expensive, or this work
+        if self._decision_cost.get(sha, 0.0) >= REMOTE_S or (expected is not None and expected >= REMOTE_S):
+            remote = functools.partial(self._remote, engine, sha, trials, fn, args)
+        return asyncio.wrap_future(self.pool.submit(tenant, here, cost=expected, remote=remote))
 
-    def _timed(self, engine: Engine, sha: str, trials: int, fn: Callable[..., R], *args: Any) -> R:
-        t0, c0 = time.perf_counter(), time.thread_time()
-        result = fn(*args)
-        cpu = time.thread_time() - c0
+    def _remote(self, engine: Engine, sha: str, trials: int, fn: Callable[..., R], args: tuple,
+                child: ChildProcess) -> R:
+        return self._measured(engine, sha, trials, "process", child.call, sha, engine.config, fn, args)
+
+    def _measured(self, engine: Engine, sha: str, trials: int, where: str, call: Callable[..., tuple[R, float]],
+                  *args: Any) -> R:
+        """``call(*args)``'s result; it answers (result, CPU seconds of the work, ``where`` it ran)."""
+        t0 = time.perf_counter()
+        result, cpu = call(*args)
         metrics.child(metrics.ENGINE_SECONDS, engine.config.teacher.name).observe(time.perf_counter() - t0)
+        metrics.child(metrics.ENGINE_JOBS, where).inc()
         decisions = len(getattr(result, "decisions", ()))
         if decisions:  # a decision's cost, including its trials' (an upper bound: what inlining needs)
             _average(self._decision_cost, sha, cpu / decisions)
         else:
             _average(self._trial_cost, sha, cpu / max(trials, 1))
         return result
+
+
+def _here(engine: Engine, fn: Callable[..., R], args: tuple) -> tuple[R, float]:
+    c0 = time.thread_time()
+    result = fn(engine, *args)
+    return result, time.thread_time() - c0
 
 
 def _average(costs: dict[str, float], sha: str, sample: float) -> None:

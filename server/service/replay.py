@@ -7,7 +7,7 @@ from typing import Any
 
 from ..store import Conflict, ReplayReport, Step
 from ..store.records import dump_state
-from ..teaching.engine import BLOCK_END, DecisionRecord, Override, TrialObservation
+from ..teaching.engine import BLOCK_END, DecisionRecord, Engine, Override, TrialObservation
 from .base import ServiceCore
 
 _FIELDS = ("action", "level", "previous_level", "estimate", "graduated", "trial_count", "reason", "difficulty",
@@ -31,7 +31,7 @@ class Replay(ServiceCore):
         overrides = [Override(d.trial_count, d.level, d.reason) for d in stored if d.action == "override"]
         block_ends = [d.trial_count for d in stored if d.action != "override" and d.reason == BLOCK_END]
         decisions, verdicts, state = await self.engines.run(
-            tenant_id, engine, head.config_sha256, len(trials), engine.replay,
+            tenant_id, engine, head.config_sha256, len(trials), Engine.replay,
             [TrialObservation(t.level, t.outcome) for t in trials], overrides, block_ends)
         mismatches = compare(stored, decisions, trials, verdicts, head.state, state)
         rebuilt = False

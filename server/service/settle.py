@@ -118,7 +118,7 @@ class Settler:
                 trials = await self.store.read_async(self.store.backlog, pk, head.judged, CHUNK)
                 engine = await self.engines.get(head.config_sha256, pk)
                 observations = [TrialObservation(t.level, t.outcome, block_end=t.block_end) for t in trials]
-                work = self.engines.run(tenant_id, engine, head.config_sha256, len(observations), judge, engine,
+                work = self.engines.run(tenant_id, engine, head.config_sha256, len(observations), judge,
                                         head.state, observations)
             step = await work
             if await self.store.write_async(self.store.commit_tx(head, step)) is not None:

@@ -54,7 +54,8 @@ class TeachingService(PostTrials, Replay):
         self.store = store
         self.options = options
         self.wait_s = options.wait_s
-        self.pool = ComputePool(options.compute_threads, options.tenant_compute_threads, options.compute_nice)
+        self.pool = ComputePool(options.compute_threads, options.tenant_compute_threads, options.compute_nice,
+                                options.compute_processes)
         self.engines = Engines(store, self.pool)
         self.settler = Settler(store, self.engines)
         self.heads = HeadCache()

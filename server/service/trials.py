@@ -78,7 +78,7 @@ class PostTrials(ServiceCore):
                 return self._repeats(head, len(trials))
             if not head.settled:
                 break
-            work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), judge, engine, state,
+            work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), judge, state,
                                     observations_of(fresh, block_end))
             try:  # (work done here already needs no timer)
                 step = work.result() if work.done() else await asyncio.wait_for(

@@ -22,7 +22,7 @@ async def _drive(engines: Engines, engine: Engine, posts: int) -> list[tuple[boo
     _, state = engine.start()
     out = []
     for _ in range(posts):
-        work = engines.run("t", engine, "sha", 1, judge, engine, state, [TrialObservation(state["level"], "success")])
+        work = engines.run("t", engine, "sha", 1, judge, state, [TrialObservation(state["level"], "success")])
         inline = work.done()
         step = await work
         out.append((inline, len(step.decisions)))
