@@ -37,7 +37,23 @@ class Settings(BaseSettings):
                                 "spent (at least one item), with the cursor of the next")
     key_cache_s: float = Field(5.0, ge=0.0, le=300.0,
                                description="how long a verified key is trusted before it is checked again "
-                               "(a revoked key stops working within this time)")
+                               "(revocations are seen sooner: revocation_check_s)")
+    revocation_check_s: float = Field(0.1, ge=0.0, le=60.0, description="how stale a worker's view of key "
+                                      "revocations may be: a revoked key stops working on every worker within "
+                                      "this time (one cheap query per worker per period, when busy; 0: every "
+                                      "request)")
+    key_max_in_flight: int = Field(128, ge=0, le=100_000, description="requests one key may have in flight at "
+                                   "once in one worker process; more get 429 with Retry-After (0: no cap)")
+    header_timeout_s: float = Field(10.0, ge=0.1, le=600.0, description="how long a connection may take to send "
+                                    "a request's headers (from connecting or the previous answer); then it is "
+                                    "closed")
+    body_timeout_s: float = Field(10.0, ge=0.1, le=600.0, description="how long a request's body may take to "
+                                  "arrive; slower gets 408")
+    keep_alive_s: int = Field(5, ge=1, le=600, description="an idle keep-alive connection is closed after this "
+                              "long")
+    shutdown_timeout_s: float = Field(5.0, ge=0.0, le=600.0, description="a graceful stop (SIGTERM) waits this "
+                                      "long for the requests in flight, then answers those left 503 with "
+                                      "Retry-After; a body still arriving gets 1 s")
     db_pool_size: int = Field(16, ge=1, le=512)
     db_max_overflow: int = Field(16, ge=0, le=512)
     db_connect_timeout_s: float = Field(5.0, ge=1.0, le=600.0, description="PostgreSQL: how long connecting may "

@@ -5,10 +5,12 @@ schema is not this version's (the message says to run ``teachd migrate``),
 then starts the application layer (``server.service.TeachingService``) and
 settles any student whose trials a stopped process left unjudged.
 
-Every request goes through one middleware stack (``Metrics``, ``BodyLimit``,
-``Authentication``) and one route. Endpoints that only read are sync functions
-(the thread pool); the use cases are async and never block the event loop:
-the store's writes run on its writer, teachers in the compute pool.
+Every request goes through one middleware stack (``Metrics``, ``Stopping``,
+``HeadAsGet``, ``BodyLimit``, ``Authentication``) and one route; no
+trailing-slash redirect (Starlette builds its Location from the Host header).
+Endpoints that only read are sync functions (the thread pool); the use cases
+are async and never block the event loop: the store's writes run on its
+writer, teachers in the compute pool.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from ..service import ServiceOptions, TeachingService
 from ..store import DatabaseOptions, Principal, Store, display_url
 from . import problems
 from .auth import Authentication, Authenticator
-from .middleware import BodyLimit, Metrics
+from .middleware import BodyLimit, HeadAsGet, Metrics, Stopping
 from .openapi import install_openapi
 from .routers import decisions, health, students, teachers, trials
 from .schemas.common import JsonLimits, set_json_limits
@@ -61,7 +63,9 @@ async def lifespan(app: FastAPI):
         log.warning(DEV_BANNER.format(tenant=settings.dev_tenant))
     anyio.to_thread.current_default_thread_limiter().total_tokens = settings.threads
     app.state.store = store
-    app.state.auth = Authenticator(store, settings.key_cache_s, dev_principal)
+    app.state.auth = Authenticator(store, settings.key_cache_s, dev_principal,
+                                   revocation_check_s=settings.revocation_check_s,
+                                   max_in_flight=settings.key_max_in_flight)
     service = app.state.service = TeachingService(store, service_options(settings))
     await service.recover()
     # What exists now (modules, numba's and pydantic's machinery: ~150,000 objects) lives as long as the
@@ -90,7 +94,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     settings = settings or Settings()
     if not logging.getLogger().handlers:  # a worker process of `serve --workers N` starts with bare logging
         logs.configure(settings.log_level)
-    app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan,
+    app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan, redirect_slashes=False,
                 summary="Teacher-as-a-service: report trial outcomes, get the next level.",
                 description="Errors are RFC 9457 problem details (application/problem+json). "
                 "Every /v1 call needs `Authorization: Bearer <key>`.")
@@ -102,9 +106,11 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.router.routes.append(trials.POST_TRIALS)  # first: the route that carries the load matches at once
     for router in (students.router, trials.router, decisions.router, teachers.router, health.router):
         app.include_router(router)
-    # Outermost last: Metrics sees every answer, BodyLimit refuses a large body before a key is looked up.
+    # Outermost last: Metrics sees every answer, BodyLimit refuses a large or slow body before a key is looked up.
     app.add_middleware(Authentication, app_state=app.state)
-    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
+    app.add_middleware(HeadAsGet)
+    app.add_middleware(Stopping)
     app.add_middleware(Metrics)
     install_openapi(app)
     return app

@@ -1,10 +1,23 @@
 """Bearer keys: who a request acts for.
 
 A verified key is trusted for ``key_cache_s`` seconds (default 5) before it is
-checked against the database again, so a trial post costs no key query; a revoked
-key therefore stops working within that time on every worker. The cache is
-keyed by a hash of the key, bounded, and holds successes only (a stream of
-bad keys cannot grow it). Concurrent lookups of one key share one query.
+checked against the database again, so a trial post costs no key query. The
+cache is keyed by a hash of the key, bounded, and holds successes only (a
+stream of bad keys cannot grow it). Concurrent lookups of one key share one query.
+
+Revocation reaches every worker through the database, not the cache's expiry:
+each worker reads the number of revoked keys (``Store.revocations``, one
+aggregate over the keys) when its last reading is older than
+``revocation_check_s`` (default 0.1 s) and a request needs it; a changed number
+empties the cache. A request is admitted only on a reading begun less than
+``revocation_check_s`` before it, so a key revoked at time t is refused on
+every worker from t + ``revocation_check_s`` on, at the cost of at most one
+small query per worker per period while requests come (none when idle), shared
+by the requests that arrive while it runs.
+
+A key may have ``max_in_flight`` requests in flight at once in one worker
+process; more get 429 with Retry-After (one rig or trainer cannot take every
+connection and thread of a worker).
 
 In ``--dev`` mode every request acts for the dev tenant and no key is read.
 
@@ -34,23 +47,52 @@ _CHALLENGE = {"WWW-Authenticate": "Bearer"}
 
 
 class Authenticator:
-    def __init__(self, store: Store, ttl_s: float, dev_principal: Principal | None = None):
+    def __init__(self, store: Store, ttl_s: float, dev_principal: Principal | None = None,
+                 revocation_check_s: float = 0.1, max_in_flight: int = 0):
         self.store = store
         self.ttl_s = ttl_s
         self.dev_principal = dev_principal
-        self._cache: OrderedDict[bytes, tuple[Principal, float]] = OrderedDict()
+        self.revocation_check_s = revocation_check_s
+        self.max_in_flight = max_in_flight
+        # digest -> (principal, expiry, the revocation generation it was looked up under)
+        self._cache: OrderedDict[bytes, tuple[Principal, float, int]] = OrderedDict()
         self._lock = Lock()
         self._lookups: dict[tuple[int, bytes], asyncio.Future] = {}  # (event loop, key digest) -> query
+        self._generation = -1  # revocations counted at the last reading (-1: none yet)
+        self._generation_read_at = -float("inf")  # when that reading began (monotonic)
+        self._generation_reads: dict[int, asyncio.Future] = {}  # event loop -> the reading under way
+        self._in_flight: dict[str, int] = {}  # key id (or tenant in --dev) -> requests in flight
 
     @property
     def dev(self) -> bool:
         return self.dev_principal is not None
 
     def cached(self, key: str) -> Principal | None:
-        """The principal of a key verified less than ``ttl_s`` ago; None when the cache cannot say."""
+        """The principal of a key verified less than ``ttl_s`` ago and since the last revocation seen; None when
+        the cache cannot say."""
         with self._lock:
             hit = self._cache.get(_digest(key))
-        return hit[0] if hit is not None and hit[1] > time.monotonic() else None
+        return hit[0] if hit is not None and hit[1] > time.monotonic() and hit[2] == self._generation else None
+
+    async def _revocations_seen(self) -> None:
+        """Make sure revocations committed ``revocation_check_s`` ago or earlier are seen (module docstring)."""
+        if time.monotonic() - self._generation_read_at < self.revocation_check_s:
+            return
+        slot = id(asyncio.get_running_loop())
+        reading = self._generation_reads.get(slot)
+        if reading is None:
+            reading = self._generation_reads[slot] = asyncio.ensure_future(self._read_generation())
+            reading.add_done_callback(lambda _: self._generation_reads.pop(slot, None))
+        await asyncio.shield(reading)
+
+    async def _read_generation(self) -> None:
+        began = time.monotonic()
+        generation = await run_in_threadpool(self.store.revocations)
+        if generation != self._generation:
+            with self._lock:
+                self._cache.clear()
+                self._generation = generation
+        self._generation_read_at = max(self._generation_read_at, began)
 
     async def principal(self, key: str) -> Principal | None:
         """The key's principal, from the cache or else the database; None for an unknown or revoked key.
@@ -58,11 +100,13 @@ class Authenticator:
         Concurrent lookups of one key share one query: when a key's cache entry expires under load, every
         request that holds it would otherwise query the database at once.
         """
+        await self._revocations_seen()
         found = self.cached(key)
         if found is not None:
             return found
         digest = _digest(key)
         now = time.monotonic()
+        generation = self._generation  # what the query below can have missed, a later reading will not
         slot = (id(asyncio.get_running_loop()), digest)
         lookup = self._lookups.get(slot)
         if lookup is None:
@@ -71,11 +115,30 @@ class Authenticator:
         found = await asyncio.shield(lookup)  # one waiter cancelled does not cancel the others' lookup
         if found is not None and self.ttl_s > 0:
             with self._lock:
-                self._cache[digest] = (found, now + self.ttl_s)
+                self._cache[digest] = (found, now + self.ttl_s, generation)
                 self._cache.move_to_end(digest)
                 while len(self._cache) > _CACHE_SIZE:
                     self._cache.popitem(last=False)
         return found
+
+    def enter(self, principal: Principal) -> bool:
+        """Count a request of ``principal``'s key in flight; False (and not counted) when it has its fill."""
+        if not self.max_in_flight:
+            return True
+        who = principal.key_id or principal.tenant
+        n = self._in_flight.get(who, 0)
+        if n >= self.max_in_flight:
+            return False
+        self._in_flight[who] = n + 1
+        return True
+
+    def leave(self, principal: Principal) -> None:
+        if not self.max_in_flight:
+            return
+        who = principal.key_id or principal.tenant
+        n = self._in_flight.pop(who, 0) - 1
+        if n > 0:
+            self._in_flight[who] = n
 
 
 def bearer_key(header: str | None) -> str | None:
@@ -110,8 +173,7 @@ class Authentication:
             return await self.app(scope, receive, send)
         auth: Authenticator = self.app_state.auth
         if auth.dev:
-            scope[_SCOPE_KEY] = auth.dev_principal
-            return await self.app(scope, receive, send)
+            return await self._admitted(auth, auth.dev_principal, scope, receive, send)
         header = None
         for name, value in scope["headers"]:
             if name == b"authorization":
@@ -130,5 +192,16 @@ class Authentication:
             return await problem(401, "invalid-key", "the key is unknown or revoked; `teachd keys list` shows the "
                                  "keys, `teachd keys create` makes one", scope["path"], headers=_CHALLENGE
                                  )(scope, receive, send)
+        await self._admitted(auth, principal, scope, receive, send)
+
+    async def _admitted(self, auth: Authenticator, principal, scope: Scope, receive: Receive, send: Send) -> None:
+        if not auth.enter(principal):
+            return await problem(429, "too-many-requests", f"this key has {auth.max_in_flight} requests in flight "
+                                 "already (TEACHD_KEY_MAX_IN_FLIGHT, per worker): wait for their answers, or "
+                                 "retry after the time in Retry-After", scope["path"], headers={"Retry-After": "1"}
+                                 )(scope, receive, send)
         scope[_SCOPE_KEY] = principal
-        await self.app(scope, receive, send)
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            auth.leave(principal)

@@ -1,27 +1,42 @@
 """Pure ASGI middleware (no per-request task or copy beyond what each needs).
 
 * ``BodyLimit``: a request body over the limit gets 413 before any endpoint
-  runs. The body (at most the limit) is read whole and handed on in one piece.
+  runs. The body (at most the limit) is read whole, within ``timeout_s``
+  (slower: 408), and handed on in one piece.
+* ``Stopping``: a request still running when a graceful stop gives up on it
+  (uvicorn cancels it after ``shutdown_timeout_s``) answers 503 with
+  Retry-After instead of uvicorn's bare 500.
+* ``HeadAsGet``: HEAD on any GET route, answered as the GET without its body.
 * ``Metrics``: counts and times every request by method, route template and
   status (``server.metrics``).
+
+A graceful stop shortens the body deadline: every body still arriving when
+it begins gets ``connections.DRAIN_GRACE_S`` more, then 503 (the stop would
+otherwise wait on a slow client for its whole timeout, then cancel the request).
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
 import time
 
 from .. import metrics
-from .problems import MEDIA_TYPE
+from .connections import DRAIN
+from .problems import MEDIA_TYPE, problem
 
 _BODY_METHODS = {b"POST", b"PUT", b"PATCH"}
 _METHODS = {"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"}
 
 
+RETRY_AFTER_STOP = {"Retry-After": "1", "Connection": "close"}
+
+
 class BodyLimit:
-    def __init__(self, app, max_bytes: int):
+    def __init__(self, app, max_bytes: int, timeout_s: float = 10.0):
         self.app = app
         self.max_bytes = max_bytes
+        self.timeout_s = timeout_s
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http" or scope["method"].encode() not in _BODY_METHODS:
@@ -34,18 +49,35 @@ class BodyLimit:
                     return await _too_large(scope, send, "Content-Length is not a number", 400, "bad-request")
                 if declared > self.max_bytes:
                     return await _too_large(scope, send, self._detail(declared))
-        chunks, size = [], 0
-        while True:
-            message = await receive()
-            if message["type"] == "http.disconnect":
-                return
-            chunk = message.get("body", b"")
-            size += len(chunk)
-            if size > self.max_bytes:
-                return await _too_large(scope, send, self._detail(size))
-            chunks.append(chunk)
-            if not message.get("more_body", False):
-                break
+        chunks: list[bytes] = []
+        size = 0
+        try:
+            # One deadline for the whole body (a client trickling it a byte at a time holds nothing for long);
+            # a graceful stop shortens it (``DRAIN``).
+            async with asyncio.timeout(self.timeout_s) as deadline:
+                DRAIN.watch(deadline)
+                try:
+                    while True:
+                        message = await receive()
+                        if message["type"] == "http.disconnect":
+                            return
+                        chunk = message.get("body", b"")
+                        size += len(chunk)
+                        if size > self.max_bytes:
+                            return await _too_large(scope, send, self._detail(size))
+                        chunks.append(chunk)
+                        if not message.get("more_body", False):
+                            break
+                finally:
+                    DRAIN.unwatch(deadline)
+        except TimeoutError:
+            if DRAIN.draining:
+                return await problem(503, "shutting-down", "the server is stopping and the request body had not "
+                                     "arrived: nothing of it was written; send it again", scope.get("path"),
+                                     headers=RETRY_AFTER_STOP)(scope, receive, send)
+            return await problem(408, "request-timeout", f"the request body did not arrive within {self.timeout_s:g} "
+                                 "s; nothing of it was written", scope.get("path"),
+                                 headers={"Connection": "close"})(scope, receive, send)
         return await self.app(scope, replay_body(b"".join(chunks), receive), send)
 
     def _detail(self, size: int) -> str:
@@ -73,6 +105,62 @@ async def _too_large(scope, send, detail: str, status: int = 413, code: str = "b
                 "headers": [(b"content-type", MEDIA_TYPE.encode()), (b"content-length", str(len(body)).encode()),
                             (b"connection", b"close")]})
     await send({"type": "http.response.body", "body": body})
+
+
+class Stopping:
+    """A request that a graceful stop cancels (still running at uvicorn's ``timeout_graceful_shutdown``) answers
+    503 with Retry-After before its connection closes, not the 500 uvicorn sends for any exception.
+
+    Its outcome is unknown (a trial post may have stored its trials before the cancel), which a retry resolves:
+    trials are idempotent by id, and a block end by its ``block_end_id``.
+    """
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        started = False
+
+        async def send_and_note(message):
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_and_note)
+        except asyncio.CancelledError:
+            if started:
+                raise  # a streamed answer cut short: only closing the connection can say so
+            # The request's own task, cancelled by the server to end it: answering is all that is left to do.
+            await problem(503, "shutting-down", "the server stopped before this request finished, which may or may "
+                          "not have been applied: send it again (trials with the same ids: a stored trial is "
+                          "acknowledged, not applied twice)", scope.get("path"),
+                          headers=RETRY_AFTER_STOP)(scope, receive, send)
+
+
+class HeadAsGet:
+    """HEAD on a GET route: the GET's status and headers, no body (RFC 9110 9.3.2). FastAPI declares GET only."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "HEAD":
+            return await self.app(scope, receive, send)
+        inner = {**scope, "method": "GET"}  # a copy: the server still sees HEAD and sends no body either
+
+        async def headers_only(message):
+            if message["type"] == "http.response.body":
+                message = {**message, "body": b""}
+            await send(message)
+        try:
+            await self.app(inner, receive, headers_only)
+        finally:
+            if "route" in inner:
+                scope["route"] = inner["route"]  # for the metrics
 
 
 # prometheus_client's labels() costs more than the observation; keep the children per label set.

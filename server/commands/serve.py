@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import ipaddress
 import logging
 import os
@@ -70,9 +71,16 @@ def serve(args: argparse.Namespace) -> int:
               "never expose this server", file=sys.stderr)
     _export(settings)
     import uvicorn
+
+    from ..api.connections import TeachdHttpProtocol
+    # The protocol as a partial, not a name: a worker process of --workers N unpickles it with the config.
+    protocol = functools.partial(TeachdHttpProtocol, header_timeout_s=settings.header_timeout_s)
     uvicorn.run("server.api.app:create_app", factory=True, host=settings.host, port=settings.port,
                 workers=settings.workers, log_config=None, access_log=settings.access_log,
-                log_level=settings.log_level, timeout_graceful_shutdown=10, server_header=False)
+                log_level=settings.log_level, server_header=False, http=protocol,  # type: ignore[arg-type]
+                timeout_keep_alive=settings.keep_alive_s,
+                # Past this, uvicorn cancels what is left, which answers 503 (middleware.Stopping).
+                timeout_graceful_shutdown=settings.shutdown_timeout_s)  # type: ignore[arg-type]
     return 0
 
 

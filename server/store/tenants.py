@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from datetime import UTC, datetime
 
-from sqlalchemy import Connection, insert, select, update
+from sqlalchemy import Connection, func, insert, select, update
 
 from . import keys as keyring
 from .core import StoreCore
@@ -72,6 +72,13 @@ class Tenants(StoreCore):
         if row is None or row.revoked_at is not None or not keyring.secret_matches(secret, row.secret_sha256):
             return None
         return Principal(tenant_id=row.tenant_id, tenant=row.name, key_id=key_id)
+
+    def revocations(self) -> int:
+        """How many keys were ever revoked: a generation number of revocation, since a key is never deleted
+        and a revocation never undone (a revoke of a revoked key changes nothing). A worker that saw this
+        number change must check its cached keys again (``api.auth``)."""
+        with self.guard(), self.db.read() as conn:
+            return conn.execute(select(func.count(ApiKey.revoked_at))).scalar_one()
 
     def tenant_name(self, tenant_id: int) -> str:
         with self.guard(), self.db.read() as conn:
