@@ -23,7 +23,7 @@ import numpy as np
 from sim.bench import report
 
 from .families import FAMILIES
-from .run import DEFAULT_TEACHERS, LEVELS, run_zoo
+from .run import DEFAULT_TEACHERS, LEVELS, ORACLE_SCOPES, run_zoo
 
 DEFAULT_REPEATS = 2
 BASELINE = "adaptive"
@@ -102,13 +102,13 @@ def _run(args) -> int:
     overrides = dict(args.set or [])
     doc = run_zoo(args.teachers, families, args.repeats, points=args.points, levels=args.levels, cap=args.cap,
                   base_seed=args.base_seed, teacher_params=json.loads(args.teacher_params or "{}"),
-                  overrides=overrides, oracle_everywhere=args.oracle_everywhere, workers=args.workers,
+                  overrides=overrides, oracle=args.oracle, workers=args.workers,
                   progress=not args.quiet)
     print(table(doc["results"]))
     summary = against_baseline(doc["results"])
     if summary:
         print("\n" + summary)
-    print(f"\nwall_s = {doc['wall_s']:.1f}")
+    print(f"\nwall_s = {doc['wall_s']:.1f}, cpu_s = {doc['cpu_s']:.1f} (all runs, {args.workers} workers)")
     if args.out:
         report.write_json(args.out, doc)
     return 0
@@ -126,8 +126,9 @@ def register(sub) -> None:
     p.add_argument("--levels", type=int, default=LEVELS, help="curriculum length N")
     p.add_argument("--cap", type=int, default=None, help="trials per run at most (default 300 N)")
     p.add_argument("--teacher-params", help='JSON per teacher, e.g. \'{"pomcp": {"simulations": 2000}}\'')
-    p.add_argument("--oracle-everywhere", action="store_true",
-                   help="also run the oracle on families whose departure its model lacks")
+    p.add_argument("--oracle", choices=ORACLE_SCOPES, default="defaults",
+                   help="where the oracle runs: each exact family's default point (defaults), every point of "
+                        "those families (exact), or every point of every family (all)")
     p.add_argument("--base-seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2, help="processes")
     p.add_argument("--out", help="write the results as JSON here")

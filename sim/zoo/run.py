@@ -105,22 +105,30 @@ def _observed(engine: Engine, tstate: dict, student) -> dict:
     return state_codec.to_json(batch)
 
 
-def plan(teachers, families, points: str = "ends", overrides: dict | None = None, oracle_everywhere: bool = False
+ORACLE_SCOPES = ("defaults", "exact", "all")
+
+
+def plan(teachers, families, points: str = "ends", overrides: dict | None = None, oracle: str = "defaults"
          ) -> list[tuple[str, str, dict[str, Any]]]:
     """The (teacher, family, params) cells of a zoo run, in table order.
 
     ``overrides`` apply to every point of the families that have the parameter.
-    A teacher that reads the true state (the oracle) runs only on families whose
-    dynamics are its model (``Family.oracle_exact``) unless ``oracle_everywhere``.
+    A teacher that reads the true state (the oracle) runs, by ``oracle``: at the
+    default point of each family whose dynamics are its model
+    (``Family.oracle_exact``; ``defaults``, which keeps the default zoo's cost
+    down), at every point of those families (``exact``), or everywhere (``all``).
     """
+    if oracle not in ORACLE_SCOPES:
+        raise ValueError(f"oracle: one of {', '.join(ORACLE_SCOPES)}, not {oracle!r}")
     cells = []
     for name in families:
         family = _family(name)
         own = {k: v for k, v in (overrides or {}).items() if k in family.defaults}
-        for point in family.points(points):
+        for i, point in enumerate(family.points(points)):
             params = family.params(**{**point, **own})
             for teacher in teachers:
-                if needs_student_state(teacher) and not (family.oracle_exact or oracle_everywhere):
+                if needs_student_state(teacher) and oracle != "all" and not (
+                        family.oracle_exact and (oracle == "exact" or i == 0)):
                     continue
                 if (teacher, name, params) not in cells:
                     cells.append((teacher, name, params))
@@ -129,28 +137,32 @@ def plan(teachers, families, points: str = "ends", overrides: dict | None = None
 
 def run_zoo(teachers, families, repeats: int, points: str = "ends", levels: int = LEVELS, cap: int | None = None,
             base_seed: int = 0, teacher_params: dict[str, dict] | None = None, overrides: dict | None = None,
-            oracle_everywhere: bool = False, workers: int = 2, progress: bool = True) -> dict:
-    """Every (teacher, family point, repeat); returns ``{"wall_s", "config", "results"}``."""
+            oracle: str = "defaults", workers: int = 2, progress: bool = True) -> dict:
+    """Every (teacher, family point, repeat); returns ``{"wall_s", "cpu_s", "config", "results"}``.
+
+    ``cpu_s``: the CPU time of all runs together (on a shared machine, what the
+    wall time would be on free cores is about ``cpu_s / workers``).
+    """
     for t in teachers:
         make_teacher(t, (teacher_params or {}).get(t))  # refuse a bad name or parameter before any work
     t0 = time.perf_counter()
     cap = cap or levels * CAP_PER_LEVEL
-    cells = plan(teachers, families, points, overrides, oracle_everywhere)
+    cells = plan(teachers, families, points, overrides, oracle)
     runs = [Run(t, f, p, r, levels, cap, base_seed, (teacher_params or {}).get(t))
             for t, f, p in cells for r in range(repeats)]
     order = sorted(range(len(runs)), key=lambda i: -_COST.get(runs[i].teacher, 1.0))
-    outcomes: dict[int, tuple[int, bool]] = {}
+    outcomes: dict[int, tuple[int, bool, float]] = {}
     done = 0
     if workers > 1 and len(runs) > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_one, runs[i]): i for i in order}
+            futures = {pool.submit(_timed, runs[i]): i for i in order}
             for fut in as_completed(futures):
                 outcomes[futures[fut]] = fut.result()
                 done += 1
                 _progress(progress, done, len(runs), t0)
     else:
         for i in order:
-            outcomes[i] = run_one(runs[i])
+            outcomes[i] = _timed(runs[i])
             done += 1
             _progress(progress, done, len(runs), t0)
     results = []
@@ -160,8 +172,15 @@ def run_zoo(teachers, families, repeats: int, points: str = "ends", levels: int 
                         "capped": [outcomes[i][1] for i in idx]})
     config = {"teachers": list(teachers), "families": list(families), "repeats": repeats, "points": points,
               "levels": levels, "cap": cap, "base_seed": base_seed, "teacher_params": teacher_params or {},
-              "overrides": overrides or {}, "oracle_everywhere": oracle_everywhere, "workers": workers}
-    return {"wall_s": time.perf_counter() - t0, "config": config, "results": results}
+              "overrides": overrides or {}, "oracle": oracle, "workers": workers}
+    cpu_s = sum(o[2] for o in outcomes.values())
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": cpu_s, "config": config, "results": results}
+
+
+def _timed(run: Run) -> tuple[int, bool, float]:
+    c0 = time.process_time()
+    trials, capped = run_one(run)
+    return trials, capped, time.process_time() - c0
 
 
 def _family(name: str) -> Family:

@@ -168,9 +168,10 @@ def test_the_oracle_decides_on_the_students_true_state_and_only_where_its_model_
     belief = state_codec.from_json(_observed(engine, state["teacher"], student))
     np.testing.assert_allclose(belief["q"][0, 0], student.learner.q[0], rtol=1e-6)
     assert belief["eps"][0, 0] == pytest.approx(student.learner.eps[0, 0])
-    cells = plan(["adaptive", "oracle"], ["bias", "lapses"], points="default")
-    assert [(t, f) for t, f, _ in cells] == [("adaptive", "bias"), ("oracle", "bias"), ("adaptive", "lapses")]
-    assert len(plan(["oracle"], ["lapses"], points="default", oracle_everywhere=True)) == 1
+    cells = plan(["adaptive", "oracle"], ["bias", "lapses"])
+    assert [(t, f) for t, f, _ in cells if t == "oracle"] == [("oracle", "bias")]  # the exact family's default
+    assert len(plan(["oracle"], ["bias", "lapses"], oracle="exact")) == len(FAMILIES["bias"].points())
+    assert len(plan(["oracle"], ["lapses"], oracle="all")) == len(FAMILIES["lapses"].points())
 
 
 def test_a_run_is_a_function_of_its_teacher_family_params_and_repeat():
@@ -186,7 +187,7 @@ def test_bench_zoo_prints_the_table_and_writes_the_documented_json(tmp_path, cap
                "--teacher-params", fast, "--workers", "1", "--quiet", "--out", str(out)])
     assert rc == 0
     doc = json.loads(out.read_text())
-    assert isinstance(doc["wall_s"], float)
+    assert isinstance(doc["wall_s"], float) and doc["cpu_s"] > 0
     assert [(r["teacher"], r["family"]) for r in doc["results"]] == [
         ("adaptive", "rate"), ("pomcp", "rate"), ("oracle", "rate"), ("adaptive", "lapses"), ("pomcp", "lapses")]
     for r in doc["results"]:
