@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 from typing import TYPE_CHECKING, Any
@@ -24,6 +25,13 @@ log = logging.getLogger(__name__)
 STUDENT_BYTES = 600
 
 
+@functools.cache
+def _inserts(dialect: str) -> tuple[Any, Any, Any]:
+    """The three inserts of a new student, built once: values given as parameters reuse the compiled
+    statement, where ``.values(...)`` would build (and key) a new statement per student."""
+    return insert_ignore(dialect, S).returning(S.c.id), insert(ST), insert(D)
+
+
 class Students(StoreCore):
     def insert_student_tx(self, tenant_id: int, student_id: str, config: dict[str, Any], config_sha256: str,
                           metadata: dict[str, Any], first: DecisionRecord, state: dict[str, Any]
@@ -40,15 +48,15 @@ class Students(StoreCore):
             existing = self.student_row(conn, tenant_id, student_id)
             if existing is None:
                 created = now()
-                ins = insert_ignore(self.dialect, S).values(
-                    tenant_id=tenant_id, student_id=student_id, config=config, config_sha256=config_sha256,
-                    metadata=metadata, created_at=created).returning(S.c.id)
-                pk = conn.execute(ins).scalar()
+                student, snapshot, decision = _inserts(self.dialect)
+                pk = conn.execute(student, {"tenant_id": tenant_id, "student_id": student_id, "config": config,
+                                            "config_sha256": config_sha256, "metadata": metadata,
+                                            "created_at": created}).scalar()
                 if pk is not None:
-                    conn.execute(insert(ST).values(student_pk=pk, version=1, state=dump_state(state),
-                                                   level=first.level, decision_seq=0, trial_count=0, appended=0,
-                                                   graduated=False, updated_at=created))
-                    conn.execute(insert(D).values(decision_row(pk, first, created)))
+                    conn.execute(snapshot, {"student_pk": pk, "version": 1, "state": dump_state(state),
+                                            "level": first.level, "decision_seq": 0, "trial_count": 0,
+                                            "appended": 0, "graduated": False, "updated_at": created})
+                    conn.execute(decision, decision_row(pk, first, created))
                     log.info("student created", extra={"tenant_id": tenant_id, "student_id": student_id})
                     return record(self.require(conn, tenant_id, student_id)), True
                 existing = self.require(conn, tenant_id, student_id)  # created by a concurrent request
