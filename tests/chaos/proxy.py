@@ -98,6 +98,11 @@ class FaultProxy:
 
     async def _stop(self) -> None:
         await self._refuse()
+        assert self._flowing is not None
+        self._flowing.set()  # held pumps wake, find their link closed, and end
+        handlers = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        if handlers:
+            await asyncio.wait(handlers, timeout=5)
 
     async def _accept(self, client_r: asyncio.StreamReader, client_w: asyncio.StreamWriter) -> None:
         self.accepted += 1

@@ -15,7 +15,7 @@ from ..schemas.common import Problem
 
 router = APIRouter(tags=["health"])
 #: /readyz answers within this, whatever the database does (a load balancer's probe has a timeout of its own).
-READY_BUDGET_S = 0.9
+READY_BUDGET_S = 0.75
 
 
 class Health(BaseModel):
