@@ -30,10 +30,10 @@ log = logging.getLogger(__name__)
 
 
 class _Armed:
-    __slots__ = ("active", "at", "fd", "fired")
+    __slots__ = ("active", "at", "fd")
 
     def __init__(self, fd: int, at: float):
-        self.fd, self.at, self.active, self.fired = fd, at, True, False
+        self.fd, self.at, self.active = fd, at, True
 
 
 class Watchdog:
@@ -85,7 +85,7 @@ class Watchdog:
                     self._cond.wait(wait)
                     continue
                 _, _, armed = heapq.heappop(self._heap)
-                armed.active, armed.fired = False, True
+                armed.active = False
                 _shut_down(armed.fd)  # under the lock: the call cannot disarm and free the descriptor meanwhile
 
 
