@@ -15,9 +15,10 @@ database (dropped at the end), every student Adaptive on 10 levels with ``decide
 1. **POST latency vs stored trials**: one client, one trial per post, alternating in blocks of 50 posts
    between a student with 10 stored trials and the big one; ``--posts`` (2000) measured per student after
    ``--warmup-posts`` (100). Target: the big student's p50 and p99 <= 1.2x the small one's.
-2. **vs other students**: ``--students`` (10^5) more students created by PUT over ``--connections`` (16)
-   concurrent connections; then the latency of part 1 again (a new 10-trial student, and the big one).
-   Target: <= 1.2x the latency with few students.
+2. **vs other students**: ``--students`` (10^5) more students: the first ``--put-students`` (1,000) created
+   by PUT over ``--connections`` (16) concurrent connections (their rate is reported), the rest cloned from
+   one of them by SQL (``benchmarks.seed``: the same rows, in seconds); then the latency of part 1 again (a
+   new 10-trial student, and the big one). Target: <= 1.2x the latency with few students.
 
 ``--quick``: 10^5 trials, 2,000 students, 500 posts (unless given).
 """
@@ -35,6 +36,7 @@ from pathlib import Path
 
 from . import wire
 from .mixed_load import Client, student_body
+from .seed import clone_students
 from .servers import Target, finish, machine, start_backend
 
 LEVELS = 10
@@ -115,15 +117,22 @@ async def bench_backend(target: Target, args) -> dict:
         out["latency_few"] = {"other_students": 0, "small": few[0], "big": few[1],
                               "big_small_trials": [args.small, args.big]}
         if args.students:
+            put = min(args.students, args.put_students)
             bodies = {f"other-{tag}-{i}": student_body("adaptive", {}, LEVELS, 3, args.seed + 10 + i)
-                      for i in range(args.students)}
+                      for i in range(put)}
             cpu0 = target.tree_cpu_s()
             seconds = await wire.put_students(target.url, target.key, bodies, args.connections,
                                               progress=f"{target.name} PUT")
-            cpu_ms = (target.tree_cpu_s() - cpu0) / args.students * 1e3
-            out["put"] = {"students": args.students, "connections": args.connections,
-                          "seconds": round(seconds, 1), "per_s": round(args.students / seconds, 1),
+            cpu_ms = (target.tree_cpu_s() - cpu0) / put * 1e3
+            out["put"] = {"students": put, "connections": args.connections,
+                          "seconds": round(seconds, 1), "per_s": round(put / seconds, 1),
                           "server_cpu_ms_per_put": round(cpu_ms, 2)}
+            if args.students > put:
+                assert target.db_url is not None
+                t0 = time.perf_counter()
+                clone_students(target.db_url, f"other-{tag}-0", f"clone-{tag}-", args.students - put)
+                out["put"]["cloned"] = args.students - put
+                out["put"]["clone_seconds"] = round(time.perf_counter() - t0, 1)
             print(f"  {target.name}: {out['put']}", file=sys.stderr, flush=True)
             small2 = await create(conn, f"small2-{tag}", args.decide_every, args.seed + 3, trials=args.small)
             many = await latencies(conn, [small2, big], args.posts, args.warmup_posts)
@@ -171,10 +180,13 @@ def tables(results: dict, args) -> str:
         else:
             cells += ["-"] * 4
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    puts = [f"{name} {r['put']['per_s']:.0f}/s ({r['put']['server_cpu_ms_per_put']:.1f} ms server CPU each)"
+    puts = [f"{name} {r['put']['students']:,} by PUT at {r['put']['per_s']:.0f}/s "
+            f"({r['put']['server_cpu_ms_per_put']:.1f} ms server CPU each)"
+            + (f", {r['put']['cloned']:,} cloned by SQL in {r['put']['clone_seconds']:.0f} s"
+               if r["put"].get("cloned") else "")
             for name, r in results.items() if "put" in r]
     if puts:
-        lines += ["", f"Creating the {args.students:,} students (PUT, {args.connections} connections): "
+        lines += ["", f"Creating the {args.students:,} students ({args.connections} connections): "
                   + "; ".join(puts) + "."]
     names = list(results)
     lines += ["", f"**Batched ingest** ({args.batch}-trial posts, one student; target on PostgreSQL ≥ 10,000 "
@@ -209,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--segment", type=int, default=None, help="ingest trials per reported segment (big / 10)")
     p.add_argument("--decide-every", type=int, default=1000)
     p.add_argument("--connections", type=int, default=16, help="concurrent connections creating students")
+    p.add_argument("--put-students", type=int, default=1000,
+                   help="of --students, how many are created by PUT (the rest are cloned by SQL)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="also write the raw results to this JSON file")
     args = p.parse_args(argv)

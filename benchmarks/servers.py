@@ -34,6 +34,7 @@ class Target:
     process: subprocess.Popen
     cleanup: list = field(default_factory=list)
     content_type: str = loadgen.JSON
+    db_url: str | None = None
 
     def cpu_s(self) -> float:
         """CPU seconds of the server's main process."""
@@ -152,7 +153,7 @@ def start_teachd(name: str, db_url: str, workdir: Path, env: dict, cleanup=(), c
         target = Target(name, url, key, proc, list(cleanup))
         target.stop()
         raise
-    return Target(name, url, key, proc, list(cleanup))
+    return Target(name, url, key, proc, list(cleanup), db_url=db_url)
 
 
 def postgres_schema(admin_url: str) -> tuple[str, callable]:
