@@ -25,7 +25,9 @@ from .proxy import FaultProxy
 CLIENTS = 8
 # A statement timeout of 1 s: a call with no answer gives up 3 s after it started (the store's deadline).
 PG_ENV = {"TEACHD_DB_STATEMENT_TIMEOUT_S": "1", "TEACHD_DB_CONNECT_TIMEOUT_S": "2"}
-ANSWER_BOUND_S = 8.0  # no answer may take longer: the deadline, a connect timeout and a margin for this machine
+# No answer may take longer. The worst case is a pooled connection in the partition: its ping (2 s, the connect
+# timeout), a new connection (2 s), then the transaction's deadline (3 s); and a margin for a loaded machine.
+ANSWER_BOUND_S = 10.0
 
 
 def report(fault: str, backend: str, acc: Accounting, recovery_s: float | None) -> None:
