@@ -23,6 +23,7 @@ trial ids: every write is idempotent by them).
 from __future__ import annotations
 
 import asyncio
+import select
 import weakref
 from collections.abc import Mapping
 from typing import Any
@@ -92,26 +93,47 @@ class _Pool:
         import psycopg
 
         async with self.slots:
-            conn = self.idle.pop() if self.idle else await psycopg.AsyncConnection.connect(
-                autocommit=True, **self.args)
-            try:
-                sent[0] = True
-                cursor = await conn.execute(sql, params, prepare=True)
-                row = await cursor.fetchone()
-            except psycopg.Error as exc:
-                if conn.broken or conn.closed:
+            for attempt in (1, 2):
+                conn = self._idle_usable()
+                reused = conn is not None
+                if conn is None:
+                    conn = await psycopg.AsyncConnection.connect(autocommit=True, **self.args)
+                try:
+                    sent[0] = True
+                    cursor = await conn.execute(sql, params, prepare=True)
+                    row = await cursor.fetchone()
+                except psycopg.Error as exc:
+                    if not (conn.broken or conn.closed):  # the server refused the statement and rolled it back
+                        self.idle.append(conn)
+                        raise
                     conn.pgconn.finish()
+                    # The connections idle beside it most likely lost the server too (a restart, a failover):
+                    # close them rather than fail a call on each.
+                    self.close()
                     if writes:
                         raise _unknown(str(exc).strip().splitlines()[0] if str(exc).strip() else "connection lost"
                                        ) from exc
-                else:  # the server refused the statement and rolled it back; the connection is fine
-                    self.idle.append(conn)
-                raise
-            except BaseException:  # cancelled mid-statement (a deadline, a client gone): its state is unknown
-                conn.pgconn.finish()
-                raise
-            self.idle.append(conn)
-            return row
+                    if reused and attempt == 1:  # a read on a connection that went stale while idle: once more
+                        continue
+                    raise
+                except BaseException:  # cancelled mid-statement (a deadline, a client gone): its state is unknown
+                    conn.pgconn.finish()
+                    raise
+                self.idle.append(conn)
+                return row
+        raise AssertionError("unreachable: the second attempt returns or raises")
+
+    def _idle_usable(self) -> Any:
+        """An idle connection that has not heard from the server since its last answer, or None. An idle
+        connection has nothing to read: a readable socket means the server closed it or reset it (a restart),
+        or sent it a FATAL (an administrator, a timeout). The check is one zero-timeout poll, no round trip, so
+        a write never goes out on a connection that was already dead (which would leave its outcome unknown)."""
+        while self.idle:
+            conn = self.idle.pop()
+            if not (conn.closed or conn.broken) and not select.select([conn.pgconn.socket], [], [], 0)[0]:
+                return conn
+            conn.pgconn.finish()
+        return None
 
     def close(self) -> None:
         for conn in self.idle:

@@ -95,6 +95,20 @@ def test_a_transaction_cut_off_at_commit_is_outcome_unknown():
         assert caught.value.code == "database-unavailable" and count_trials(store) == 1
 
 
+# -- the database restarted: connections reset -------------------------------------------------------------------
+@pytest.mark.postgres
+def test_after_the_database_comes_back_the_first_calls_succeed():
+    with proxied_postgres() as (store, proxy, teaching, tenant):
+        teaching.create_student(tenant, "s", CONFIG, {})
+        teaching.post_trials(tenant, "s", [NewTrial(trial_id="t1", level=1, outcome="success")])
+        store.check_schema()  # a pooled connection, and the trial post's idle ones, all open
+        proxy.refuse()  # every open connection reset, as a restart or a failover does
+        proxy.restore()
+        assert store.check_schema()  # the pooled connection fails its ping and is replaced, unseen
+        posted = teaching.post_trials(tenant, "s", [NewTrial(trial_id="t2", level=1, outcome="success")])
+        assert posted.accepted == 1  # the dead idle connection is found without a round trip, not written on
+
+
 # -- E: a partition (packets held, not refused) -----------------------------------------------------------------
 @pytest.mark.postgres
 def test_a_partition_gives_unavailable_within_the_deadline_then_recovers():
