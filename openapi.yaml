@@ -1131,6 +1131,8 @@ components:
       - properties:
           level:
             type: integer
+            maximum: 100000.0
+            minimum: 1.0
         required:
         - level
       - properties:
@@ -1158,6 +1160,7 @@ components:
           type: string
           maxLength: 2000
           minLength: 1
+          pattern: ^[^\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ud800-\udfff]*$
           title: Reason
           description: why, for the record
         override_id:
@@ -1264,11 +1267,12 @@ components:
         seed:
           anyOf:
           - type: integer
-            maximum: 4.611686018427388e+18
+            maximum: 9007199254740991.0
             minimum: 0.0
           - type: 'null'
           title: Seed
-          description: 'all teacher randomness derives from it; default: derived from the student id'
+          description: 'all teacher randomness derives from it; default: derived from the student id. At most 2^53 - 1: every
+            JSON reader keeps it exact'
         metadata:
           additionalProperties: true
           type: object
@@ -1568,6 +1572,8 @@ components:
       anyOf:
       - properties:
           level:
+            maximum: 100000
+            minimum: 1
             type: integer
         required:
         - level
@@ -1641,6 +1647,7 @@ components:
           anyOf:
           - maxLength: 128
             minLength: 1
+            pattern: ^[^\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ud800-\udfff]*$
             type: string
           - type: 'null'
           default: null

@@ -23,7 +23,7 @@ import math
 from enum import Enum
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 MAX_LEVELS = 1000
 MAX_STEPS = 100_000
@@ -41,6 +41,18 @@ class Purpose(Enum):
         if self is Purpose.SET:
             return "set a difficulty within it"
         return "report the difficulty the rig delivered"
+
+
+def _whole(value: Any) -> Any:
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+#: Makes an ``int`` field take an integer as JSON Schema has it: a number with no fraction, ``2.0`` as well as
+#: ``2`` (JSON has one number type); in a strict model still never a string or a boolean. It goes after the
+#: field's constraints, ``Annotated[int, Field(ge=1), WHOLE]``: before them, pydantic's JSON Schema loses them.
+WHOLE = BeforeValidator(_whole)
 
 
 def _kind_required(schema: dict[str, Any]) -> None:
@@ -83,7 +95,8 @@ class _Grid(BaseModel):
 
 class DiscreteCurriculum(_Grid):
     kind: Literal["discrete"] = "discrete"
-    levels: int = Field(..., ge=1, le=MAX_LEVELS, description="number of levels; level N is the target task")
+    levels: Annotated[int, Field(ge=1, le=MAX_LEVELS), WHOLE] = Field(
+        ..., description="number of levels; level N is the target task")
 
     @property
     def size(self) -> int:

@@ -252,8 +252,7 @@ def test_iso_times_and_whole_numbers_for_floats_are_accepted(http):
 def test_the_openapi_schema_is_as_strict_as_the_server():
     schemas = yaml.safe_load(OPENAPI.read_text())["components"]["schemas"]
     for name in ("TrialCreate", "OverrideCreate"):  # level, difficulty or both, not null
-        rule = schemas[name]["anyOf"]
-        assert {"required": ["level"], "properties": {"level": {"type": "integer"}}} in rule, name
-        assert {"required": ["difficulty"], "properties": {"difficulty": {"type": "number"}}} in rule, name
+        rule = {branch["required"][0]: branch["properties"] for branch in schemas[name]["anyOf"]}
+        assert rule["level"]["level"]["type"] == "integer" and rule["difficulty"]["difficulty"]["type"] == "number"
     for name in ("DiscreteCurriculum", "ContinuousCurriculum"):  # the union's tag: required, no default
         assert "kind" in schemas[name]["required"] and "default" not in schemas[name]["properties"]["kind"], name

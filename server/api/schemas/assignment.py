@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ...teaching.curriculum import WHOLE
 from ...teaching.engine import DECISION_ACTIONS, DecisionRecord
-from .common import LEVEL_OR_DIFFICULTY, ClientId, Text
+from .common import LEVEL_OR_DIFFICULTY, MAX_GRID_LEVEL, ClientId, Text
 
 Action = Literal[DECISION_ACTIONS]  # type: ignore[valid-type]
 
@@ -74,7 +75,8 @@ class OverrideCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra=LEVEL_OR_DIFFICULTY)
 
-    level: int | None = Field(None, ge=1, le=100_000, description="the level to set (within the curriculum; on "
+    level: Annotated[int, Field(ge=1, le=MAX_GRID_LEVEL), WHOLE] | None = Field(
+        None, description="the level to set (within the curriculum; on "
                               "a continuous one, the grid index)")
     difficulty: float | None = Field(
         None, allow_inf_nan=False, description="continuous curricula: the difficulty to set, taken at the nearest "

@@ -161,7 +161,11 @@ def _shown(value: Any, handler: SerializerFunctionWrapHandler) -> Any:
 
 
 ClientId = Annotated[str, StringConstraints(pattern=ID_PATTERN), Field(description=ID_DESCRIPTION)]
-Text = Annotated[str, AfterValidator(_printable), AfterValidator(strict_json)]
+#: What ``_printable`` and ``strict_json`` refuse in text (control characters, lone surrogates), as a JSON Schema
+#: pattern: the document is as strict as the server.
+TEXT_PATTERN = "^[^\\x00-\\x08\\x0b\\x0c\\x0e-\\x1f\\x7f\\ud800-\\udfff]*$"
+Text = Annotated[str, AfterValidator(_printable), AfterValidator(strict_json),
+                 Field(json_schema_extra={"pattern": TEXT_PATTERN})]
 UtcDatetime = Annotated[datetime, AfterValidator(_utc)]
 #: Free-form JSON in a request: strict JSON within ``JsonLimits``.
 JsonObject = Annotated[dict[str, Any], AfterValidator(check_json)]
@@ -171,8 +175,10 @@ Shown = Annotated[dict[str, Any], WrapSerializer(_shown, return_type=dict[str, A
 
 #: The rule "level, difficulty or both" of trials and overrides, in JSON Schema (the models' validators say it
 #: in Python): one of them present and not null.
+#: (The level's bounds are repeated: schemathesis's coverage phase reads a branch without the property's own.)
+MAX_GRID_LEVEL = 100_000
 LEVEL_OR_DIFFICULTY: dict[str, Any] = {"anyOf": [
-    {"required": ["level"], "properties": {"level": {"type": "integer"}}},
+    {"required": ["level"], "properties": {"level": {"type": "integer", "minimum": 1, "maximum": MAX_GRID_LEVEL}}},
     {"required": ["difficulty"], "properties": {"difficulty": {"type": "number"}}}]}
 
 

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from ...store import StudentRecord
-from ...teaching.curriculum import Curriculum
+from ...teaching.curriculum import WHOLE, Curriculum
 from ...teaching.engine import MAX_DECIDE_EVERY, EstimatorSpec, StudentConfig, TeacherSpec, default_seed
 from .assignment import AssignmentPublic
 from .common import JsonObject, Shown, check_json
+
+#: The largest integer a JSON number carries exactly everywhere (a double's 53 bits).
+MAX_SEED = 2**53 - 1
 
 
 class StudentCreate(BaseModel):
@@ -23,11 +27,13 @@ class StudentCreate(BaseModel):
     curriculum: Curriculum
     teacher: TeacherSpec
     estimator: EstimatorSpec | None = Field(None, description="for teachers that take one; null: its default")
-    decide_every: int = Field(3, ge=1, le=MAX_DECIDE_EVERY, description="counted trials per decision")
+    decide_every: Annotated[int, Field(ge=1, le=MAX_DECIDE_EVERY), WHOLE] = Field(
+        3, description="counted trials per decision")
     count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
     count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
-    seed: int | None = Field(None, ge=0, le=2**62, description="all teacher randomness derives from it; "
-                             "default: derived from the student id")
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED), WHOLE] | None = Field(
+        None, description="all teacher randomness derives from it; default: derived from the student id. At most "
+        "2^53 - 1: every JSON reader keeps it exact")
     metadata: JsonObject = Field(default_factory=dict, description="free JSON object, stored verbatim")
 
     @model_validator(mode="after")

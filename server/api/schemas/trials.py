@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ...service import TrialsPosted
 from ...store import NewTrial, TrialRecord
+from ...teaching.curriculum import WHOLE
 from ...teaching.engine import OUTCOMES, VERDICTS
 from .assignment import AssignmentPublic, DecisionPublic
-from .common import LEVEL_OR_DIFFICULTY, ClientId, JsonObject, Shown, Text, UtcDatetime
+from .common import LEVEL_OR_DIFFICULTY, MAX_GRID_LEVEL, ClientId, JsonObject, Shown, Text, UtcDatetime
 
 MAX_BATCH = 1000
 Outcome = Literal[OUTCOMES]  # type: ignore[valid-type]
@@ -26,7 +27,8 @@ class TrialCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra=LEVEL_OR_DIFFICULTY)
 
     trial_id: ClientId = Field(..., description="the client's id: a repeat is acknowledged, never applied twice")
-    level: int | None = Field(None, ge=1, le=100_000, description="the level actually delivered (continuous "
+    level: Annotated[int, Field(ge=1, le=MAX_GRID_LEVEL), WHOLE] | None = Field(
+        None, description="the level actually delivered (continuous "
                               "curricula: the grid index); give level, difficulty or both")
     difficulty: float | None = Field(
         None, allow_inf_nan=False, description="continuous curricula: the difficulty actually delivered; it counts "
