@@ -5,14 +5,12 @@ from __future__ import annotations
 import asyncio
 import random
 import subprocess
-import threading
-import time
 import uuid
 from contextlib import contextmanager
 
 import pytest
 
-from clients.http import NO_RETRY, AsyncTeachdClient, NotFound, TeachdClient, TeachdError, Trial
+from clients.http import NO_RETRY, AsyncTeachdClient, NotFound, TeachdClient, Trial
 from clients.testing import teachd_command
 from server.service import SyncTeaching
 from server.store import Store
@@ -112,48 +110,8 @@ def test_another_tenants_key_gets_404(server, client):
     assert client.get_student(sid).trial_count == 1 and not client.get_student(sid).archived
 
 
-@pytest.mark.parametrize("backend", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
-def test_a_server_killed_with_sigkill_keeps_every_trial_it_acknowledged(backend):
-    with serve(backend) as server:
-        with TeachdClient(server.url, server.key) as c:
-            for w in range(8):
-                c.put_student(f"k{w}", **ADAPTIVE)
-        acknowledged: list[str] = []
-        stop = threading.Event()
-
-        async def poster(w: int):
-            async with AsyncTeachdClient(server.url, server.key, retry=NO_RETRY, timeout_s=5) as ac:
-                i = 0
-                while not stop.is_set():
-                    tid = f"k{w}-{i}"
-                    try:
-                        await ac.post_trials(f"k{w}", [Trial(trial_id=tid, level=1, outcome="success")])
-                    except TeachdError:
-                        return  # the server is gone
-                    acknowledged.append(tid)
-                    i += 1
-
-        async def posters():
-            await asyncio.gather(*(poster(w) for w in range(8)))
-
-        runner = threading.Thread(target=lambda: asyncio.run(posters()))
-        runner.start()
-        deadline = time.monotonic() + 30
-        while len(acknowledged) < 200 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        server.kill()  # SIGKILL, mid-stream
-        stop.set()
-        runner.join(30)
-        assert len(acknowledged) >= 200
-        server.start()  # same database, same port
-        with TeachdClient(server.url, server.key) as c:
-            stored = {t.trial_id for w in range(8) for t in c.iter_trials(f"k{w}")}
-        missing = set(acknowledged) - stored
-        assert not missing, f"{len(missing)} acknowledged trials lost, e.g. {sorted(missing)[:5]}"
-        with replaying(server.db_url) as (store, teaching):
-            for w in range(8):
-                report = teaching.replay(store.find_student(f"k{w}")[0][0], f"k{w}")
-                assert report.ok, report.mismatches[:5]
+# A server killed with SIGKILL under load: tests/chaos/test_process_faults.py (16 clients, 3 kills, exact
+# accounting by trial id, replay).
 
 
 def test_replay_equals_the_snapshot_for_every_teacher(server, client):

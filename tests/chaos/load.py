@@ -7,7 +7,8 @@ what the database holds afterwards:
 * acknowledged (a 200) ⊆ stored: *lost* counts the acknowledged ids missing;
 * no id stored twice: *doubled*;
 * an id answered ``database-unavailable`` ("nothing was written") must not be stored: *lied*;
-* the stored ids not acknowledged are all ids answered ``outcome-unknown`` or given no answer in time;
+* the stored ids not acknowledged are all ids answered ``outcome-unknown`` or ``shutting-down`` (a graceful
+  stop cut the request short) or given no answer (a timeout, or the connection lost: a server killed);
 * every answer is a 200 or a documented 503 (with Retry-After): *undocumented* counts the others (a 500...).
 """
 
@@ -22,15 +23,16 @@ from sqlalchemy import text
 
 from server.store import Store
 
-DOCUMENTED_503 = {"database-unavailable", "outcome-unknown"}
+DOCUMENTED_503 = {"database-unavailable", "outcome-unknown", "shutting-down"}
+UNKNOWN_OUTCOME = {"outcome-unknown", "shutting-down"}
 STUDENT = {"curriculum": {"kind": "discrete", "levels": 5}, "teacher": {"name": "incremental"}, "seed": 1}
 
 
 @dataclass
 class Answer:
     trial_id: str
-    status: int | None  # None: no answer within the client's timeout
-    code: str | None
+    status: int | None  # None: no answer (within the client's timeout, or the connection was lost)
+    code: str | None  # the problem's code; with no answer, None (a timeout) or "connection-lost"
     retry_after: str | None
     started: float
     seconds: float
@@ -88,6 +90,8 @@ class TrialLoad:
                     retry_after = r.headers.get("retry-after")
                 except httpx.TimeoutException:
                     status = code = retry_after = None
+                except httpx.TransportError:  # refused, reset, closed before an answer: a process fault
+                    status, code, retry_after = None, "connection-lost", None
                 with self._lock:
                     self.answers.append(Answer(trial_id, status, code, retry_after, started,
                                                time.monotonic() - started))
@@ -119,12 +123,12 @@ class Accounting:
             store.close()
         stored = {tid for tid, _ in rows}
         acked = {a.trial_id for a in load.answers if a.status == 200}
-        unknown = {a.trial_id for a in load.answers if a.status is None or a.code == "outcome-unknown"}
+        unknown = {a.trial_id for a in load.answers if a.status is None or a.code in UNKNOWN_OUTCOME}
         nothing = {a.trial_id for a in load.answers if a.code == "database-unavailable"}
         by_answer: dict[str, int] = {}
         undocumented = 0
         for a in load.answers:
-            name = "timeout" if a.status is None else str(a.status) + (f" {a.code}" if a.code else "")
+            name = (a.code or "timeout") if a.status is None else str(a.status) + (f" {a.code}" if a.code else "")
             by_answer[name] = by_answer.get(name, 0) + 1
             documented = a.status == 200 or (a.status == 503 and a.code in DOCUMENTED_503 and a.retry_after)
             undocumented += not documented and a.status is not None
