@@ -19,6 +19,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
+import math
 import os
 import socket
 import threading
@@ -30,20 +31,30 @@ log = logging.getLogger(__name__)
 
 
 class _Armed:
-    __slots__ = ("active", "at", "fd")
+    __slots__ = ("active", "at", "fd", "fired")
 
     def __init__(self, fd: int, at: float):
-        self.fd, self.at, self.active = fd, at, True
+        self.fd, self.at, self.active, self.fired = fd, at, True, False
 
 
 class Watchdog:
-    """Shuts down the socket of a call that outlives its deadline (see the module docstring)."""
+    """Shuts down the socket of a call that outlives its deadline (see the module docstring).
+
+    Cheap on the caller's side: arming takes the lock and pushes on a heap; the watchdog thread is woken only
+    when a deadline comes before the time it already means to wake (a timeout shorter than any before), not
+    per call, and it wakes at most every ``RESOLUTION_S``: a deadline may pass by that much before it fires.
+    Disarmed entries stay in the heap until they come up.
+    """
+
+    RESOLUTION_S = 0.25
 
     def __init__(self) -> None:
         self._cond = threading.Condition()
         self._heap: list[tuple[float, int, _Armed]] = []
         self._seq = itertools.count()
         self._thread: threading.Thread | None = None
+        self._wake_at = math.inf  # when the watchdog thread wakes next, by itself
+        self._shortest = math.inf  # the shortest timeout armed yet: how long an idle watchdog sleeps
 
     @contextmanager
     def deadline(self, fd: int, timeout_s: float | None) -> Iterator[_Armed | None]:
@@ -60,11 +71,12 @@ class Watchdog:
     def arm(self, fd: int, timeout_s: float) -> _Armed:
         armed = _Armed(fd, time.monotonic() + timeout_s)
         with self._cond:
+            self._shortest = min(self._shortest, timeout_s)
             heapq.heappush(self._heap, (armed.at, next(self._seq), armed))
             if self._thread is None:
                 self._thread = threading.Thread(target=self._run, name="teachd-db-watchdog", daemon=True)
                 self._thread.start()
-            if self._heap[0][2] is armed:
+            if armed.at < self._wake_at:
                 self._cond.notify()
         return armed
 
@@ -75,18 +87,17 @@ class Watchdog:
     def _run(self) -> None:
         with self._cond:
             while True:
-                while self._heap and not self._heap[0][2].active:
-                    heapq.heappop(self._heap)
-                if not self._heap:
-                    self._cond.wait()
-                    continue
-                wait = self._heap[0][0] - time.monotonic()
-                if wait > 0:
-                    self._cond.wait(wait)
-                    continue
-                _, _, armed = heapq.heappop(self._heap)
-                armed.active = False
-                _shut_down(armed.fd)  # under the lock: the call cannot disarm and free the descriptor meanwhile
+                now = time.monotonic()
+                while self._heap and (not self._heap[0][2].active or self._heap[0][0] <= now):
+                    _, _, armed = heapq.heappop(self._heap)
+                    if armed.active:
+                        armed.active, armed.fired = False, True
+                        _shut_down(armed.fd)  # under the lock: the call cannot disarm and free it meanwhile
+                # Idle, it sleeps the shortest timeout: a deadline armed meanwhile comes no sooner, so arming
+                # never has to wake it (waking it per call cost more than the rest of the watchdog).
+                self._wake_at = max(self._heap[0][0] if self._heap else now + self._shortest,
+                                    now + self.RESOLUTION_S)
+                self._cond.wait(self._wake_at - now)
 
 
 def _shut_down(fd: int) -> None:

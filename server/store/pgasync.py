@@ -7,9 +7,11 @@ than the statement. ``AsyncStatements`` keeps a few autocommit connections
 per event loop instead, each statement prepared once per connection.
 
 Every call is bounded: the connection parameters of ``database`` (connect
-timeout, keepalives, the server's statement timeout), and a deadline over the
-whole call (waiting for a connection, connecting, the statement, its answer)
-for the partition in which the server never hears of the statement.
+timeout, keepalives, the server's statement timeout), and a client-side
+deadline for the partition in which the server never hears of the statement:
+the statement runs under the ``deadlines`` watchdog (a lock and a heap push: a
+few microseconds, where an ``asyncio.timeout`` costs 15 here), and only the
+slow phases (waiting for a free connection, connecting) under an asyncio timer.
 
 A connection that fails is closed and not reused. What a failure means for the
 caller: before the statement was sent, or a statement the server refused, or
@@ -24,12 +26,14 @@ from __future__ import annotations
 
 import asyncio
 import select
+import time
 import weakref
 from collections.abc import Mapping
 from typing import Any
 
 from sqlalchemy.engine.url import URL
 
+from .deadlines import WATCHDOG
 from .errors import OutcomeUnknown, Unavailable
 
 _SIZE = 8
@@ -59,11 +63,8 @@ class AsyncStatements:
             pool = self._pools[loop] = _Pool(self.args, self.size)
         sent = [False]
         try:
-            async with asyncio.timeout(self.timeout_s):
-                return await pool.fetchone(sql, params, writes, sent)
-        except TimeoutError:
-            if writes and sent[0]:
-                raise _unknown(f"no answer within {self.timeout_s:g} s") from None
+            return await pool.fetchone(sql, params, writes, sent, self.timeout_s)
+        except TimeoutError:  # no free connection, or no connection made, within the deadline: nothing sent
             raise Unavailable(f"the database did not answer within {self.timeout_s:g} s; nothing was written: "
                               "retry shortly") from None
 
@@ -79,6 +80,11 @@ def _unknown(why: str) -> OutcomeUnknown:
                           "never applied twice)")
 
 
+def _left(timeout_s: float | None, started: float) -> float | None:
+    """What is left of the call's deadline (at least a little: a phase that starts late still gets to try)."""
+    return None if timeout_s is None else max(0.05, timeout_s - (time.monotonic() - started))
+
+
 class _Pool:
     """Connections of one event loop: at most ``size``, reused last in, first out."""
 
@@ -87,21 +93,29 @@ class _Pool:
         self.idle: list[Any] = []
         self.slots = asyncio.Semaphore(size)
 
-    async def fetchone(self, sql: str, params: Mapping[str, Any], writes: bool, sent: list[bool]
-                       ) -> tuple | None:
+    async def fetchone(self, sql: str, params: Mapping[str, Any], writes: bool, sent: list[bool],
+                       timeout_s: float | None) -> tuple | None:
         """``sent[0]`` turns True once the statement may have reached the server."""
         import psycopg
 
-        async with self.slots:
+        started = time.monotonic()
+        if self.slots.locked():  # every connection busy: wait for one, within the deadline
+            async with asyncio.timeout(timeout_s):
+                await self.slots.acquire()
+        else:
+            await self.slots.acquire()  # at once
+        try:
             for attempt in (1, 2):
                 conn = self._idle_usable()
                 reused = conn is not None
                 if conn is None:
-                    conn = await psycopg.AsyncConnection.connect(autocommit=True, **self.args)
+                    async with asyncio.timeout(_left(timeout_s, started)):
+                        conn = await psycopg.AsyncConnection.connect(autocommit=True, **self.args)
                 try:
                     sent[0] = True
-                    cursor = await conn.execute(sql, params, prepare=True)
-                    row = await cursor.fetchone()
+                    with WATCHDOG.deadline(conn.pgconn.socket, _left(timeout_s, started)) as armed:
+                        cursor = await conn.execute(sql, params, prepare=True)
+                        row = await cursor.fetchone()
                 except psycopg.Error as exc:
                     if not (conn.broken or conn.closed):  # the server refused the statement and rolled it back
                         self.idle.append(conn)
@@ -110,18 +124,24 @@ class _Pool:
                     # The connections idle beside it most likely lost the server too (a restart, a failover):
                     # close them rather than fail a call on each.
                     self.close()
+                    why = (f"no answer within {timeout_s:g} s" if armed is not None and armed.fired
+                           else str(exc).strip().splitlines()[0] if str(exc).strip() else "connection lost")
                     if writes:
-                        raise _unknown(str(exc).strip().splitlines()[0] if str(exc).strip() else "connection lost"
-                                       ) from exc
+                        raise _unknown(why) from exc
+                    if armed is not None and armed.fired:
+                        raise Unavailable(f"the database did not answer within {timeout_s:g} s; nothing was "
+                                          "written: retry shortly") from None
                     if reused and attempt == 1:  # a read on a connection that went stale while idle: once more
                         continue
                     raise
-                except BaseException:  # cancelled mid-statement (a deadline, a client gone): its state is unknown
+                except BaseException:  # cancelled mid-statement (a client gone, a shutdown): its state is unknown
                     conn.pgconn.finish()
                     raise
                 self.idle.append(conn)
                 return row
-        raise AssertionError("unreachable: the second attempt returns or raises")
+            raise AssertionError("unreachable: the second attempt returns or raises")
+        finally:
+            self.slots.release()
 
     def _idle_usable(self) -> Any:
         """An idle connection that has not heard from the server since its last answer, or None. An idle
