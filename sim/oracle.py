@@ -82,7 +82,7 @@ class OracleTeacher(PomcpTeacher):
 
     def _update_belief(self, state, i, level, row, key):
         if state["truth"][i]:
-            return state["q"][i], state["eps"][i], state["lr"][i], 1.0, 0
+            return {k: state[k][i] for k in self.belief_fields}, 1.0, 0
         return super()._update_belief(state, i, level, row, key)
 
     def _step(self, state, est, outcomes):

@@ -53,6 +53,7 @@ from numba import njit
 
 OBS_TRANSCRIPT = 0
 OBS_BINNED = 1
+OBS_COUNT = 2  # the number of successes in the block (a block of T episodes: T + 1 observations)
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -112,10 +113,14 @@ def _episode(q, p, eps, off, lr, n, reward, u):
 
 
 @njit(cache=True, inline="always")
-def _block(q, p, eps, off, lr, n, episodes, reward, st):
-    """``episodes`` episodes at level ``n``; the transcript as bits (bit e = episode e succeeded)."""
+def _block(q, p, eps, off, lr, n, episodes, reward, lapse, st):
+    """``episodes`` episodes at level ``n``; the transcript as bits (bit e = episode e succeeded). With
+    probability ``lapse`` an episode fails whatever the learner knows and teaches it nothing (no random
+    number is drawn for it when ``lapse`` is 0, so a lapse-free model keeps its stream)."""
     bits = 0
     for e in range(episodes):
+        if lapse > 0.0 and _uniform(st) < lapse:
+            continue
         if _episode(q, p, eps, off, lr, n, reward, _uniform(st)):
             bits |= 1 << e
     return bits
@@ -156,6 +161,15 @@ def _bin(p, level, bins):
     return int(min(max(b, 0.0), float(bins)))
 
 
+@njit(cache=True, inline="always")
+def _popcount(bits):
+    n = 0
+    while bits:
+        n += bits & 1
+        bits >>= 1
+    return n
+
+
 # -- search ---------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def _clear_node(h, a_visits, a_value, h_visits, child):
@@ -182,12 +196,13 @@ def _ucb(h, a_visits, a_value, h_visits, explore):
 
 
 @njit(cache=True, inline="always")
-def _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, threshold, gamma, max_depth, st):
+def _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, threshold, gamma, max_depth, lapse,
+             st):
     """Discounted return of the rollout policy from (level, depth); ``fu`` is the current first unmastered level."""
     disc = 1.0
     while depth < max_depth:
         level = min(max(level + _toward(level, fu, n_goal) - 1, 1), n_goal)
-        _block(q, p, eps, off, lr, level, episodes, reward, st)
+        _block(q, p, eps, off, lr, level, episodes, reward, lapse, st)
         fu = _first_unmastered(p, n_goal, threshold)
         depth += 1
         if level == n_goal and fu > n_goal:
@@ -197,7 +212,7 @@ def _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, thr
 
 
 @njit(cache=True, nogil=True)
-def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, reward, threshold, gamma,
+def search(n_sims, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episodes, reward, threshold, gamma,
            max_depth, explore, obs_mode, bins, a_visits, a_value, h_visits, child, counters, votes,
            q, p, path_a, path_r, st):
     """Run ``n_sims`` simulations into the tree arrays (which may already hold earlier ones).
@@ -217,6 +232,7 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, rew
         j = min(int(_uniform(st) * m), m - 1)
         eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
         lr = np.float64(blr[j])
+        lapse = np.float64(blapse[j])
         for i in range(n_goal):
             q[i] = bq[j, i]
             p[i] = _sigmoid(q[i] + eps + off[i])
@@ -229,7 +245,7 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, rew
             a = _ucb(h, a_visits, a_value, h_visits, explore)
             node = 3 * h + a
             level = min(max(level + a - 1, 1), n_goal)
-            bits = _block(q, p, eps, off, lr, level, episodes, reward, st)
+            bits = _block(q, p, eps, off, lr, level, episodes, reward, lapse, st)
             fu = _first_unmastered(p, n_goal, threshold)
             depth += 1
             path_a[n_path] = node
@@ -239,7 +255,12 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, rew
                 break
             path_r[n_path] = 0.0
             n_path += 1
-            o = bits if obs_mode == OBS_TRANSCRIPT else _bin(p, level, bins)
+            if obs_mode == OBS_TRANSCRIPT:
+                o = bits
+            elif obs_mode == OBS_COUNT:
+                o = _popcount(bits)
+            else:
+                o = _bin(p, level, bins)
             c = child[node, o]
             if c < 0:
                 if counters[0] < capacity:
@@ -249,7 +270,7 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, rew
                     _clear_node(c, a_visits, a_value, h_visits, child)
                     h_visits[c] = 1
                 tail = _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, threshold,
-                                gamma, max_depth, st)
+                                gamma, max_depth, lapse, st)
                 break
             h = c
 
@@ -265,7 +286,8 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, off, jitter, episodes, rew
 
 # -- belief update ----------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def belief_update(bq, beps, blr, off, level, outcomes, jitter, reward, st, out_q, out_eps, out_lr):
+def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter, lr_lo, lr_hi, reward, st,
+                  out_q, out_eps, out_lr, out_lapse):
     """One filter step for a block of ``outcomes`` observed at ``level``; writes the new belief to ``out_*``.
 
     Each particle's eps is jittered (thesis B.3 reinvigoration, before the block as
@@ -277,17 +299,28 @@ def belief_update(bq, beps, blr, off, level, outcomes, jitter, reward, st, out_q
     weight. Returns ``(ess, degenerate)``: the effective sample size as a fraction
     of the particles, and 1 when every weight was zero (then all particles are
     kept with equal weight).
+
+    Two extensions, each off at 0 (then no random number is drawn for it, so the
+    thesis model keeps its stream exactly): ``lr_jitter`` rejuvenates the learning
+    rate too (``lr * exp(N(0, lr_jitter))``, reflected into ``[lr_lo, lr_hi]``), and a
+    particle's ``lapse`` rate makes a success ``(1 - lapse) S`` likely and a failure
+    ``lapse + (1 - lapse)(1 - S)``; a failure is then a lapse (nothing learned) with
+    probability ``lapse / (lapse + (1 - lapse)(1 - S))``.
     """
     m, n_max = bq.shape
     t = outcomes.shape[0]
     prop_q = np.empty((m, n_max))
     prop_eps = np.empty(m)
+    prop_lr = np.empty(m)
     logw = np.empty(m)
     q = np.empty(n_max)
     p = np.empty(n_max)
     for j in range(m):
         eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
         lr = np.float64(blr[j])
+        if lr_jitter > 0.0:
+            lr = _reflect(lr * math.exp(lr_jitter * _normal(st)), lr_lo, lr_hi)
+        lapse = np.float64(blapse[j])
         for i in range(n_max):
             q[i] = bq[j, i]
         for i in range(level):
@@ -299,15 +332,19 @@ def belief_update(bq, beps, blr, off, level, outcomes, jitter, reward, st, out_q
                 s *= p[i]
             u = _uniform(st)
             if outcomes[e] != 0:
-                ll += math.log(s) if s > 0.0 else -math.inf
+                ll += math.log(s * (1.0 - lapse)) if s > 0.0 and lapse < 1.0 else -math.inf
                 u = u * s
             else:
-                ll += math.log1p(-s) if s < 1.0 else -math.inf
+                fail = lapse + (1.0 - lapse) * (1.0 - s)
+                ll += math.log(fail) if fail > 0.0 else -math.inf
+                if lapse > 0.0 and _uniform(st) * fail < lapse:
+                    continue  # a lapse: the learner took nothing from this episode
                 u = s + u * (1.0 - s)
             _episode(q, p, eps, off, lr, level, reward, u)
         for i in range(n_max):
             prop_q[j, i] = q[i]
         prop_eps[j] = eps
+        prop_lr[j] = lr
         logw[j] = ll
 
     top = -math.inf
@@ -339,5 +376,16 @@ def belief_update(bq, beps, blr, off, level, outcomes, jitter, reward, st, out_q
         for i in range(n_max):
             out_q[j, i] = prop_q[k, i]
         out_eps[j] = prop_eps[k]
-        out_lr[j] = blr[k]
+        out_lr[j] = prop_lr[k]
+        out_lapse[j] = blapse[k]
     return ess, degenerate
+
+
+@njit(cache=True, inline="always")
+def _reflect(x, lo, hi):
+    """``x`` folded back into ``[lo, hi]`` (a jittered parameter stays inside its prior's support)."""
+    width = hi - lo
+    if width <= 0.0:
+        return lo
+    y = (x - lo) % (2.0 * width)
+    return lo + (y if y <= width else 2.0 * width - y)

@@ -16,12 +16,13 @@ from .matiisen import (
     MatiisenWindowTeacher,
 )
 from .pomcp import PomcpTeacher
+from .robust import RobustPomcpTeacher
 
 TEACHERS: dict[str, type[Teacher]] = {
     cls.name: cls
     for cls in (IncrementalTeacher, AdaptiveTeacher, MatiisenOnlineTeacher, MatiisenNaiveTeacher,
                 MatiisenWindowTeacher, MatiisenSamplingTeacher, RandomTeacher, FinalTeacher,
-                IncrementalContinuousTeacher, AdaptiveContinuousTeacher, PomcpTeacher)
+                IncrementalContinuousTeacher, AdaptiveContinuousTeacher, PomcpTeacher, RobustPomcpTeacher)
 }
 
 #: Benchmark names that are a teacher with a given estimator.

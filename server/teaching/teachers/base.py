@@ -22,8 +22,10 @@ The logic is written once, over a batch of students (``init_batch`` /
 code on a batch of one. The daemon uses the latter, the benchmarks the former.
 
 Graduation: a student graduates the first time the teacher judges the final
-level mastered. Teachers with an estimator ask it (``mastered(graduate_tau)``);
-the others keep an EMA of the outcomes seen on the final level. A graduated
+level mastered. A teacher with a model of the learner may judge it by that
+model (``_mastered``); teachers with an estimator ask it
+(``mastered(graduate_tau)``); the others keep an EMA of the outcomes seen on
+the final level. A graduated
 student is held on the final level (the teacher keeps estimating but no longer
 moves it; e.g. the reference Adaptive tree would otherwise walk a saturated
 student back down, reading ``ds == 0`` at an EMA of exactly 1.0 as worsening).
@@ -112,6 +114,11 @@ class Teacher(ABC):
               ) -> tuple[np.ndarray, dict[str, np.ndarray], BatchState]:
         """Return (next level, estimate, updated teacher fields)."""
 
+    def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
+        """Whether the final level is mastered, by the teacher's own model (checked on the final level only);
+        None: by the estimator, or else the EMA of outcomes (see the module docstring)."""
+        return None
+
     def describe(self, estimate: dict[str, Any]) -> dict[str, Any]:
         """Turn one student's numeric estimate into its public form."""
         return estimate
@@ -149,7 +156,10 @@ class Teacher(ABC):
 
         on_final = level == n
         final_avg = state["final_avg"]
-        if estimator is not None and est is not None:
+        by_model = self._mastered(state, estimate)
+        if by_model is not None:
+            final_mastered = by_model
+        elif estimator is not None and est is not None:
             final_mastered = estimator.mastered(est, self.config.graduate_tau)
         else:
             d = self.final_discount

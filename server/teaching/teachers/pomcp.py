@@ -81,6 +81,7 @@ from .base import Teacher, TeacherConfig
 log = logging.getLogger(__name__)
 
 BELIEF_FORMAT = 1
+_OBS_MODES = {"transcript": kernels.OBS_TRANSCRIPT, "binned": kernels.OBS_BINNED, "count": kernels.OBS_COUNT}
 _CHUNK = 64  # simulations between clock checks when a time budget is set
 _MAX_NODES = 1 << 20  # beyond this a search keeps simulating but stops growing its tree
 
@@ -98,8 +99,9 @@ class PomcpConfig(TeacherConfig):
     particles: int = Field(1000, ge=1, le=100_000, description="particles in the belief kept between decisions")
     eps_jitter: float = Field(0.5, ge=0.0, le=5.0,
                               description="sd of the N(0, sd) eps jitter of root samples and belief updates")
-    observation: Literal["transcript", "binned"] = Field(
-        "transcript", description="observation model in the search tree: raw block transcript or binned logit")
+    observation: Literal["transcript", "binned", "count"] = Field(
+        "transcript", description="observation model in the search tree: raw block transcript, binned logit, or "
+        "the count of successes in the block")
     bins: int = Field(10, ge=1, le=1000, description="bins of the success logit when observation='binned'")
     eps_prior: tuple[float, float] = Field((-5.0, 5.0), description="uniform prior on eps (low, high)")
     lr_prior: tuple[float, float] = Field((0.0, 1.0), description="uniform prior on the learning rate (low, high)")
@@ -123,10 +125,15 @@ class PomcpConfig(TeacherConfig):
 
     @property
     def max_depth(self) -> int:
-        d = 0
-        while self.gamma**d > self.horizon_threshold:
-            d += 1
-        return d
+        return _depth(self.gamma, self.horizon_threshold)
+
+
+def _depth(gamma: float, threshold: float) -> int:
+    """Blocks a simulation goes: while ``gamma**depth`` exceeds ``threshold``."""
+    d = 0
+    while gamma**d > threshold:
+        d += 1
+    return d
 
 
 class PomcpTeacher(Teacher):
@@ -153,14 +160,29 @@ class PomcpTeacher(Teacher):
         """Per-level eps added to every particle's eps; zero for POMCP (the oracle sets it)."""
         return np.zeros(state["q"].shape[2])
 
-    def _update_belief(self, state: BatchState, i: int, level: int, row: np.ndarray, key: int):
-        """Belief after the block ``row`` at ``level``: (q, eps, lr, ess, degenerate)."""
-        q, eps, lr = state["q"][i], state["eps"][i], state["lr"][i]
-        out_q, out_eps, out_lr = np.empty_like(q), np.empty_like(eps), np.empty_like(lr)
-        ess, degenerate = kernels.belief_update(q, eps, lr, self._eps_offset(state, i), level, row,
-                                                self.config.eps_jitter, self.config.reward,
-                                                np.array([key], dtype=np.uint64), out_q, out_eps, out_lr)
-        return out_q, out_eps, out_lr, ess, degenerate
+    #: The per-particle arrays of the belief, as state fields.
+    belief_fields: ClassVar[tuple[str, ...]] = ("q", "eps", "lr")
+
+    def _lapse(self, state: BatchState, i: int) -> np.ndarray:
+        """Per-particle lapse rates; zero for POMCP (its learner never lapses)."""
+        return np.zeros(state["eps"].shape[1], dtype=np.float32)
+
+    def _lr_jitter(self) -> float:
+        """sd of the log learning rate's jitter in the belief update; 0 for POMCP (the thesis never jitters it)."""
+        return 0.0
+
+    def _update_belief(self, state: BatchState, i: int, level: int, row: np.ndarray, key: int
+                       ) -> tuple[dict[str, np.ndarray], float, int]:
+        """Belief after the block ``row`` at ``level``: ({field: particles}, ess, degenerate)."""
+        q, eps, lr, lapse = state["q"][i], state["eps"][i], state["lr"][i], self._lapse(state, i)
+        out = {"q": np.empty_like(q), "eps": np.empty_like(eps), "lr": np.empty_like(lr),
+               "lapse": np.empty_like(lapse)}
+        lo, hi = self.config.lr_prior
+        ess, degenerate = kernels.belief_update(q, eps, lr, lapse, self._eps_offset(state, i), level, row,
+                                                self.config.eps_jitter, self._lr_jitter(), lo, hi,
+                                                self.config.reward, np.array([key], dtype=np.uint64),
+                                                out["q"], out["eps"], out["lr"], out["lapse"])
+        return {k: out[k] for k in self.belief_fields}, ess, degenerate
 
     # -- decision --------------------------------------------------------------
     def _step(self, state, est, outcomes):
@@ -169,7 +191,7 @@ class PomcpTeacher(Teacher):
             raise StateFormatError(f"{self.name} belief format {fmt!r} is not {BELIEF_FORMAT}")
         b = len(state["level"])
         outcomes = np.ascontiguousarray(outcomes, dtype=np.int8)
-        new_q, new_eps, new_lr = (np.empty_like(state[k]) for k in ("q", "eps", "lr"))
+        new = {k: np.empty_like(state[k]) for k in self.belief_fields}
         degenerate = state["degenerate"].copy()
         next_level = np.empty(b, dtype=np.int64)
         names = ("success", "eps_mean", "eps_sd", "lr_mean", "ess", "value_decrement", "value_stay",
@@ -180,15 +202,17 @@ class PomcpTeacher(Teacher):
             level, n_goal = int(state["level"][i]), int(state["levels"][i])
             seed, step = state["seed"][i], state["step"][i]
             pf_key = int(rng.key(seed, rng.STREAM_PLANNER, step, 0))
-            q, eps, lr, ess, degen = self._update_belief(state, i, level, outcomes[i], pf_key)
+            belief, ess, degen = self._update_belief(state, i, level, outcomes[i], pf_key)
             if degen:
                 log.warning("%s: every particle gave the observed block probability 0; kept them unweighted",
                             self.name)
             degenerate[i] += degen
-            new_q[i], new_eps[i], new_lr[i] = q, eps, lr
+            for k in self.belief_fields:
+                new[k][i] = belief[k]
+            q, eps, lr = belief["q"], belief["eps"], belief["lr"]
             values, sims, fallback, action = self._search(
-                q, eps, lr, self._eps_offset(state, i), level, n_goal,
-                int(rng.key(seed, rng.STREAM_PLANNER, step, 1)), t0)
+                q, eps, lr, belief.get("lapse", self._lapse(state, i)), self._eps_offset(state, i), level,
+                n_goal, int(rng.key(seed, rng.STREAM_PLANNER, step, 1)), t0, self._episodes(state, i, outcomes))
             next_level[i] = min(max(level + action - 1, 1), n_goal)
             s = lm.success_prob(q.astype(np.float64), eps.astype(np.float64)[:, None]
                                 + self._eps_offset(state, i)[None, :], level)
@@ -201,16 +225,25 @@ class PomcpTeacher(Teacher):
                 estimate[k][i] = values[a]
             estimate["simulations"][i] = sims
             estimate["no_reward_found"][i] = float(fallback)
-        fields = {"q": new_q, "eps": new_eps, "lr": new_lr, "degenerate": degenerate}
+        fields = {**new, "degenerate": degenerate}
         return next_level, estimate, fields
 
-    def _search(self, q, eps, lr, off, level, n_goal, key, t0):
+    def _episodes(self, state: BatchState, i: int, outcomes: np.ndarray) -> int:
+        """Episodes per simulated block: POMCP assumes ``episodes`` whatever the real blocks are."""
+        return self.config.episodes
+
+    def _gamma(self, episodes: int) -> float:
+        """Discount per simulated block."""
+        return self.config.gamma
+
+    def _search(self, q, eps, lr, lapse, off, level, n_goal, key, t0, episodes):
         """Search from the belief; returns (root action values, simulations run, no reward found, action)."""
         cfg = self.config
-        max_depth = cfg.max_depth
+        gamma = self._gamma(episodes)
+        max_depth = _depth(gamma, cfg.horizon_threshold)
         cap = min(cfg.simulations, _MAX_NODES) + 1  # one node per simulation at most
-        n_obs = 2**cfg.episodes if cfg.observation == "transcript" else cfg.bins + 1
-        obs_mode = kernels.OBS_TRANSCRIPT if cfg.observation == "transcript" else kernels.OBS_BINNED
+        n_obs = {"transcript": 2**episodes, "count": episodes + 1, "binned": cfg.bins + 1}[cfg.observation]
+        obs_mode = _OBS_MODES[cfg.observation]
         # Uninitialised: the kernel clears each node as it creates it, so only the pages used are touched.
         a_visits = np.empty(3 * cap, dtype=np.int32)
         a_value = np.empty(3 * cap)
@@ -221,8 +254,8 @@ class PomcpTeacher(Teacher):
         n_max = q.shape[1]
         scratch = (np.empty(n_max), np.empty(n_max), np.empty(max_depth, dtype=np.int64), np.empty(max_depth))
         st = np.array([key], dtype=np.uint64)
-        args = (level, n_goal, q, eps, lr, off, cfg.eps_jitter, cfg.episodes, cfg.reward,
-                math.exp(cfg.log_threshold), cfg.gamma, max_depth, cfg.explore, obs_mode, cfg.bins,
+        args = (level, n_goal, q, eps, lr, lapse, off, cfg.eps_jitter, episodes, cfg.reward,
+                math.exp(cfg.log_threshold), gamma, max_depth, cfg.explore, obs_mode, cfg.bins,
                 a_visits, a_value, h_visits, child, counters, votes, *scratch, st)
         if cfg.time_budget_ms is None:
             kernels.search(cfg.simulations, *args)

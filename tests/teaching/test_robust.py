@@ -1,0 +1,75 @@
+"""``pomcp-robust``: the departures from POMCP's model each do what the module docstring says."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from server.teaching import learner_model as lm
+from server.teaching.state import from_json
+from server.teaching.teachers import make_teacher
+
+SMALL = {"simulations": 300, "particles": 300}
+RECORDED = [2, 1, 2, 3, 3, 3, 3, 3]  # pomcp at 2553b74 (before the extensions), the run below
+
+
+def _lapsing_blocks(teacher, n_levels: int, lapse: float, blocks: int, seed: int, block: int = 3):
+    """Drive ``teacher`` with a student that knows every step (q high) but lapses at ``lapse``."""
+    state = teacher.init(n_levels, seed)
+    rng = np.random.default_rng(seed)
+    decisions = []
+    for _ in range(blocks):
+        outcomes = [int(rng.random() >= lapse) for _ in range(block)]
+        d, state = teacher.step(state, outcomes)
+        decisions.append(d)
+    return decisions, state
+
+
+def test_a_lapsing_student_that_knows_the_task_graduates_by_the_belief():
+    """Raw success 80%, below graduate_tau (0.95) for good: the belief separates what the student knows from its
+    lapses, so it graduates, with the lapse rate found (seed fixed; 60 blocks of 3 on 2 levels)."""
+    robust, _ = _lapsing_blocks(make_teacher("pomcp-robust", SMALL), 2, 0.2, 60, seed=4)
+    assert any(d.graduated for d in robust)
+    lapse = robust[-1].estimate["lapse_mean"]
+    assert 0.1 < lapse < 0.3, lapse  # the belief found the lapse rate (true 0.2)
+
+
+def test_the_learning_rate_keeps_its_diversity():
+    """POMCP never jitters the rate, so resampling leaves only copies of a few particles' rates; the robust
+    filter rejuvenates it."""
+    for name, at_least in (("pomcp", 0), ("pomcp-robust", 250)):
+        teacher = make_teacher(name, SMALL)
+        state = teacher.init(5, 2)
+        rng = np.random.default_rng(2)
+        q = np.zeros((1, 5))
+        for _ in range(40):
+            level = teacher.level(state)
+            succ, q = lm.run_block(q, np.full((1, 5), -1.0), np.array([level]), rng.random((1, 3, 5)))
+            _, state = teacher.step(state, [int(x) for x in succ[0]])
+        distinct = len(np.unique(from_json(state)["lr"]))
+        if at_least:
+            assert distinct >= at_least, distinct
+        else:
+            assert distinct < 150, distinct  # collapsed onto the few rates resampling kept
+
+
+def test_the_search_plans_blocks_as_long_as_the_real_ones():
+    teacher = make_teacher("pomcp-robust", SMALL)
+    state = teacher.init(4, 1)
+    for _ in range(10):
+        _, state = teacher.step(state, [1])
+    fields = from_json(state)
+    assert teacher._episodes(fields, 0, np.ones((1, 1))) == 1  # a decision after every trial
+    # Discounting per episode: ten one-trial blocks weigh what ten trials in blocks of three would.
+    assert abs(teacher._gamma(1) ** 3 - teacher.config.gamma) < 1e-12
+
+
+def test_the_thesis_pomcp_is_unchanged_by_the_model_extensions():
+    """With no lapse and no rate jitter the kernels draw the same random numbers as before the extensions:
+    the decisions of this fixed run were recorded at the commit before them (7 levels, seed 5)."""
+    teacher = make_teacher("pomcp", {"simulations": 500, "particles": 200})
+    state = teacher.init(7, 5)
+    levels = []
+    for outcomes in ([1, 1, 1], [1, 1, 0], [1, 1, 1], [0, 0, 1], [1, 1, 1], [1, 1, 1], [0, 1, 1], [1, 1, 1]):
+        d, state = teacher.step(state, outcomes)
+        levels.append(d.level)
+    assert levels == RECORDED
