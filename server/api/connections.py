@@ -10,8 +10,9 @@ connection that has begun a request gets 408 and is closed, an idle one is
 closed. The body has its own deadline in ``middleware.BodyLimit``.
 
 The protocol is also where a graceful stop shows first (uvicorn calls
-``shutdown`` on every connection): it starts ``DRAIN``, which cuts short the
-body reads under way (``middleware.BodyLimit``).
+``shutdown`` on every connection): it starts the drain of ``DRAIN``, the
+deadlines of the bodies being read (``middleware.BodyLimit``), which cuts
+them short.
 
 This module imports nothing of teachd beyond itself: a worker process of
 ``--workers N`` loads it while unpickling its config, before it answers the
@@ -33,38 +34,63 @@ _TIMEOUT_408 = (b"HTTP/1.1 408 Request Timeout\r\ncontent-type: text/plain; char
 
 
 DRAIN_GRACE_S = 1.0
+_SWEEP_S = 0.25
 
 
-class Drain:
-    """Whether a graceful stop has begun in this process, and the body reads it must cut short."""
+class BodyDeadlines:
+    """The deadlines of the request bodies being read in this process, and whether a graceful stop has begun.
+
+    One timer per process, not one per request: ``asyncio.timeout`` costs ~30 us a request on this machine
+    (a timer handle pushed on the loop's heap, then cancelled), more than the rest of the middleware stack. A
+    read registers its task and deadline (a dict entry); a sweep every 0.25 s while reads are under way
+    cancels the tasks past their deadline, marked so that the read can tell this cancel from any other. A
+    deadline is thus met to within 0.25 s. A graceful stop (``begin``) moves every deadline to at most
+    ``DRAIN_GRACE_S`` from now, and new reads get no more than that.
+    """
 
     def __init__(self) -> None:
         self.draining = False
-        self._reads: set[asyncio.Timeout] = set()
+        self._deadlines: dict[asyncio.Task, float] = {}
+        self._expired: set[asyncio.Task] = set()
+        self._sweep: asyncio.TimerHandle | None = None
+
+    def watch(self, task: asyncio.Task, timeout_s: float) -> None:
+        loop = asyncio.get_running_loop()
+        self._deadlines[task] = loop.time() + (min(timeout_s, DRAIN_GRACE_S) if self.draining else timeout_s)
+        if self._sweep is None:
+            self._sweep = loop.call_later(_SWEEP_S, self._cancel_late)
+
+    def unwatch(self, task: asyncio.Task) -> bool:
+        """Stop watching ``task``; True if its deadline passed and it was cancelled for that."""
+        self._deadlines.pop(task, None)
+        if task in self._expired:
+            self._expired.discard(task)
+            return True
+        return False
 
     def begin(self) -> None:
-        if not self.draining:
-            self.draining = True
-            for deadline in self._reads:
-                self._shorten(deadline)
-
-    def watch(self, deadline: asyncio.Timeout) -> None:
-        self._reads.add(deadline)
         if self.draining:
-            self._shorten(deadline)
+            return
+        self.draining = True
+        if self._deadlines:
+            latest = asyncio.get_running_loop().time() + DRAIN_GRACE_S
+            for task, deadline in self._deadlines.items():
+                self._deadlines[task] = min(deadline, latest)
 
-    def unwatch(self, deadline: asyncio.Timeout) -> None:
-        self._reads.discard(deadline)
+    def _cancel_late(self) -> None:
+        self._sweep = None
+        if not self._deadlines:
+            return
+        loop = asyncio.get_running_loop()
+        now = loop.time()
+        for task in [t for t, deadline in self._deadlines.items() if deadline <= now]:
+            del self._deadlines[task]
+            self._expired.add(task)
+            task.cancel()
+        self._sweep = loop.call_later(_SWEEP_S, self._cancel_late)
 
-    @staticmethod
-    def _shorten(deadline: asyncio.Timeout) -> None:
-        when = asyncio.get_running_loop().time() + DRAIN_GRACE_S
-        current = deadline.when()
-        if current is None or current > when:
-            deadline.reschedule(when)
 
-
-DRAIN = Drain()
+DRAIN = BodyDeadlines()
 
 
 class TeachdHttpProtocol(HttpToolsProtocol):

@@ -49,28 +49,17 @@ class BodyLimit:
                     return await _too_large(scope, send, "Content-Length is not a number", 400, "bad-request")
                 if declared > self.max_bytes:
                     return await _too_large(scope, send, self._detail(declared))
-        chunks: list[bytes] = []
-        size = 0
+        # One deadline for the whole body (a client trickling it a byte at a time holds nothing for long); a
+        # graceful stop shortens it. Past it, the sweep of ``DRAIN`` cancels this task, which lands here.
+        task = asyncio.current_task()
+        assert task is not None
+        DRAIN.watch(task, self.timeout_s)
         try:
-            # One deadline for the whole body (a client trickling it a byte at a time holds nothing for long);
-            # a graceful stop shortens it (``DRAIN``).
-            async with asyncio.timeout(self.timeout_s) as deadline:
-                DRAIN.watch(deadline)
-                try:
-                    while True:
-                        message = await receive()
-                        if message["type"] == "http.disconnect":
-                            return
-                        chunk = message.get("body", b"")
-                        size += len(chunk)
-                        if size > self.max_bytes:
-                            return await _too_large(scope, send, self._detail(size))
-                        chunks.append(chunk)
-                        if not message.get("more_body", False):
-                            break
-                finally:
-                    DRAIN.unwatch(deadline)
-        except TimeoutError:
+            body = await self._read(receive)
+        except asyncio.CancelledError:
+            if not DRAIN.unwatch(task):
+                raise  # not ours: the server's
+            task.uncancel()
             if DRAIN.draining:
                 return await problem(503, "shutting-down", "the server is stopping and the request body had not "
                                      "arrived: nothing of it was written; send it again", scope.get("path"),
@@ -78,7 +67,27 @@ class BodyLimit:
             return await problem(408, "request-timeout", f"the request body did not arrive within {self.timeout_s:g} "
                                  "s; nothing of it was written", scope.get("path"),
                                  headers={"Connection": "close"})(scope, receive, send)
-        return await self.app(scope, replay_body(b"".join(chunks), receive), send)
+        DRAIN.unwatch(task)
+        if body is None:
+            return None  # the client went away
+        if isinstance(body, int):
+            return await _too_large(scope, send, self._detail(body))
+        return await self.app(scope, replay_body(body, receive), send)
+
+    async def _read(self, receive) -> bytes | int | None:
+        """The whole body; None if the client went away; past the limit, the size read so far."""
+        chunks, size = [], 0
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return None
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                return size
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                return b"".join(chunks)
 
     def _detail(self, size: int) -> str:
         return (f"the request body ({size} bytes or more) exceeds the limit of {self.max_bytes} bytes: "
