@@ -258,31 +258,33 @@ class Family:
         return base_seed + 1000 * (zlib.crc32(self.name.encode()) % 1_000_000) + repeat
 
 
+#: The learner every family starts from; every family has these parameters, so ``--set eps=-3`` moves the zoo.
+THESIS = {"eps": BASE_EPS, "lr": lm.LEARNING_RATE}
+
 FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("rate", ZooStudent, "the thesis learner at another learning rate",
-           {"eps": BASE_EPS, "lr": 0.05}, {"lr": (0.02, 0.5)}),
+           {**THESIS, "lr": 0.05}, {"lr": (0.02, 0.5)}),
     Family("bias", ZooStudent, "the thesis learner at another bias",
-           {"eps": -3.0, "lr": lm.LEARNING_RATE}, {"eps": (-4.0, 2.0)}),
+           {**THESIS, "eps": -3.0}, {"eps": (-4.0, 2.0)}),
     Family("hetero", HeterogeneousStudent, "one bias per level from N(eps, sigma)",
-           {"eps": BASE_EPS, "sigma": 0.75}, {"sigma": (0.25, 1.5)}),
+           {**THESIS, "sigma": 0.75}, {"sigma": (0.25, 1.5)}),
     Family("hard-step", HeterogeneousStudent, "one level much harder than the rest",
-           {"eps": BASE_EPS, "sigma": 0.0, "hard_level": None, "hard_drop": 2.0}, {"hard_drop": (1.0, 3.0)}),
+           {**THESIS, "sigma": 0.0, "hard_level": None, "hard_drop": 2.0}, {"hard_drop": (1.0, 3.0)}),
     Family("lapses", LapsingStudent, "a share of trials fails whatever the student knows",
-           {"lapse_rate": 0.1}, {"lapse_rate": (0.05, 0.25)}, oracle_exact=False),
+           {**THESIS, "lapse_rate": 0.1}, {"lapse_rate": (0.05, 0.25)}, oracle_exact=False),
     Family("omissions", OmittingStudent, "omitted and aborted trials, not counted or counted as failures",
-           {"omission_rate": 0.1, "abort_rate": 0.05, "counted": False},
+           {**THESIS, "omission_rate": 0.1, "abort_rate": 0.05, "counted": False},
            {"omission_rate": (0.02, 0.3), "counted": (False, True)}),
     Family("forgetting", ForgettingStudent, "decay of what was learned between sessions of K trials",
-           {"session_trials": 50, "forgetting": 0.1}, {"forgetting": (0.02, 0.3), "session_trials": (20, 200)},
-           oracle_exact=False),
+           {**THESIS, "session_trials": 50, "forgetting": 0.1},
+           {"forgetting": (0.02, 0.3), "session_trials": (20, 200)}, oracle_exact=False),
     Family("long-break", ForgettingStudent, "one long break mid-training",
-           {"session_trials": 50, "forgetting": 0.0, "break_after": 100, "break_forgetting": 0.5},
+           {**THESIS, "session_trials": 50, "forgetting": 0.0, "break_after": 100, "break_forgetting": 0.5},
            {"break_forgetting": (0.2, 0.9)}, oracle_exact=False),
     Family("decide-every", ScheduledStudent, "a decision after blocks of another size (1: every trial)",
-           {"decide_every": 1}, {"decide_every": (1, 10)}),
+           {**THESIS, "decide_every": 1}, {"decide_every": (1, 10)}),
     Family("block-end", ScheduledStudent, "decisions only at block ends the client marks",
-           {"block_mean": 5}, {"block_mean": (2, 20)}),
+           {**THESIS, "block_mean": 5}, {"block_mean": (2, 20)}),
     Family("nonstationary", NonStationaryStudent, "a learning rate that changes during training",
-           {"lr": lm.LEARNING_RATE, "lr_after": 0.03, "change_after": 100}, {"lr_after": (0.02, 0.5)},
-           oracle_exact=False),
+           {**THESIS, "lr_after": 0.03, "change_after": 100}, {"lr_after": (0.02, 0.5)}, oracle_exact=False),
 )}

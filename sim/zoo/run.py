@@ -38,7 +38,7 @@ from sim import oracle as _oracle  # noqa: F401  (registers the simulation-only 
 
 from .families import FAMILIES, Family
 
-LEVELS = 5  # the thesis grid's middle size; --levels 10 costs about twice as much (docs/zoo.md)
+LEVELS = 5  # the thesis grid's middle size; --levels 10 costs more than twice as much (docs/zoo.md)
 CAP_PER_LEVEL = 300  # trials: Figure 3.7's cap of 100 N blocks of 3
 DEFAULT_TEACHERS = ("incremental", "adaptive", "pomcp", "oracle")
 # Relative cost of a trial under each teacher, to start the slow runs first.
@@ -120,6 +120,10 @@ def plan(teachers, families, points: str = "ends", overrides: dict | None = None
     """
     if oracle not in ORACLE_SCOPES:
         raise ValueError(f"oracle: one of {', '.join(ORACLE_SCOPES)}, not {oracle!r}")
+    known = {k for name in families for k in _family(name).defaults}
+    unknown = set(overrides or {}) - known
+    if unknown:
+        raise ValueError(f"no family among {', '.join(families)} has parameter {', '.join(sorted(unknown))}")
     cells = []
     for name in families:
         family = _family(name)

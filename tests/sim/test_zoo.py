@@ -158,6 +158,9 @@ def test_each_family_runs_at_its_default_and_both_ends_without_duplicates():
     assert len(FAMILIES["decide-every"].points()) == 2  # its default is one end
     with pytest.raises(ValueError, match="no parameter"):
         FAMILIES["lapses"].params(lr_after=0.1)
+    with pytest.raises(ValueError, match="has parameter lr_after"):  # a --set that no chosen family takes
+        plan(["adaptive"], ["lapses", "bias"], overrides={"lr_after": 0.1})
+    assert {p["eps"] for _, _, p in plan(["adaptive"], ["lapses", "bias"], overrides={"eps": -1.0})} == {-1.0}
 
 
 def test_the_oracle_decides_on_the_students_true_state_and_only_where_its_model_fits():
