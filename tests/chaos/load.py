@@ -28,6 +28,10 @@ UNKNOWN_OUTCOME = {"outcome-unknown", "shutting-down"}
 STUDENT = {"curriculum": {"kind": "discrete", "levels": 5}, "teacher": {"name": "incremental"}, "seed": 1}
 
 
+def mark(trial_id: str) -> str:
+    return f"mark-{trial_id}-"
+
+
 @dataclass
 class Answer:
     trial_id: str
@@ -68,6 +72,17 @@ class TrialLoad:
             t.join(self.timeout_s + 5)
             assert not t.is_alive(), "a client is stuck past its timeout"
 
+    def wait_for_answers(self, prefix: str, count: int, timeout_s: float) -> int:
+        """Wait until ``count`` answers to ids starting with ``prefix`` are in; how many there are then."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                n = sum(a.trial_id.startswith(prefix) for a in self.answers)
+            if n >= count:
+                return n
+            assert time.monotonic() < deadline, f"fewer than {count} answers to {prefix}* in {timeout_s} s"
+            time.sleep(0.05)
+
     def first_200_after(self, t: float) -> float | None:
         """Seconds from ``t`` to the end of the first 200 answer that started after ``t``."""
         ends = [a.started + a.seconds for a in self.answers if a.status == 200 and a.started >= t]
@@ -82,7 +97,9 @@ class TrialLoad:
             while not self._stop.is_set():
                 n += 1
                 trial_id = f"c{i}-{n}"
-                body = {"trials": [{"trial_id": trial_id, "level": 1, "outcome": "success"}]}
+                # A mark only the write carries (the head read sends ids, not params): ``FaultProxy.cut_reply_to``
+                body = {"trials": [{"trial_id": trial_id, "level": 1, "outcome": "success",
+                                    "params": {"mark": mark(trial_id)}}]}
                 started = time.monotonic()
                 try:
                     r = http.post(f"/v1/students/c{i}/trials", json=body)

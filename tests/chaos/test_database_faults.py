@@ -19,7 +19,7 @@ from sqlalchemy.engine import make_url
 from clients.testing import local_server, teachd_command
 from tests.store.backends import postgres_schema_url
 
-from .load import Accounting, TrialLoad
+from .load import Accounting, TrialLoad, mark
 from .proxy import FaultProxy
 
 CLIENTS = 8
@@ -53,6 +53,9 @@ def test_postgres_refused_then_partitioned_then_restored_under_load(proxied_serv
     load.create_students()
     load.start()
     try:
+        # One write cut off after it ran (outcome-unknown, and stored): a post of client 0's a little ahead.
+        sent = load.wait_for_answers("c0-", 1, timeout_s=20)
+        proxy.cut_reply_to(mark(f"c0-{sent + 2}").encode())
         time.sleep(2)
         proxy.refuse()
         time.sleep(3)
@@ -69,11 +72,12 @@ def test_postgres_refused_then_partitioned_then_restored_under_load(proxied_serv
         load.stop()
     acc = Accounting.of(load, direct_url)
     after_refusal, after_partition = load.first_200_after(refused_end), load.first_200_after(held_end)
-    report("refuse 3 s, then hold 5 s", "postgresql", acc, after_partition)
+    report("a write cut off, refuse 3 s, then hold 5 s", "postgresql", acc, after_partition)
     print(f"recovery after the refusal: {after_refusal} s; after the partition: {after_partition} s")
     acc.check()
     assert acc.by_answer.get("timeout", 0) == 0 and acc.longest_s < ANSWER_BOUND_S, acc
     assert acc.by_answer.get("503 database-unavailable", 0) > 0, "the faults were not felt"
+    assert proxy.cuts == 1 and acc.by_answer.get("503 outcome-unknown", 0) >= 1, acc
     assert after_refusal is not None and after_refusal < 3.0, after_refusal
     assert after_partition is not None and after_partition < 3.0, after_partition
 
