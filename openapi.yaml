@@ -133,60 +133,6 @@ paths:
               schema: *id001
       security:
       - bearer: []
-    delete:
-      tags:
-      - students
-      summary: Archive Student
-      description: 'Archive the student: its data stays readable; it takes no more trials; its id is not reused.'
-      operationId: archive_student
-      parameters:
-      - name: student_id
-        in: path
-        required: true
-        schema:
-          type: string
-          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
-          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
-            a letter or digit)'
-          title: Student Id
-        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
-          a letter or digit)'
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/StudentPublic'
-        '422':
-          description: 'invalid input: the problem''s errors name each field'
-          content:
-            application/problem+json:
-              schema: *id001
-        '401':
-          description: no key, or an unknown or revoked one
-          content:
-            application/problem+json:
-              schema: *id001
-        '404':
-          description: no such student for this key's tenant
-          content:
-            application/problem+json:
-              schema: *id001
-        '409':
-          description: contradicts what is stored
-          content:
-            application/problem+json:
-              schema: *id001
-        '503':
-          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
-            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
-            the same trial ids)'
-          content:
-            application/problem+json:
-              schema: *id001
-      security:
-      - bearer: []
   /v1/students:
     get:
       tags:
@@ -243,6 +189,73 @@ paths:
               schema: *id001
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students/{student_id}/archive:
+    post:
+      tags:
+      - students
+      summary: Archive Student
+      description: 'Archive the student: its data stays readable; it takes no more trials; its id is not reused. Idempotent:
+
+        archiving an archived student answers it as it is.'
+      operationId: archive_student
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
           content:
             application/problem+json:
               schema: *id001

@@ -3,7 +3,7 @@
 Talks to the daemon over HTTP only (never imports ``server``). Retries
 connection errors, timeouts, 429 and 5xx with the same request, which is safe
 because every request is idempotent: trials carry ids fixed before the first
-attempt, overrides an ``override_id``, and PUT / DELETE are idempotent.
+attempt, overrides an ``override_id``, and PUT / archive are idempotent.
 
     with TeachdClient(url, key) as c:
         c.put_student("mouse-7", curriculum=10, teacher="adaptive")

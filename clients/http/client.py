@@ -96,7 +96,7 @@ class _Requests:
 
     @staticmethod
     def archive_student(student_id: str) -> _Call:
-        return _Call("DELETE", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()))
+        return _Call("POST", f"/v1/students/{student_id}/archive", lambda r: Student.from_json(r.json()))
 
     @staticmethod
     def post_trials(student_id: str, trials: Iterable[TrialLike], block_end: bool = False) -> _Call:

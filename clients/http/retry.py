@@ -1,5 +1,5 @@
 """When and how long to retry. Only what is safe: every request this client sends is idempotent
-(trials carry their ids, overrides an override_id, PUT and DELETE are idempotent by design)."""
+(trials carry their ids, overrides an override_id, PUT and archive are idempotent by design)."""
 
 from __future__ import annotations
 

@@ -137,7 +137,7 @@ def test_stored_values_an_answer_cannot_carry_never_fail_a_read(http, server):
     assert [r["seq"] for r in rows] == [1, 2, 3] and rows[1]["params"] == deep
     csv_rows = http.get(f"/v1/students/{s}/trials", params={"format": "csv"}).text.splitlines()
     assert len(csv_rows) == 4 and csv_rows[-1].startswith("3,")
-    archived = http.delete(f"/v1/students/{s}")
+    archived = http.post(f"/v1/students/{s}/archive")
     assert archived.status_code == 200 and archived.json()["archived"] and shown(archived.json()["metadata"])
 
 

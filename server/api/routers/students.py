@@ -1,4 +1,4 @@
-"""/v1/students: create or confirm, read, list, archive."""
+"""/v1/students: create or confirm, read, list, archive (POST .../archive)."""
 
 from __future__ import annotations
 
@@ -45,7 +45,10 @@ def list_students(caller: CallerDep, request: Request,
                                      next_after=page.next_after))
 
 
-@router.delete("/{student_id}", operation_id="archive_student", response_model=StudentPublic)
+# A POST, not DELETE: an archived student's data stays readable where it was, and after a DELETE it could not be
+# (a read after DELETE answers 404, as schemathesis's use-after-free check holds).
+@router.post("/{student_id}/archive", operation_id="archive_student", response_model=StudentPublic)
 async def archive_student(student_id: StudentId, caller: CallerDep) -> Response:
-    """Archive the student: its data stays readable; it takes no more trials; its id is not reused."""
+    """Archive the student: its data stays readable; it takes no more trials; its id is not reused. Idempotent:
+    archiving an archived student answers it as it is."""
     return json_response(StudentPublic.of(await caller.service.archive_student(caller.tenant_id, student_id)))
