@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
@@ -55,10 +56,9 @@ class BodyDeadlines:
         self._sweep: asyncio.TimerHandle | None = None
 
     def watch(self, task: asyncio.Task, timeout_s: float) -> None:
-        loop = asyncio.get_running_loop()
-        self._deadlines[task] = loop.time() + (min(timeout_s, DRAIN_GRACE_S) if self.draining else timeout_s)
+        self._deadlines[task] = time.monotonic() + (min(timeout_s, DRAIN_GRACE_S) if self.draining else timeout_s)
         if self._sweep is None:
-            self._sweep = loop.call_later(_SWEEP_S, self._cancel_late)
+            self._sweep = asyncio.get_running_loop().call_later(_SWEEP_S, self._cancel_late)
 
     def unwatch(self, task: asyncio.Task) -> bool:
         """Stop watching ``task``; True if its deadline passed and it was cancelled for that."""
@@ -73,7 +73,7 @@ class BodyDeadlines:
             return
         self.draining = True
         if self._deadlines:
-            latest = asyncio.get_running_loop().time() + DRAIN_GRACE_S
+            latest = time.monotonic() + DRAIN_GRACE_S
             for task, deadline in self._deadlines.items():
                 self._deadlines[task] = min(deadline, latest)
 
@@ -81,13 +81,12 @@ class BodyDeadlines:
         self._sweep = None
         if not self._deadlines:
             return
-        loop = asyncio.get_running_loop()
-        now = loop.time()
+        now = time.monotonic()
         for task in [t for t, deadline in self._deadlines.items() if deadline <= now]:
             del self._deadlines[task]
             self._expired.add(task)
             task.cancel()
-        self._sweep = loop.call_later(_SWEEP_S, self._cancel_late)
+        self._sweep = asyncio.get_running_loop().call_later(_SWEEP_S, self._cancel_late)
 
 
 DRAIN = BodyDeadlines()
