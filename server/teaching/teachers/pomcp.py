@@ -167,6 +167,10 @@ class PomcpTeacher(Teacher):
         """Per-particle lapse rates; zero for POMCP (its learner never lapses)."""
         return np.zeros(state["eps"].shape[1], dtype=np.float32)
 
+    def _root_jitter(self, eps: np.ndarray) -> float:
+        """sd of the eps jitter of the search's root samples (thesis B.3: ``eps_jitter``)."""
+        return self.config.eps_jitter
+
     def _lr_jitter(self) -> float:
         """sd of the log learning rate's jitter in the belief update; 0 for POMCP (the thesis never jitters it)."""
         return 0.0
@@ -254,7 +258,7 @@ class PomcpTeacher(Teacher):
         n_max = q.shape[1]
         scratch = (np.empty(n_max), np.empty(n_max), np.empty(max_depth, dtype=np.int64), np.empty(max_depth))
         st = np.array([key], dtype=np.uint64)
-        args = (level, n_goal, q, eps, lr, lapse, off, cfg.eps_jitter, episodes, cfg.reward,
+        args = (level, n_goal, q, eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward,
                 math.exp(cfg.log_threshold), gamma, max_depth, cfg.explore, obs_mode, cfg.bins,
                 a_visits, a_value, h_visits, child, counters, votes, *scratch, st)
         if cfg.time_budget_ms is None:

@@ -16,11 +16,22 @@ the thesis figures are too):
   halt; the search simulates lapses too. The goal (``log_threshold`` on level
   N) and graduation are judged on what the learner knows, never on the raw
   success rate, so a lapsing student graduates when it knows the task.
-* **A learning rate that is rejuvenated.** POMCP jitters eps in every filter
-  step but never the learning rate, so once resampling has collapsed the
-  particles onto a few rates it can neither correct a wrong one nor follow
-  one that changes. Here every filter step also multiplies each particle's
-  rate by ``exp(N(0, lr_jitter))`` (reflected into ``lr_prior``).
+* **Rejuvenation that keeps the spread (Liu & West 2001), of eps and of the
+  learning rate.** POMCP adds N(0, 0.5) to every particle's eps at every
+  decision and never touches the learning rate. The first inflates the
+  belief's variance by 0.25 a block, so it can never narrow (an eps sd of
+  about 1.2 after hundreds of blocks in the zoo, whatever the student); the
+  second lets resampling collapse the rates onto a few particles' values, so
+  a wrong rate is never corrected and a changing one never followed. Here
+  each filter step first shrinks every particle toward the belief's mean,
+  ``a x + (1 - a) mean`` with ``a = sqrt(1 - h^2)``, then jitters it by
+  ``h sd`` (eps; the learning rate in log space, reflected into
+  ``lr_prior``): the belief keeps its mean and variance and only its
+  particles are renewed. ``h`` is ``shrink_h`` per ``episodes`` episodes
+  (scaled by sqrt(block / episodes), so the belief moves as fast per trial
+  whatever the block length), and the jitter is at least ``eps_jitter_floor``
+  / ``lr_jitter`` so that a student that changes can still be followed. The
+  search's root samples are jittered by the same ``h sd``.
 * **Blocks as long as the real ones.** The search simulates blocks of the
   length the student's blocks actually have (an exponential average of the
   observed block lengths, rounded, 1 to 8 episodes), and discounts per
@@ -37,12 +48,14 @@ the thesis figures are too):
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from .. import rng
+from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
 from .pomcp import PomcpConfig, PomcpTeacher
 
@@ -51,8 +64,12 @@ _MAX_BLOCK = 8
 
 
 class RobustPomcpConfig(PomcpConfig):
-    lr_jitter: float = Field(0.1, ge=0.0, le=2.0,
-                             description="sd of the log learning rate's jitter in each belief update")
+    shrink_h: float = Field(0.15, ge=0.0, le=0.9, description="Liu-West kernel width h per block of `episodes`: "
+                            "particles shrink toward the mean by sqrt(1 - h^2) and are jittered by h sd")
+    eps_jitter_floor: float = Field(0.05, ge=0.0, le=2.0,
+                                    description="least sd of the eps jitter per block of `episodes`")
+    lr_jitter: float = Field(0.05, ge=0.0, le=2.0,
+                             description="least sd of the log learning rate's jitter per block of `episodes`")
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
@@ -86,8 +103,28 @@ class RobustPomcpTeacher(PomcpTeacher):
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
         return state["lapse"][i]
 
-    def _lr_jitter(self) -> float:
-        return self.config.lr_jitter
+    def _update_belief(self, state: BatchState, i: int, level: int, row: np.ndarray, key: int
+                       ) -> tuple[dict[str, np.ndarray], float, int]:
+        cfg = self.config
+        scale = math.sqrt(len(row) / cfg.episodes)
+        h = min(cfg.shrink_h * scale, 0.9)
+        eps = state["eps"][i].astype(np.float64)
+        log_lr = np.log(np.maximum(state["lr"][i].astype(np.float64), 1e-6))
+        eps_s, eps_j = _shrunk(eps, h, cfg.eps_jitter_floor * scale)
+        log_lr_s, lr_j = _shrunk(log_lr, h, cfg.lr_jitter * scale)
+        q, lapse = state["q"][i], state["lapse"][i]
+        out = {"q": np.empty_like(q), "eps": np.empty_like(state["eps"][i]), "lr": np.empty_like(state["lr"][i]),
+               "lapse": np.empty_like(lapse)}
+        lo, hi = cfg.lr_prior
+        ess, degenerate = kernels.belief_update(q, eps_s.astype(np.float32), np.exp(log_lr_s).astype(np.float32),
+                                                lapse, self._eps_offset(state, i), level, row, eps_j, lr_j, lo, hi,
+                                                cfg.reward, np.array([key], dtype=np.uint64),
+                                                out["q"], out["eps"], out["lr"], out["lapse"])
+        return out, ess, degenerate
+
+    def _root_jitter(self, eps: np.ndarray) -> float:
+        cfg = self.config
+        return max(cfg.shrink_h * float(np.std(eps)), cfg.eps_jitter_floor)
 
     def _block_average(self, state: BatchState, outcomes: np.ndarray) -> np.ndarray:
         return (1 - _BLOCK_ALPHA) * state["block"] + _BLOCK_ALPHA * outcomes.shape[1]
@@ -107,3 +144,13 @@ class RobustPomcpTeacher(PomcpTeacher):
 
     def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
         return estimate["success"] > self.config.graduate_tau
+
+
+def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
+    """Liu-West: ``x`` shrunk toward its mean by ``sqrt(1 - h^2)``, and the jitter sd (``h sd``, at least
+    ``floor``) that restores its variance."""
+    if h <= 0.0:
+        return x, floor
+    a = math.sqrt(1.0 - h * h)
+    mean, sd = float(x.mean()), float(x.std())
+    return a * x + (1.0 - a) * mean, max(h * sd, floor)
