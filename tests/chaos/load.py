@@ -1,8 +1,8 @@
 """A bounded load of trial posts and its exact accounting by trial id, for the chaos tests.
 
 ``TrialLoad`` runs ``clients`` threads against a real server, each posting one new trial id at a time to its
-own student until stopped, and records every answer. ``Accounting`` compares what was acknowledged with
-what the database holds afterwards:
+own student (or to a shared one) until stopped, and records every answer. ``Accounting`` compares what was
+acknowledged with what the database holds afterwards:
 
 * acknowledged (a 200) ⊆ stored: *lost* counts the acknowledged ids missing;
 * no id stored twice: *doubled*;
@@ -47,6 +47,9 @@ class TrialLoad:
     url: str
     key: str
     clients: int = 8
+    #: Students the clients share (client i posts to student i mod students); None: one each. Shared, posts
+    #: race for a student's head and take the durable-first path (``server.service.trials``) too.
+    students: int | None = None
     timeout_s: float = 15.0
     pause_after_503_s: float = 0.1
     answers: list[Answer] = field(default_factory=list)
@@ -58,8 +61,8 @@ class TrialLoad:
 
     def create_students(self) -> None:
         with httpx.Client(base_url=self.url, headers=self._headers(), timeout=self.timeout_s) as http:
-            for i in range(self.clients):
-                r = http.put(f"/v1/students/c{i}", json=STUDENT)
+            for i in range(self.students or self.clients):
+                r = http.put(f"/v1/students/s{i}", json=STUDENT)
                 assert r.status_code in (200, 201), r.text
 
     def start(self) -> None:
@@ -102,7 +105,7 @@ class TrialLoad:
                                     "params": {"mark": mark(trial_id)}}]}
                 started = time.monotonic()
                 try:
-                    r = http.post(f"/v1/students/c{i}/trials", json=body)
+                    r = http.post(f"/v1/students/s{i % (self.students or self.clients)}/trials", json=body)
                     status, code = r.status_code, (r.json().get("code") if r.status_code != 200 else None)
                     retry_after = r.headers.get("retry-after")
                 except httpx.TimeoutException:
