@@ -71,9 +71,11 @@ def replay_matches(db_url: str) -> None:
     store = Store(db_url)
     teaching = SyncTeaching(store)
     try:
-        for i in range(CLIENTS):
-            report = teaching.replay(store.find_student(f"c{i}")[0][0], f"c{i}")
-            assert report.ok, report.mismatches[:5]
+        students = store.all_students()
+        assert len(students) == CLIENTS
+        for tenant_id, student_id in students:
+            report = teaching.replay(tenant_id, student_id)
+            assert report.ok, (student_id, report.mismatches[:5])
     finally:
         teaching.close()
         store.close()
