@@ -30,7 +30,7 @@ from datetime import datetime
 from typing import Any
 
 from .. import metrics
-from ..store import AlreadyStored, Conflict, Head, InvalidInput, NewTrial, Step, new_trials
+from ..store import AlreadyStored, Conflict, Head, InvalidInput, NewTrial, Step, Unavailable, new_trials
 from ..teaching.engine import DecisionRecord, Engine, StateError, TrialObservation, assignment_of
 from .base import ServiceCore
 from .settle import Hint, count_decisions, judge
@@ -124,13 +124,19 @@ class PostTrials(ServiceCore):
         if (work is not None and head.settled and head.version == read.version
                 and appended.first_seq == read.appended + 1 and appended.count == computed):
             hint = Hint(head=head, count=appended.count, work=work)
+        # The trials are stored now: whatever fails from here (the settle, the reads of its result: the database
+        # gone again, say) is answered as a decision still pending, never as "nothing was written".
         settle = self.settler.settle(tenant_id, head.pk, hint)
         last = appended.first_seq + appended.count - 1
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(asyncio.shield(settle), max(0.0, deadline - time.monotonic()))
         if settle.done() and settle.exception() is None:
-            verdicts, decisions = await self.store.read_async(self.store.judged, head.pk, appended.first_seq, last)
-            now = await self.store.read_async(self.store.head_of, head.pk)
+            try:
+                verdicts, decisions = await self.store.read_async(self.store.judged, head.pk, appended.first_seq,
+                                                                  last)
+                now = await self.store.read_async(self.store.head_of, head.pk)
+            except Unavailable:
+                verdicts = [None]
             if all(v is not None for v in verdicts):
                 return TrialsPosted(accepted=appended.count, duplicates=sent - appended.count,
                                     counted=sum(v == "counted" for v in verdicts), decisions=decisions,

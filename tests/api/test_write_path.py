@@ -412,3 +412,26 @@ def test_work_over_a_repeat_is_not_reused_for_the_trials_actually_stored(backend
             assert report.ok and report.trials == 2, report.mismatches
         finally:
             slow.clear()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_trials_stored_before_a_failure_are_answered_pending_never_nothing_written(backend, tmp_path, monkeypatch):
+    """On the durable-first path the trials are committed first; if the database fails after that (reading the
+    settle's result, here), the answer is decision_pending with the trials accepted, not a 503 saying nothing
+    was written (which would make a client think them lost)."""
+    with teaching_on(backend, tmp_path, wait_s=10) as (store, teaching, tenant):
+        teaching.create_student(tenant, "late", config(levels=5, decide_every=3), {})
+        # A trial stored but not yet judged (a worker stopped before judging it): the next post takes the
+        # durable-first path.
+        store.write(store.append_tx(tenant, "late", [(NewTrial("a", 1, "success"), NewTrial("a", 1, "success")
+                                                      .body_sha256())], False))
+
+        def down(*args, **kwargs):
+            raise Unavailable("the database is unavailable (test)")
+        monkeypatch.setattr(store, "judged", down)
+        posted = teaching.post_trials(tenant, "late", [NewTrial("b", 1, "success")])
+        assert (posted.accepted, posted.decision_pending) == (1, True)
+        monkeypatch.undo()
+        assert [t.trial_id for t in store.list_trials(tenant, "late").items] == ["a", "b"]
+        decision, pending = teaching.assignment(tenant, "late", 10)
+        assert not pending
