@@ -97,7 +97,7 @@ def check_json(value: Any, limits: JsonLimits | None = None) -> Any:
         deepest = max(deepest, depth)
         members += len(item)
         if members > limits.members:
-            raise PydanticCustomError("json_too_many_members", "over {limit} keys and items in all; at most "
+            raise PydanticCustomError("json_too_many_members", "more than {limit} keys and items in all; at most "
                                       "{limit} (TEACHD_MAX_JSON_MEMBERS)", {"limit": limits.members})
         stack.extend((child, depth + 1) for child in children)
     if deepest > limits.depth:
