@@ -20,6 +20,7 @@ levels only.
 from __future__ import annotations
 
 import math
+import numbers
 from enum import Enum
 from typing import Annotated, Any, Literal, Union
 
@@ -45,6 +46,8 @@ class Purpose(Enum):
 
 def _whole(value: Any) -> Any:
     if isinstance(value, float) and value.is_integer():
+        return int(value)
+    if isinstance(value, numbers.Integral) and not isinstance(value, (int, bool)):  # numpy's, from Python callers
         return int(value)
     return value
 
