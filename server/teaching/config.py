@@ -13,13 +13,16 @@
 from __future__ import annotations
 
 import hashlib
-from typing import Any
+import json
+from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .curriculum import Curriculum
 from .estimators import ESTIMATORS
 from .teachers import PRESETS, TEACHERS, Teacher, make_teacher
+
+M = TypeVar("M", bound=BaseModel)
 
 MAX_DECIDE_EVERY = 1000
 
@@ -78,7 +81,7 @@ def build_teacher(config: StudentConfig) -> Teacher:
         raise ConfigError(f"teacher.name: teacher {spec.name!r} works on {cls.curriculum_kind} curricula, "
                           f"not {config.curriculum.kind}")
     try:
-        params = cls.Config.model_validate({**preset.get("params", {}), **spec.params})
+        params = _strict(cls.Config, {**preset.get("params", {}), **spec.params})
     except ValidationError as exc:
         raise ConfigError(f"teacher.params: {_short(exc)} (see GET /v1/teachers for {spec.name!r})") from None
     est_name = est.name if est else preset.get("estimator")
@@ -89,13 +92,30 @@ def build_teacher(config: StudentConfig) -> Teacher:
         if est_name not in ESTIMATORS:
             raise ConfigError(f"estimator.name: unknown estimator {est_name!r}; known: {', '.join(sorted(ESTIMATORS))}")
         try:
-            ESTIMATORS[est_name].Config.model_validate(est.params if est else {})
+            _strict(ESTIMATORS[est_name].Config, est.params if est else {})
         except ValidationError as exc:
             raise ConfigError(f"estimator.params: {_short(exc)} (see GET /v1/teachers for {est_name!r})") from None
     try:
         return make_teacher(spec.name, params.model_dump(), est_name, est.params if est else None)
     except (ValidationError, ValueError) as exc:  # a constraint across parameters
         raise ConfigError(f"teacher: {exc}") from None
+
+
+def _strict(config: type[M], params: dict[str, Any]) -> M:
+    """Parameters validated as the JSON they came as, strictly: a number is never taken from a string or a
+    boolean (``"simulations": "1000"`` is refused, as on the wire), an array is a tuple, and a number with no
+    fraction is an integer (``1000.0``, as JSON Schema has it; a float parameter takes it all the same)."""
+    return config.model_validate_json(json.dumps(_whole_numbers(params)), strict=True)
+
+
+def _whole_numbers(value: Any) -> Any:
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    if isinstance(value, dict):
+        return {k: _whole_numbers(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_whole_numbers(v) for v in value]
+    return value
 
 
 def _short(exc: ValidationError) -> str:

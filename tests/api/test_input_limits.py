@@ -218,6 +218,8 @@ LOOSE_STUDENTS = [
     ({**BODY, "seed": "7"}, "seed"),
     ({**BODY, "curriculum": {"kind": "discrete", "levels": "4"}}, "curriculum.discrete.levels"),
     ({**CONTINUOUS, "curriculum": {**CONTINUOUS["curriculum"], "high": "10"}}, "curriculum.continuous.high"),
+    ({**BODY, "teacher": {"name": "adaptive", "params": {"graduate_tau": "0.9"}}}, "teacher.params: graduate_tau"),
+    ({**BODY, "estimator": {"name": "ema", "params": {"discount": "0.8"}}}, "estimator.params: discount"),
 ]
 
 
