@@ -130,9 +130,9 @@ def test_a_graceful_stop_refuses_a_body_still_arriving_with_503_and_ends_promptl
 def test_a_request_still_waiting_when_the_stop_gives_up_answers_503_not_500():
     """A long poll for a planner's decision outlasts the stop's wait (0.5 s here) and is cancelled: 503 with
     Retry-After. Before: uvicorn's 500, after 10 s."""
-    env = {"TEACHD_SHUTDOWN_TIMEOUT_S": "0.5", "TEACHD_DECISION_WAIT_S": "0"}
+    env = {"TEACHD_SHUTDOWN_TIMEOUT_S": "0.5", "TEACHD_DECISION_WAIT_S": "0", "TEACHD_MAX_SIMULATIONS": "1000000"}
     pomcp = {"curriculum": {"kind": "discrete", "levels": 6}, "decide_every": 1, "seed": 1,
-             "teacher": {"name": "pomcp", "params": {"simulations": 100_000}}}
+             "teacher": {"name": "pomcp", "params": {"simulations": 1_000_000}}}
     with local_server(env=env) as server, httpx.Client(base_url=server.url, timeout=60,
                                                        headers={"Authorization": f"Bearer {server.key}"}) as http:
         assert http.put("/v1/students/d2", json=pomcp).status_code == 201
@@ -148,7 +148,7 @@ def test_a_request_still_waiting_when_the_stop_gives_up_answers_503_not_500():
                 answers.append(exc)
         poller = threading.Thread(target=poll)
         poller.start()
-        time.sleep(1.0)  # the poll waits for the decision (100,000 simulations take far longer here)
+        time.sleep(0.5)  # the poll waits for the decision (a million simulations take seconds)
         assert not answers, "the decision was too quick to be waited for; the test needs a slower one"
         stopped = time.monotonic()
         server.process.send_signal(signal.SIGTERM)
