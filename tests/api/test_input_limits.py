@@ -101,6 +101,9 @@ def test_large_or_wide_free_form_fields_are_refused_naming_the_limit(http):
     assert stored_trials(http, s) == 0
 
 
+OF_STUDENT = "student_pk = (SELECT id FROM students WHERE student_id = :s)"  # ids are unique across tenants here
+
+
 def _store(server, sql: str, **params) -> None:
     """Write straight into the server's database, as an older teachd without the limits could have."""
     engine = create_engine(server.db_url)
@@ -119,7 +122,7 @@ def test_stored_values_an_answer_cannot_carry_never_fail_a_read(http, server):
     assert posted.status_code == 200, posted.text
     deep = nest(300)  # past the serialiser's depth (and the parser's): what no answer can carry as it is
     _store(server, "UPDATE students SET metadata = :v WHERE student_id = :s", v=json.dumps(deep), s=s)
-    _store(server, "UPDATE trials SET params = :v WHERE trial_id = 't1'", v=json.dumps(deep))
+    _store(server, f"UPDATE trials SET params = :v WHERE trial_id = 't1' AND {OF_STUDENT}", v=json.dumps(deep), s=s)
 
     def shown(value):
         assert value["$unshown"] and json.loads(value["json"]) == deep
@@ -142,12 +145,10 @@ def test_stored_values_an_answer_cannot_carry_never_fail_a_read(http, server):
 
 
 def test_a_stored_lone_surrogate_is_shown_as_text(http, server):
-    if not server.db_url.startswith("sqlite"):
-        pytest.skip("PostgreSQL refuses a lone surrogate itself: only SQLite can hold one")
     s = sid()
     assert http.put(f"/v1/students/{s}", json=BODY).status_code == 201
     assert http.post(f"/v1/students/{s}/trials", json={"trials": [trial(0, params={"n": 0})]}).status_code == 200
-    _store(server, "UPDATE trials SET params = :v", v='{"s": "\\ud800"}')
+    _store(server, f"UPDATE trials SET params = :v WHERE {OF_STUDENT}", v='{"s": "\\ud800"}', s=s)
     r = http.get(f"/v1/students/{s}/trials")
     assert r.status_code == 200, r.text
     assert json.loads(r.json()["items"][0]["params"]["json"]) == {"s": "\ud800"}
