@@ -331,6 +331,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--single-decisions", type=int, default=30, help="decisions timed for the one-core rate")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="also write the raw results to this JSON file")
+    p.add_argument("--server-setting", action="append", default=[], metavar="TEACHD_NAME=VALUE",
+                   help="a setting for the server, e.g. TEACHD_COMPUTE_PROCESSES=false (repeatable)")
     args = p.parse_args(argv)
 
     before = machine()
@@ -344,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
         workdir = Path(tempfile.mkdtemp(prefix="teachd-mixed-"))
         target = None
         try:
-            target = start_backend(backend, args.postgres, workers, workdir, "mixed.db")
+            target = start_backend(backend, args.postgres, workers, workdir, "mixed.db",
+                                   dict(kv.split("=", 1) for kv in args.server_setting))
             result = wire.run(bench_backend(target, args))
         except BaseException:
             if target is not None:

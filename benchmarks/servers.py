@@ -114,10 +114,12 @@ def finish(out: str | None, before: dict, table: str, **doc) -> dict:
     return full
 
 
-def start_backend(backend: str, postgres_url: str | None, workers: int, workdir: Path, db_name: str) -> Target:
+def start_backend(backend: str, postgres_url: str | None, workers: int, workdir: Path, db_name: str,
+                  settings: dict[str, str] | None = None) -> Target:
     """``teachd serve --workers N``, not pinned, on a fresh SQLite file (``db_name``) or a fresh schema of the
-    PostgreSQL database at ``postgres_url`` (dropped when the target stops)."""
-    env, extra = bench_env(), ["--workers", str(workers)]
+    PostgreSQL database at ``postgres_url`` (dropped when the target stops); ``settings``: TEACHD_* variables
+    for the server (this process's own are never passed on)."""
+    env, extra = {**bench_env(), **(settings or {})}, ["--workers", str(workers)]
     if backend == "sqlite":
         return start_teachd("sqlite", f"sqlite:///{workdir / db_name}", workdir, env, cpu=None, extra_args=extra)
     if not postgres_url:

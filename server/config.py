@@ -80,9 +80,9 @@ class Settings(BaseSettings):
                                         "once (0: all of them; tenants take turns either way)")
     compute_nice: int = Field(10, ge=0, le=19, description="how much lower than request handling the compute "
                               "threads run (Linux nice, per thread); 0: the same priority")
-    compute_processes: bool = Field(True, description="expensive teacher work (a planner's decisions) runs in a "
-                                    "child process of each compute thread, sharing no GIL with request handling; "
-                                    "false: in the threads")
+    compute_processes: bool = Field(False, description="expensive teacher work (a planner's decisions) runs in a "
+                                    "child process of each compute thread, sharing no GIL with request handling "
+                                    "(costs a copy of the belief each way; on 2 cores the threads measured faster)")
     threads: int = Field(40, ge=1, le=1024, description="threads for blocking work (database, teacher steps)")
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     access_log: bool = False

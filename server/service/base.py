@@ -21,8 +21,9 @@ class ServiceOptions:
     tenant_compute_threads: int | None = None
     #: How much lower than request handling the compute threads run (Linux nice, per thread).
     compute_nice: int = 10
-    #: Whether expensive teacher work (a planner's decisions) runs in the compute threads' child processes.
-    compute_processes: bool = True
+    #: Whether expensive teacher work (a planner's decisions) runs in the compute threads' child processes
+    #: (off by default: measured slower on 2 cores, docs/benchmarks.md "Write path (issue 11)", A).
+    compute_processes: bool = False
 
 
 class ServiceCore:

@@ -125,7 +125,7 @@ def test_a_planner_student_is_taught_in_child_processes_and_replays_exactly(tmp_
     exactly those of a replay in this process."""
     store = Store(f"sqlite:///{tmp_path / 'p.db'}")
     store.migrate()
-    teaching = SyncTeaching(store, ServiceOptions(compute_threads=1))
+    teaching = SyncTeaching(store, ServiceOptions(compute_threads=1, compute_processes=True))
     try:
         tenant = store.ensure_tenant("lab")
         body = {"curriculum": {"kind": "discrete", "levels": 5}, "seed": 4,
