@@ -433,5 +433,5 @@ def test_trials_stored_before_a_failure_are_answered_pending_never_nothing_writt
         assert (posted.accepted, posted.decision_pending) == (1, True)
         monkeypatch.undo()
         assert [t.trial_id for t in store.list_trials(tenant, "late").items] == ["a", "b"]
-        decision, pending = teaching.assignment(tenant, "late", 10)
-        assert not pending
+        _, pending = teaching.assignment(tenant, "late", 10)
+        assert not pending and store.get_student(tenant, "late").judged == 2  # judged once the database answers
