@@ -18,6 +18,7 @@ from sqlalchemy.engine import make_url
 
 from clients.testing import local_server, teachd_command
 from tests.store.backends import postgres_schema_url
+from tests.store.helpers import HOLD_SQLITE_LOCK
 
 from .load import Accounting, TrialLoad, mark
 from .proxy import FaultProxy
@@ -124,15 +125,6 @@ def _env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if not k.startswith("TEACHD_") or k == "TEACHD_EXECUTABLE"}
 
 
-HOLD_LOCK = """
-import sqlite3, sys, time
-conn = sqlite3.connect(sys.argv[1], isolation_level=None)
-conn.execute("BEGIN IMMEDIATE")
-print("locked", flush=True)
-time.sleep(float(sys.argv[2]))
-conn.execute("ROLLBACK")
-print("released", flush=True)
-"""
 
 
 def test_sqlite_write_lock_held_by_another_process_under_load():
@@ -142,7 +134,7 @@ def test_sqlite_write_lock_held_by_another_process_under_load():
         load.start()
         try:
             time.sleep(2)
-            holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, server.db_url.removeprefix("sqlite:///"),
+            holder = subprocess.Popen([sys.executable, "-c", HOLD_SQLITE_LOCK, server.db_url.removeprefix("sqlite:///"),
                                        "4"], stdout=subprocess.PIPE, text=True)
             assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
             locked_at = time.monotonic()

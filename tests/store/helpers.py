@@ -12,6 +12,19 @@ except ImportError:  # pragma: no cover - the teaching suite is not here
     FAST_PARAMS = {}
 
 
+#: A program that holds SQLite's write lock on the file argv[1] for argv[2] seconds, as another process would;
+#: it prints "locked" once it holds the lock and "released" after.
+HOLD_SQLITE_LOCK = """
+import sqlite3, sys, time
+conn = sqlite3.connect(sys.argv[1], isolation_level=None)
+conn.execute("BEGIN IMMEDIATE")
+print("locked", flush=True)
+time.sleep(float(sys.argv[2]))
+conn.execute("ROLLBACK")
+print("released", flush=True)
+"""
+
+
 def teacher_names() -> list[str]:
     names = [*TEACHERS, *PRESETS]
     return sorted(n for n in names if not getattr(TEACHERS.get(n), "simulation_only", False))

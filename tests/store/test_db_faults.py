@@ -20,6 +20,7 @@ from server.teaching.engine import StudentConfig
 from tests.chaos.proxy import FaultProxy
 
 from .backends import postgres_schema_url
+from .helpers import HOLD_SQLITE_LOCK
 
 CONFIG = StudentConfig.model_validate({"curriculum": {"kind": "discrete", "levels": 5},
                                        "teacher": {"name": "incremental"}, "seed": 1})
@@ -139,19 +140,11 @@ def test_a_connection_into_a_partition_gives_up_after_the_connect_timeout():
 
 
 # -- C: SQLite locked by another process ------------------------------------------------------------------------
-HOLD_LOCK = """
-import sqlite3, sys, time
-conn = sqlite3.connect(sys.argv[1], isolation_level=None)
-conn.execute("BEGIN IMMEDIATE")
-print("locked", flush=True)
-time.sleep(float(sys.argv[2]))
-conn.execute("ROLLBACK")
-"""
 
 
 @contextmanager
 def locked_by_another_process(path, seconds: float):
-    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(path), str(seconds)], stdout=subprocess.PIPE,
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_SQLITE_LOCK, str(path), str(seconds)], stdout=subprocess.PIPE,
                               text=True)
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
