@@ -753,7 +753,9 @@ paths:
       tags:
       - teachers
       summary: List Teachers
-      description: Names to use in a student's `teacher` and `estimator`, with their parameters.
+      description: 'Names to use in a student''s `teacher` and `estimator`, with their parameters; `recommended` names the
+
+        teacher to start with per curriculum kind (docs/teachers.md).'
       operationId: list_teachers
       responses:
         '200':
@@ -934,10 +936,18 @@ components:
             $ref: '#/components/schemas/EstimatorInfo'
           type: array
           title: Estimators
+        recommended:
+          additionalProperties:
+            type: string
+          type: object
+          title: Recommended
+          description: 'per curriculum kind (discrete, continuous), the teacher to start with: the one that trained the measured
+            students in the fewest trials; see each teacher''s use_when for the trade-offs (compute per decision)'
       type: object
       required:
       - teachers
       - estimators
+      - recommended
       title: Catalogue
     ContinuousCurriculum:
       properties:
@@ -1439,6 +1449,12 @@ components:
           additionalProperties: true
           type: object
           title: Defaults
+        use_when:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Use When
+          description: when to choose this teacher, from the measured numbers
       type: object
       required:
       - name

@@ -169,6 +169,11 @@ def test_teachers_lists_every_teacher_and_estimator(client):
     adaptive = next(t for t in catalogue["teachers"] if t["name"] == "adaptive")
     assert adaptive["defaults"]["splits"] == [0.8, 0.0] and adaptive["estimator"] == "ema"
     assert {e["name"] for e in catalogue["estimators"]} >= {"ema", "beta", "particle"}
+    # A recommendation per curriculum kind, naming a teacher of that kind that says when to use it.
+    by_name = {t["name"]: t for t in catalogue["teachers"]}
+    assert set(catalogue["recommended"]) == {"discrete", "continuous"}
+    for kind, name in catalogue["recommended"].items():
+        assert by_name[name]["curriculum"] == kind and by_name[name]["use_when"]
 
 
 def test_the_plugin_fixtures_work(teachd_client):

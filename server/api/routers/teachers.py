@@ -8,7 +8,7 @@ from functools import lru_cache
 from fastapi import APIRouter
 
 from ...teaching.estimators import ESTIMATORS
-from ...teaching.teachers import PRESETS, TEACHERS
+from ...teaching.teachers import PRESETS, RECOMMENDED, TEACHERS, USE_WHEN
 from ..deps import CallerDep
 from ..schemas.teachers import Catalogue, EstimatorInfo, TeacherInfo
 
@@ -17,7 +17,8 @@ router = APIRouter(prefix="/v1/teachers", tags=["teachers"])
 
 @router.get("", operation_id="list_teachers", response_model=Catalogue)
 async def list_teachers(caller: CallerDep) -> Catalogue:
-    """Names to use in a student's `teacher` and `estimator`, with their parameters."""
+    """Names to use in a student's `teacher` and `estimator`, with their parameters; `recommended` names the
+    teacher to start with per curriculum kind (docs/teachers.md)."""
     return catalogue()
 
 
@@ -28,7 +29,7 @@ def catalogue() -> Catalogue:
         teachers.append(TeacherInfo(name=name, kind="teacher", curriculum=getattr(cls, "curriculum_kind", "discrete"),
                                     description=_summary(cls), estimator=cls.default_estimator,
                                     params_schema=cls.Config.model_json_schema(),
-                                    defaults=cls.Config().model_dump(mode="json")))
+                                    defaults=cls.Config().model_dump(mode="json"), use_when=USE_WHEN.get(name)))
     for name, preset in sorted(PRESETS.items()):
         base = TEACHERS.get(preset["teacher"])
         if base is None:
@@ -45,7 +46,7 @@ def catalogue() -> Catalogue:
     estimators = [EstimatorInfo(name=name, description=_summary(cls), params_schema=cls.Config.model_json_schema(),
                                 defaults=cls.Config().model_dump(mode="json"))
                   for name, cls in sorted(ESTIMATORS.items())]
-    return Catalogue(teachers=teachers, estimators=estimators)
+    return Catalogue(teachers=teachers, estimators=estimators, recommended=RECOMMENDED)
 
 
 def _summary(cls) -> str:

@@ -22,8 +22,13 @@ class TeacherInfo(BaseModel):
     estimator: str | None = Field(..., description="the estimator used when none is given; null: takes none")
     params_schema: dict[str, Any] = Field(..., description="JSON Schema of the parameters")
     defaults: dict[str, Any]
+    use_when: str | None = Field(None, description="when to choose this teacher, from the measured numbers")
 
 
 class Catalogue(BaseModel):
     teachers: list[TeacherInfo]
     estimators: list[EstimatorInfo]
+    recommended: dict[str, str] = Field(..., description="per curriculum kind (discrete, continuous), the teacher "
+                                        "to start with: the one that trained the measured students in the fewest "
+                                        "trials; see each teacher's use_when for the trade-offs (compute per "
+                                        "decision)")

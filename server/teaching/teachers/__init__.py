@@ -33,6 +33,24 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+#: Per curriculum kind, the teacher to start with: the one that trained the zoo's and the thesis figures'
+#: students in the fewest trials (docs/teachers.md has the numbers and when to choose another).
+RECOMMENDED: dict[str, str] = {"discrete": "pomcp", "continuous": "adaptive-cont"}
+
+#: When to choose a teacher, in a sentence (``GET /v1/teachers``; docs/teachers.md).
+USE_WHEN: dict[str, str] = {
+    "pomcp": "discrete curricula up to about 10 levels where ~50 ms of CPU per decision is affordable (a rig, an "
+             "RL run deciding every few seconds): 0.89x Adaptive's trials over the student zoo, never worse by "
+             "2 standard errors",
+    "pomcp-robust": "as pomcp, for students decided on after every trial or after blocks of varying length, or "
+                    "that lapse; experimental (level with pomcp elsewhere so far)",
+    "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
+                "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
+    "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",
+    "adaptive-cont": "continuous curricula (a difficulty and an increment): the fewest interactions on Figure 5.3",
+}
+
+
 def register(cls: type[Teacher]) -> type[Teacher]:
     """Add a teacher class to the registry (used by teachers defined in other modules)."""
     TEACHERS[cls.name] = cls
@@ -57,7 +75,9 @@ def make_teacher(name: str, params: dict | None = None, estimator: str | None = 
 __all__ = [
     "ACTIONS",
     "PRESETS",
+    "RECOMMENDED",
     "TEACHERS",
+    "USE_WHEN",
     "BatchDecision",
     "Decision",
     "Teacher",
