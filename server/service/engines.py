@@ -92,7 +92,6 @@ class Engines:
         a method of ``Engine``, so that a child process can run it): done already when it cannot cost more
         than ``INLINE_S`` (``expected_cost``), else running in the pool (its future, for the event loop)."""
         expected = self.expected_cost(engine, sha, trials)
-        here = functools.partial(self._measured, engine, sha, trials, "thread", _here, engine, fn, args)
         if expected is not None and expected <= INLINE_S:
             future: asyncio.Future[R] = asyncio.get_running_loop().create_future()
             try:
@@ -103,6 +102,7 @@ class Engines:
         remote = None  # worth a process: a config whose decisions are measured expensive, or this work
         if self._decision_cost.get(sha, 0.0) >= REMOTE_S or (expected is not None and expected >= REMOTE_S):
             remote = functools.partial(self._remote, engine, sha, trials, fn, args)
+        here = functools.partial(self._measured, engine, sha, trials, "thread", _here, engine, fn, args)
         return asyncio.wrap_future(self.pool.submit(tenant, here, cost=expected, remote=remote))
 
     def _remote(self, engine: Engine, sha: str, trials: int, fn: Callable[..., R], args: tuple,

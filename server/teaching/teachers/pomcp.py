@@ -171,19 +171,22 @@ class PomcpTeacher(Teacher):
         """sd of the eps jitter of the search's root samples (thesis B.3: ``eps_jitter``)."""
         return self.config.eps_jitter
 
-    def _lr_jitter(self) -> float:
-        """sd of the log learning rate's jitter in the belief update; 0 for POMCP (the thesis never jitters it)."""
-        return 0.0
+    def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """(eps, lr, eps jitter sd, log learning rate jitter sd) the filter step starts from: for POMCP the
+        particles as they are, eps jittered by ``eps_jitter`` and the rate never (the thesis's filter)."""
+        return state["eps"][i], state["lr"][i], self.config.eps_jitter, 0.0
 
     def _update_belief(self, state: BatchState, i: int, level: int, row: np.ndarray, key: int
                        ) -> tuple[dict[str, np.ndarray], float, int]:
         """Belief after the block ``row`` at ``level``: ({field: particles}, ess, degenerate)."""
-        q, eps, lr, lapse = state["q"][i], state["eps"][i], state["lr"][i], self._lapse(state, i)
-        out = {"q": np.empty_like(q), "eps": np.empty_like(eps), "lr": np.empty_like(lr),
+        q, lapse = state["q"][i], self._lapse(state, i)
+        eps, lr, eps_jitter, lr_jitter = self._rejuvenated(state, i, row)
+        out = {"q": np.empty_like(q), "eps": np.empty_like(state["eps"][i]), "lr": np.empty_like(state["lr"][i]),
                "lapse": np.empty_like(lapse)}
         lo, hi = self.config.lr_prior
         ess, degenerate = kernels.belief_update(q, eps, lr, lapse, self._eps_offset(state, i), level, row,
-                                                self.config.eps_jitter, self._lr_jitter(), lo, hi,
+                                                eps_jitter, lr_jitter, lo, hi,
                                                 self.config.reward, np.array([key], dtype=np.uint64),
                                                 out["q"], out["eps"], out["lr"], out["lapse"])
         return {k: out[k] for k in self.belief_fields}, ess, degenerate
@@ -215,7 +218,8 @@ class PomcpTeacher(Teacher):
                 new[k][i] = belief[k]
             q, eps, lr = belief["q"], belief["eps"], belief["lr"]
             values, sims, fallback, action = self._search(
-                q, eps, lr, belief.get("lapse", self._lapse(state, i)), self._eps_offset(state, i), level,
+                q, eps, lr, belief["lapse"] if "lapse" in belief else self._lapse(state, i),
+                self._eps_offset(state, i), level,
                 n_goal, int(rng.key(seed, rng.STREAM_PLANNER, step, 1)), t0, self._episodes(state, i, outcomes))
             next_level[i] = min(max(level + action - 1, 1), n_goal)
             s = lm.success_prob(q.astype(np.float64), eps.astype(np.float64)[:, None]

@@ -55,7 +55,6 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .. import rng
-from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
 from .pomcp import PomcpConfig, PomcpTeacher
 
@@ -103,24 +102,15 @@ class RobustPomcpTeacher(PomcpTeacher):
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
         return state["lapse"][i]
 
-    def _update_belief(self, state: BatchState, i: int, level: int, row: np.ndarray, key: int
-                       ) -> tuple[dict[str, np.ndarray], float, int]:
+    def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, float, float]:
         cfg = self.config
         scale = math.sqrt(len(row) / cfg.episodes)
         h = min(cfg.shrink_h * scale, 0.9)
-        eps = state["eps"][i].astype(np.float64)
+        eps_s, eps_j = _shrunk(state["eps"][i].astype(np.float64), h, cfg.eps_jitter_floor * scale)
         log_lr = np.log(np.maximum(state["lr"][i].astype(np.float64), 1e-6))
-        eps_s, eps_j = _shrunk(eps, h, cfg.eps_jitter_floor * scale)
         log_lr_s, lr_j = _shrunk(log_lr, h, cfg.lr_jitter * scale)
-        q, lapse = state["q"][i], state["lapse"][i]
-        out = {"q": np.empty_like(q), "eps": np.empty_like(state["eps"][i]), "lr": np.empty_like(state["lr"][i]),
-               "lapse": np.empty_like(lapse)}
-        lo, hi = cfg.lr_prior
-        ess, degenerate = kernels.belief_update(q, eps_s.astype(np.float32), np.exp(log_lr_s).astype(np.float32),
-                                                lapse, self._eps_offset(state, i), level, row, eps_j, lr_j, lo, hi,
-                                                cfg.reward, np.array([key], dtype=np.uint64),
-                                                out["q"], out["eps"], out["lr"], out["lapse"])
-        return out, ess, degenerate
+        return eps_s.astype(np.float32), np.exp(log_lr_s).astype(np.float32), eps_j, lr_j
 
     def _root_jitter(self, eps: np.ndarray) -> float:
         cfg = self.config
