@@ -8,13 +8,22 @@
   defaults. Resolving twice gives the same config.
 * ``build_teacher``: the teacher a config describes. Both refuse a config that
   cannot run with ``ConfigError``, whose message names the field and what to do.
+* ``Delivery``: what a rig is told to run with each assignment: the level's task
+  parameters (the curriculum's ``params``) and when a new assignment applies
+  (``applies``, ``APPLIES``).
+
+A setting left at its default that older configs lack (``applies``, the
+curriculum's ``params``) is left out of the serialised config, so a config
+written before it existed keeps its hash.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-from typing import Any, TypeVar
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -25,6 +34,16 @@ from .teachers import PRESETS, TEACHERS, Teacher, make_teacher
 M = TypeVar("M", bound=BaseModel)
 
 MAX_DECIDE_EVERY = 1000
+
+#: When a new assignment applies on the rig (see ``StudentConfig.applies``).
+APPLIES = ("now", "next_trial", "next_session")
+DEFAULT_APPLIES = "next_trial"
+Applies = Literal["now", "next_trial", "next_session"]
+APPLIES_DESCRIPTION = (
+    "when a new assignment applies on the rig: `next_trial` (default): from the next trial the rig starts; "
+    "`now`: at once, the trial under way included (a rig that can change its task mid-trial); `next_session`: at "
+    "the start of the next session, the rest of this one stays at the level it started with (its trials are "
+    "recorded off-level and not counted)")
 
 
 class ConfigError(ValueError):
@@ -59,6 +78,25 @@ class StudentConfig(BaseModel):
     count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
     count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
     seed: int = Field(..., ge=0, le=2**62, description="the student's seed: all teacher randomness derives from it")
+    applies: Applies = Field(DEFAULT_APPLIES, exclude_if=lambda v: v == DEFAULT_APPLIES,
+                             description=APPLIES_DESCRIPTION)
+
+
+@dataclass(frozen=True)
+class Delivery:
+    """What a rig is told with each assignment: the level's task parameters and when the assignment applies."""
+
+    params: list[dict[str, Any]] | None = None
+    applies: str = DEFAULT_APPLIES
+
+    @classmethod
+    def of_config(cls, config: Mapping[str, Any]) -> Delivery:
+        """From a serialised config (a stored student's; the settings it lacks take their defaults)."""
+        return cls(params=config["curriculum"].get("params"), applies=config.get("applies", DEFAULT_APPLIES))
+
+    def params_of(self, level: int) -> dict[str, Any] | None:
+        """The task parameters of ``level`` (1-based), or None when the curriculum gives none."""
+        return None if self.params is None else self.params[level - 1]
 
 
 def default_seed(student_id: str) -> int:
@@ -96,9 +134,14 @@ def build_teacher(config: StudentConfig) -> Teacher:
         except ValidationError as exc:
             raise ConfigError(f"estimator.params: {_short(exc)} (see GET /v1/teachers for {est_name!r})") from None
     try:
-        return make_teacher(spec.name, params.model_dump(), est_name, est.params if est else None)
+        teacher = make_teacher(spec.name, params.model_dump(), est_name, est.params if est else None)
     except (ValidationError, ValueError) as exc:  # a constraint across parameters
         raise ConfigError(f"teacher: {exc}") from None
+    try:
+        teacher.check(config.curriculum, config.decide_every)
+    except ValueError as exc:  # a constraint between the teacher's parameters and the curriculum or block size
+        raise ConfigError(f"teacher.params.{exc}") from None
+    return teacher
 
 
 def _strict(config: type[M], params: dict[str, Any]) -> M:
@@ -144,7 +187,12 @@ def resolve_config(config: StudentConfig) -> StudentConfig:
 
 
 __all__ = [
+    "APPLIES",
+    "APPLIES_DESCRIPTION",
+    "DEFAULT_APPLIES",
     "MAX_DECIDE_EVERY",
+    "Applies",
+    "Delivery",
     "ConfigError",
     "EstimatorSpec",
     "StudentConfig",

@@ -15,6 +15,11 @@ resolution)``, which must lie in ``1..steps`` (the difficulty within half a grid
 step of ``(low, high]``; NaN and infinities lie outside); a level and a
 difficulty given together must name the same index. A discrete curriculum takes
 levels only.
+
+A discrete curriculum may carry, per level, the task parameters a rig runs at it
+(``params``: one JSON object per level, level 1 first), so a rig needs no table
+of its own; absent, the curriculum serialises as it did before there were any
+(a config's hash is unchanged).
 """
 
 from __future__ import annotations
@@ -100,6 +105,18 @@ class DiscreteCurriculum(_Grid):
     kind: Literal["discrete"] = "discrete"
     levels: Annotated[int, Field(ge=1, le=MAX_LEVELS), WHOLE] = Field(
         ..., description="number of levels; level N is the target task")
+    params: list[dict[str, Any]] | None = Field(
+        None, exclude_if=lambda v: v is None, max_length=MAX_LEVELS,
+        description="the task parameters a rig runs at each level (one JSON object per level, level 1 first: "
+        "`[{\"contrast\": 1.0}, {\"contrast\": 0.5}, ...]`), returned with the assignment as `params`; bounded "
+        "as one free-JSON field")
+
+    @model_validator(mode="after")
+    def _one_per_level(self):
+        if self.params is not None and len(self.params) != self.levels:
+            raise ValueError(f"params: {len(self.params)} objects for {self.levels} levels; give one JSON object "
+                             "per level, level 1 first")
+        return self
 
     @property
     def size(self) -> int:

@@ -7,6 +7,7 @@ from typing import Any
 from .adaptive import AdaptiveTeacher
 from .base import ACTIONS, BatchDecision, Decision, Teacher, TeacherConfig
 from .baselines import FinalTeacher, RandomTeacher
+from .fixed import FixedTeacher
 from .continuous import THESIS_TREE, AdaptiveContinuousTeacher, IncrementalContinuousTeacher
 from .incremental import IncrementalTeacher
 from .matiisen import (
@@ -22,7 +23,8 @@ TEACHERS: dict[str, type[Teacher]] = {
     cls.name: cls
     for cls in (IncrementalTeacher, AdaptiveTeacher, MatiisenOnlineTeacher, MatiisenNaiveTeacher,
                 MatiisenWindowTeacher, MatiisenSamplingTeacher, RandomTeacher, FinalTeacher,
-                IncrementalContinuousTeacher, AdaptiveContinuousTeacher, PomcpTeacher, RobustPomcpTeacher)
+                IncrementalContinuousTeacher, AdaptiveContinuousTeacher, PomcpTeacher, RobustPomcpTeacher,
+                FixedTeacher)
 }
 
 #: Benchmark names that are a teacher with a given estimator.
@@ -47,6 +49,8 @@ USE_WHEN: dict[str, str] = {
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
     "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",
+    "fixed": "control subjects whose training must be identical across subjects: a stated schedule of levels "
+             "and counted trials (params.schedule), followed exactly, never adapted",
     "adaptive-cont": "continuous curricula (a difficulty and an increment): the fewest interactions on Figure 5.3",
 }
 

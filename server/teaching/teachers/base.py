@@ -119,6 +119,10 @@ class Teacher(ABC):
         None: by the estimator, or else the EMA of outcomes (see the module docstring)."""
         return None
 
+    def check(self, curriculum: DiscreteCurriculum | ContinuousCurriculum, decide_every: int) -> None:
+        """Refuse (``ValueError``, naming the parameter) a config that cannot run on ``curriculum`` with blocks of
+        ``decide_every``: a constraint between the teacher's parameters and the rest of the student's config."""
+
     def describe(self, estimate: dict[str, Any]) -> dict[str, Any]:
         """Turn one student's numeric estimate into its public form."""
         return estimate
