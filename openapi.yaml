@@ -900,6 +900,26 @@ components:
             waits for it)'
           title: Decision Pending
           type: boolean
+        params:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          default: null
+          description: the task parameters to run level with, from the curriculum's params (the student's config); null when
+            it gives none
+          title: Params
+        applies:
+          description: 'when a new assignment applies on the rig: `next_trial` (default): from the next trial the rig starts;
+            `now`: at once, the trial under way included (a rig that can change its task mid-trial); `next_session`: at the
+            start of the next session, the rest of this one stays at the level it started with (its trials are recorded off-level
+            and not counted) (the student''s config)'
+          enum:
+          - now
+          - next_trial
+          - next_session
+          title: Applies
+          type: string
       required:
       - level
       - decision
@@ -908,6 +928,7 @@ components:
       - seq
       - graduated
       - trial_count
+      - applies
       title: AssignmentPublic
       type: object
     BlockEndCreate:
@@ -1087,6 +1108,17 @@ components:
           minimum: 1.0
           title: Levels
           description: number of levels; level N is the target task
+        params:
+          anyOf:
+          - items:
+              additionalProperties: true
+              type: object
+            type: array
+            maxItems: 1000
+          - type: 'null'
+          title: Params
+          description: 'the task parameters a rig runs at each level (one JSON object per level, level 1 first: `[{"contrast":
+            1.0}, {"contrast": 0.5}, ...]`), returned with the assignment as `params`; bounded as one free-JSON field'
       additionalProperties: false
       type: object
       required:
@@ -1296,6 +1328,18 @@ components:
           title: Seed
           description: 'all teacher randomness derives from it; default: derived from the student id. At most 2^53 - 1: every
             JSON reader keeps it exact'
+        applies:
+          type: string
+          enum:
+          - now
+          - next_trial
+          - next_session
+          title: Applies
+          description: 'when a new assignment applies on the rig: `next_trial` (default): from the next trial the rig starts;
+            `now`: at once, the trial under way included (a rig that can change its task mid-trial); `next_session`: at the
+            start of the next session, the rest of this one stays at the level it started with (its trials are recorded off-level
+            and not counted)'
+          default: next_trial
         metadata:
           additionalProperties: true
           type: object
@@ -1366,6 +1410,17 @@ components:
         seed:
           type: integer
           title: Seed
+        applies:
+          type: string
+          enum:
+          - now
+          - next_trial
+          - next_session
+          title: Applies
+          description: 'when a new assignment applies on the rig: `next_trial` (default): from the next trial the rig starts;
+            `now`: at once, the trial under way included (a rig that can change its task mid-trial); `next_session`: at the
+            start of the next session, the rest of this one stays at the level it started with (its trials are recorded off-level
+            and not counted)'
         metadata:
           additionalProperties: true
           type: object
@@ -1406,6 +1461,7 @@ components:
       - count_omission
       - count_abort
       - seed
+      - applies
       - metadata
       - config_sha256
       - created_at

@@ -71,7 +71,7 @@ class _Requests:
                     teacher_params: dict[str, Any] | None = None,
                     estimator: str | dict[str, Any] | None = None, decide_every: int = 3,
                     count_omission: bool = False, count_abort: bool = False, seed: int | None = None,
-                    metadata: dict[str, Any] | None = None) -> _Call:
+                    metadata: dict[str, Any] | None = None, applies: str | None = None) -> _Call:
         if isinstance(curriculum, int):
             curriculum = {"kind": "discrete", "levels": curriculum}
         if isinstance(teacher, str):
@@ -81,6 +81,8 @@ class _Requests:
         body = {"curriculum": curriculum, "teacher": teacher, "estimator": estimator,
                 "decide_every": decide_every, "count_omission": count_omission, "count_abort": count_abort,
                 "seed": seed, "metadata": metadata or {}}
+        if applies is not None:  # left out, the daemon's default (and an older daemon's body stays valid)
+            body["applies"] = applies
         return _Call("PUT", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()), json=body)
 
     @staticmethod
@@ -242,7 +244,8 @@ class TeachdClient(_Base):
     def put_student(self, student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any],
                     **config: Any) -> Student:
         """Create or confirm a student. ``curriculum``: a dict, or N for discrete levels 1..N. ``config``:
-        teacher_params, estimator, decide_every, count_omission, count_abort, seed, metadata."""
+        teacher_params, estimator, decide_every, count_omission, count_abort, seed, metadata, applies. A discrete
+        curriculum dict may carry ``params``: the task parameters of each level, returned with its assignment."""
         return self._run(_Requests.put_student(student_id, curriculum, teacher, **config))
 
     def get_student(self, student_id: str) -> Student:

@@ -69,6 +69,10 @@ class Assignment:
     increment: float | None = None
     #: Trials are stored that the teacher has not judged yet: a newer decision may follow.
     decision_pending: bool = False
+    #: The task parameters to run ``level`` with (the curriculum's ``params``); None when it gives none.
+    params: dict[str, Any] | None = None
+    #: When the assignment applies on the rig: ``now``, ``next_trial`` or ``next_session``.
+    applies: str = "next_trial"
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> Assignment:
@@ -138,6 +142,7 @@ class Student:
     assignment: Assignment
     count_omission: bool = False
     count_abort: bool = False
+    applies: str = "next_trial"
     created_at: datetime | None = None
     archived_at: datetime | None = None
 

@@ -9,7 +9,9 @@ persists. No use case holds a database lock while a teacher computes:
   budget or marked ``decision_pending``;
 * **override** and **end a block**: a decision at the transcript's end, after
   the trials that await the teacher are judged;
-* **read the assignment**, waiting for a pending decision (``wait_s``);
+* **read the assignment**, waiting for a pending decision (``wait_s``), and
+  what a rig is told with it (``delivery``: the level's task parameters, when
+  it applies);
 * **archive**, **replay** (``replay``).
 
 The compute budget: a config whose one decision would run more than
@@ -28,6 +30,7 @@ from typing import Any
 
 from ..store import Conflict, InvalidInput, Store, StudentRecord, Unavailable
 from ..store.records import sha256_of
+from ..teaching.config import Delivery
 from ..teaching.engine import (
     ConfigError,
     DecisionRecord,
@@ -170,6 +173,12 @@ class TeachingService(PostTrials, Replay):
         """The decision in force and whether trials still await the teacher; with ``wait_s``, first wait up to
         that long for them to be judged. Read from the decision in force, not the engine state (a planner's
         belief is tens of kB to parse)."""
+        decision, pending, _ = await self.assigned(tenant_id, student_id, wait_s)
+        return decision, pending
+
+    async def assigned(self, tenant_id: int, student_id: str, wait_s: float = 0.0
+                       ) -> tuple[DecisionRecord, bool, Delivery]:
+        """``assignment``, with what a rig is told with it (``delivery``), from the same read."""
         record = await self.store.read_async(self.store.get_student, tenant_id, student_id)
         deadline = time.monotonic() + wait_s
         if record.judged < record.trial_count and wait_s > 0:
@@ -178,5 +187,16 @@ class TeachingService(PostTrials, Replay):
             while record.judged < record.trial_count and (left := deadline - time.monotonic()) > 0:
                 await self.settler.wait_changed(pk, left)
                 record = await self.store.read_async(self.store.get_student, tenant_id, student_id)
-        return record.assignment, record.judged < record.trial_count
+        return record.assignment, record.judged < record.trial_count, Delivery.of_config(record.config)
+
+    async def delivery(self, tenant_id: int, student_id: str) -> Delivery:
+        """What a rig is told with the student's assignments: the levels' task parameters and when an assignment
+        applies. From its config, which never changes: read only when this process has neither the student's head
+        nor its engine at hand (as after a trial post it has)."""
+        cached = self.heads.get(tenant_id, student_id)
+        engine = self.engines.cached(cached[0].config_sha256) if cached is not None else None
+        if engine is not None:
+            return engine.delivery
+        record = await self.store.read_async(self.store.get_student, tenant_id, student_id)
+        return Delivery.of_config(record.config)
 

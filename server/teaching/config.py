@@ -36,9 +36,9 @@ M = TypeVar("M", bound=BaseModel)
 MAX_DECIDE_EVERY = 1000
 
 #: When a new assignment applies on the rig (see ``StudentConfig.applies``).
-APPLIES = ("now", "next_trial", "next_session")
-DEFAULT_APPLIES = "next_trial"
 Applies = Literal["now", "next_trial", "next_session"]
+APPLIES: tuple[Applies, ...] = ("now", "next_trial", "next_session")
+DEFAULT_APPLIES: Applies = "next_trial"
 APPLIES_DESCRIPTION = (
     "when a new assignment applies on the rig: `next_trial` (default): from the next trial the rig starts; "
     "`now`: at once, the trial under way included (a rig that can change its task mid-trial); `next_session`: at "
@@ -87,7 +87,7 @@ class Delivery:
     """What a rig is told with each assignment: the level's task parameters and when the assignment applies."""
 
     params: list[dict[str, Any]] | None = None
-    applies: str = DEFAULT_APPLIES
+    applies: Applies = DEFAULT_APPLIES
 
     @classmethod
     def of_config(cls, config: Mapping[str, Any]) -> Delivery:
@@ -192,8 +192,8 @@ __all__ = [
     "DEFAULT_APPLIES",
     "MAX_DECIDE_EVERY",
     "Applies",
-    "Delivery",
     "ConfigError",
+    "Delivery",
     "EstimatorSpec",
     "StudentConfig",
     "TeacherSpec",

@@ -61,6 +61,7 @@ from typing import Any
 from .config import (
     MAX_DECIDE_EVERY,
     ConfigError,
+    Delivery,
     EstimatorSpec,
     StudentConfig,
     TeacherSpec,
@@ -100,6 +101,8 @@ class Engine:
     def __init__(self, config: StudentConfig):
         self.config = config
         self.teacher = build_teacher(config)
+        #: What a rig is told with each assignment (the level's task parameters, when it applies).
+        self.delivery = Delivery.of_config(config.model_dump(mode="json"))
         self._counts = {"success": 1, "failure": 0,
                         "omission": 0 if config.count_omission else None,
                         "abort": 0 if config.count_abort else None}

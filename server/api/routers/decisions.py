@@ -31,8 +31,8 @@ async def get_assignment(student_id: StudentId, caller: CallerDep,
                                                       "answering; 0: answer at once")] = 0) -> Response:
     """The level to run next, the decision that set it, and what it rested on; `decision_pending` while trials
     await the teacher."""
-    decision, pending = await caller.service.assignment(caller.tenant_id, student_id, wait)
-    return json_response(AssignmentPublic.of(decision, pending))
+    decision, pending, delivery = await caller.service.assigned(caller.tenant_id, student_id, wait)
+    return json_response(AssignmentPublic.of(decision, delivery, pending))
 
 
 @router.post("/override", operation_id="post_override", response_model=AssignmentPublic)
@@ -40,8 +40,9 @@ async def post_override(student_id: StudentId, body: OverrideCreate, caller: Cal
     """A trainer sets the level (continuous curricula: or the difficulty, taken at its grid level), with a reason.
     Recorded as a decision; the teacher continues from it; outcomes pending on the old level are dropped. A
     repeated override_id is applied once."""
-    return json_response(AssignmentPublic.of(await caller.service.override(
-        caller.tenant_id, student_id, body.level, body.reason, body.override_id, body.difficulty)))
+    decision = await caller.service.override(caller.tenant_id, student_id, body.level, body.reason,
+                                             body.override_id, body.difficulty)
+    return json_response(AssignmentPublic.of(decision, await caller.service.delivery(caller.tenant_id, student_id)))
 
 
 @router.post("/block-end", operation_id="post_block_end", response_model=AssignmentPublic)
@@ -49,8 +50,8 @@ async def post_block_end(student_id: StudentId, body: BlockEndCreate, caller: Ca
     """The end of a block (an RL rollout, a session): the teacher decides now on the counted outcomes pending,
     even fewer than decide_every; the decision's reason is "block end". None pending: nothing changes. Trials
     may carry the mark instead (`block_end` on POST .../trials). A repeated block_end_id is applied once."""
-    return json_response(AssignmentPublic.of(await caller.service.end_block(caller.tenant_id, student_id,
-                                                                            body.block_end_id)))
+    decision = await caller.service.end_block(caller.tenant_id, student_id, body.block_end_id)
+    return json_response(AssignmentPublic.of(decision, await caller.service.delivery(caller.tenant_id, student_id)))
 
 
 @router.get("/decisions", operation_id="list_decisions", response_model=DecisionList,

@@ -49,7 +49,7 @@ async def post_trials(request: Request) -> Response:
         raise RequestValidationError([_located(e, body) for e in exc.errors()]) from None
     posted = await caller.service.post_trials(caller.tenant_id, student_id, [t.record() for t in batch.trials],
                                               batch.block_end)
-    return json_response(TrialsPostedPublic.of(posted))
+    return json_response(TrialsPostedPublic.of(posted, await caller.service.delivery(caller.tenant_id, student_id)))
 
 
 _PARSER_DEPTH = re.compile(r"recursion limit exceeded at line (\d+) column (\d+)")

@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ...teaching.config import APPLIES_DESCRIPTION, Applies, Delivery
 from ...teaching.curriculum import WHOLE
 from ...teaching.engine import DECISION_ACTIONS, DecisionRecord
 from .common import LEVEL_OR_DIFFICULTY, MAX_GRID_LEVEL, ClientId, Text
@@ -31,14 +32,18 @@ class AssignmentPublic(BaseModel):
     increment: float | None = Field(None, description="continuous curricula: the current increment")
     decision_pending: bool = Field(False, description="trials are stored that the teacher has not judged yet: "
                                    "a newer decision may follow (GET .../assignment?wait=S waits for it)")
+    params: dict[str, Any] | None = Field(None, description="the task parameters to run level with, from the "
+                                          "curriculum's params (the student's config); null when it gives none")
+    applies: Applies = Field(..., description=APPLIES_DESCRIPTION + " (the student's config)")
 
     @classmethod
-    def of(cls, d: DecisionRecord, pending: bool = False) -> AssignmentPublic:
+    def of(cls, d: DecisionRecord, delivery: Delivery, pending: bool = False) -> AssignmentPublic:
         # Built from the engine's own record: nothing to validate (model_construct), only to serialise.
         return cls.model_construct(level=d.level, decision=d.action, previous_level=d.previous_level,
                                    estimate=d.estimate, seq=d.seq, graduated=d.graduated, trial_count=d.trial_count,
                                    reason=d.reason, difficulty=d.difficulty, increment=d.increment,
-                                   decision_pending=pending)
+                                   decision_pending=pending, params=delivery.params_of(d.level),
+                                   applies=delivery.applies)
 
 
 class DecisionPublic(BaseModel):

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from ...store import StudentRecord
+from ...teaching.config import APPLIES_DESCRIPTION, DEFAULT_APPLIES, Applies, Delivery
 from ...teaching.curriculum import WHOLE, Curriculum
 from ...teaching.engine import MAX_DECIDE_EVERY, EstimatorSpec, StudentConfig, TeacherSpec, default_seed
 from .assignment import AssignmentPublic
@@ -34,24 +35,28 @@ class StudentCreate(BaseModel):
     seed: Annotated[int, Field(ge=0, le=MAX_SEED), WHOLE] | None = Field(
         None, description="all teacher randomness derives from it; default: derived from the student id. At most "
         "2^53 - 1: every JSON reader keeps it exact")
+    applies: Applies = Field(DEFAULT_APPLIES, description=APPLIES_DESCRIPTION)
     metadata: JsonObject = Field(default_factory=dict, description="free JSON object, stored verbatim")
 
     @model_validator(mode="after")
     def _params_are_json(self):
-        for name, spec in (("teacher", self.teacher), ("estimator", self.estimator)):
-            if spec is not None:
+        level_params = getattr(self.curriculum, "params", None)
+        for name, params in (("teacher.params", self.teacher.params),
+                             ("estimator.params", self.estimator.params if self.estimator else None),
+                             ("curriculum.params", level_params)):
+            if params is not None:
                 try:
-                    check_json(spec.params)
+                    check_json(params)
                 except PydanticCustomError as exc:
-                    raise PydanticCustomError(exc.type, f"{name}.params: {exc.message()}") from None
+                    raise PydanticCustomError(exc.type, f"{name}: {exc.message()}") from None
                 except ValueError as exc:
-                    raise ValueError(f"{name}.params: {exc}") from None
+                    raise ValueError(f"{name}: {exc}") from None
         return self
 
     def config(self, student_id: str) -> StudentConfig:
         return StudentConfig(curriculum=self.curriculum, teacher=self.teacher, estimator=self.estimator,
                              decide_every=self.decide_every, count_omission=self.count_omission,
-                             count_abort=self.count_abort,
+                             count_abort=self.count_abort, applies=self.applies,
                              seed=self.seed if self.seed is not None else default_seed(student_id))
 
 
@@ -64,6 +69,7 @@ class StudentPublic(BaseModel):
     count_omission: bool
     count_abort: bool
     seed: int
+    applies: Applies = Field(..., description=APPLIES_DESCRIPTION)
     metadata: Shown
     config_sha256: str = Field(..., description="hash of the resolved config: check it on resume")
     created_at: datetime
@@ -78,10 +84,11 @@ class StudentPublic(BaseModel):
         c = r.config
         return cls(student_id=r.student_id, curriculum=c["curriculum"], teacher=c["teacher"],
                    estimator=c["estimator"], decide_every=c["decide_every"], count_omission=c["count_omission"],
-                   count_abort=c["count_abort"], seed=c["seed"], metadata=r.metadata,
+                   count_abort=c["count_abort"], seed=c["seed"], applies=c.get("applies", DEFAULT_APPLIES),
+                   metadata=r.metadata,
                    config_sha256=r.config_sha256, created_at=r.created_at, archived=r.archived_at is not None,
                    archived_at=r.archived_at, trial_count=r.trial_count, version=r.version,
-                   assignment=AssignmentPublic.of(r.assignment))
+                   assignment=AssignmentPublic.of(r.assignment, Delivery.of_config(c)))
 
 
 class StudentList(BaseModel):

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ...service import TrialsPosted
 from ...store import NewTrial, TrialRecord
+from ...teaching.config import Delivery
 from ...teaching.curriculum import WHOLE
 from ...teaching.engine import OUTCOMES, VERDICTS
 from .assignment import AssignmentPublic, DecisionPublic
@@ -77,10 +78,10 @@ class TrialsPostedPublic(BaseModel):
                                    "assignment is the one that stood; GET .../assignment?wait=S picks up the new one")
 
     @classmethod
-    def of(cls, r: TrialsPosted) -> TrialsPostedPublic:
+    def of(cls, r: TrialsPosted, delivery: Delivery) -> TrialsPostedPublic:
         return cls.model_construct(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
                                    decisions=[DecisionPublic.of(d) for d in r.decisions],
-                                   assignment=AssignmentPublic.of(r.assignment, r.decision_pending),
+                                   assignment=AssignmentPublic.of(r.assignment, delivery, r.decision_pending),
                                    decision_pending=r.decision_pending)
 
 

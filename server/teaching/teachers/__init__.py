@@ -7,8 +7,8 @@ from typing import Any
 from .adaptive import AdaptiveTeacher
 from .base import ACTIONS, BatchDecision, Decision, Teacher, TeacherConfig
 from .baselines import FinalTeacher, RandomTeacher
-from .fixed import FixedTeacher
 from .continuous import THESIS_TREE, AdaptiveContinuousTeacher, IncrementalContinuousTeacher
+from .fixed import FixedTeacher
 from .incremental import IncrementalTeacher
 from .matiisen import (
     MatiisenNaiveTeacher,

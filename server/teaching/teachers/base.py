@@ -122,6 +122,7 @@ class Teacher(ABC):
     def check(self, curriculum: DiscreteCurriculum | ContinuousCurriculum, decide_every: int) -> None:
         """Refuse (``ValueError``, naming the parameter) a config that cannot run on ``curriculum`` with blocks of
         ``decide_every``: a constraint between the teacher's parameters and the rest of the student's config."""
+        return None
 
     def describe(self, estimate: dict[str, Any]) -> dict[str, Any]:
         """Turn one student's numeric estimate into its public form."""
