@@ -64,6 +64,11 @@ def register(sub) -> None:
     g.add_argument("--levels", type=int, default=None, help="discrete curriculum of N levels")
     g.add_argument("--curriculum", type=_json_arg, default=None,
                    help="curriculum as JSON (instead of --levels)")
+    g.add_argument("--level-params", type=_json_objects_arg, default=None,
+                   help="with --levels: the task parameters of each level as a JSON array of objects, level 1 "
+                        "first; they come with every assignment (--json, {params}, $TEACHD_PARAMS)")
+    g.add_argument("--applies", choices=("now", "next_trial", "next_session"), default=None,
+                   help="when a new level applies on the rig (default: the daemon's, next_trial)")
     g.add_argument("--teacher", default="incremental", help="teacher name (GET /v1/teachers)")
     g.add_argument("--teacher-params", type=_json_arg, default=None, help="teacher parameters as JSON")
     g.add_argument("--estimator", default=None, help="estimator name")
@@ -82,7 +87,8 @@ def register(sub) -> None:
     g.add_argument("--level-file", default=None, help="write the current level here, atomically ({subject}: "
                    "one file per subject)")
     g.add_argument("--level-command", default=None,
-                   help="run this with each new level: {level} {subject} {decision} {seq} {difficulty}")
+                   help="run this with each new level: {level} {subject} {decision} {seq} {difficulty} "
+                        "{params} (the level's task parameters as JSON) {applies}")
     g.add_argument("--stdout", action="store_true", help="a line per level on stdout (the default when no "
                    "other output is given)")
     g.add_argument("--json", action="store_true", help="outputs carry the whole assignment as JSON")
@@ -109,16 +115,30 @@ def _json_arg(text: str):
     return value
 
 
+def _json_objects_arg(text: str):
+    """A JSON array of objects (one per level)."""
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON ({exc}): {text!r}") from None
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise argparse.ArgumentTypeError("a JSON array of objects is needed, one per level, level 1 first, e.g. "
+                                         f"'[{{\"contrast\": 1.0}}, {{\"contrast\": 0.5}}]', not {text!r}")
+    return value
+
+
 def _subject_config(args) -> SubjectConfig:
     if args.curriculum is None and args.levels is None:
         curriculum = None
     else:
         curriculum = args.curriculum or {"kind": "discrete", "levels": args.levels}
+        if args.level_params is not None:
+            curriculum = {**curriculum, "params": args.level_params}
     teacher = {"name": args.teacher, "params": args.teacher_params or {}}
     return SubjectConfig(curriculum=curriculum, teacher=teacher,
                          estimator={"name": args.estimator} if args.estimator else None,
                          decide_every=args.decide_every, count_omission=args.count_omission,
-                         count_abort=args.count_abort, seed=args.seed)
+                         count_abort=args.count_abort, seed=args.seed, applies=args.applies)
 
 
 def _sinks(args) -> list[Sink]:

@@ -7,7 +7,7 @@ Embedded (pyControl, Bpod, Autopilot style)::
     first = rig.start("mouse-7")                 # the first level, before any trial
     a = rig.report({"subject_id": "mouse-7", "session_id": "2026-01-05", "trial_index": 0,
                     "outcome": "success", "level": first.level})
-    run_next_trial(level=a.level)
+    run_next_trial(level=a.level, **(a.params or {}))   # the level's task parameters, when the curriculum has them
 
 ``report(record) -> RigAssignment``:
 
@@ -75,12 +75,18 @@ class SubjectConfig:
     count_abort: bool = False
     seed: int | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    #: When a new level applies on the rig (``now``, ``next_trial``, ``next_session``); None: the daemon's default.
+    applies: str | None = None
 
     @classmethod
     def discrete(cls, levels: int, teacher: str = "incremental", params: dict[str, Any] | None = None,
-                 **kw) -> SubjectConfig:
-        return cls(curriculum={"kind": "discrete", "levels": levels},
-                   teacher={"name": teacher, "params": params or {}}, **kw)
+                 level_params: list[dict[str, Any]] | None = None, **kw) -> SubjectConfig:
+        """``params``: the teacher's; ``level_params``: the task parameters of each level (one object per level,
+        level 1 first), which come back with every assignment (``RigAssignment.params``)."""
+        curriculum: dict[str, Any] = {"kind": "discrete", "levels": levels}
+        if level_params is not None:
+            curriculum["params"] = level_params
+        return cls(curriculum=curriculum, teacher={"name": teacher, "params": params or {}}, **kw)
 
     def body(self) -> dict[str, Any]:
         body = {"curriculum": self.curriculum, "teacher": self.teacher, "decide_every": self.decide_every,
@@ -90,6 +96,8 @@ class SubjectConfig:
             body["estimator"] = self.estimator
         if self.seed is not None:
             body["seed"] = self.seed
+        if self.applies is not None:
+            body["applies"] = self.applies
         return body
 
 
@@ -276,7 +284,8 @@ class Rig:
                              graduated=bool(doc.get("graduated", False)),
                              estimate=dict(doc.get("estimate") or {}),
                              trial_count=doc.get("trial_count"), after_trial=after, stale=stale,
-                             difficulty=doc.get("difficulty"), increment=doc.get("increment"))
+                             difficulty=doc.get("difficulty"), increment=doc.get("increment"),
+                             params=doc.get("params"), applies=doc.get("applies"))
 
     def _emit(self, a: RigAssignment) -> None:
         if self.on_change_only and self._emitted.get(a.subject_id, object()) == a.level:

@@ -49,6 +49,10 @@ class RigAssignment:
     the daemon had acknowledged when it answered. ``difficulty`` and
     ``increment``: a continuous curriculum's difficulty to run (of ``level``,
     the grid index) and the teacher's current increment; None otherwise.
+    ``params``: the task parameters of ``level`` when the subject's curriculum
+    gives them (its ``params``), for the rig to run the level with; None
+    otherwise. ``applies``: when the rig should switch to it (``now``,
+    ``next_trial``, ``next_session``; the subject's config).
     """
 
     subject_id: str
@@ -62,6 +66,8 @@ class RigAssignment:
     stale: bool = False
     difficulty: float | None = None
     increment: float | None = None
+    params: dict[str, Any] | None = None
+    applies: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -144,10 +150,12 @@ class CommandSink(Sink):
     def _emit(self, a: RigAssignment) -> None:
         values = {"level": "" if a.level is None else str(a.level), "subject": a.subject_id,
                   "decision": a.decision or "", "seq": "" if a.seq is None else str(a.seq),
-                  "difficulty": "" if a.difficulty is None else f"{a.difficulty:.12g}"}
+                  "difficulty": "" if a.difficulty is None else f"{a.difficulty:.12g}",
+                  "params": "" if a.params is None else json.dumps(a.params, separators=(",", ":")),
+                  "applies": a.applies or ""}
         argv = [_fill(arg, values) for arg in self.argv]
         env = {**os.environ, "TEACHD_LEVEL": values["level"], "TEACHD_DIFFICULTY": values["difficulty"],
-               "TEACHD_SUBJECT": a.subject_id,
+               "TEACHD_SUBJECT": a.subject_id, "TEACHD_PARAMS": values["params"], "TEACHD_APPLIES": values["applies"],
                "TEACHD_DECISION": values["decision"], "TEACHD_ASSIGNMENT": a.text(True)}
         try:
             done = subprocess.run(argv, check=False, env=env, timeout=self.timeout_s, capture_output=True,
