@@ -115,3 +115,120 @@ def test_the_sb3_quickstart_trains_under_a_minute(server, client):
     student = client.get_student("ppo-quickstart")
     assert student.trial_count > 20 and f"after {student.trial_count} episodes" in out
     assert student.teacher["name"] == "adaptive"
+
+
+# -- MATLAB: the JSON its templates make -----------------------------------------------------------------------------
+def matlab_chars(code: str, name: str) -> str:
+    """The character vector ``name = ['...' ... '...'];`` in MATLAB code: its quoted pieces, joined."""
+    match = re.search(rf"^\s*{name} = \[(.*?)\];", code, re.S | re.M)
+    assert match, f"no {name} = [...]; in the MATLAB code"
+    return "".join(s.replace("''", "'") for s in re.findall(r"'((?:[^']|'')*)'", match[1]))
+
+
+def test_the_matlab_quickstart_sends_what_the_api_takes(server):
+    import httpx
+
+    from server.api.schemas.assignment import AssignmentPublic
+
+    code = blocks(PAGES / "matlab.md", "matlab", "matlab")[0]
+    assert "weboptions('MediaType', 'application/json', 'HeaderFields', {'Authorization', ['Bearer ' key]}" in code
+    assert {m for m in re.findall(r"reply\.assignment\.(\w+)", code)} <= set(AssignmentPublic.model_fields)
+    student = matlab_chars(code, "student")
+    StudentCreate.model_validate_json(student)
+    template = matlab_chars(code, "trialFormat")
+    call = re.search(r"sprintf\(trialFormat, ([^;]*)\);", code)
+    assert call and len(call[1].split(",")) == len(re.findall(r"%[-\d.]*[sdf]", template))
+    headers = {"Authorization": f"Bearer {server.key}", "Content-Type": "application/json"}
+    with httpx.Client(base_url=server.url, headers=headers, timeout=30) as http:
+        reply = http.put("/v1/students/bpod-mouse", content=student)
+        assert reply.status_code == 201, reply.text
+        assignment = reply.json()["assignment"]
+        for trial in range(1, 31):
+            outcome, rt = ("success", "0.412") if trial % 5 else ("omission", "null")
+            # What sprintf(trialFormat, subject, session, currentTrial, level, outcome, started, ended, rt, ...) makes.
+            body = template % ("bpod-mouse", "20260105-100000", trial, assignment["level"], outcome,
+                               "2026-01-05T10:00:00.125+01:00", "2026-01-05T10:00:04.250+01:00", rt, "bpod-1")
+            TrialBatch.model_validate_json(body)
+            reply = http.post("/v1/students/bpod-mouse/trials", content=body)
+            assert reply.status_code == 200, reply.text
+            assert reply.json()["accepted"] == 1
+            assignment = reply.json()["assignment"]
+            assert assignment["params"]["contrast"] == json.loads(student)["curriculum"]["params"][
+                assignment["level"] - 1]["contrast"]
+        assert assignment["level"] > 1  # 24 successes in 30 trials: the teacher moved on
+        stored = http.get("/v1/students/bpod-mouse/trials", params={"limit": 100}).json()["items"]
+    assert [t["response_time_s"] for t in stored[:5]] == [0.412] * 4 + [None]
+    assert stored[0]["started_at"] == "2026-01-05T09:00:00.125000Z"
+
+
+# -- pyControl and Autopilot: their classes on a stand-in for the framework's base class -------------------------------
+def load(page: str, mark: str, monkeypatch, stand_ins: dict[str, dict]) -> types.ModuleType:
+    for name, attrs in stand_ins.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, module)
+    module = types.ModuleType(f"quickstart_{mark}")
+    exec(compile(blocks(PAGES / page, mark, "python")[0], page, "exec"), module.__dict__)
+    return module
+
+
+class PyControlApi:
+    """What of pyControl's ``source.gui.api.Api`` the class uses: ``set_variable`` and ``print_message``."""
+
+    def set_variable(self, name, value):
+        self.__dict__.setdefault("variables", {})[name] = value
+
+    def print_message(self, msg):
+        self.__dict__.setdefault("messages", []).append(msg)
+
+
+Print = namedtuple("Print", "data time")
+
+
+def test_the_pycontrol_api_class_reports_trials_and_sets_the_level(server, client, monkeypatch):
+    import time
+
+    monkeypatch.setenv("TEACHD_URL", server.url)
+    monkeypatch.setenv("TEACHD_KEY", server.key)
+    monkeypatch.setenv("TEACHD_SUBJECT", "pyc-mouse")
+    stand_ins = {"source": {}, "source.gui": {}, "source.gui.api": {"Api": PyControlApi}}
+    module = load("pycontrol.md", "pycontrol", monkeypatch, stand_ins)
+    answers = []
+    real = module.teachd
+    module.teachd = lambda *args: answers.append(real(*args)) or answers[-1]  # the real call, remembered
+    api = module.Teachd()
+    api.run_start()
+    assert api.variables == {"level": 1, "contrast": 1.0}
+    quiet = {"states": [], "events": [], "vars": [], "analog": [], "prints": []}
+    for i in range(30):
+        level = api.variables["level"]
+        api.process_data_user({**quiet, "prints": [Print(f"trial level={level} outcome=success", 1000 * i)]})
+        deadline = time.monotonic() + 10
+        while not (len(answers) == i + 2 and api.latest == answers[-1]["assignment"]):
+            assert time.monotonic() < deadline, "the trial was not posted"
+            time.sleep(0.01)
+        api.process_data_user(quiet)  # the GUI hands data on every state change: the next trial's start, say
+    api.run_stop()
+    final = client.get_assignment("pyc-mouse")
+    assert final.level > 1 and api.variables == {"level": final.level, "contrast": final.params["contrast"]}
+    trials = list(client.iter_trials("pyc-mouse"))
+    assert len(trials) == 30 and all(t.verdict == "counted" for t in trials)
+    assert trials[0].params == {"board_time_ms": 0} and not getattr(api, "messages", [])
+
+
+def test_the_autopilot_hook_graduates_when_teachd_moves_on(server, client, monkeypatch):
+    import logging
+
+    monkeypatch.setenv("TEACHD_URL", server.url)
+    monkeypatch.setenv("TEACHD_KEY", server.key)
+    graduation = type("Graduation", (), {"logger": logging.getLogger("autopilot-stand-in")})
+    stand_ins = {"autopilot": {}, "autopilot.tasks": {}, "autopilot.tasks.graduation": {"Graduation": graduation}}
+    module = load("autopilot.md", "autopilot", monkeypatch, stand_ins)
+    step = module.TeachdGraduation(student_id="ap-mouse", step_level=1)
+    assert step.level == 1
+    graduated_at = next(i for i in range(200) if step.update({"correct": 1, "trial_num": i, "session": 1}))
+    assert client.get_assignment("ap-mouse").level == 2
+    assert client.get_student("ap-mouse").trial_count == graduated_at + 1
+    # The next step's hook: the same student (the same body again is a no-op), from level 2.
+    step = module.TeachdGraduation(student_id="ap-mouse", step_level=2)
+    assert step.level == 2 and not step.update({"correct": 0, "trial_num": 0, "session": 2})
