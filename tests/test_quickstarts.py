@@ -132,7 +132,7 @@ def test_the_matlab_quickstart_sends_what_the_api_takes(server):
 
     code = blocks(PAGES / "matlab.md", "matlab", "matlab")[0]
     assert "weboptions('MediaType', 'application/json', 'HeaderFields', {'Authorization', ['Bearer ' key]}" in code
-    assert {m for m in re.findall(r"reply\.assignment\.(\w+)", code)} <= set(AssignmentPublic.model_fields)
+    assert set(re.findall(r"reply\.assignment\.(\w+)", code)) <= set(AssignmentPublic.model_fields)
     student = matlab_chars(code, "student")
     StudentCreate.model_validate_json(student)
     template = matlab_chars(code, "trialFormat")

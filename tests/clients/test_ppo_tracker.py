@@ -72,7 +72,8 @@ def test_student_spec_resolves_for_every_daemon_teacher():
         cls = TEACHERS[PRESETS.get(name, {}).get("teacher", name)]
         if name == "oracle" or getattr(cls, "curriculum_kind", "discrete") != "discrete":
             continue  # simulation-only (needs the true student), or for continuous curricula
-        spec = _spec(name)
+        # The fixed teacher has no default schedule: it needs one (steps a multiple of decide_every).
+        spec = _spec(name, params={"schedule": [[1, 8], [2, None]]} if name == "fixed" else None)
         resolved = resolve_config(StudentConfig(**{k: v for k, v in spec.items() if k != "metadata"}))
         assert resolved.teacher.params["graduate_tau"] == 0.95
     from sim.tracking.curricula import ContinuousGrid

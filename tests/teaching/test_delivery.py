@@ -53,7 +53,7 @@ def test_the_delivery_gives_each_level_its_params():
 def test_the_level_params_must_be_one_object_per_level():
     with pytest.raises(ValidationError, match="2 objects for 3 levels"):
         DiscreteCurriculum(levels=3, params=LEVEL_PARAMS[:2])
-    with pytest.raises(ValidationError, match="params.1"):
+    with pytest.raises(ValidationError, match=r"params\.1"):
         DiscreteCurriculum.model_validate_json('{"levels": 2, "params": [{}, 0.5]}')
     with pytest.raises(ValidationError, match="applies"):
         StudentConfig(curriculum=DiscreteCurriculum(levels=3), teacher=TeacherSpec(name="final"), seed=1,
