@@ -1287,6 +1287,14 @@ components:
           title: Count Abort
           description: count an abort as a failure (else record it only)
           default: false
+        count_late:
+          type: boolean
+          title: Count Late
+          description: 'keep the outcome of a trial run at the level assigned one decision earlier (an RL env or a rig that
+            had not yet switched) as evidence about that level, verdict late, instead of off_level: at most decide_every per
+            decision, taken in at the teacher''s next step. For vectorised RL and rigs that lag a trial behind; teachers with
+            an estimator or a belief only (GET /v1/teachers: takes_late)'
+          default: false
         seed:
           anyOf:
           - type: integer
@@ -1363,6 +1371,11 @@ components:
         count_abort:
           type: boolean
           title: Count Abort
+        count_late:
+          type: boolean
+          title: Count Late
+          description: late outcomes kept as evidence about their level (verdict late)
+          default: false
         seed:
           type: integer
           title: Seed
@@ -1455,6 +1468,11 @@ components:
           - type: 'null'
           title: Use When
           description: when to choose this teacher, from the measured numbers
+        takes_late:
+          type: boolean
+          title: Takes Late
+          description: 'a student may set count_late with this teacher: it keeps an estimate or a belief that an outcome at
+            the previous level can go into'
       type: object
       required:
       - name
@@ -1464,6 +1482,7 @@ components:
       - estimator
       - params_schema
       - defaults
+      - takes_late
       title: TeacherInfo
     TeacherSpec:
       properties:
@@ -1539,6 +1558,7 @@ components:
             - counted
             - off_level
             - not_counted
+            - late
           - type: 'null'
           title: Verdict
           description: counted; off_level (run at a level other than the assignment); not_counted (an omission or abort the

@@ -28,6 +28,11 @@ def register_sequence_via_http(sub) -> None:
                    help="run every student through the daemon at URL (same seeds, same decisions)")
     p.add_argument("--key", default=None, help="API key for --via-http (default $TEACHD_KEY)")
     p.add_argument("--concurrency", type=int, default=8, help="--via-http: students in flight at once")
+    p.add_argument("--lag-blocks", type=int, default=0,
+                   help="--via-http: each student trains at the assignment answered this many posts earlier (a "
+                   "rig or env that switches late)")
+    p.add_argument("--count-late", action="store_true",
+                   help="--via-http: create the students with count_late (late outcomes kept as evidence)")
     in_process = p.get_default("func")
     p.set_defaults(func=lambda a: _sequence(a, in_process))
 
@@ -50,7 +55,8 @@ def _grid_via_http(args, teachers) -> dict | None:
 
     doc = run_grid_via_http(args.via_http, args.key or os.environ.get("TEACHD_KEY"), teachers, args.levels,
                             args.eps, args.repeats, cap_factor=args.cap_factor, cap=args.cap,
-                            concurrency=args.concurrency, progress=not args.quiet)
+                            concurrency=args.concurrency, progress=not args.quiet,
+                            lag_blocks=args.lag_blocks, count_late=args.count_late)
     h = doc["http"]
     print(f"via {args.via_http}: {h['interactions']:.0f} interactions ({h['trials_per_s']:.0f} trials/s), "
           f"{h['interactions_per_s']:.0f} interactions/s at concurrency {args.concurrency}", file=sys.stderr)

@@ -71,7 +71,7 @@ class _Requests:
                     teacher_params: dict[str, Any] | None = None,
                     estimator: str | dict[str, Any] | None = None, decide_every: int = 3,
                     count_omission: bool = False, count_abort: bool = False, seed: int | None = None,
-                    metadata: dict[str, Any] | None = None) -> _Call:
+                    metadata: dict[str, Any] | None = None, count_late: bool = False) -> _Call:
         if isinstance(curriculum, int):
             curriculum = {"kind": "discrete", "levels": curriculum}
         if isinstance(teacher, str):
@@ -81,6 +81,8 @@ class _Requests:
         body = {"curriculum": curriculum, "teacher": teacher, "estimator": estimator,
                 "decide_every": decide_every, "count_omission": count_omission, "count_abort": count_abort,
                 "seed": seed, "metadata": metadata or {}}
+        if count_late:  # sent only when set: a daemon from before count_late takes the body as it did
+            body["count_late"] = True
         return _Call("PUT", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()), json=body)
 
     @staticmethod

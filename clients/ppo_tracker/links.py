@@ -4,7 +4,9 @@ Both links take the same student description (the body of
 ``PUT /v1/students/{id}``: curriculum, teacher, estimator, ``decide_every``,
 seed) and give the same decisions for the same trials, because the in-process
 link runs the daemon's own engine (``server.teaching.engine.Engine``: blocks of
-``decide_every`` counted trials, ``off_level`` trials recorded but not counted).
+``decide_every`` counted trials, ``off_level`` trials recorded but not counted,
+``late`` ones, when the spec's ``count_late`` asks, kept as evidence about the
+level they ran at: an env's episode that began before the teacher moved).
 
 * ``HttpLink(url, key, student_id, spec)``: through ``clients.http``:
   ``PUT /v1/students/{id}`` on ``open``; ``POST .../trials``
@@ -164,7 +166,8 @@ class HttpLink(TeacherLink):
         s = self.spec
         student = self._call(lambda: self.client.put_student(
             self.student_id, s["curriculum"], s["teacher"], estimator=s.get("estimator"),
-            decide_every=s.get("decide_every", 3), seed=s.get("seed"), metadata=s.get("metadata")))
+            decide_every=s.get("decide_every", 3), seed=s.get("seed"), metadata=s.get("metadata"),
+            count_late=s.get("count_late", False)))
         return _assignment(student.assignment)
 
     def post(self, trials):

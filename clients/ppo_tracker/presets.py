@@ -22,6 +22,13 @@ episodes). Its thresholds, as parameters of the daemon's existing teachers:
 Other teachers (random, final, matiisen-*, the continuous ``*-cont`` on a
 ``ContinuousGrid``, ...) run with their defaults plus ``graduate_tau``.
 ``params`` and ``estimator`` override any of this.
+
+``count_late`` (the engine's rule 5) is on for every teacher that takes late
+outcomes (GET /v1/teachers: ``takes_late``): with n envs, the n episodes under
+way when the teacher moves end on the level it left, and more begin there
+until the trainer has the new assignment. Off, those are all ``off_level``
+(37.5% of the episodes in a 4-env run); on, they count as evidence about the
+level they ran at.
 """
 
 from __future__ import annotations
@@ -44,14 +51,25 @@ def ema_discount(n_envs: int) -> float:
     return EMA_DISCOUNT ** (1.0 / max(1, n_envs))
 
 
+def takes_late(teacher: str, estimator: dict[str, Any] | None = None) -> bool:
+    """Whether a student taught by ``teacher`` may set ``count_late`` (the daemon's ``takes_late``)."""
+    from server.teaching.teachers import PRESETS, TEACHERS
+
+    preset = PRESETS.get(teacher, {})
+    cls = TEACHERS.get(preset.get("teacher", teacher))
+    return cls is not None and (cls.takes_late() or estimator is not None or "estimator" in preset)
+
+
 def student_spec(teacher: str, curriculum, *, n_envs: int = 8, decide_every: int = DECIDE_EVERY,
                  seed: int = 0, params: dict[str, Any] | None = None, estimator: dict[str, Any] | None = None,
-                 metadata: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The ``PUT /v1/students/{id}`` body for a tracker taught by ``teacher`` on ``curriculum``."""
+                 metadata: dict[str, Any] | None = None, count_late: bool | None = None) -> dict[str, Any]:
+    """The ``PUT /v1/students/{id}`` body for a tracker taught by ``teacher`` on ``curriculum``;
+    ``count_late`` None: on when the teacher takes late outcomes."""
     p = {**TEACHER_PARAMS.get(teacher, {}), "graduate_tau": curriculum.tau, **(params or {})}
     if estimator is None and teacher in EMA_TEACHERS:
         estimator = {"name": "ema", "params": {"discount": ema_discount(n_envs)}}
+    late = takes_late(teacher, estimator) if count_late is None else count_late
     return {"curriculum": curriculum.daemon_curriculum(),
             "teacher": {"name": teacher, "params": p}, "estimator": estimator,
-            "decide_every": int(decide_every), "seed": int(seed),
+            "decide_every": int(decide_every), "seed": int(seed), **({"count_late": True} if late else {}),
             "metadata": {"curriculum": curriculum.name, "n_envs": n_envs, **(metadata or {})}}

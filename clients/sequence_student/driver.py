@@ -13,7 +13,11 @@ repeat)``) and driven by its own asyncio task:
 3. otherwise the block's three outcomes are POSTed as three trials, and the
    one decision they make is the next assignment.
 
-That is ``run_teacher``'s loop step for step, with the same seeds on both
+With ``lag_blocks`` = k > 0, step 1 trains at the assignment answered k
+posts earlier (a rig or an RL env that picks a new level up k blocks late):
+its trials then run at a level the teacher has left, judged ``off_level``, or
+``late`` for a student created with ``count_late``; a post may then make no
+decision. With k = 0 (the default) it is ``run_teacher``'s loop step for step, with the same seeds on both
 sides: the student's randomness depends only on its seed and blocks trained
 (``sim.sequence``), and the engine cuts one teacher step per three counted
 trials from a teacher seeded with the student's seed. So the decisions, and
@@ -62,12 +66,15 @@ class Run:
     cap: int
     student_id: str
     teacher_params: dict[str, Any] | None = None
+    lag_blocks: int = 0  # the student trains at the assignment answered this many posts earlier
+    count_late: bool = False
 
     def config(self) -> dict[str, Any]:
         """The student's PUT, as ``AsyncTeachdClient.put_student`` keywords."""
+        late = {"count_late": True} if self.count_late else {}
         return {"curriculum": {"kind": "discrete", "levels": self.n},
                 "teacher": {"name": self.teacher, "params": self.teacher_params or {}},
-                "decide_every": EPISODES, "seed": self.seed,
+                "decide_every": EPISODES, "seed": self.seed, **late,
                 "metadata": {"source": "clients.sequence_student", "eps": self.eps, "repeat": self.repeat}}
 
 
@@ -80,7 +87,8 @@ class RunResult:
 
 
 def grid_runs(teachers, levels, eps_values, repeats: int, cap_factor: int = 100, cap: int | None = None,
-              base_seed: int = 0, prefix: str | None = None, teacher_params: dict | None = None) -> list[Run]:
+              base_seed: int = 0, prefix: str | None = None, teacher_params: dict | None = None,
+              lag_blocks: int = 0, count_late: bool = False) -> list[Run]:
     """The runs of ``run_teacher`` for each teacher, in its order, with its seeds and caps."""
     prefix = prefix or f"bench-{uuid.uuid4().hex[:8]}"
     runs = []
@@ -90,7 +98,8 @@ def grid_runs(teachers, levels, eps_values, repeats: int, cap_factor: int = 100,
                 seed = run_seed(n, ie, r, base_seed)
                 runs.append(Run(teacher=name, n=int(n), eps=float(eps_values[ie]), i_eps=ie, repeat=r,
                                 seed=seed, cap=cap if cap is not None else cap_factor * int(n),
-                                student_id=f"{prefix}.{name}.N{n}.e{ie}.r{r}", teacher_params=teacher_params))
+                                student_id=f"{prefix}.{name}.N{n}.e{ie}.r{r}", teacher_params=teacher_params,
+                                lag_blocks=lag_blocks, count_late=count_late))
     return runs
 
 
@@ -101,13 +110,14 @@ async def drive(api: AsyncTeachdClient, run: Run,
     ``on_block(run, t, level, student)`` is called after each block is trained (progress, plots of the
     simulated student's true state).
     """
-    level = (await api.put_student(run.student_id, **run.config())).assignment.level
+    assigned = [(await api.put_student(run.student_id, **run.config())).assignment.level]
     student = SequenceStudents(np.array([run.eps]), run.n, np.array([run.seed], dtype=np.int64))
     goal = np.array([run.n])
     result = RunResult(run=run, interactions=0, capped=False)
     t = 0
     while True:
         t += 1
+        level = assigned[max(0, len(assigned) - 1 - run.lag_blocks)]
         outcomes = student.train(np.array([level]))[0]
         result.levels.append(level)
         if on_block is not None:
@@ -120,10 +130,11 @@ async def drive(api: AsyncTeachdClient, run: Run,
         trials = [{"trial_id": f"b{t}.{k}", "level": level, "outcome": "success" if o else "failure"}
                   for k, o in enumerate(outcomes)]
         answer = await api.post_trials(run.student_id, trials)
-        if len(answer.decisions) != 1:
+        allowed = (1,) if run.lag_blocks == 0 else (0, 1)  # a late block may decide nothing
+        if len(answer.decisions) not in allowed:
             raise DecisionMismatch(f"{run.student_id}: block {t} gave {len(answer.decisions)} decisions, "
-                                   "not 1")
-        level = answer.assignment.level
+                                   f"not {' or '.join(map(str, allowed))}")
+        assigned.append(answer.assignment.level)
     result.interactions = t
     return result
 
@@ -177,9 +188,10 @@ def cells(results: list[RunResult]) -> list[CellResult]:
 
 def run_grid_via_http(url: str, key: str | None, teachers, levels, eps, repeats: int, cap_factor: int = 100,
                       cap: int | None = None, concurrency: int = 8, prefix: str | None = None,
-                      progress: bool = True) -> dict[str, Any]:
+                      progress: bool = True, lag_blocks: int = 0, count_late: bool = False) -> dict[str, Any]:
     """The grid through the daemon; the JSON document of ``sim.bench.figures.run_grid`` plus ``http``."""
-    runs = grid_runs(teachers, levels, eps, repeats, cap_factor=cap_factor, cap=cap, prefix=prefix)
+    runs = grid_runs(teachers, levels, eps, repeats, cap_factor=cap_factor, cap=cap, prefix=prefix,
+                     lag_blocks=lag_blocks, count_late=count_late)
     bar = None
     if progress:
         import sys

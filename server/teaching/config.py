@@ -16,7 +16,7 @@ import hashlib
 import json
 from typing import Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, SerializationInfo, ValidationError, model_serializer
 
 from .curriculum import Curriculum
 from .estimators import ESTIMATORS
@@ -25,6 +25,11 @@ from .teachers import PRESETS, TEACHERS, Teacher, make_teacher
 M = TypeVar("M", bound=BaseModel)
 
 MAX_DECIDE_EVERY = 1000
+COUNT_LATE = ("keep the outcome of a trial run at the level assigned one decision earlier (an RL env or a rig "
+              "that had not yet switched) as evidence about that level, verdict late, instead of off_level: at "
+              "most decide_every per decision, taken in at the teacher's next step. For vectorised RL and rigs "
+              "that lag a trial behind; teachers with an estimator or a belief only (GET /v1/teachers: "
+              "takes_late)")
 
 
 class ConfigError(ValueError):
@@ -58,7 +63,18 @@ class StudentConfig(BaseModel):
     decide_every: int = Field(3, ge=1, le=MAX_DECIDE_EVERY, description="counted trials per decision (a block)")
     count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
     count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
+    count_late: bool = Field(False, description=COUNT_LATE)
     seed: int = Field(..., ge=0, le=2**62, description="the student's seed: all teacher randomness derives from it")
+
+    @model_serializer(mode="wrap")
+    def _without_defaults_added_later(self, handler: Any, info: SerializationInfo) -> dict[str, Any]:
+        """Fields added after students were stored are written only when set, so a config that does not use
+        them dumps (and hashes: the store keys engines and repeated PUTs by the sha256 of this dump) exactly as
+        it did before they existed."""
+        data = handler(self)
+        if not self.count_late:
+            data.pop("count_late", None)
+        return data
 
 
 def default_seed(student_id: str) -> int:
@@ -96,9 +112,14 @@ def build_teacher(config: StudentConfig) -> Teacher:
         except ValidationError as exc:
             raise ConfigError(f"estimator.params: {_short(exc)} (see GET /v1/teachers for {est_name!r})") from None
     try:
-        return make_teacher(spec.name, params.model_dump(), est_name, est.params if est else None)
+        teacher = make_teacher(spec.name, params.model_dump(), est_name, est.params if est else None)
     except (ValidationError, ValueError) as exc:  # a constraint across parameters
         raise ConfigError(f"teacher: {exc}") from None
+    if config.count_late and not teacher.takes_late():
+        raise ConfigError(f"count_late: teacher {spec.name!r} keeps no estimate or belief per level to take a "
+                          "late outcome into; send count_late false (or choose a teacher whose GET /v1/teachers "
+                          "entry says takes_late)")
+    return teacher
 
 
 def _strict(config: type[M], params: dict[str, Any]) -> M:
@@ -144,6 +165,7 @@ def resolve_config(config: StudentConfig) -> StudentConfig:
 
 
 __all__ = [
+    "COUNT_LATE",
     "MAX_DECIDE_EVERY",
     "ConfigError",
     "EstimatorSpec",

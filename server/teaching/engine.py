@@ -34,7 +34,20 @@ Rules, in the order the engine applies them to each trial:
 4. **Override.** A trainer sets the level: recorded as a decision (``override``)
    and the teacher continues from it. Outcomes pending on the old level are
    dropped, for the same reason as rule 1.
-5. **Block end.** A client may mark the end of a block (an RL trainer's
+5. **Late outcomes** (``count_late``, off unless the config asks). A trial
+   run at the level assigned one decision earlier (``previous_level`` of the
+   decision in force, when that decision was a teacher's move: an increment or
+   a decrement) is a rig or an RL env that had not yet switched: a vectorised
+   trainer's episode that began before the teacher moved, a rig one trial
+   behind. Its outcome is evidence about the level it ran at, so it is kept,
+   verdict ``late``: it joins no block and makes no decision, and the teacher
+   takes it in at its next step, before that step's block, as what it is (an
+   outcome at the earlier level: the estimator's update at that level, the
+   planner's belief update at that level). At most ``decide_every`` late
+   outcomes per decision; past that, and for any older level, the trial is
+   ``off_level`` (a rig that never switched). An override, which sets a level
+   by hand, drops the late outcomes waiting, as it drops the pending ones.
+6. **Block end.** A client may mark the end of a block (an RL trainer's
    rollout, a rig's session): on a trial (``TrialObservation.block_end``: right
    after that trial, and later trials of the batch are judged against the new
    assignment), with a batch of trials (``observe(..., block_end=True)``: after
@@ -122,36 +135,55 @@ class Engine:
         level = Teacher.level(tstate)
         decision = DecisionRecord(seq=0, action="init", level=level, previous_level=level, estimate={},
                                   graduated=False, trial_count=0, **self._difficulty(level))
-        return decision, _state(tstate, [], decision)
+        return decision, _state(tstate, [], decision, late=self._late_kept([]))
 
     def observe(self, state: dict[str, Any], trials: Iterable[TrialObservation], block_end: bool = False
                 ) -> Observed:
-        """Apply trials in order (rules 1-3 of the module docstring, and rule 5 after each trial flagged
-        ``block_end``); ``block_end``: rule 5 after the last trial, when at least one was applied."""
+        """Apply trials in order (rules 1-3 and 5 of the module docstring, and rule 6 after each trial flagged
+        ``block_end``); ``block_end``: rule 6 after the last trial, when at least one was applied."""
         self._check(state)
         tstate, pending = state["teacher"], list(state["pending"])
+        late = list(state.get("late", ()))
         level, seq, count = state["level"], state["seq"], state["trial_count"]
         last = assignment_of(state)
+        late_level = self._late_level(last)
         verdicts: list[Verdict] = []
         decisions: list[DecisionRecord] = []
         for trial in trials:
             count += 1
             verdict = self._verdict(trial, level)
+            if verdict == "off_level" and trial.level == late_level and len(late) < self.config.decide_every:
+                verdict = "late" if self._counts[trial.outcome] is not None else "not_counted"
+                if verdict == "late":
+                    late.append(self._counts[trial.outcome])
             verdicts.append(Verdict(level, verdict))
             full = False
             if verdict == "counted":
                 pending.append(self._counts[trial.outcome])
                 full = len(pending) >= self.config.decide_every
-            if full or (trial.block_end and pending):  # rule 3, else rule 5
-                last, tstate = self._decide(tstate, pending, level, seq, count, None if full else BLOCK_END)
+            if full or (trial.block_end and pending):  # rule 3, else rule 6
+                last, tstate = self._decide(tstate, pending, level, seq, count, None if full else BLOCK_END,
+                                            (late_level, late))
                 decisions.append(last)
-                seq, level, pending = last.seq, last.level, []
-        new_state = _state(tstate, pending, last, trial_count=count)
+                seq, level, pending, late = last.seq, last.level, [], []
+                late_level = self._late_level(last)
+        new_state = _state(tstate, pending, last, trial_count=count, late=self._late_kept(late))
         if block_end and verdicts:
             decision, new_state = self.end_block(new_state)
             if decision is not None:
                 decisions.append(decision)
         return Observed(verdicts=verdicts, decisions=decisions, state=new_state)
+
+    def _late_level(self, last: DecisionRecord) -> int | None:
+        """Rule 5: the level whose late outcomes count now (None: none do)."""
+        if self.config.count_late and last.action in ("increment", "decrement"):
+            return last.previous_level
+        return None
+
+    def _late_kept(self, late: list[int]) -> list[int] | None:
+        """The state's ``late`` field: only for configs that count late outcomes, so the states of every
+        other config stay byte for byte what they were before rule 5 existed."""
+        return late if self.config.count_late else None
 
     def _verdict(self, trial: TrialObservation, level: int) -> str:
         """Rules 1 and 2: ``off_level``, ``not_counted`` or ``counted``; ValueError for an unknown outcome."""
@@ -162,26 +194,31 @@ class Engine:
         return "not_counted" if self._counts[trial.outcome] is None else "counted"
 
     def end_block(self, state: dict[str, Any]) -> tuple[DecisionRecord | None, dict[str, Any]]:
-        """Rule 5: decide now on the counted outcomes pending; (None, state) when there are none."""
+        """Rule 6: decide now on the counted outcomes pending; (None, state) when there are none."""
         self._check(state)
         if not state["pending"]:
             return None, state
         count = state["trial_count"]
+        late = (self._late_level(assignment_of(state)), state.get("late", []))
         last, tstate = self._decide(state["teacher"], state["pending"], state["level"], state["seq"], count,
-                                    BLOCK_END)
-        return last, _state(tstate, [], last, trial_count=count)
+                                    BLOCK_END, late)
+        return last, _state(tstate, [], last, trial_count=count, late=self._late_kept([]))
 
     def _decide(self, tstate: dict[str, Any], pending: list[int], level: int, seq: int, count: int,
-                reason: str | None = None) -> tuple[DecisionRecord, dict[str, Any]]:
-        """One teacher step over ``pending``, as decision ``seq + 1`` after ``count`` trials."""
-        decision, tstate = self.teacher.step(tstate, pending)
+                reason: str | None = None, late: tuple[int | None, list[int]] = (None, [])
+                ) -> tuple[DecisionRecord, dict[str, Any]]:
+        """One teacher step over ``pending``, as decision ``seq + 1`` after ``count`` trials; the late
+        outcomes (rule 5: their level, the outcomes) go in first."""
+        late_level, late_outcomes = late
+        decision, tstate = self.teacher.step(
+            tstate, pending, late=(late_level, late_outcomes) if late_level is not None and late_outcomes else None)
         return DecisionRecord(seq=seq + 1, action=decision.action, level=decision.level, previous_level=level,
                               estimate=_json_safe(decision.estimate), graduated=decision.graduated,
                               trial_count=count, reason=reason, **self._difficulty(decision.level, decision)), tstate
 
     def override(self, state: dict[str, Any], level: int, reason: str | None = None
                  ) -> tuple[DecisionRecord, dict[str, Any]]:
-        """Rule 4: set the level; the teacher continues from it; pending outcomes are dropped."""
+        """Rule 4: set the level; the teacher continues from it; pending (and late) outcomes are dropped."""
         self._check(state)
         size = self.config.curriculum.size
         if not 1 <= level <= size:
@@ -191,13 +228,13 @@ class Engine:
                                   previous_level=state["level"], estimate={}, graduated=state["graduated"],
                                   trial_count=state["trial_count"], reason=reason,
                                   **self._difficulty(level, None, state["last"].get("increment")))
-        return decision, _state(tstate, [], decision, trial_count=state["trial_count"])
+        return decision, _state(tstate, [], decision, trial_count=state["trial_count"], late=self._late_kept([]))
 
     def replay(self, trials: Sequence[TrialObservation], overrides: Sequence[Override] = (),
                block_ends: Sequence[int] = ()) -> tuple[list[DecisionRecord], list[Verdict], dict[str, Any]]:
         """Run a whole transcript from ``start``: every decision (0 first), every verdict, the final state.
 
-        ``block_ends``: the trial counts after which a block end decided (rule 5; the ``trial_count`` of the
+        ``block_ends``: the trial counts after which a block end decided (rule 6; the ``trial_count`` of the
         decisions whose reason is ``BLOCK_END``). A trial flagged ``block_end`` at such a position is the same
         block end: given either way, or both, the decisions are the same.
         """
@@ -256,11 +293,14 @@ def assignment_of(state: dict[str, Any]) -> DecisionRecord:
     return DecisionRecord(**state["last"])
 
 
-def _state(tstate: dict[str, Any], pending: list[int], last: DecisionRecord, trial_count: int | None = None
-           ) -> dict[str, Any]:
-    return {"format": ENGINE_FORMAT, "teacher": tstate, "pending": pending, "level": last.level,
-            "seq": last.seq, "graduated": last.graduated,
-            "trial_count": last.trial_count if trial_count is None else trial_count, "last": last.as_dict()}
+def _state(tstate: dict[str, Any], pending: list[int], last: DecisionRecord, trial_count: int | None = None,
+           late: list[int] | None = None) -> dict[str, Any]:
+    state = {"format": ENGINE_FORMAT, "teacher": tstate, "pending": pending, "level": last.level,
+             "seq": last.seq, "graduated": last.graduated,
+             "trial_count": last.trial_count if trial_count is None else trial_count, "last": last.as_dict()}
+    if late is not None:  # rule 5's outcomes waiting for the teacher's next step (count_late configs only)
+        state["late"] = late
+    return state
 
 
 def _json_safe(value: Any) -> Any:

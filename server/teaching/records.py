@@ -25,8 +25,10 @@ Outcome = Literal["success", "failure", "omission", "abort"]
 OUTCOMES: tuple[str, ...] = ("success", "failure", "omission", "abort")
 #: Every action a decision may carry: the teacher's four, plus the engine's own.
 DECISION_ACTIONS: tuple[str, ...] = ("init", "increment", "stay", "decrement", "graduate", "override")
-#: Why a stored trial was not counted.
-VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted")
+#: How the engine judged a stored trial (``engine``'s rules 1, 2 and 5): counted in a block; run at a level
+#: other than the assignment; an outcome the config does not count; run at the level assigned one decision
+#: earlier and kept as evidence about that level (``count_late`` configs only).
+VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted", "late")
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from ...store import StudentRecord
+from ...teaching.config import COUNT_LATE
 from ...teaching.curriculum import WHOLE, Curriculum
 from ...teaching.engine import MAX_DECIDE_EVERY, EstimatorSpec, StudentConfig, TeacherSpec, default_seed
 from .assignment import AssignmentPublic
@@ -31,6 +32,7 @@ class StudentCreate(BaseModel):
         3, description="counted trials per decision")
     count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
     count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
+    count_late: bool = Field(False, description=COUNT_LATE)
     seed: Annotated[int, Field(ge=0, le=MAX_SEED), WHOLE] | None = Field(
         None, description="all teacher randomness derives from it; default: derived from the student id. At most "
         "2^53 - 1: every JSON reader keeps it exact")
@@ -51,7 +53,7 @@ class StudentCreate(BaseModel):
     def config(self, student_id: str) -> StudentConfig:
         return StudentConfig(curriculum=self.curriculum, teacher=self.teacher, estimator=self.estimator,
                              decide_every=self.decide_every, count_omission=self.count_omission,
-                             count_abort=self.count_abort,
+                             count_abort=self.count_abort, count_late=self.count_late,
                              seed=self.seed if self.seed is not None else default_seed(student_id))
 
 
@@ -63,6 +65,7 @@ class StudentPublic(BaseModel):
     decide_every: int
     count_omission: bool
     count_abort: bool
+    count_late: bool = Field(False, description="late outcomes kept as evidence about their level (verdict late)")
     seed: int
     metadata: Shown
     config_sha256: str = Field(..., description="hash of the resolved config: check it on resume")
@@ -78,7 +81,8 @@ class StudentPublic(BaseModel):
         c = r.config
         return cls(student_id=r.student_id, curriculum=c["curriculum"], teacher=c["teacher"],
                    estimator=c["estimator"], decide_every=c["decide_every"], count_omission=c["count_omission"],
-                   count_abort=c["count_abort"], seed=c["seed"], metadata=r.metadata,
+                   count_abort=c["count_abort"], count_late=c.get("count_late", False), seed=c["seed"],
+                   metadata=r.metadata,
                    config_sha256=r.config_sha256, created_at=r.created_at, archived=r.archived_at is not None,
                    archived_at=r.archived_at, trial_count=r.trial_count, version=r.version,
                    assignment=AssignmentPublic.of(r.assignment))

@@ -23,6 +23,8 @@ class TeacherInfo(BaseModel):
     params_schema: dict[str, Any] = Field(..., description="JSON Schema of the parameters")
     defaults: dict[str, Any]
     use_when: str | None = Field(None, description="when to choose this teacher, from the measured numbers")
+    takes_late: bool = Field(..., description="a student may set count_late with this teacher: it keeps an "
+                             "estimate or a belief that an outcome at the previous level can go into")
 
 
 class Catalogue(BaseModel):

@@ -11,6 +11,11 @@ explicit state that the caller keeps.
   (1 = success) observed on the assigned level, the decision, the new state.
 * ``override(state, level) -> state``: a trainer set the level; the teacher
   continues from there.
+* ``step(..., late=(level, outcomes))``: outcomes observed at another level
+  since the last step (the engine's late outcomes: a rig or env that had not
+  yet switched), taken in before the block (``_take_late``): by the
+  estimator's update at that level, or the teacher's own model. A teacher
+  with neither does not take them (``takes_late()`` False).
 
 Decisions are a pure function of (config, seed, transcript): randomness comes
 from ``rng`` keyed by (seed, step), never from a hidden generator, so a stored
@@ -50,6 +55,8 @@ from ..state import BatchState
 DECREMENT, STAY, INCREMENT, GRADUATE = 0, 1, 2, 3
 ACTIONS = ("decrement", "stay", "increment", "graduate")
 _EST = "est."
+#: The estimator's step key for late outcomes taken in before step ``t``'s block: ``LATE_STEP - t``.
+LATE_STEP = -3
 
 
 class TeacherConfig(BaseModel):
@@ -122,6 +129,24 @@ class Teacher(ABC):
     def describe(self, estimate: dict[str, Any]) -> dict[str, Any]:
         """Turn one student's numeric estimate into its public form."""
         return estimate
+
+    @classmethod
+    def takes_late(cls) -> bool:
+        """Whether ``step`` can take outcomes observed at another level (``late``): by the estimator (a teacher
+        with a default estimator always has one), or the teacher's own ``_take_late``."""
+        return cls.default_estimator is not None or cls._take_late is not Teacher._take_late
+
+    def _take_late(self, state: BatchState, level: int, outcomes: np.ndarray) -> BatchState:
+        """The batch-of-one state after ``outcomes`` (1 = success) observed at ``level``, before the next block:
+        the estimator's update at that level."""
+        est = self.estimator_state(state)
+        if self.estimator is None or est is None:
+            raise ValueError(f"teacher {self.name!r} takes no late outcomes")
+        # Keyed apart from the block's update at the same step (an estimator that draws, the particle filter,
+        # must not reuse its draws): steps counted down from LATE_STEP, below the initial draws' -1 and -2.
+        est = self.estimator.update_batch(est, np.array([level]), outcomes[None, :],
+                                          LATE_STEP - state["step"])
+        return {**state, **{_EST + k: v for k, v in est.items()}}
 
     # -- batched contract -------------------------------------------------------
     def init_batch(self, n_levels, seeds) -> BatchState:
@@ -200,11 +225,15 @@ class Teacher(ABC):
             raise TypeError(f"teacher {self.name!r} has no initial state for a {curriculum.kind} curriculum")
         return self.init_batch(np.array([curriculum.levels]), np.array([seed]))
 
-    def step(self, state: dict[str, Any], outcomes) -> tuple[Decision, dict[str, Any]]:
-        row = np.asarray(list(outcomes), dtype=np.int64)
-        if row.ndim != 1 or row.size == 0 or np.any((row != 0) & (row != 1)):
-            raise ValueError("outcomes must be a non-empty sequence of 0 (failure) and 1 (success)")
-        decision, new_state = self.step_batch(state_codec.from_json(state), row[None, :])
+    def step(self, state: dict[str, Any], outcomes, late: tuple[int, Any] | None = None
+             ) -> tuple[Decision, dict[str, Any]]:
+        """One block of ``outcomes`` on the assigned level; ``late``: (level, outcomes) observed at another
+        level since the last step, taken in first (``_take_late``)."""
+        row = _outcome_row(outcomes)
+        batch = state_codec.from_json(state)
+        if late is not None and len(late[1]):
+            batch = self._take_late(batch, int(late[0]), _outcome_row(late[1]))
+        decision, new_state = self.step_batch(batch, row[None, :])
         estimate = {k: _scalar(v[0]) for k, v in decision.estimate.items()}
         level = int(decision.level[0])
         continuous = {}
@@ -222,6 +251,13 @@ class Teacher(ABC):
     @staticmethod
     def level(state: dict[str, Any]) -> int:
         return int(state["fields"]["level"])
+
+
+def _outcome_row(outcomes) -> np.ndarray:
+    row = np.asarray(list(outcomes), dtype=np.int64)
+    if row.ndim != 1 or row.size == 0 or np.any((row != 0) & (row != 1)):
+        raise ValueError("outcomes must be a non-empty sequence of 0 (failure) and 1 (success)")
+    return row
 
 
 def _scalar(v):

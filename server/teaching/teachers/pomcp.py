@@ -191,6 +191,19 @@ class PomcpTeacher(Teacher):
                                                 out["q"], out["eps"], out["lr"], out["lapse"])
         return {k: out[k] for k in self.belief_fields}, ess, degenerate
 
+    def _take_late(self, state: BatchState, level: int, outcomes: np.ndarray) -> BatchState:
+        """Late outcomes (the engine's rule 5): the belief updated as for a block run at ``level``, the level
+        they ran at, with a key of its own (the block's filter step uses 0, the search 1)."""
+        key = int(rng.key(state["seed"][0], rng.STREAM_PLANNER, state["step"][0], 2))
+        belief, _, degenerate = self._update_belief(state, 0, level, np.ascontiguousarray(outcomes, dtype=np.int8),
+                                                    key)
+        new = dict(state)
+        for k in self.belief_fields:
+            new[k] = state[k].copy()
+            new[k][0] = belief[k]
+        new["degenerate"] = state["degenerate"] + degenerate
+        return new
+
     # -- decision --------------------------------------------------------------
     def _step(self, state, est, outcomes):
         fmt = state.get("belief_format")
