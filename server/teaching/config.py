@@ -25,7 +25,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, SerializationInfo, ValidationError, model_serializer
 
 from .curriculum import Curriculum
 from .estimators import ESTIMATORS
@@ -34,6 +34,11 @@ from .teachers import PRESETS, TEACHERS, Teacher, make_teacher
 M = TypeVar("M", bound=BaseModel)
 
 MAX_DECIDE_EVERY = 1000
+COUNT_LATE = ("keep the outcome of a trial run at the level assigned one decision earlier (an RL env or a rig "
+              "that had not yet switched) as evidence about that level, verdict late, instead of off_level: at "
+              "most decide_every per decision, taken in at the teacher's next step. For vectorised RL and rigs "
+              "that lag a trial behind; teachers with an estimator or a belief only (GET /v1/teachers: "
+              "takes_late)")
 
 #: When a new assignment applies on the rig (see ``StudentConfig.applies``).
 Applies = Literal["now", "next_trial", "next_session"]
@@ -77,9 +82,21 @@ class StudentConfig(BaseModel):
     decide_every: int = Field(3, ge=1, le=MAX_DECIDE_EVERY, description="counted trials per decision (a block)")
     count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
     count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
+    count_late: bool = Field(False, description=COUNT_LATE)
     seed: int = Field(..., ge=0, le=2**62, description="the student's seed: all teacher randomness derives from it")
-    applies: Applies = Field(DEFAULT_APPLIES, exclude_if=lambda v: v == DEFAULT_APPLIES,
-                             description=APPLIES_DESCRIPTION)
+    applies: Applies = Field(DEFAULT_APPLIES, description=APPLIES_DESCRIPTION)
+
+    @model_serializer(mode="wrap")
+    def _without_defaults_added_later(self, handler: Any, info: SerializationInfo) -> dict[str, Any]:
+        """Fields added after students were stored are written only when set, so a config that does not use
+        them dumps (and hashes: the store keys engines and repeated PUTs by the sha256 of this dump) exactly as
+        it did before they existed."""
+        data = handler(self)
+        if not self.count_late:
+            data.pop("count_late", None)
+        if self.applies == DEFAULT_APPLIES:
+            data.pop("applies", None)
+        return data
 
 
 @dataclass(frozen=True)
@@ -141,6 +158,10 @@ def build_teacher(config: StudentConfig) -> Teacher:
         teacher.check(config.curriculum, config.decide_every)
     except ValueError as exc:  # a constraint between the teacher's parameters and the curriculum or block size
         raise ConfigError(f"teacher.params.{exc}") from None
+    if config.count_late and not teacher.takes_late():
+        raise ConfigError(f"count_late: teacher {spec.name!r} keeps no estimate or belief per level to take a "
+                          "late outcome into; send count_late false (or choose a teacher whose GET /v1/teachers "
+                          "entry says takes_late)")
     return teacher
 
 
@@ -189,6 +210,7 @@ def resolve_config(config: StudentConfig) -> StudentConfig:
 __all__ = [
     "APPLIES",
     "APPLIES_DESCRIPTION",
+    "COUNT_LATE",
     "DEFAULT_APPLIES",
     "MAX_DECIDE_EVERY",
     "Applies",
