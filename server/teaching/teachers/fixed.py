@@ -86,7 +86,7 @@ class FixedTeacher(Teacher):
 
     def _step(self, state, est, outcomes):
         index, done = state["step_index"], state["in_step"] + outcomes.shape[1]
-        for _ in range(len(self._counts)):  # a block ends at most every step once
+        for _ in range(len(self._counts)):  # past every step the block completes (each at most once)
             count = self._counts[index]
             over = (count != OPEN) & (done >= count)
             if not over.any():
