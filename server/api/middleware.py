@@ -2,7 +2,10 @@
 
 * ``BodyLimit``: a request body over the limit gets 413 before any endpoint
   runs. The body (at most the limit) is read whole, within ``timeout_s``
-  (slower: 408), and handed on in one piece.
+  (slower: 408), and handed on in one piece. A body is JSON on every route:
+  one sent as anything else (curl ``-d``'s form encoding, MATLAB ``webwrite``'s,
+  no Content-Type at all) gets 415 saying which header to send; checked here,
+  where the body is read, so no route can miss it.
 * ``Stopping``: a request still running when a graceful stop gives up on it
   (uvicorn cancels it after ``shutdown_timeout_s``) answers 503 with
   Retry-After instead of uvicorn's bare 500.
@@ -41,8 +44,11 @@ class BodyLimit:
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http" or scope["method"].encode() not in _BODY_METHODS:
             return await self.app(scope, receive, send)
+        media = None
         for name, value in scope["headers"]:
-            if name == b"content-length":
+            if name == b"content-type":
+                media = value
+            elif name == b"content-length":
                 try:
                     declared = int(value)
                 except ValueError:
@@ -72,6 +78,9 @@ class BodyLimit:
             return None  # the client went away
         if isinstance(body, int):
             return await _too_large(scope, send, self._detail(body))
+        if body and not _is_json(media):
+            return await problem(415, "unsupported-media-type", _not_json(media), scope.get("path"))(
+                scope, receive, send)
         return await self.app(scope, replay_body(body, receive), send)
 
     async def _read(self, receive) -> bytes | int | None:
@@ -92,6 +101,23 @@ class BodyLimit:
     def _detail(self, size: int) -> str:
         return (f"the request body ({size} bytes or more) exceeds the limit of {self.max_bytes} bytes: "
                 "send fewer trials per request")
+
+
+def _is_json(media: bytes | None) -> bool:
+    """``application/json`` or ``application/<anything>+json``, with any parameters (charset)."""
+    if media is None:
+        return False
+    kind = media.split(b";", 1)[0].strip().lower()
+    return kind == b"application/json" or (kind.startswith(b"application/") and kind.endswith(b"+json"))
+
+
+def _not_json(media: bytes | None) -> str:
+    got = "no Content-Type" if media is None else f"Content-Type: {media.decode('latin-1')[:80]}"
+    hint = (" (what curl -d and MATLAB webwrite send by default)"
+            if media is not None and b"x-www-form-urlencoded" in media.lower() else "")
+    return (f"the body must be JSON sent with Content-Type: application/json; this one came with {got}{hint}. "
+            "curl: add -H 'Content-Type: application/json'; MATLAB: webwrite(url, jsonencode(s), "
+            "weboptions('MediaType', 'application/json')); nothing was written")
 
 
 def replay_body(body: bytes, receive):

@@ -22,7 +22,8 @@ _PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
 _DESCRIPTIONS = {
     "400": "the body is not parseable", "401": "no key, or an unknown or revoked one",
     "404": "no such student for this key's tenant", "409": "contradicts what is stored",
-    "413": "the body is too large", "422": "invalid input: the problem's errors name each field",
+    "413": "the body is too large",
+    "415": "the body is not sent as JSON: send it with Content-Type: application/json", "422": "invalid input: the problem's errors name each field",
     "503": ("database trouble, retry after Retry-After: code database-unavailable (busy, locked or "
             "unreachable: nothing was written) or outcome-unknown (the connection failed during a write, which "
             "may be stored: retry with the same trial ids)"),
@@ -38,7 +39,7 @@ def _errors_for(path: str, method: str, secured: bool) -> list[str]:
     if method in ("put", "post", "delete") and "{student_id}" in path:
         codes.append("409")
     if method in ("put", "post", "patch"):
-        codes += ["400", "413"]
+        codes += ["400", "413", "415"]
     return sorted(set(codes))
 
 

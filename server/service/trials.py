@@ -25,7 +25,7 @@ import json
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from typing import Any
 
@@ -36,6 +36,18 @@ from .base import ServiceCore
 from .settle import Hint, count_decisions, judge
 
 ATTEMPTS = 8  # reads of a head that keeps moving before a decision at the transcript's end is answered 503
+
+
+@dataclass(frozen=True, slots=True)
+class PostedTrial:
+    """What became of one trial of a post: its place, verdict and the assignment it met."""
+
+    trial_id: str
+    seq: int | None  # None: a duplicate
+    level: int  # the grid level it ran at
+    outcome: str
+    verdict: str | None  # a ``VERDICTS`` word, "duplicate", or None: it awaits the teacher
+    assigned_level: int | None
 
 
 @dataclass(frozen=True)
@@ -50,6 +62,8 @@ class TrialsPosted:
     #: The trials are stored, but the teacher had not judged them within the wait budget: ``counted`` and
     #: ``decisions`` say nothing yet, ``assignment`` is the one that stood.
     decision_pending: bool = False
+    #: One per trial sent, in the order sent.
+    trials: list[PostedTrial] = field(default_factory=list)
 
 
 class PostTrials(ServiceCore):
@@ -75,7 +89,7 @@ class PostTrials(ServiceCore):
             resolved = resolve_levels(engine, batch)
             fresh = new_trials(resolved, head.known)
             if not fresh:
-                return self._repeats(head, len(trials))
+                return self._repeats(head, trials, resolved)
             if not head.settled:
                 break
             work = self.engines.run(tenant_id, engine, head.config_sha256, len(fresh), judge, state,
@@ -96,7 +110,7 @@ class PostTrials(ServiceCore):
             if at is not None:
                 self.heads.stored(tenant_id, student_id, head, step, head.appended + len(fresh))
                 self.settler.changed(head.pk)
-                return self._applied(step, at, len(fresh), len(trials))
+                return self._applied(step, at, trials, resolved, fresh, head.appended + 1)
             self.heads.drop(tenant_id, student_id)  # stale: the posts that read it would fail their write too
             work = None
             if cached is None:
@@ -105,19 +119,21 @@ class PostTrials(ServiceCore):
                 break
             cached = None
         self.heads.drop(tenant_id, student_id)  # the trials will be appended: a cached head is stale now
-        return await self._durable_first(tenant_id, student_id, resolved, block_end, len(trials), deadline,
+        return await self._durable_first(tenant_id, student_id, trials, resolved, block_end, deadline,
                                          head, work, len(fresh))
 
-    async def _durable_first(self, tenant_id: int, student_id: str,
-                             resolved: list[tuple[NewTrial, str]], block_end: bool, sent: int, deadline: float,
+    async def _durable_first(self, tenant_id: int, student_id: str, trials: Sequence[NewTrial],
+                             resolved: list[tuple[NewTrial, str]], block_end: bool, deadline: float,
                              read: Head, work: asyncio.Future | None, computed: int) -> TrialsPosted:
         """Store the trials, then judge them (``Settler``); ``work``: the engine's work under way over the
         ``computed`` trials new to ``read``, used when exactly those were stored, right after ``read``."""
         if work is not None:  # its failure, if it fails, is the settle's to report (or nobody's, if unused)
             work.add_done_callback(lambda f: f.cancelled() or f.exception())
+        sent = len(trials)
         appended = await self.store.write_async(self.store.append_tx(tenant_id, student_id, resolved, block_end))
         if not appended.count:
-            return self._repeats(appended.head, sent)
+            return self._repeats(appended.head, trials, resolved)
+        fresh = new_trials(resolved, appended.head.known)  # what append_tx stored (its checks passed)
         _count(appended.count, sent - appended.count)
         hint = None
         head = appended.head
@@ -136,26 +152,55 @@ class PostTrials(ServiceCore):
                                                                   last)
                 now = await self.store.read_async(self.store.head_of, head.pk)
             except Unavailable:
-                verdicts = [None]
-            if all(v is not None for v in verdicts):
+                verdicts = [(None, None)]
+            if all(v is not None for v, _ in verdicts):
                 return TrialsPosted(accepted=appended.count, duplicates=sent - appended.count,
-                                    counted=sum(v == "counted" for v in verdicts), decisions=decisions,
-                                    assignment=assignment_of(json.loads(now.state)))
+                                    counted=sum(v == "counted" for v, _ in verdicts), decisions=decisions,
+                                    assignment=assignment_of(json.loads(now.state)),
+                                    trials=posted(trials, resolved, fresh, appended.first_seq, verdicts))
         metrics.DECISIONS_PENDING.inc()
         return TrialsPosted(accepted=appended.count, duplicates=sent - appended.count, counted=0, decisions=[],
-                            assignment=assignment_of(json.loads(head.state)), decision_pending=True)
+                            assignment=assignment_of(json.loads(head.state)), decision_pending=True,
+                            trials=posted(trials, resolved, fresh, appended.first_seq, None))
 
-    def _repeats(self, head: Head, sent: int) -> TrialsPosted:
-        _count(0, sent)
-        return TrialsPosted(0, sent, 0, [], assignment_of(json.loads(head.state)), decision_pending=not head.settled)
+    def _repeats(self, head: Head, trials: Sequence[NewTrial], resolved: list[tuple[NewTrial, str]]
+                 ) -> TrialsPosted:
+        _count(0, len(trials))
+        return TrialsPosted(0, len(trials), 0, [], assignment_of(json.loads(head.state)),
+                            decision_pending=not head.settled, trials=posted(trials, resolved, [], 0, None))
 
-    def _applied(self, step: Step, at: datetime, accepted: int, sent: int) -> TrialsPosted:
+    def _applied(self, step: Step, at: datetime, trials: Sequence[NewTrial], resolved: list[tuple[NewTrial, str]],
+                 fresh: list[tuple[NewTrial, str]], first_seq: int) -> TrialsPosted:
+        accepted, sent = len(fresh), len(trials)
         _count(accepted, sent - accepted)
         count_decisions(step)
         return TrialsPosted(accepted=accepted, duplicates=sent - accepted,
                             counted=sum(v == "counted" for v, _ in step.verdicts),
                             decisions=[replace(d, created_at=at) for d in step.decisions],
-                            assignment=assignment_of(step.state))
+                            assignment=assignment_of(step.state),
+                            trials=posted(trials, resolved, fresh, first_seq, step.verdicts))
+
+
+def posted(sent: Sequence[NewTrial], resolved: list[tuple[NewTrial, str]], fresh: list[tuple[NewTrial, str]],
+           first_seq: int, verdicts: Sequence[tuple[str | None, int | None]] | None) -> list[PostedTrial]:
+    """Each trial sent, in order, with what became of it: ``fresh`` (stored from ``first_seq`` on) with its
+    ``verdicts`` (None: they await the teacher); any other, and a repeat within the batch, a duplicate."""
+    if len(sent) == 1 and len(fresh) == 1:  # the common post: one new trial
+        t = fresh[0][0]
+        verdict, assigned = verdicts[0] if verdicts else (None, None)
+        return [PostedTrial(t.trial_id, first_seq, t.level or 0, t.outcome, verdict, assigned)]
+    new = {t.trial_id: i for i, (t, _) in enumerate(fresh)}
+    level = {t.trial_id: t.level for t, _ in resolved}
+    out = []
+    for t in sent:
+        i = new.pop(t.trial_id, None)
+        if i is None:
+            out.append(PostedTrial(t.trial_id, None, level[t.trial_id] or 0, t.outcome, "duplicate", None))
+        else:
+            verdict, assigned = verdicts[i] if verdicts else (None, None)
+            out.append(PostedTrial(t.trial_id, first_seq + i, fresh[i][0].level or 0, t.outcome, verdict,
+                                   assigned))
+    return out
 
 
 def checked_batch(trials: Sequence[NewTrial]) -> list[tuple[NewTrial, str]]:

@@ -185,16 +185,17 @@ class Transcript(StoreCore):
             return conn.execute(select(D.c.seq).where(D.c.student_pk == pk, D.c.request_id == request_id)
                                 ).first() is not None
 
-    def judged(self, pk: int, first_seq: int, last_seq: int) -> tuple[list[str | None], list[DecisionRecord]]:
-        """The verdicts of trials ``first_seq..last_seq`` and the decisions they made (those taken after one
-        of them), for the answer to a post whose trials were judged after they were stored."""
+    def judged(self, pk: int, first_seq: int, last_seq: int
+               ) -> tuple[list[tuple[str | None, int | None]], list[DecisionRecord]]:
+        """The (verdict, assigned level) of trials ``first_seq..last_seq`` and the decisions they made (those
+        taken after one of them), for the answer to a post whose trials were judged after they were stored."""
         with self.guard(), self.db.read() as conn:
-            verdicts = conn.execute(select(T.c.verdict).where(T.c.student_pk == pk, T.c.seq >= first_seq,
-                                                              T.c.seq <= last_seq).order_by(T.c.seq)).scalars().all()
+            verdicts = conn.execute(select(T.c.verdict, T.c.assigned_level).where(
+                T.c.student_pk == pk, T.c.seq >= first_seq, T.c.seq <= last_seq).order_by(T.c.seq)).all()
             decisions = conn.execute(select(*DECISION_COLUMNS).where(
                 D.c.student_pk == pk, D.c.trial_count >= first_seq, D.c.trial_count <= last_seq,
                 D.c.action != "override").order_by(D.c.seq)).all()
-        return list(verdicts), [DecisionRecord(*d) for d in decisions]
+        return [(v, a) for v, a in verdicts], [DecisionRecord(*d) for d in decisions]
 
     def list_trials(self, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100,
                     max_bytes: int | None = None) -> Page[TrialRecord]:

@@ -14,6 +14,7 @@ block end the client marked has ``reason`` ``BLOCK_END``.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any, Literal
@@ -27,6 +28,60 @@ OUTCOMES: tuple[str, ...] = ("success", "failure", "omission", "abort")
 DECISION_ACTIONS: tuple[str, ...] = ("init", "increment", "stay", "decrement", "graduate", "override")
 #: Why a stored trial was not counted.
 VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted")
+
+#: The one table of outcome words, for the API and the rig client alike: a word (ASCII, any case; spaces, hyphens
+#: and underscores alike) -> the outcome stored. Booleans (and 1 / 0) are a trial's correctness. "miss" is not
+#: here on purpose: in a go/no-go task it is no response to a go cue (an omission to some labs, a failure to others).
+OUTCOME_ALIASES: dict[str, str] = {
+    **{o: o for o in OUTCOMES},
+    **dict.fromkeys(("correct", "hit", "rewarded", "reward", "pass", "true", "1"), "success"),
+    **dict.fromkeys(("incorrect", "error", "wrong", "fail", "punished", "false_alarm", "false", "0"), "failure"),
+    **dict.fromkeys(("omit", "omitted", "no_response", "noresponse", "timeout"), "omission"),
+    **dict.fromkeys(("aborted", "bailed", "premature", "early"), "abort"),
+}
+_SEPARATORS = re.compile(r"[ _-]+")
+
+
+def outcome_word(value: Any) -> str | None:
+    """The outcome ``value`` names (``OUTCOME_ALIASES``; ``True`` / ``1``: success, ``False`` / ``0``: failure), or
+    None when it names none."""
+    if isinstance(value, bool):
+        return "success" if value else "failure"
+    if isinstance(value, (int, float)):
+        return "success" if value == 1 else "failure" if value == 0 else None
+    if not isinstance(value, str) or not value.isascii():
+        return None
+    return OUTCOME_ALIASES.get(_SEPARATORS.sub("_", value.lower()))
+
+
+def accepted_outcomes() -> str:
+    """The words ``outcome_word`` takes, for a refusal to list."""
+    words = ", ".join(w for w in OUTCOME_ALIASES if w not in OUTCOMES and not w.isdigit() and w not in ("true",
+                                                                                                        "false"))
+    return (f"{', '.join(OUTCOMES)}; or (any case) {words}; or true / false, 1 / 0 "
+            "(correct or not)")
+
+
+#: Why a trial in an answer did or did not count, by verdict: a template over the trial's ``level`` (delivered),
+#: ``assigned`` (the assignment it met) and ``outcome``. A verdict the engine adds is one line here. None (the key)
+#: is a trial that awaits the teacher; "duplicate" a trial id already stored.
+REASONS: dict[str | None, str | None] = {
+    "counted": None,
+    "off_level": ("delivered level {level}, assigned level {assigned}: recorded, not counted; run level {assigned}, "
+                  "or post an override to move the student to level {level}"),
+    "not_counted": ("{outcome}: recorded, not counted (the student's config has count_{outcome} false; a student "
+                    "created with count_{outcome} true counts it as a failure)"),
+    "duplicate": "trial_id already stored: acknowledged, not applied again",
+    None: ("awaiting the teacher (decision_pending): GET .../assignment?wait=S waits for the decision, then "
+           "GET .../trials?after=<seq - 1> gives each trial's verdict"),
+}
+
+
+def verdict_reason(verdict: str | None, level: int | None, assigned: int | None, outcome: str) -> str | None:
+    """Why a trial with this verdict did not count, in words (None: it counted)."""
+    template = REASONS.get(verdict, "{verdict}")
+    return None if template is None else template.format(level=level, assigned=assigned, outcome=outcome,
+                                                         verdict=verdict)
 
 
 @dataclass(frozen=True)
@@ -105,6 +160,8 @@ __all__ = [
     "BLOCK_END",
     "DECISION_ACTIONS",
     "OUTCOMES",
+    "OUTCOME_ALIASES",
+    "REASONS",
     "VERDICTS",
     "DecisionRecord",
     "Observed",
@@ -112,4 +169,7 @@ __all__ = [
     "Override",
     "TrialObservation",
     "Verdict",
+    "accepted_outcomes",
+    "outcome_word",
+    "verdict_reason",
 ]

@@ -26,7 +26,7 @@ from ...store import TrialRecord
 from ..deps import CallerDep, Limit, StudentId, caller_of, check_student_id, reject_unknown_query
 from ..responses import json_response
 from ..schemas.common import ID_DESCRIPTION, ID_PATTERN, json_limits, json_path_at
-from ..schemas.trials import TrialBatch, TrialList, TrialPublic, TrialsPostedPublic
+from ..schemas.trials import TrialBatch, TrialCreate, TrialList, TrialPublic, TrialsPostedPublic
 from .exports import Format, export_content, stream
 
 PATH = "/v1/students/{student_id}/trials"
@@ -46,10 +46,41 @@ async def post_trials(request: Request) -> Response:
     try:
         batch = TrialBatch.model_validate_json(body)
     except ValidationError as exc:
-        raise RequestValidationError([_located(e, body) for e in exc.errors()]) from None
+        errors = exc.errors()
+        raise RequestValidationError(_misshapen(errors) or [_located(e, body) for e in errors]) from None
     posted = await caller.service.post_trials(caller.tenant_id, student_id, [t.record() for t in batch.trials],
                                               batch.block_end)
     return json_response(TrialsPostedPublic.of(posted))
+
+
+_TRIAL_FIELDS = frozenset(TrialCreate.model_fields)
+_EXPECTED = 'expected {"trials": [ ... ]}'
+_TRIAL_ID = ("trial_id is the trial's own id, fixed before the first attempt (session:trial number, a UUID): a "
+             "retry that resends it is acknowledged, never counted twice")
+
+
+def _misshapen(errors: list[Any]) -> list[dict[str, Any]] | None:
+    """The body's shape said as such (only on the refusal path): a bare list, or one trial, where the batch
+    object is expected, is one error, not one per field the batch lacks or the trial has."""
+    top = next((e for e in errors if tuple(e.get("loc", ())) in ((), ("trials",))
+                and e.get("type") in ("model_type", "missing", "list_type")), None)
+    if top is None:
+        return None
+    value = top.get("input")
+    if top["type"] == "list_type":
+        if not isinstance(value, dict):
+            return None
+        return [{"loc": ("body", "trials"), "type": "trials_expected",
+                 "msg": f"one object where a list is expected; {_EXPECTED}: send \"trials\": [<the trial>]"}]
+    if isinstance(value, list):
+        msg = f"a bare list; {_EXPECTED}: put the list under \"trials\""
+    elif isinstance(value, dict) and value.keys() & _TRIAL_FIELDS:
+        msg = f"one trial; {_EXPECTED}: send {{\"trials\": [<the trial>]}}"
+    elif top["type"] == "model_type":
+        msg = f"a JSON {type(value).__name__}; {_EXPECTED}"
+    else:
+        return None  # an object without trials: the usual "trials: Field required" says it
+    return [{"loc": ("body",), "type": "trials_expected", "msg": msg}]
 
 
 _PARSER_DEPTH = re.compile(r"recursion limit exceeded at line (\d+) column (\d+)")
@@ -61,7 +92,10 @@ def _located(error: Any, body: bytes) -> dict[str, Any]:
     (``trials.3.params``) and the limit, not as "invalid JSON" at a column."""
     found = _PARSER_DEPTH.search(str(error.get("msg", ""))) if error.get("type") == "json_invalid" else None
     if found is None:
-        return {**error, "loc": ("body", *error.get("loc", ()))}
+        loc = error.get("loc", ())
+        if error.get("type") == "missing" and loc[-1:] == ("trial_id",):
+            error = {**error, "msg": f"Field required: {_TRIAL_ID}"}
+        return {**error, "loc": ("body", *loc)}
     line, column = int(found[1]), int(found[2])
     offset = sum(len(text) + 1 for text in body.split(b"\n")[:line - 1]) + column - 1
     path = json_path_at(body, offset)

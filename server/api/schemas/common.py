@@ -21,8 +21,12 @@ from pydantic import (
     ConfigDict,
     Field,
     SerializerFunctionWrapHandler,
+    Strict,
     StringConstraints,
+    ValidationError,
+    ValidatorFunctionWrapHandler,
     WrapSerializer,
+    WrapValidator,
 )
 from pydantic_core import PydanticCustomError, PydanticSerializationError, to_json
 
@@ -37,10 +41,32 @@ def _printable(value: str) -> str:
     return value
 
 
+#: What a refused time is told to send instead.
+TIME_FORMATS = ("ISO 8601 with a zone: 2026-12-16T14:03:12Z (UTC) or 2026-12-16T14:03:12.250+01:00; MATLAB: "
+                "string(datetime('now', 'TimeZone', 'local'), 'yyyy-MM-dd''T''HH:mm:ss.SSSXXX')")
+
+
+def _parsed_time(value: Any, handler: ValidatorFunctionWrapHandler) -> datetime:
+    """A time as pydantic reads it; a text it cannot read is told the formats it can (MATLAB ``datestr``'s
+    ``16-Dec-2026 14:03:12`` included), not pydantic's bare "input is too short"."""
+    try:
+        if not isinstance(value, (str, datetime)):  # the inner validator is lax (a wrap hands it Python values)
+            raise PydanticCustomError("datetime_type", "not text")
+        return handler(value)
+    except (ValidationError, PydanticCustomError) as exc:
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise PydanticCustomError("datetime_format", "{value} is not a time teachd reads; send {formats}",
+                                  {"value": shown, "formats": TIME_FORMATS}) from exc
+
+
 def _utc(value: datetime) -> datetime:
-    """Aware UTC; a time without a zone is taken as UTC."""
+    """Aware UTC. A time without a zone is refused: a rig's clock (MATLAB's ``datestr``, Python's naive
+    ``datetime.now()``) is its lab's local time more often than UTC, and a guess would shift every trial by
+    hours without a word."""
     if value.tzinfo is None:
-        value = value.replace(tzinfo=UTC)
+        raise PydanticCustomError("datetime_no_zone", "{value} has no time zone: add one (Z for UTC, or the "
+                                  "offset, such as +01:00): {example}",
+                                  {"value": value.isoformat(), "example": value.isoformat() + "Z"})
     try:
         return value.astimezone(UTC)
     except OverflowError:
@@ -166,7 +192,8 @@ ClientId = Annotated[str, StringConstraints(pattern=ID_PATTERN), Field(descripti
 TEXT_PATTERN = "^[^\\x00-\\x08\\x0b\\x0c\\x0e-\\x1f\\x7f\\ud800-\\udfff]*$"
 Text = Annotated[str, AfterValidator(_printable), AfterValidator(strict_json),
                  Field(json_schema_extra={"pattern": TEXT_PATTERN})]
-UtcDatetime = Annotated[datetime, AfterValidator(_utc)]
+#: A time with its zone, as UTC (``_utc``: one without a zone is refused).
+UtcDatetime = Annotated[datetime, Strict(False), WrapValidator(_parsed_time), AfterValidator(_utc)]
 #: Free-form JSON in a request: strict JSON within ``JsonLimits``.
 JsonObject = Annotated[dict[str, Any], AfterValidator(check_json)]
 #: Free-form JSON in an answer, as stored (or ``unshown``).

@@ -2,21 +2,48 @@
 
 from __future__ import annotations
 
+import re
 from datetime import datetime
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
+from pydantic_core import PydanticCustomError
 
 from ...service import TrialsPosted
 from ...store import NewTrial, TrialRecord
 from ...teaching.curriculum import WHOLE
-from ...teaching.engine import OUTCOMES, VERDICTS
+from ...teaching.records import OUTCOME_ALIASES, OUTCOMES, VERDICTS, accepted_outcomes, outcome_word, verdict_reason
 from .assignment import AssignmentPublic, DecisionPublic
 from .common import LEVEL_OR_DIFFICULTY, MAX_GRID_LEVEL, ClientId, JsonObject, Shown, Text, UtcDatetime
 
 MAX_BATCH = 1000
 Outcome = Literal[OUTCOMES]  # type: ignore[valid-type]
 Verdict = Literal[VERDICTS]  # type: ignore[valid-type]
+#: A verdict in the answer to a post: the engine's, or "duplicate" (the trial id was stored already).
+PostedVerdict = Literal[(*VERDICTS, "duplicate")]  # type: ignore[valid-type]
+
+
+def _outcome(value: Any) -> str:
+    word = outcome_word(value)
+    if word is None:
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise PydanticCustomError("outcome", "{value} is not an outcome; use {accepted}",
+                                  {"value": shown, "accepted": accepted_outcomes()})
+    return word
+
+
+def _word_pattern(word: str) -> str:
+    """``word`` as ``outcome_word`` reads it, in JSON Schema: any case, separators alike."""
+    return "".join("[ _-]+" if c == "_" else f"[{c}{c.upper()}]" if c.isalpha() else re.escape(c) for c in word)
+
+
+#: What ``_outcome`` takes, in JSON Schema (schemathesis checks the server takes exactly this).
+OUTCOME_SCHEMA: dict[str, Any] = {
+    "anyOf": [{"type": "string", "pattern": "^(?:" + "|".join(_word_pattern(w) for w in OUTCOME_ALIASES) + ")$"},
+              {"type": "boolean"}, {"enum": [0, 1]}],
+    "description": f"stored as one of {', '.join(OUTCOMES)}. Accepted: {accepted_outcomes()}. The student's "
+                   "config says whether omission and abort count as failures"}
+OutcomeIn = Annotated[Outcome, BeforeValidator(_outcome), WithJsonSchema(OUTCOME_SCHEMA)]
 
 
 class TrialCreate(BaseModel):
@@ -34,10 +61,10 @@ class TrialCreate(BaseModel):
         None, allow_inf_nan=False, description="continuous curricula: the difficulty actually delivered; it counts "
         "at the nearest grid level round((difficulty - low) / resolution), which must lie within the curriculum's "
         "(low, high]; with level, both must name the same grid level. Discrete curricula: send level instead")
-    outcome: Outcome = Field(..., description="success, failure, omission (no response) or abort; the student's "
-                             "config says whether omission and abort count as failures")
-    started_at: UtcDatetime | None = Field(None, description="ISO 8601; without a zone, UTC")
-    ended_at: UtcDatetime | None = None
+    outcome: OutcomeIn
+    started_at: UtcDatetime | None = Field(None, description="ISO 8601 with a zone (2026-12-16T14:03:12Z, "
+                                           "...+01:00); a time without one is refused")
+    ended_at: UtcDatetime | None = Field(None, description="as started_at; not before it")
     response_time_s: float | None = Field(None, ge=0.0, le=1e7, allow_inf_nan=False)
     rig_id: Text | None = Field(None, min_length=1, max_length=128)
     params: JsonObject | None = Field(None, description="free JSON object (stimulus, reward, ...), stored verbatim")
@@ -47,6 +74,10 @@ class TrialCreate(BaseModel):
         if self.level is None and self.difficulty is None:
             raise ValueError("give level or difficulty: the level (discrete curricula) or the difficulty "
                              "(continuous ones) the trial ran at")
+        if self.started_at is not None and self.ended_at is not None and self.ended_at < self.started_at:
+            raise PydanticCustomError("ended_before_started", "ended_at {ended} is before started_at {started}: "
+                                      "send the trial's start, then its end",
+                                      {"ended": self.ended_at.isoformat(), "started": self.started_at.isoformat()})
         return self
 
     def record(self) -> NewTrial:
@@ -66,11 +97,27 @@ class TrialBatch(BaseModel):
                             "repeats only decides nothing")
 
 
+class TrialAnswer(BaseModel):
+    """What became of one trial of the batch, in the batch's order."""
+
+    trial_id: str
+    seq: int | None = Field(..., description="its position in the transcript (null for a duplicate)")
+    verdict: PostedVerdict | None = Field(..., description="counted; off_level (run at a level other than the "
+                                          "assignment: recorded, not counted); not_counted (an omission or abort "
+                                          "the config does not count); duplicate (the id was stored already: "
+                                          "acknowledged, not applied); null while the trial awaits the teacher "
+                                          "(decision_pending)")
+    level: int = Field(..., description="the grid level it ran at")
+    assigned_level: int | None = Field(..., description="the assignment it met (null: a duplicate, or pending)")
+    reason: str | None = Field(..., description="why it did not count, in words (null when it counted)")
+
+
 class TrialsPostedPublic(BaseModel):
     accepted: int = Field(..., description="trials new to the transcript")
     duplicates: int = Field(..., description="trials whose id was already stored (acknowledged, not applied)")
     counted: int = Field(..., description="accepted trials that counted toward a block")
     decisions: list[DecisionPublic] = Field(..., description="decisions these trials led to, in order")
+    trials: list[TrialAnswer] = Field(..., description="each trial's verdict, in the batch's order")
     assignment: AssignmentPublic
     decision_pending: bool = Field(False, description="the trials are stored, but the teacher had not judged them "
                                    "within the server's wait budget: counted and decisions say nothing yet and "
@@ -80,6 +127,11 @@ class TrialsPostedPublic(BaseModel):
     def of(cls, r: TrialsPosted) -> TrialsPostedPublic:
         return cls.model_construct(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
                                    decisions=[DecisionPublic.of(d) for d in r.decisions],
+                                   trials=[TrialAnswer.model_construct(
+                                       trial_id=t.trial_id, seq=t.seq, verdict=t.verdict, level=t.level,
+                                       assigned_level=t.assigned_level,
+                                       reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome))
+                                       for t in r.trials],
                                    assignment=AssignmentPublic.of(r.assignment, r.decision_pending),
                                    decision_pending=r.decision_pending)
 
@@ -95,6 +147,7 @@ class TrialPublic(BaseModel):
                                     "null while the trial awaits the teacher")
     assigned_level: int | None = Field(..., description="the assignment in force when the trial was applied "
                                        "(null while it awaits the teacher)")
+    reason: str | None = Field(None, description="why it did not count, in words (null when it counted)")
     started_at: datetime | None
     ended_at: datetime | None
     response_time_s: float | None
@@ -105,7 +158,8 @@ class TrialPublic(BaseModel):
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
         return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, difficulty=t.difficulty, outcome=t.outcome,
-                   verdict=t.verdict, assigned_level=t.assigned_level, started_at=t.started_at, ended_at=t.ended_at,
+                   verdict=t.verdict, assigned_level=t.assigned_level,
+                   reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome), started_at=t.started_at, ended_at=t.ended_at,
                    response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at)
 
 
