@@ -12,8 +12,8 @@ attempt, overrides an ``override_id``, and PUT / archive are idempotent.
 """
 
 from .client import AsyncTeachdClient, TeachdClient
-from .errors import ApiError, Conflict, NotFound, TeachdError, Unavailable
-from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
+from .errors import ApiError, Conflict, NotFound, RefusedInARow, TeachdError, Unavailable
+from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted, TrialVerdict
 from .retry import NO_RETRY, RetryPolicy
 
 __all__ = [
@@ -25,12 +25,14 @@ __all__ = [
            "Decision",
            "NotFound",
            "Page",
+           "RefusedInARow",
            "RetryPolicy",
            "Student",
            "TeachdClient",
            "TeachdError",
            "Trial",
            "TrialRecord",
+           "TrialVerdict",
            "TrialsPosted",
            "Unavailable",
 ]

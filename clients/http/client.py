@@ -5,11 +5,21 @@ differ only in how they send and sleep. Retries (connection errors, timeouts,
 429 and 5xx) resend the *same* request: trial ids and override ids are fixed
 before the first attempt, so a retry of a request that did reach the daemon is
 acknowledged as a duplicate, never applied twice.
+
+What became of each trial: ``TrialsPosted.trials`` (a verdict and, for a trial
+not counted, the reason in words; filled in once a pending decision came).
+Each off-level trial is logged as a warning (``logging``, logger
+``clients.http``: a rig or a trainer runs for days, and its log is where an
+operator looks; Python's ``warnings`` would show each message once). After
+``max_refusals`` trials in a row that taught the teacher nothing (off_level or
+not_counted verdicts, or refused with 409 trial-id-reused) the post raises
+``RefusedInARow``, whose message names the last one's reason; ``None`` never.
 """
 
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 import uuid
 from collections.abc import AsyncIterator, Callable, Iterable, Iterator
@@ -18,14 +28,22 @@ from typing import Any, Self
 
 import httpx
 
-from .errors import ApiError, Conflict, NotFound, Unavailable
-from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
+from .errors import ApiError, Conflict, NotFound, RefusedInARow, Unavailable
+from .models import REFUSED_VERDICTS, Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
 from .retry import DEFAULT_RETRY, RetryPolicy, retryable_error, retryable_status
 
 #: How long ``post_trials`` waits, by default, for a decision the server had not made when it answered.
 DEFAULT_WAIT_PENDING_S = 30.0
+#: Trials in a row that teach the teacher nothing before a post raises ``RefusedInARow``.
+DEFAULT_MAX_REFUSALS = 20
+
+log = logging.getLogger("clients.http")
 
 TrialLike = Trial | dict[str, Any]
+#: What a run posting under reused trial ids is told to do.
+REUSED_FIX = ("These trial ids are stored for this student with other bodies: this run is posting into another "
+              "run's transcript (a script re-run under the same student id and run id?). Use a new student id, "
+              "or new trial ids (a new run id)")
 
 
 @dataclass(frozen=True)
@@ -177,16 +195,65 @@ def _made(posted: TrialsPosted, decisions: list[Decision]) -> TrialsPosted:
     return replace(posted, decisions=decisions)
 
 
+def _awaited(posted: TrialsPosted) -> tuple[int, int] | None:
+    """(after, limit): the page of the transcript holding the trials of ``posted`` that awaited the teacher."""
+    seqs = [t.seq for t in posted.trials if t.verdict is None and t.seq is not None]
+    return (min(seqs) - 1, max(seqs) - min(seqs) + 1) if seqs else None
+
+
+def _judged_now(posted: TrialsPosted, stored: list[TrialRecord]) -> TrialsPosted:
+    """A pending post's answer with its trials' verdicts, read from the transcript once the decision came."""
+    by_seq = {r.seq: r for r in stored}
+    trials = [replace(t, verdict=r.verdict, assigned_level=r.assigned_level, reason=r.reason)
+              if t.verdict is None and (r := by_seq.get(t.seq)) is not None else t for t in posted.trials]
+    return replace(posted, trials=trials, counted=sum(t.verdict == "counted" for t in trials))
+
+
 class _Base:
     def _wait_slice(self, left: float) -> float:
         """How long one long poll may wait: within what is left, and within the request timeout."""
         return max(0.1, min(left, self._timeout - 1.0, 60.0))
 
-    def __init__(self, url: str, key: str | None, timeout_s: float, retry: RetryPolicy):
+    def __init__(self, url: str, key: str | None, timeout_s: float, retry: RetryPolicy,
+                 max_refusals: int | None = DEFAULT_MAX_REFUSALS):
         self.url = url.rstrip("/")
         self.retry = retry
+        self.max_refusals = max_refusals
         self._headers = {"Authorization": f"Bearer {key}"} if key else {}
         self._timeout = timeout_s
+        self._refused: dict[str, int] = {}  # per student: trials in a row that taught the teacher nothing
+
+    def _tally(self, student_id: str, refused: int, counted: bool, last: str, posted: TrialsPosted | None
+               ) -> None:
+        run = 0 if counted else self._refused.get(student_id, 0)
+        run += refused
+        self._refused[student_id] = run
+        if refused and self.max_refusals is not None and run >= self.max_refusals:
+            self._refused[student_id] = 0
+            raise RefusedInARow(student_id, run, last, posted)
+
+    def _judge(self, student_id: str, posted: TrialsPosted) -> TrialsPosted:
+        """Log each trial not counted (off-level ones as warnings) and keep the count of refusals in a row."""
+        for t in posted.trials:
+            if t.verdict in REFUSED_VERDICTS:
+                (log.warning if t.verdict == "off_level" else log.info)(
+                    "%s: trial %s not counted: %s", student_id, t.trial_id, t.reason,
+                    extra={"student_id": student_id, "trial_id": t.trial_id, "verdict": t.verdict})
+                self._tally(student_id, 1, False, f"trial {t.trial_id}: {t.reason}", posted)
+            elif t.verdict not in (None, "duplicate"):
+                self._tally(student_id, 0, True, "", posted)
+        return posted
+
+    def _reused(self, student_id: str, call: _Call, exc: Conflict) -> Exception:
+        """A 409 to a post: counted as refusals when it is trial-id-reused (``RefusedInARow`` at the limit)."""
+        if exc.code != "trial-id-reused":
+            return exc
+        try:
+            self._tally(student_id, len(call.json["trials"]), False, f"409 {exc.detail}. " + REUSED_FIX, None)
+        except RefusedInARow as many:
+            many.__cause__ = exc
+            return many
+        return exc
 
     def _finish(self, call: _Call, r: httpx.Response) -> Any:
         if r.status_code in call.accept:
@@ -208,8 +275,9 @@ class TeachdClient(_Base):
     """Blocking client. Use as a context manager, or call ``close()``."""
 
     def __init__(self, url: str, key: str | None = None, *, timeout_s: float = 10.0,
-                 retry: RetryPolicy = DEFAULT_RETRY, http: httpx.Client | None = None):
-        super().__init__(url, key, timeout_s, retry)
+                 retry: RetryPolicy = DEFAULT_RETRY, http: httpx.Client | None = None,
+                 max_refusals: int | None = DEFAULT_MAX_REFUSALS):
+        super().__init__(url, key, timeout_s, retry, max_refusals)
         self.http = http or httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout_s)
 
     def __enter__(self) -> Self:
@@ -270,14 +338,20 @@ class TeachdClient(_Base):
         ``block_end``: they end a block, so the teacher decides now on what is pending.
         ``wait_pending_s``: when the server answers before its decision (``decision_pending``), wait up to
         this long for the new assignment (0: return at once)."""
-        first = self._run(_Requests.post_trials(student_id, trials, block_end))
+        call = _Requests.post_trials(student_id, trials, block_end)
+        try:
+            first = self._run(call)
+        except Conflict as exc:
+            raise self._reused(student_id, call, exc) from None
         posted, deadline = first, time.monotonic() + wait_pending_s
         while posted.decision_pending and (left := deadline - time.monotonic()) > 0:
             posted = _with(posted, self.get_assignment(student_id, wait_s=self._wait_slice(left)))
         if first.decision_pending and not posted.decision_pending:
             since = self.list_decisions(student_id, after=first.assignment.seq, limit=1000).items
             posted = _made(posted, [d for d in since if d.action != "override"])
-        return posted
+            if (page := _awaited(posted)) is not None:
+                posted = _judged_now(posted, self.list_trials(student_id, *page).items)
+        return self._judge(student_id, posted)
 
     def post_trial(self, student_id: str, level: int | None, outcome: str, **fields: Any) -> TrialsPosted:
         """One trial; a continuous curriculum's may give ``level=None, difficulty=...``."""
@@ -338,8 +412,8 @@ class AsyncTeachdClient(_Base):
 
     def __init__(self, url: str, key: str | None = None, *, timeout_s: float = 10.0,
                  retry: RetryPolicy = DEFAULT_RETRY, http: httpx.AsyncClient | None = None,
-                 max_connections: int = 100):
-        super().__init__(url, key, timeout_s, retry)
+                 max_connections: int = 100, max_refusals: int | None = DEFAULT_MAX_REFUSALS):
+        super().__init__(url, key, timeout_s, retry, max_refusals)
         self.http = http or httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout_s,
                                               limits=httpx.Limits(max_connections=max_connections))
 
@@ -396,14 +470,20 @@ class AsyncTeachdClient(_Base):
     async def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False,
                           wait_pending_s: float = DEFAULT_WAIT_PENDING_S) -> TrialsPosted:
         """``TeachdClient.post_trials``, awaited."""
-        first = await self._run(_Requests.post_trials(student_id, trials, block_end))
+        call = _Requests.post_trials(student_id, trials, block_end)
+        try:
+            first = await self._run(call)
+        except Conflict as exc:
+            raise self._reused(student_id, call, exc) from None
         posted, deadline = first, time.monotonic() + wait_pending_s
         while posted.decision_pending and (left := deadline - time.monotonic()) > 0:
             posted = _with(posted, await self.get_assignment(student_id, wait_s=self._wait_slice(left)))
         if first.decision_pending and not posted.decision_pending:
             since = (await self.list_decisions(student_id, after=first.assignment.seq, limit=1000)).items
             posted = _made(posted, [d for d in since if d.action != "override"])
-        return posted
+            if (page := _awaited(posted)) is not None:
+                posted = _judged_now(posted, (await self.list_trials(student_id, *page)).items)
+        return self._judge(student_id, posted)
 
     async def post_trial(self, student_id: str, level: int | None, outcome: str,
                          **fields: Any) -> TrialsPosted:

@@ -32,3 +32,14 @@ class Conflict(ApiError):
 class Unavailable(TeachdError):
     """No answer after every retry (connection refused, timeouts, 5xx). Safe to retry later: trial ids
     make the retry idempotent."""
+
+
+class RefusedInARow(TeachdError):
+    """``count`` trials in a row for ``student_id`` that the teacher did not learn from: recorded but not
+    counted (off_level, not_counted: ``posted`` is the answer that made the count, its trials stored), or
+    refused as trial-id-reused (409: ``posted`` is None, nothing stored). Something is off (a rig running
+    another level than assigned, a script posting into another run's transcript): the message says what."""
+
+    def __init__(self, student_id: str, count: int, last: str, posted: Any = None):
+        super().__init__(f"{count} trials in a row for {student_id} taught the teacher nothing; the last: {last}")
+        self.student_id, self.count, self.last, self.posted = student_id, count, last, posted

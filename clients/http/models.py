@@ -9,6 +9,8 @@ from datetime import datetime
 from typing import Any, Generic, Literal, TypeVar
 
 Outcome = Literal["success", "failure", "omission", "abort"]
+#: Verdicts of trials stored but not counted: the teacher learnt nothing from them.
+REFUSED_VERDICTS = ("off_level", "not_counted")
 T = TypeVar("T")
 
 
@@ -107,6 +109,7 @@ class TrialRecord:
     verdict: str | None  # None while the trial awaits the teacher
     assigned_level: int | None
     received_at: datetime | None = None
+    reason: str | None = None  # why it did not count (None: it counted, or awaits the teacher)
     started_at: datetime | None = None
     ended_at: datetime | None = None
     response_time_s: float | None = None
@@ -120,6 +123,23 @@ class TrialRecord:
         for name in ("received_at", "started_at", "ended_at"):
             values[name] = _time(doc.get(name))
         return cls(**values)
+
+
+@dataclass(frozen=True)
+class TrialVerdict:
+    """What became of one posted trial: ``verdict`` counted, off_level, not_counted, duplicate (the id was
+    stored already), or None while it awaits the teacher; ``reason`` says why it did not count."""
+
+    trial_id: str
+    seq: int | None
+    verdict: str | None
+    level: int | None = None
+    assigned_level: int | None = None
+    reason: str | None = None
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> TrialVerdict:
+        return cls(**_take(cls, doc))
 
 
 @dataclass(frozen=True)
@@ -161,13 +181,20 @@ class TrialsPosted:
     #: and ``decisions`` say nothing yet. The clients then wait for the assignment (``wait_pending_s``) and
     #: put it here, with the decisions made since in ``decisions``; still True if it did not come in time.
     decision_pending: bool = False
+    #: Each trial's verdict, in the order sent (the clients fill in those of a pending decision once it came).
+    trials: list[TrialVerdict] = field(default_factory=list)
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> TrialsPosted:
         return cls(accepted=doc["accepted"], duplicates=doc["duplicates"], counted=doc.get("counted", 0),
                    decisions=[Decision.from_json(d) for d in doc.get("decisions", [])],
                    assignment=Assignment.from_json(doc["assignment"]),
-                   decision_pending=bool(doc.get("decision_pending", False)))
+                   decision_pending=bool(doc.get("decision_pending", False)),
+                   trials=[TrialVerdict.from_json(t) for t in doc.get("trials", [])])
+
+    def not_counted(self) -> list[TrialVerdict]:
+        """The trials recorded but not counted (off_level, not_counted), with their reasons."""
+        return [t for t in self.trials if t.verdict in REFUSED_VERDICTS]
 
 
 @dataclass(frozen=True)

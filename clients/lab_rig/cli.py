@@ -158,8 +158,9 @@ def main(args: argparse.Namespace) -> int:
         return 2
     finally:
         counts = spool.counts()
-        log.info("stopping: %d delivered, %d spooled, %d refused", counts["delivered"], counts["pending"],
-                 counts["rejected"])
+        log.info("stopping: %d delivered, %d spooled, %d refused; this run: %d off-level and %d more not "
+                 "counted (stored, not counted)", counts["delivered"], counts["pending"], counts["rejected"],
+                 rig.not_counted["off_level"], rig.not_counted.total() - rig.not_counted["off_level"])
         rig.close()
 
 

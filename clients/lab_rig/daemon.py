@@ -8,6 +8,9 @@ client sees only:
   tried again later.
 * ``Refused(status, detail)``: the daemon answered no (4xx). Retrying the
   same request will not help; the caller decides what to set aside.
+* ``TooManyRefusals``: the client's count of trials in a row the teacher did
+  not learn from reached its limit (``clients.http.RefusedInARow``); the
+  answer that made it, when the trials were stored, is ``posted``.
 
 The client is built with a short timeout and two attempts: a rig must get its
 answer (or the last known level) quickly, and the spool, not the HTTP client,
@@ -20,7 +23,7 @@ import dataclasses
 import logging
 from typing import Any
 
-from clients.http import ApiError, RetryPolicy, TeachdClient
+from clients.http import ApiError, RefusedInARow, RetryPolicy, TeachdClient, TrialsPosted
 from clients.http import Unavailable as HttpUnavailable
 
 log = logging.getLogger(__name__)
@@ -38,6 +41,14 @@ class Refused(RuntimeError):
     def __init__(self, status: int, detail: str, code: str | None = None):
         super().__init__(f"{status}: {detail}")
         self.status, self.detail, self.code = status, detail, code
+
+
+class TooManyRefusals(RuntimeError):
+    """Many trials in a row not counted, or refused as trial-id-reused: ``posted`` (None: nothing stored)."""
+
+    def __init__(self, message: str, posted: dict[str, Any] | None):
+        super().__init__(message)
+        self.posted = posted
 
 
 def make_client(url: str, key: str | None, timeout_s: float = 5.0) -> TeachdClient:
@@ -74,9 +85,17 @@ class Link:
         return {"assignment": _plain(student.assignment), "trial_count": student.trial_count}
 
     def post_trials(self, student_id: str, trials: list[dict[str, Any]]) -> dict[str, Any]:
-        posted = self._call(self.client.post_trials, student_id, trials)
-        return {"assignment": _plain(posted.assignment), "accepted": posted.accepted,
-                "duplicates": posted.duplicates}
+        """The answer: assignment, accepted, duplicates, and ``not_counted`` (trial id -> (verdict, reason))."""
+        try:
+            posted = self._call(self.client.post_trials, student_id, trials)
+        except RefusedInARow as exc:
+            raise TooManyRefusals(str(exc), None if exc.posted is None else _answer(exc.posted)) from None
+        return _answer(posted)
 
     def close(self) -> None:
         self.client.close()
+
+
+def _answer(posted: TrialsPosted) -> dict[str, Any]:
+    return {"assignment": _plain(posted.assignment), "accepted": posted.accepted, "duplicates": posted.duplicates,
+            "not_counted": {t.trial_id: (t.verdict, t.reason) for t in posted.not_counted()}}

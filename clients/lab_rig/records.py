@@ -13,7 +13,9 @@ subject        subject_id, subject, subject_name, nickname, animal_id, mouseID, 
 session        session_id, session_uuid, session, eid
 trial index    trial_index, trial_num, trial_number, trial, trial_idx
 outcome        ``outcome`` (success / failure / omission / abort and the usual
-               synonyms), else ``correct`` / ``trial_correct`` (bool), else
+               synonyms: the daemon's own table, ``server.teaching.records.
+               OUTCOME_ALIASES``, so the rig and the API take the same words),
+               else ``correct`` / ``trial_correct`` (bool), else
                IBL ``feedbackType`` / ``trial_feedback_type`` (+1 / -1; -1 with
                ``choice`` 0, a no-go, is an omission)
 level          level, stage, training_phase, step, current_stage_actual
@@ -67,6 +69,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
+from server.teaching.records import accepted_outcomes, outcome_word
+
 #: The daemon's id syntax (server/api/schemas/common.py ID_PATTERN).
 ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$")
 _SESSION_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._@~+=-]{0,99}$")
@@ -90,12 +94,6 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "rig": ("rig_id", "setup_id", "pilot", "system_name", "rig"),
 }
 
-OUTCOME_WORDS: dict[str, str] = {
-    **dict.fromkeys(("success", "correct", "hit", "rewarded", "reward", "pass"), "success"),
-    **dict.fromkeys(("failure", "incorrect", "error", "wrong", "fail", "punished", "false_alarm"), "failure"),
-    **dict.fromkeys(("omission", "omit", "omitted", "no_response", "noresponse", "timeout"), "omission"),
-    **dict.fromkeys(("abort", "aborted", "bailed", "premature", "early"), "abort"),
-}
 _TRUE = {"true", "t", "yes", "y", "1", "1.0"}
 _FALSE = {"false", "f", "no", "n", "0", "0.0"}
 
@@ -288,13 +286,12 @@ def _trial_id(f: _Fields, session: Any, index_name: str | None, index: Any, para
 def _outcome(f: _Fields, params: dict[str, Any]) -> str:
     name, value = f.get("outcome")
     if name is not None:
-        word = re.sub(r"[\s-]+", "_", str(value).strip().lower())
-        if word in OUTCOME_WORDS:
-            if str(value) != OUTCOME_WORDS[word]:
-                params["rig_outcome"] = str(value)  # the rig's own word (premature, no_response, ...)
-            return OUTCOME_WORDS[word]
-        raise RecordError(f"{name} {value!r} is not an outcome: use success, failure, omission or abort (or "
-                          "correct, incorrect, no_response, premature, ...)", "outcome")
+        word = outcome_word(value.strip() if isinstance(value, str) else value)
+        if word is not None:
+            if value != word:
+                params["rig_outcome"] = _jsonable(value)  # the rig's own word (premature, no_response, ...)
+            return word
+        raise RecordError(f"{name} {value!r} is not an outcome: use {accepted_outcomes()}", "outcome")
     name, value = f.get("correct", consume=False)  # kept in params: the rig's own word for it
     if name is not None:
         flag = _bool(value)

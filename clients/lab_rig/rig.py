@@ -36,6 +36,14 @@ is taken by another trial) is moved out of the queue to the spool's
 ones behind it. A refused key (401/403) stops delivery with ``RigError`` and
 keeps everything spooled: fix the key and run again. Anything else (no
 connection, 5xx, 429) leaves the trials spooled for the next try.
+
+What the daemon stored but did not count (a trial run at another level than
+assigned: ``off_level``; an omission the config does not count:
+``not_counted``) is counted in ``Delivery`` and ``Rig.not_counted`` (the
+summary ``teachd rig`` logs when it stops); the HTTP client logs each
+off-level trial with its reason. After ``max_refusals`` such trials in a row
+(``clients.http``: 20 by default), or trial ids refused as reused, delivery
+stops with ``RigError``: the rig is running levels the teacher does not count.
 """
 
 from __future__ import annotations
@@ -43,13 +51,14 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Self
 
 from . import daemon
-from .daemon import Refused, Unavailable
+from .daemon import Refused, TooManyRefusals, Unavailable
 from .records import RecordConflict, RecordOptions, RigTrial, parse_record
 from .sinks import RigAssignment, Sink
 from .spool import Pending, Spool
@@ -99,6 +108,8 @@ class Delivery:
 
     sent: int = 0
     refused: int = 0
+    off_level: int = 0  # stored, not counted: run at a level other than the assignment
+    not_counted: int = 0  # stored, not counted: an outcome the config does not count (omission, abort)
     subjects: list[str] = field(default_factory=list)
     unavailable: str | None = None  # why the daemon could not be reached (trials stay spooled)
     backing_off: bool = False  # not tried: the daemon failed recently
@@ -124,6 +135,8 @@ class Rig:
         self._backoff, self._retry_at, self._last_failure = 0.0, 0.0, None
         self._lock = threading.RLock()
         self._emitted: dict[str, int | None] = {}
+        #: trials the daemon stored but did not count, by verdict (off_level, not_counted), since the start
+        self.not_counted: Counter[str] = Counter()
         #: called with every fresh assignment, after the sinks (tests, GUIs)
         self.listeners: list[Callable[[RigAssignment], None]] = []
 
@@ -209,7 +222,7 @@ class Rig:
         re_registered = False
         while batch := self.spool.pending(subject_id, limit=self.batch_size):
             try:
-                doc = self.link.post_trials(subject_id, [p.body for p in batch])
+                doc = self._post(subject_id, batch, result)
             except Refused as exc:
                 if exc.status == 404 and not re_registered:  # the daemon lost the student (a new database)
                     log.warning("%s is unknown to the daemon: registering it again", subject_id)
@@ -235,7 +248,7 @@ class Rig:
         """
         for item in batch:
             try:
-                doc = self.link.post_trials(subject_id, [item.body])
+                doc = self._post(subject_id, [item], result)
             except Refused as exc:
                 if exc.status in (401, 403, 404):
                     raise
@@ -246,8 +259,24 @@ class Rig:
                 continue
             self._acknowledged(subject_id, [item], doc, result)
 
+    def _post(self, subject_id: str, batch: list[Pending], result: Delivery) -> dict[str, Any]:
+        try:
+            return self.link.post_trials(subject_id, [p.body for p in batch])
+        except TooManyRefusals as exc:
+            if exc.posted is not None:  # stored: not to be sent again
+                self._acknowledged(subject_id, batch, exc.posted, result)
+            raise RigError(f"{exc}. Check that the rig runs the level teachd assigns (the level file or "
+                           "command), or post an override to the level it runs; for reused trial ids, give "
+                           "the session a new session_id") from None
+
     def _acknowledged(self, subject_id: str, batch: list[Pending], doc: dict[str, Any],
                       result: Delivery) -> None:
+        for verdict, _ in doc.get("not_counted", {}).values():
+            self.not_counted[verdict] += 1
+            if verdict == "off_level":
+                result.off_level += 1
+            else:
+                result.not_counted += 1
         assignment = {**doc["assignment"], "after_trial": batch[-1].trial_id}
         self.spool.delivered([p.id for p in batch], subject_id, assignment)
         result.sent += len(batch)

@@ -18,7 +18,7 @@ link imports ``server.teaching`` when it is used.
 
 from __future__ import annotations
 
-from .links import Assignment, HttpLink, InProcessLink, LinkError, TeacherLink
+from .links import Assignment, FatalLinkError, HttpLink, InProcessLink, LinkError, TeacherLink, new_run_id
 from .poster import OutcomePoster
 from .presets import student_spec
 from .wrapper import CurriculumWrapper
@@ -36,5 +36,5 @@ def __getattr__(name):  # the SB3 pieces import torch: only when asked for
     raise AttributeError(name)
 
 
-__all__ = ["Assignment", "CurriculumWrapper", "HttpLink", "InProcessLink", "LinkError", "OutcomePoster",
-           "TeacherCallback", "TeacherLink", "Tracker", "student_spec"]
+__all__ = ["Assignment", "CurriculumWrapper", "FatalLinkError", "HttpLink", "InProcessLink", "LinkError",
+           "OutcomePoster", "TeacherCallback", "TeacherLink", "Tracker", "new_run_id", "student_spec"]

@@ -3,7 +3,9 @@
 At training start it applies the teacher's first level to every env. At each
 ``VecEnv.step`` it takes the finished episodes' outcomes from ``infos`` (the
 ``CurriculumWrapper`` puts them there), hands them to the ``OutcomePoster``
-with stable trial ids ``{run}.{segment}.{env}.{episode}``, and, when the
+with stable trial ids ``{run}.{segment}.{env}.{episode}`` (``run_id``: made
+fresh per callback unless given, time and random, so a re-run script never
+reuses the ids of an earlier run), and, when the
 poster holds a newer assignment, queues its level on all envs (they switch at
 their next reset). Nothing here waits on the network.
 
@@ -20,6 +22,8 @@ decision every 3 x 1024 vector steps: ``block_end_rollouts=3`` at
 ``n_steps=1024``). The mark's id is ``{run}.{segment}.rollout{n}``.
 
 ``stop_on_graduation``: end ``learn`` once the teacher graduates the student.
+A ``FatalLinkError`` the poster met (trial ids reused, many outcomes in a
+row not counted) is raised from the next step: training stops, with the fix.
 ``trajectory`` records ``(num_timesteps, level, seq, decision)`` for every
 assignment applied.
 """
@@ -30,16 +34,17 @@ import logging
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from .links import new_run_id
 from .poster import OutcomePoster
 
 log = logging.getLogger(__name__)
 
 
 class TeacherCallback(BaseCallback):
-    def __init__(self, poster: OutcomePoster, *, run_id: str = "run", segment: int = 0,
+    def __init__(self, poster: OutcomePoster, *, run_id: str | None = None, segment: int = 0,
                  stop_on_graduation: bool = False, block_end_rollouts: int = 0, verbose: int = 0):
         super().__init__(verbose=verbose)
-        self.poster, self.run_id, self.segment = poster, run_id, segment
+        self.poster, self.run_id, self.segment = poster, run_id or new_run_id(), segment
         self.stop_on_graduation = stop_on_graduation
         self.block_end_rollouts = block_end_rollouts
         self.rollouts = 0
@@ -64,6 +69,9 @@ class TeacherCallback(BaseCallback):
         log.debug("assignment seq %d: level %d (%s)", a.seq, a.level, a.decision)
 
     def _on_step(self) -> bool:
+        failed = getattr(self.poster, "failed", None)
+        if failed is not None:
+            raise failed
         for i, info in enumerate(self.locals.get("infos", ())):
             out = info.get("curriculum_outcome")
             if out is None:

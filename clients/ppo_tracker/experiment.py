@@ -36,7 +36,7 @@ import numpy as np
 from sim.tracking.curricula import make_curriculum
 from sim.tracking.ppo import N_ENVS, N_STEPS, world_env_class
 
-from .links import HttpLink, InProcessLink
+from .links import HttpLink, InProcessLink, new_run_id
 from .presets import DECIDE_EVERY, student_spec
 
 log = logging.getLogger(__name__)
@@ -109,6 +109,9 @@ def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
         raise SystemExit(f"{doc_path} exists: pass --resume to continue it, or choose another --out")
     segment = doc["segments"]
     doc["segments"] += 1
+    # Trial ids are {run}.{segment}.{env}.{episode}: a run id of its own (kept on resume) keeps a second run
+    # under the same student id from posting into this one's transcript.
+    run_id = doc.setdefault("run_id", new_run_id())
 
     spec = student_spec(cfg.teacher, cur, n_envs=cfg.n_envs, decide_every=cfg.decide_every, seed=cfg.seed,
                         params=cfg.teacher_params or None)
@@ -121,7 +124,7 @@ def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
             link.restore(json.loads(engine_path.read_text()))
     tracker = Tracker(cfg.world, cur, link, n_envs=cfg.n_envs, seed=cfg.seed + 1000 * segment, vec=cfg.vec,
                       env_kwargs={"obs_size": cfg.obs_size}, ppo_overrides={"n_steps": cfg.n_steps},
-                      run_id=student_id, segment=segment, device=cfg.device,
+                      run_id=run_id, segment=segment, device=cfg.device,
                       model_path=str(model_path) if resume and model_path.exists() else None,
                       block_end_rollouts=cfg.block_end_rollouts)
     t_start = time.perf_counter()

@@ -20,6 +20,8 @@ A link is used from one thread at a time (the poster's).
 from __future__ import annotations
 
 import logging
+import time
+import uuid
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,6 +29,12 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 MAX_BATCH = 1000
+
+
+def new_run_id() -> str:
+    """A run id no other run has: the UTC time to the second and 6 random hex digits (``20261216-140312-3fa2c1``).
+    Trial ids start with it, so a script run again under the same student id posts new trials, not repeats."""
+    return f"{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-{uuid.uuid4().hex[:6]}"
 
 
 @dataclass(frozen=True)
@@ -48,6 +56,11 @@ class Assignment:
 
 class LinkError(RuntimeError):
     """The teacher refused a request (a 4xx): retrying the same request will not help."""
+
+
+class FatalLinkError(LinkError):
+    """Training cannot usefully go on: its outcomes go into another run's transcript (trial ids reused), or
+    the teacher has counted none of many in a row. The message says how to fix it."""
 
 
 class TeacherLink(ABC):
@@ -168,9 +181,24 @@ class HttpLink(TeacherLink):
         return _assignment(student.assignment)
 
     def post(self, trials):
+        from clients.http import Conflict, RefusedInARow
+
         answer = None
         for i in range(0, len(trials), MAX_BATCH):
-            answer = self._call(self.client.post_trials, self.student_id, trials[i:i + MAX_BATCH])
+            try:
+                answer = self._call(self.client.post_trials, self.student_id, trials[i:i + MAX_BATCH])
+            except LinkError as exc:
+                cause = exc.__cause__
+                if isinstance(cause, Conflict) and cause.code == "trial-id-reused":
+                    raise FatalLinkError(
+                        f"student {self.student_id!r} already holds these trial ids with other outcomes "
+                        f"({cause.detail}): this run is posting into another run's transcript. Use a new "
+                        "student id (ExperimentConfig.student_id / HttpLink(student_id=...)) or a new run id "
+                        "(TeacherCallback(run_id=...); left unset, each run makes its own)") from cause
+                raise
+            except RefusedInARow as exc:
+                raise FatalLinkError(f"{exc}. Training is running levels the teacher does not count: check "
+                                     "that the envs apply the assignment (queue_level)") from exc
         return _assignment(answer.assignment) if answer is not None else self.assignment()
 
     def end_block(self, block_end_id):

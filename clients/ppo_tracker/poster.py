@@ -9,7 +9,10 @@ in the order outcomes were submitted.
 
 If the teacher is unreachable the link retries (same trial ids, applied once);
 a batch the teacher refuses (``LinkError``) is logged and counted in
-``stats["refused"]``, and training goes on with the last assignment.
+``stats["refused"]``, and training goes on with the last assignment; but a
+``FatalLinkError`` (trial ids reused: another run's transcript; or many
+outcomes in a row not counted) is kept in ``failed``, nothing more is posted,
+and the callback raises it at its next step, which ends training.
 ``flush`` waits until everything submitted so far has been posted.
 ``mark_block_end(id)`` queues the end of a block (a rollout, say): once the
 outcomes submitted before it are posted, the teacher decides on them at once.
@@ -24,7 +27,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from .links import Assignment, LinkError, TeacherLink
+from .links import Assignment, FatalLinkError, LinkError, TeacherLink
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +49,7 @@ class OutcomePoster:
         self._thread: threading.Thread | None = None
         self.stats = {"posted": 0, "batches": 0, "refused": 0, "errors": 0, "post_s": 0.0, "block_ends": 0}
         self.history: list[Assignment] = []  # every distinct assignment seen, in order
+        self.failed: FatalLinkError | None = None  # set once: training should stop (the callback raises it)
 
     # -- training-loop side -----------------------------------------------------
     def start(self) -> Assignment:
@@ -150,9 +154,16 @@ class OutcomePoster:
     def _post(self, batch: list[dict[str, Any]]) -> None:
         t0 = time.perf_counter()
         try:
+            if self.failed is not None:
+                raise self.failed
             self._set(self.link.post(batch))
             self.stats["posted"] += len(batch)
             self.stats["batches"] += 1
+        except FatalLinkError as exc:
+            self.stats["refused"] += len(batch)
+            if self.failed is None:
+                self.failed = exc
+                log.error("teacher refused %d trials; training must stop: %s", len(batch), exc)
         except LinkError as exc:
             self.stats["refused"] += len(batch)
             log.error("teacher refused %d trials: %s", len(batch), exc)

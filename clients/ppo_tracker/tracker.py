@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 class Tracker:
     def __init__(self, world: str, curriculum, link: TeacherLink, *, n_envs: int = N_ENVS, seed: int = 0,
                  vec: str = "subproc", env_kwargs: dict | None = None,
-                 ppo_overrides: dict[str, Any] | None = None, run_id: str = "run", segment: int = 0,
+                 ppo_overrides: dict[str, Any] | None = None, run_id: str | None = None, segment: int = 0,
                  model_path: str | None = None, device: str = "auto", stop_on_graduation: bool = False,
                  poster_kwargs: dict | None = None, block_end_rollouts: int = 0):
         self.world, self.curriculum = world, curriculum

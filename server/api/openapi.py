@@ -23,7 +23,8 @@ _DESCRIPTIONS = {
     "400": "the body is not parseable", "401": "no key, or an unknown or revoked one",
     "404": "no such student for this key's tenant", "409": "contradicts what is stored",
     "413": "the body is too large",
-    "415": "the body is not sent as JSON: send it with Content-Type: application/json", "422": "invalid input: the problem's errors name each field",
+    "415": "the body is not sent as JSON: send it with Content-Type: application/json",
+    "422": "invalid input: the problem's errors name each field",
     "503": ("database trouble, retry after Retry-After: code database-unavailable (busy, locked or "
             "unreachable: nothing was written) or outcome-unknown (the connection failed during a write, which "
             "may be stored: retry with the same trial ids)"),

@@ -159,7 +159,8 @@ class TrialPublic(BaseModel):
     def of(cls, t: TrialRecord) -> TrialPublic:
         return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, difficulty=t.difficulty, outcome=t.outcome,
                    verdict=t.verdict, assigned_level=t.assigned_level,
-                   reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome), started_at=t.started_at, ended_at=t.ended_at,
+                   reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome),
+                   started_at=t.started_at, ended_at=t.ended_at,
                    response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at)
 
 
