@@ -75,6 +75,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          content:
+            application/problem+json:
+              schema: *id001
         '503':
           description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
             nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
@@ -259,6 +264,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          content:
+            application/problem+json:
+              schema: *id001
         '503':
           description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
             nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
@@ -369,11 +379,15 @@ paths:
       summary: Post Trials
       description: 'Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
 
-        another body is 409, and nothing of the batch is written). Answers with the assignment in force after them;
+        another body is 409, and nothing of the batch is written). Answers with the assignment in force after them
 
-        `decision_pending` when the teacher had not decided within the server''s wait budget (then
+        and, per trial, its verdict and (when it did not count) the reason in words; `decision_pending` when the
 
-        GET .../assignment?wait=S picks the decision up).'
+        teacher had not decided within the server''s wait budget (the verdicts are null then; GET
+
+        .../assignment?wait=S picks the decision up, GET .../trials the verdicts). The body is JSON, sent with
+
+        `Content-Type: application/json` (else 415).'
       operationId: post_trials
       parameters:
       - name: student_id
@@ -422,6 +436,11 @@ paths:
               schema: *id001
         '413':
           description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -570,6 +589,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          content:
+            application/problem+json:
+              schema: *id001
         '503':
           description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
             nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
@@ -642,6 +666,11 @@ paths:
               schema: *id001
         '413':
           description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -1549,6 +1578,12 @@ components:
           - type: 'null'
           title: Assigned Level
           description: the assignment in force when the trial was applied (null while it awaits the teacher)
+        reason:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Reason
+          description: why it did not count, in words (null when it counted)
         started_at:
           anyOf:
           - type: string
@@ -1640,22 +1675,26 @@ components:
             grid level. Discrete curricula: send level instead'
           title: Difficulty
         outcome:
-          description: success, failure, omission (no response) or abort; the student's config says whether omission and abort
-            count as failures
-          enum:
-          - success
-          - failure
-          - omission
-          - abort
+          anyOf:
+          - pattern: ^(?:[sS][uU][cC][cC][eE][sS][sS]|[fF][aA][iI][lL][uU][rR][eE]|[oO][mM][iI][sS][sS][iI][oO][nN]|[aA][bB][oO][rR][tT]|[cC][oO][rR][rR][eE][cC][tT]|[hH][iI][tT]|[rR][eE][wW][aA][rR][dD][eE][dD]|[rR][eE][wW][aA][rR][dD]|[pP][aA][sS][sS]|[tT][rR][uU][eE]|1|[iI][nN][cC][oO][rR][rR][eE][cC][tT]|[eE][rR][rR][oO][rR]|[wW][rR][oO][nN][gG]|[fF][aA][iI][lL]|[pP][uU][nN][iI][sS][hH][eE][dD]|[fF][aA][lL][sS][eE][
+              _-]+[aA][lL][aA][rR][mM]|[fF][aA][lL][sS][eE]|0|[oO][mM][iI][tT]|[oO][mM][iI][tT][tT][eE][dD]|[nN][oO][ _-]+[rR][eE][sS][pP][oO][nN][sS][eE]|[nN][oO][rR][eE][sS][pP][oO][nN][sS][eE]|[tT][iI][mM][eE][oO][uU][tT]|[aA][bB][oO][rR][tT][eE][dD]|[bB][aA][iI][lL][eE][dD]|[pP][rR][eE][mM][aA][tT][uU][rR][eE]|[eE][aA][rR][lL][yY])$
+            type: string
+          - type: boolean
+          - enum:
+            - 0
+            - 1
+          description: 'stored as one of success, failure, omission, abort. Accepted: success, failure, omission, abort; or
+            (any case) correct, hit, rewarded, reward, pass, incorrect, error, wrong, fail, punished, false_alarm, omit, omitted,
+            no_response, noresponse, timeout, aborted, bailed, premature, early; or true / false, 1 / 0 (correct or not).
+            The student''s config says whether omission and abort count as failures'
           title: Outcome
-          type: string
         started_at:
           anyOf:
           - format: date-time
             type: string
           - type: 'null'
           default: null
-          description: ISO 8601; without a zone, UTC
+          description: ISO 8601 with a zone (2026-12-16T14:03:12Z, ...+01:00); a time without one is refused
           title: Started At
         ended_at:
           anyOf:
@@ -1663,6 +1702,7 @@ components:
             type: string
           - type: 'null'
           default: null
+          description: as started_at; not before it
           title: Ended At
         response_time_s:
           anyOf:
@@ -1716,6 +1756,56 @@ components:
       - trials
       title: TrialBatch
       type: object
+    TrialAnswer:
+      description: What became of one trial of the batch, in the batch's order.
+      properties:
+        trial_id:
+          title: Trial Id
+          type: string
+        seq:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          description: its position in the transcript (null for a duplicate)
+          title: Seq
+        verdict:
+          anyOf:
+          - enum:
+            - counted
+            - off_level
+            - not_counted
+            - duplicate
+            type: string
+          - type: 'null'
+          description: 'counted; off_level (run at a level other than the assignment: recorded, not counted); not_counted
+            (an omission or abort the config does not count); duplicate (the id was stored already: acknowledged, not applied);
+            null while the trial awaits the teacher (decision_pending)'
+          title: Verdict
+        level:
+          description: the grid level it ran at
+          title: Level
+          type: integer
+        assigned_level:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          description: 'the assignment it met (null: a duplicate, or pending)'
+          title: Assigned Level
+        reason:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: why it did not count, in words (null when it counted)
+          title: Reason
+      required:
+      - trial_id
+      - seq
+      - verdict
+      - level
+      - assigned_level
+      - reason
+      title: TrialAnswer
+      type: object
     TrialsPostedPublic:
       properties:
         accepted:
@@ -1736,13 +1826,19 @@ components:
             $ref: '#/components/schemas/DecisionPublic'
           title: Decisions
           type: array
+        trials:
+          description: each trial's verdict, in the batch's order
+          items:
+            $ref: '#/components/schemas/TrialAnswer'
+          title: Trials
+          type: array
         assignment:
           $ref: '#/components/schemas/AssignmentPublic'
         decision_pending:
           default: false
-          description: 'the trials are stored, but the teacher had not judged them within the server''s wait budget: counted
-            and decisions say nothing yet and assignment is the one that stood; GET .../assignment?wait=S picks up the new
-            one'
+          description: 'the trials are stored, but the teacher had not judged them within the server''s wait budget: counted,
+            decisions and the trials'' verdicts say nothing yet and assignment is the one that stood; GET .../assignment?wait=S
+            picks up the new one'
           title: Decision Pending
           type: boolean
       required:
@@ -1750,6 +1846,7 @@ components:
       - duplicates
       - counted
       - decisions
+      - trials
       - assignment
       title: TrialsPostedPublic
       type: object

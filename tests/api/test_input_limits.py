@@ -243,7 +243,7 @@ def test_loose_override_and_block_end_types_are_refused(http):
 def test_iso_times_and_whole_numbers_for_floats_are_accepted(http):
     s = sid()
     assert http.put(f"/v1/students/{s}", json=CONTINUOUS).status_code == 201  # high 10, increment 1: ints
-    batch = {"trials": [trial(0, started_at="2024-05-01T10:00:00Z", ended_at="2024-05-01T10:00:02",
+    batch = {"trials": [trial(0, started_at="2024-05-01T10:00:00Z", ended_at="2024-05-01T10:00:02+00:00",
                               response_time_s=2, level=2, difficulty=1)]}  # grid level 2: 1 / 0.5
     r = http.post(f"/v1/students/{s}/trials", json=batch)
     assert r.status_code == 200, r.text

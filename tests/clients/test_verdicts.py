@@ -114,7 +114,7 @@ def test_the_rig_counts_trials_not_counted_and_stops_after_many_in_a_row(server,
         report(3, 1)
         for i in range(4, 7):
             report(i, 3)
-        with pytest.raises(RigError, match="4 trials in a row.*delivered level 3, assigned level 1.*override"):
+        with pytest.raises(RigError, match=r"4 trials in a row.*delivered level 3, assigned level 1.*override"):
             report(7, 3)
         assert rig.not_counted["off_level"] == 5
         assert rig.spool.counts()["pending"] == 0  # the trials are stored: none is sent again

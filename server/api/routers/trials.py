@@ -35,9 +35,11 @@ router = APIRouter(prefix=PATH, tags=["trials"])
 
 async def post_trials(request: Request) -> Response:
     """Append trials in order. A trial id already stored is acknowledged and not applied again (the same id with
-    another body is 409, and nothing of the batch is written). Answers with the assignment in force after them;
-    `decision_pending` when the teacher had not decided within the server's wait budget (then
-    GET .../assignment?wait=S picks the decision up)."""
+    another body is 409, and nothing of the batch is written). Answers with the assignment in force after them
+    and, per trial, its verdict and (when it did not count) the reason in words; `decision_pending` when the
+    teacher had not decided within the server's wait budget (the verdicts are null then; GET
+    .../assignment?wait=S picks the decision up, GET .../trials the verdicts). The body is JSON, sent with
+    `Content-Type: application/json` (else 415)."""
     student_id = check_student_id(request.path_params["student_id"])
     reject_unknown_query(request)
     caller = caller_of(request)

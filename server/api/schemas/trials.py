@@ -120,8 +120,9 @@ class TrialsPostedPublic(BaseModel):
     trials: list[TrialAnswer] = Field(..., description="each trial's verdict, in the batch's order")
     assignment: AssignmentPublic
     decision_pending: bool = Field(False, description="the trials are stored, but the teacher had not judged them "
-                                   "within the server's wait budget: counted and decisions say nothing yet and "
-                                   "assignment is the one that stood; GET .../assignment?wait=S picks up the new one")
+                                   "within the server's wait budget: counted, decisions and the trials' verdicts "
+                                   "say nothing yet and assignment is the one that stood; GET .../assignment?wait=S "
+                                   "picks up the new one")
 
     @classmethod
     def of(cls, r: TrialsPosted) -> TrialsPostedPublic:
