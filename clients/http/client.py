@@ -11,9 +11,12 @@ not counted, the reason in words; filled in once a pending decision came).
 Each off-level trial is logged as a warning (``logging``, logger
 ``clients.http``: a rig or a trainer runs for days, and its log is where an
 operator looks; Python's ``warnings`` would show each message once). After
-``max_refusals`` trials in a row that taught the teacher nothing (off_level or
-not_counted verdicts, or refused with 409 trial-id-reused) the post raises
+``max_refusals`` trials in a row that the client got wrong (off_level
+verdicts, or refused with 409 trial-id-reused) the post raises
 ``RefusedInARow``, whose message names the last one's reason; ``None`` never.
+A counted trial starts the run again; a duplicate, or an omission or abort the
+config does not count (``not_counted``: the student's doing, as a mouse that
+stops responding near a session's end, not the client's), leaves it be.
 """
 
 from __future__ import annotations
@@ -236,10 +239,12 @@ class _Base:
         """Log each trial not counted (off-level ones as warnings) and keep the count of refusals in a row."""
         for t in posted.trials:
             if t.verdict in REFUSED_VERDICTS:
-                (log.warning if t.verdict == "off_level" else log.info)(
+                off = t.verdict == "off_level"
+                (log.warning if off else log.info)(
                     "%s: trial %s not counted: %s", student_id, t.trial_id, t.reason,
                     extra={"student_id": student_id, "trial_id": t.trial_id, "verdict": t.verdict})
-                self._tally(student_id, 1, False, f"trial {t.trial_id}: {t.reason}", posted)
+                if off:  # an omission not counted is the student's doing, not the client's: it leaves the run be
+                    self._tally(student_id, 1, False, f"trial {t.trial_id}: {t.reason}", posted)
             elif t.verdict not in (None, "duplicate"):
                 self._tally(student_id, 0, True, "", posted)
         return posted

@@ -35,10 +35,10 @@ class Unavailable(TeachdError):
 
 
 class RefusedInARow(TeachdError):
-    """``count`` trials in a row for ``student_id`` that the teacher did not learn from: recorded but not
-    counted (off_level, not_counted: ``posted`` is the answer that made the count, its trials stored), or
-    refused as trial-id-reused (409: ``posted`` is None, nothing stored). Something is off (a rig running
-    another level than assigned, a script posting into another run's transcript): the message says what."""
+    """``count`` trials in a row for ``student_id`` that the teacher did not learn from: run off the assigned
+    level (recorded, not counted: ``posted`` is the answer that made the count, its trials stored), or refused
+    as trial-id-reused (409: ``posted`` is None, nothing stored). Something is off (a rig running another level
+    than assigned, a script posting into another run's transcript): the message says what."""
 
     def __init__(self, student_id: str, count: int, last: str, posted: Any = None):
         super().__init__(f"{count} trials in a row for {student_id} taught the teacher nothing; the last: {last}")

@@ -41,9 +41,10 @@ What the daemon stored but did not count (a trial run at another level than
 assigned: ``off_level``; an omission the config does not count:
 ``not_counted``) is counted in ``Delivery`` and ``Rig.not_counted`` (the
 summary ``teachd rig`` logs when it stops); the HTTP client logs each
-off-level trial with its reason. After ``max_refusals`` such trials in a row
-(``clients.http``: 20 by default), or trial ids refused as reused, delivery
-stops with ``RigError``: the rig is running levels the teacher does not count.
+off-level trial with its reason. After ``max_refusals`` off-level trials in a
+row (``clients.http``: 20 by default; omissions not counted leave the run be),
+or trial ids refused as reused, delivery stops with ``RigError``: the rig is
+running levels the teacher does not count.
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ import schemathesis
 
 #: Refusals by rules beyond any JSON Schema keyword (across fields, of the stored student, of free-form JSON's
 #: bounds): the only ones a schema-valid request may meet in request validation.
-BEYOND_THE_SCHEMA = {"value_error", "assertion_error", "json_too_deep", "json_too_large", "json_too_many_members"}
+BEYOND_THE_SCHEMA = {"value_error", "assertion_error", "json_too_deep", "json_too_large", "json_too_many_members",
+                     "ended_before_started"}  # a trial's ended_at before its started_at: across two fields
 
 
 @schemathesis.check

@@ -109,17 +109,20 @@ def test_the_rig_counts_trials_not_counted_and_stops_after_many_in_a_row(server,
                                "level": level})
         report(0, 1)
         report(1, 2)
-        report(2, 1, "no response")
+        report(2, 1)  # counted: the run starts again
+        report(3, 1, "no response")
         assert rig.not_counted == {"off_level": 1, "not_counted": 1}
-        report(3, 1)
-        for i in range(4, 7):
+        for i in range(4, 6):
             report(i, 3)
+        for i in range(6, 26):  # a mouse that stopped responding: not counted, but not the rig's mistake
+            report(i, 1, "omission")
+        report(26, 3)
         with pytest.raises(RigError, match=r"4 trials in a row.*delivered level 3, assigned level 1.*override"):
-            report(7, 3)
-        assert rig.not_counted["off_level"] == 5
+            report(27, 3)
+        assert rig.not_counted == {"off_level": 5, "not_counted": 21}
         assert rig.spool.counts()["pending"] == 0  # the trials are stored: none is sent again
     with TeachdClient(server.url, server.key) as c:
-        assert c.get_student(subject).trial_count == 8
+        assert c.get_student(subject).trial_count == 28
 
 
 def test_the_rig_and_the_api_take_the_same_outcome_words():
