@@ -108,7 +108,8 @@ def test_the_trial_post_refuses_as_every_route_does(daemon):
     assert bad.status_code == 401 and bad.json()["code"] == "invalid-key"
     invalid = daemon.post("u", {"trials": [{"trial_id": "a", "level": 1, "outcome": "maybe"}]})
     assert invalid.status_code == 422 and invalid.json()["errors"][0]["loc"][:3] == ["body", "trials", "0"]
-    broken = daemon.client.post("/v1/students/u/trials", content=b"{not json", headers=daemon.headers())
+    broken = daemon.client.post("/v1/students/u/trials", content=b"{not json",
+                                headers={**daemon.headers(), "content-type": "application/json"})
     assert broken.status_code == 422 and broken.headers["content-type"] == "application/problem+json"
     query = daemon.client.post("/v1/students/u/trials?x=1", json={"trials": [trial("a")]}, headers=daemon.headers())
     assert query.status_code == 422 and "unknown query parameter" in query.json()["detail"]
