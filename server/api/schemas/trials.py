@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
 from pydantic_core import PydanticCustomError
+from typing_extensions import TypedDict
 
 from ...service import TrialsPosted
 from ...store import NewTrial, TrialRecord
@@ -97,19 +98,21 @@ class TrialBatch(BaseModel):
                             "repeats only decides nothing")
 
 
-class TrialAnswer(BaseModel):
+# A TypedDict, not a model: the answer to every post carries one per trial, and a nested model cost ~10 us more
+# per post to build and serialise (a dict: ~1 us; measured in-process).
+class TrialAnswer(TypedDict):
     """What became of one trial of the batch, in the batch's order."""
 
     trial_id: str
-    seq: int | None = Field(..., description="its position in the transcript (null for a duplicate)")
-    verdict: PostedVerdict | None = Field(..., description="counted; off_level (run at a level other than the "
-                                          "assignment: recorded, not counted); not_counted (an omission or abort "
-                                          "the config does not count); duplicate (the id was stored already: "
-                                          "acknowledged, not applied); null while the trial awaits the teacher "
-                                          "(decision_pending)")
-    level: int = Field(..., description="the grid level it ran at")
-    assigned_level: int | None = Field(..., description="the assignment it met (null: a duplicate, or pending)")
-    reason: str | None = Field(..., description="why it did not count, in words (null when it counted)")
+    seq: Annotated[int | None, Field(description="its position in the transcript (null for a duplicate)")]
+    verdict: Annotated[PostedVerdict | None, Field(description="counted; off_level (run at a level other than the "
+                       "assignment: recorded, not counted); not_counted (an omission or abort the config does not "
+                       "count); duplicate (the id was stored already: acknowledged, not applied); null while the "
+                       "trial awaits the teacher (decision_pending)")]
+    level: Annotated[int, Field(description="the grid level it ran at")]
+    assigned_level: Annotated[int | None, Field(description="the assignment it met (null: a duplicate, or "
+                                                "pending)")]
+    reason: Annotated[str | None, Field(description="why it did not count, in words (null when it counted)")]
 
 
 class TrialsPostedPublic(BaseModel):
@@ -128,11 +131,10 @@ class TrialsPostedPublic(BaseModel):
     def of(cls, r: TrialsPosted) -> TrialsPostedPublic:
         return cls.model_construct(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
                                    decisions=[DecisionPublic.of(d) for d in r.decisions],
-                                   trials=[TrialAnswer.model_construct(
-                                       trial_id=t.trial_id, seq=t.seq, verdict=t.verdict, level=t.level,
-                                       assigned_level=t.assigned_level,
-                                       reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome))
-                                       for t in r.trials],
+                                   trials=[{"trial_id": t.trial_id, "seq": t.seq, "verdict": t.verdict,
+                                            "level": t.level, "assigned_level": t.assigned_level,
+                                            "reason": verdict_reason(t.verdict, t.level, t.assigned_level,
+                                                                     t.outcome)} for t in r.trials],
                                    assignment=AssignmentPublic.of(r.assignment, r.decision_pending),
                                    decision_pending=r.decision_pending)
 
