@@ -7,6 +7,11 @@ positions (a trial count). The engine judges each trial (``Verdict``) and
 decides (``DecisionRecord``); ``Observed`` is what one ``Engine.observe``
 returns.
 
+The words a client may send for an outcome (``OUTCOME_ALIASES``, read by
+``outcome_word``: one table for the API and the rig client) and why a trial
+did not count, in words (``REASONS``, said by ``verdict_reason``; one line per
+verdict) are here too: they are the transcript's vocabulary.
+
 Decision numbers (``seq``) count from 0: decision 0 is the initial assignment
 (action ``init``); each teacher step or override adds one. A decision taken at a
 block end the client marked has ``reason`` ``BLOCK_END``.
