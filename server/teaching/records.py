@@ -76,6 +76,8 @@ REASONS: dict[str | None, str | None] = {
                   "or post an override to move the student to level {level}"),
     "not_counted": ("{outcome}: recorded, not counted (the student's config has count_{outcome} false; a student "
                     "created with count_{outcome} true counts it as a failure)"),
+    "late": ("delivered level {level}, the level assigned one decision before level {assigned}: kept as "
+             "evidence about level {level} (count_late)"),
     "duplicate": "trial_id already stored: acknowledged, not applied again",
     None: ("awaiting the teacher (decision_pending): GET .../assignment?wait=S waits for the decision, then "
            "GET .../trials?after=<seq - 1> gives each trial's verdict"),
