@@ -2,7 +2,8 @@
 
 ``teaching`` (create, override, block end, assignment), ``trials`` (the trial
 post), ``settle`` (judging trials stored before the teacher saw them),
-``replay``, ``engines`` (engines by config and their cost), ``compute``
+``replay``, ``corrections`` (voiding a trial, unarchiving), ``engines``
+(engines by config and their cost), ``compute``
 (the pool that runs teachers off the event loop and off every lock),
 ``sync`` (the same use cases for synchronous callers).
 """

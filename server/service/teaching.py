@@ -10,7 +10,9 @@ persists. No use case holds a database lock while a teacher computes:
 * **override** and **end a block**: a decision at the transcript's end, after
   the trials that await the teacher are judged;
 * **read the assignment**, waiting for a pending decision (``wait_s``);
-* **archive**, **replay** (``replay``).
+* **archive**, **replay** (``replay``);
+* **corrections** (``corrections``): void a trial (the decisions after it
+  recomputed by replay, the old ones kept, superseded), unarchive a student.
 
 The compute budget: a config whose one decision would run more than
 ``max_simulations`` planner simulations is refused when the student is
@@ -39,16 +41,16 @@ from ..teaching.engine import (
 )
 from .base import ServiceOptions
 from .compute import ComputePool
+from .corrections import Corrections
 from .engines import Engines
 from .heads import HeadCache
-from .replay import Replay
 from .settle import Settler, Step, count_decisions
 from .trials import ATTEMPTS, PostTrials
 
 log = logging.getLogger(__name__)
 
 
-class TeachingService(PostTrials, Replay):
+class TeachingService(PostTrials, Corrections):
     def __init__(self, store: Store, options: ServiceOptions | None = None):
         options = options or ServiceOptions()
         self.store = store

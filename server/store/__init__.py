@@ -28,6 +28,7 @@ from .records import (
     Step,
     StudentRecord,
     TrialRecord,
+    Voided,
 )
 from .store import MAX_PAGE, Store
 from .transcript import new_trials
@@ -56,6 +57,7 @@ __all__ = [
     "StudentRecord",
     "TrialRecord",
     "Unavailable",
+    "Voided",
     "display_url",
     "new_trials",
     "normalise_url",

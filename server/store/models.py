@@ -7,6 +7,13 @@ Invariants the store keeps:
   order the trials were applied, and ``trial_id`` (the client's) is unique.
 * ``decisions`` is append-only; ``seq`` runs 0 (the first assignment), 1, 2...
   ``trial_count`` is the number of trials in the transcript when it was made.
+  A correction (voiding a trial) marks the decisions it recomputes
+  ``superseded_at`` / ``superseded_by`` and stores their replacements under
+  the same ``seq``: a ``seq`` is unique among the current (not superseded)
+  decisions only.
+* A voided trial keeps its row and place (``voided_at``, ``void_reason``,
+  ``voided_by``; verdict ``voided``); only its void columns are ever set after
+  it is judged.
 * ``student_states.appended`` is the transcript's length (the last ``seq``);
   ``state`` is the engine state after its first ``trial_count`` trials
   (``trial_count <= appended``). The trials after ``trial_count`` are durable
@@ -16,7 +23,8 @@ Invariants the store keeps:
   (a decision, an override, trials judged, archiving); appending trials alone
   does not change it. A decision is stored only if the version it was computed
   from is still the stored one (optimistic concurrency, ``server.service``).
-* Nothing is ever deleted: archiving a student sets ``archived_at``.
+* Nothing is ever deleted: archiving a student sets ``archived_at`` (and
+  ``last_archived_at``), unarchiving clears it and sets ``unarchived_at``.
 
 Integer keys are 64-bit on PostgreSQL and SQLite's rowid alias there.
 Timestamps are UTC; JSON columns hold strict JSON (no NaN).
@@ -89,6 +97,9 @@ class Student(Base):
     metadata_: Mapped[dict[str, Any]] = mapped_column("metadata")
     created_at: Mapped[datetime]
     archived_at: Mapped[datetime | None]
+    #: The audit of archiving: when it was last archived (kept after an unarchive) and last unarchived.
+    last_archived_at: Mapped[datetime | None]
+    unarchived_at: Mapped[datetime | None]
 
 
 class StudentState(Base):
@@ -136,11 +147,15 @@ class Trial(Base):
     rig_id: Mapped[str | None] = mapped_column(String(128))
     params: Mapped[dict[str, Any] | None]
     received_at: Mapped[datetime]
+    #: A correction took the trial out of the count: when, why, and by whom.
+    voided_at: Mapped[datetime | None]
+    void_reason: Mapped[str | None] = mapped_column(Text)
+    voided_by: Mapped[str | None] = mapped_column(String(128))
 
 
 class Decision(Base):
     __tablename__ = "decisions"
-    __table_args__ = (UniqueConstraint("student_pk", "seq"), UniqueConstraint("student_pk", "request_id"))
+    __table_args__ = (UniqueConstraint("student_pk", "request_id"),)
 
     id: Mapped[int] = mapped_column(Id, primary_key=True)
     student_pk: Mapped[int] = mapped_column(ForeignKey("students.id"))
@@ -157,8 +172,16 @@ class Decision(Base):
     #: The client's id of an override request, so a retried override is applied once.
     request_id: Mapped[str | None] = mapped_column(String(128))
     created_at: Mapped[datetime]
+    #: A correction recomputed it away (when, and the trial id of the void) or made it (``recomputed_by``).
+    superseded_at: Mapped[datetime | None]
+    superseded_by: Mapped[str | None] = mapped_column(String(128))
+    recomputed_by: Mapped[str | None] = mapped_column(String(128))
 
 
 Index("ix_students_tenant_archived", Student.tenant_id, Student.archived_at)
+#: One current decision per seq; superseded ones keep theirs.
+CURRENT_DECISION = Decision.__table__.c.superseded_at.is_(None)
+Index("uq_decisions_current_seq", Decision.student_pk, Decision.seq, unique=True,
+      sqlite_where=CURRENT_DECISION, postgresql_where=CURRENT_DECISION)
 
 TABLES = Base.metadata.tables

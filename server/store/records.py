@@ -99,6 +99,8 @@ class StudentRecord:
     metadata: dict[str, Any]
     created_at: datetime
     archived_at: datetime | None
+    last_archived_at: datetime | None
+    unarchived_at: datetime | None
     trial_count: int  # trials in the transcript (some may await the teacher: ``judged`` fewer)
     judged: int
     version: int
@@ -180,6 +182,23 @@ class TrialRecord:
     rig_id: str | None
     params: dict[str, Any] | None
     received_at: datetime
+    #: A correction took it out of the count (its verdict is then ``voided``).
+    voided_at: datetime | None = None
+    void_reason: str | None = None
+    voided_by: str | None = None
+
+
+@dataclass(frozen=True)
+class Voided:
+    """A void: the trial it took out of the count, and what it did to the decisions (``Store.void_tx``)."""
+
+    trial_id: str
+    seq: int
+    voided_at: datetime
+    reason: str
+    by: str | None
+    superseded: list[DecisionRecord]  # the decisions it recomputed away, as stored (marked superseded)
+    decisions: list[DecisionRecord]  # the decisions the replay of the corrected transcript stored in their place
 
 
 @dataclass(frozen=True)

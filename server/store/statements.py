@@ -18,21 +18,28 @@ S, ST, T, D, TENANTS = (cast(Table, m.__table__) for m in (Student, StudentState
 
 #: A decision as stored, in ``DecisionRecord``'s field order.
 DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
-                    D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at]
+                    D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at, D.c.superseded_at,
+                    D.c.superseded_by, D.c.recomputed_by]
+#: The decisions in force (a correction's superseded ones are history).
+CURRENT = D.c.superseded_at.is_(None)
 TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict, T.c.assigned_level,
-                 T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params, T.c.received_at]
+                 T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params, T.c.received_at,
+                 T.c.voided_at, T.c.void_reason, T.c.voided_by]
+#: Columns a correction sets later: never in an insert (they start null).
+_LATER = {"id", "voided_at", "void_reason", "voided_by", "superseded_at", "superseded_by", "recomputed_by"}
 SNAPSHOT_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "graduated", "updated_at")
 
 
 def student_query(with_state: bool = False):
     """A student with its snapshot's counters and the decision in force (columns prefixed ``a_``)."""
     cols = [S.c.id, S.c.student_id, S.c.config, S.c.config_sha256, S.c.metadata, S.c.created_at,
-            S.c.archived_at, ST.c.version, ST.c.trial_count, ST.c.appended, ST.c.decision_seq,
+            S.c.archived_at, S.c.last_archived_at, S.c.unarchived_at, ST.c.version, ST.c.trial_count,
+            ST.c.appended, ST.c.decision_seq,
             *(c.label(f"a_{c.name}") for c in DECISION_COLUMNS)]
     if with_state:
         cols.append(ST.c.state)
     return (select(*cols).join(ST, ST.c.student_pk == S.c.id)
-            .join(D, and_(D.c.student_pk == S.c.id, D.c.seq == ST.c.decision_seq)))
+            .join(D, and_(D.c.student_pk == S.c.id, D.c.seq == ST.c.decision_seq, CURRENT)))
 
 
 def _select_student(lock: bool, with_state: bool):
@@ -94,8 +101,8 @@ class Statements:
         self.head_by_pk = Prepared(_HEAD_BY_PK, dialect)
         self.lock_head = Prepared(_LOCK_HEAD[locks_rows], dialect)
         self.known_trial = Prepared(_SELECT_KNOWN_TRIAL, dialect)
-        self.insert_trial = Prepared(insert(T), dialect, [c.name for c in T.c if c.name != "id"])
-        self.insert_decision = Prepared(insert(D), dialect, [c.name for c in D.c if c.name != "id"])
+        self.insert_trial = Prepared(insert(T), dialect, [c.name for c in T.c if c.name not in _LATER])
+        self.insert_decision = Prepared(insert(D), dialect, [c.name for c in D.c if c.name not in _LATER])
         self.update_snapshot = Prepared(_UPDATE_SNAPSHOT, dialect, SNAPSHOT_KEYS)
         self.update_snapshot_appending = Prepared(_UPDATE_SNAPSHOT_APPENDING, dialect, (*SNAPSHOT_KEYS, "appended"))
         self.known_trials = Prepared(_known_trials(dialect.name), dialect)

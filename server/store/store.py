@@ -2,9 +2,10 @@
 
 ``Store`` reads and writes; it runs no teacher and decides nothing (the use
 cases live in ``server.service``). Its parts, one concern each:
-``tenants`` (tenants and keys), ``students`` (create, read, list, archive),
-``transcript`` (the write head, appends, conditional snapshot writes, the
-transcript's pages).
+``tenants`` (tenants and keys), ``students`` (create, read, list, archive,
+unarchive), ``transcript`` (the write head, appends, conditional snapshot
+writes, the transcript's pages), ``corrections`` (voiding a trial, with its
+audit trail).
 
 Contract (the shared suite in ``tests/store`` checks it on every backend):
 
@@ -22,6 +23,8 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 * **Idempotent trials.** A trial id already stored for the student is
   acknowledged (counted in ``duplicates``) and not stored again; the same id
   with a different body is a ``Conflict`` and nothing of the batch is written.
+* **Nothing is deleted.** A void marks its trial and supersedes the decisions
+  it recomputes (they stay, marked); archiving is undone by unarchiving.
 * **Tenant isolation.** Every student call takes the tenant; a student of
   another tenant is ``NotFound``, exactly as one that does not exist.
 * **Returned records are copies** and never change (``records``).
@@ -31,12 +34,13 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 
 from __future__ import annotations
 
+from .corrections import Corrections
 from .students import Students
 from .tenants import Tenants
-from .transcript import MAX_PAGE, Transcript
+from .transcript import MAX_PAGE
 
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Transcript):
+class Store(Tenants, Students, Corrections):
     """See the module docstring for the contract."""

@@ -1,4 +1,4 @@
-"""Students: create, read, list, archive (a part of ``Store``)."""
+"""Students: create, read, list, archive and unarchive (a part of ``Store``)."""
 
 from __future__ import annotations
 
@@ -100,10 +100,24 @@ class Students(StoreCore):
         def tx(conn: Connection) -> StudentRecord:
             row = self.require(conn, tenant_id, student_id, lock=True)
             if row.archived_at is None:
-                conn.execute(update(S).where(S.c.id == row.id).values(archived_at=now()))
+                at = now()
+                conn.execute(update(S).where(S.c.id == row.id).values(archived_at=at, last_archived_at=at))
                 conn.execute(update(ST).where(ST.c.student_pk == row.id).values(version=ST.c.version + 1))
                 row = self.require(conn, tenant_id, student_id)
                 log.info("student archived", extra={"tenant_id": tenant_id, "student_id": student_id})
+            return record(row)
+        return tx
+
+    def unarchive_student_tx(self, tenant_id: int, student_id: str) -> Tx[StudentRecord]:
+        """Undo an archive (idempotent): it takes trials again; ``last_archived_at`` keeps when it was archived.
+        The version moves, as on archiving, so no write computed before it lands after it unseen."""
+        def tx(conn: Connection) -> StudentRecord:
+            row = self.require(conn, tenant_id, student_id, lock=True)
+            if row.archived_at is not None:
+                conn.execute(update(S).where(S.c.id == row.id).values(archived_at=None, unarchived_at=now()))
+                conn.execute(update(ST).where(ST.c.student_pk == row.id).values(version=ST.c.version + 1))
+                row = self.require(conn, tenant_id, student_id)
+                log.info("student unarchived", extra={"tenant_id": tenant_id, "student_id": student_id})
             return record(row)
         return tx
 
@@ -136,6 +150,7 @@ def record(row: Row) -> StudentRecord:
     assignment = DecisionRecord(*(getattr(row, f"a_{c.name}") for c in DECISION_COLUMNS))
     return StudentRecord(student_id=row.student_id, config=row.config, config_sha256=row.config_sha256,
                          metadata=row.metadata, created_at=row.created_at, archived_at=row.archived_at,
+                         last_archived_at=row.last_archived_at, unarchived_at=row.unarchived_at,
                          trial_count=row.appended, judged=row.trial_count, version=row.version,
                          assignment=assignment)
 

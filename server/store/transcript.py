@@ -33,7 +33,7 @@ from .core import StoreCore, not_found
 from .errors import AlreadyStored, Conflict, InvalidInput
 from .prepared import driver
 from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
-from .statements import DECISION_COLUMNS, SELECT_BACKLOG, TRIAL_COLUMNS, D, T
+from .statements import CURRENT, DECISION_COLUMNS, SELECT_BACKLOG, TRIAL_COLUMNS, D, T
 from .tenants import now
 
 if TYPE_CHECKING:
@@ -193,7 +193,7 @@ class Transcript(StoreCore):
                                                               T.c.seq <= last_seq).order_by(T.c.seq)).scalars().all()
             decisions = conn.execute(select(*DECISION_COLUMNS).where(
                 D.c.student_pk == pk, D.c.trial_count >= first_seq, D.c.trial_count <= last_seq,
-                D.c.action != "override").order_by(D.c.seq)).all()
+                D.c.action != "override", CURRENT).order_by(D.c.seq)).all()
         return list(verdicts), [DecisionRecord(*d) for d in decisions]
 
     def list_trials(self, tenant_id: int, student_id: str, *, after: int = 0, limit: int = 100,
@@ -210,16 +210,27 @@ class Transcript(StoreCore):
         return Page(items=items, count=row.appended, next_after=items[-1].seq if more else None)
 
     def list_decisions(self, tenant_id: int, student_id: str, *, after: int = -1, limit: int = 100,
-                       max_bytes: int | None = None) -> Page[DecisionRecord]:
-        """Decisions after ``after`` (a seq), as ``list_trials``."""
+                       max_bytes: int | None = None, superseded: bool = False) -> Page[DecisionRecord]:
+        """The current decisions after ``after`` (a seq), as ``list_trials``.
+
+        ``superseded``: every decision stored, those a correction superseded too, in the order they were stored
+        (a seq then appears twice: the superseded decision, later its replacement); ``after`` and ``next_after``
+        are then the cursor of that order, not a seq.
+        """
         limit = check_limit(limit)
+        size = json_bytes(self.dialect, D.c.estimate) + DECISION_BYTES
         with self.guard(), self.db.read() as conn:
             row = self.require(conn, tenant_id, student_id)
-            q = select(*DECISION_COLUMNS).where(D.c.student_pk == row.id, D.c.seq > after)
-            rows, more = read_page(conn, q, D.c.seq, limit, max_bytes,
-                                   json_bytes(self.dialect, D.c.estimate) + DECISION_BYTES)
+            if not superseded:
+                q = select(*DECISION_COLUMNS).where(D.c.student_pk == row.id, CURRENT, D.c.seq > after)
+                rows, more = read_page(conn, q, D.c.seq, limit, max_bytes, size)
+                items = [DecisionRecord(*r[:len(DECISION_COLUMNS)]) for r in rows]
+                return Page(items=items, count=row.decision_seq + 1, next_after=items[-1].seq if more else None)
+            q = select(*DECISION_COLUMNS, D.c.id).where(D.c.student_pk == row.id, D.c.id > after)
+            rows, more = read_page(conn, q, D.c.id, limit, max_bytes, size)
+            count = conn.execute(select(func.count()).select_from(D).where(D.c.student_pk == row.id)).scalar_one()
         items = [DecisionRecord(*r[:len(DECISION_COLUMNS)]) for r in rows]
-        return Page(items=items, count=row.decision_seq + 1, next_after=items[-1].seq if more else None)
+        return Page(items=items, count=count, next_after=rows[-1].id if more else None)
 
     def iter_pages(self, lister: Callable[..., Page], tenant_id: int, student_id: str, after: int,
                    page: int = MAX_PAGE, max_bytes: int | None = None) -> Iterator[list]:
@@ -241,12 +252,14 @@ class Transcript(StoreCore):
         return pages()
 
     def transcript(self, pk: int, judged: int) -> tuple[list[Any], list[DecisionRecord]]:
-        """The first ``judged`` trials (seq, level, outcome, verdict, assigned_level) and every decision, for
-        replay."""
+        """The first ``judged`` trials (seq, level, outcome, verdict, assigned_level, block_end, voided_at) and
+        every decision, superseded ones too (by seq, each seq's superseded ones first), for replay."""
         with self.guard(), self.db.read() as conn:
-            trials = conn.execute(select(T.c.seq, T.c.level, T.c.outcome, T.c.verdict, T.c.assigned_level)
+            trials = conn.execute(select(T.c.seq, T.c.level, T.c.outcome, T.c.verdict, T.c.assigned_level,
+                                         T.c.block_end, T.c.voided_at)
                                   .where(T.c.student_pk == pk, T.c.seq <= judged).order_by(T.c.seq)).all()
-            stored = conn.execute(select(*DECISION_COLUMNS).where(D.c.student_pk == pk).order_by(D.c.seq)).all()
+            stored = conn.execute(select(*DECISION_COLUMNS).where(D.c.student_pk == pk).order_by(D.c.seq, D.c.id)
+                                  ).all()
         return list(trials), [DecisionRecord(*d) for d in stored]
 
 

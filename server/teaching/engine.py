@@ -154,7 +154,10 @@ class Engine:
         return Observed(verdicts=verdicts, decisions=decisions, state=new_state)
 
     def _verdict(self, trial: TrialObservation, level: int) -> str:
-        """Rules 1 and 2: ``off_level``, ``not_counted`` or ``counted``; ValueError for an unknown outcome."""
+        """Rules 1 and 2: ``off_level``, ``not_counted`` or ``counted`` (``voided`` for a trial a correction took
+        out); ValueError for an unknown outcome."""
+        if trial.voided:
+            return "voided"
         if trial.level != level:
             return "off_level"
         if trial.outcome not in self._counts:

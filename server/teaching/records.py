@@ -25,8 +25,8 @@ Outcome = Literal["success", "failure", "omission", "abort"]
 OUTCOMES: tuple[str, ...] = ("success", "failure", "omission", "abort")
 #: Every action a decision may carry: the teacher's four, plus the engine's own.
 DECISION_ACTIONS: tuple[str, ...] = ("init", "increment", "stay", "decrement", "graduate", "override")
-#: Why a stored trial was not counted.
-VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted")
+#: Why a stored trial was not counted (``voided``: a correction took it out of the count; it stays in place).
+VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted", "voided")
 
 
 @dataclass(frozen=True)
@@ -36,11 +36,16 @@ class TrialObservation:
     ``block_end``: a block ended after this trial (rule 5 of ``engine``): the
     teacher steps at once over the counted outcomes pending, if any, and later
     trials meet the new assignment.
+
+    ``voided``: a correction took the trial out of the count (verdict
+    ``voided``). It keeps its place, so every later position (overrides, block
+    ends, ``trial_count``) stays where it was.
     """
 
     level: int
     outcome: str
     block_end: bool = False
+    voided: bool = False
 
 
 @dataclass(frozen=True)
@@ -61,7 +66,10 @@ class DecisionRecord:
 
     ``trial_count``: trials in the transcript when it was made. ``created_at``:
     when it was stored (set by the store; the engine, which has no clock, leaves
-    it None, and it is not part of the engine state).
+    it None, and it is not part of the engine state). The store's audit of
+    corrections, None from the engine too: ``superseded_at`` / ``superseded_by``
+    (the id of the voided trial whose correction recomputed it away) and
+    ``recomputed_by`` (the voided trial whose correction made it).
     """
 
     seq: int
@@ -76,6 +84,9 @@ class DecisionRecord:
     difficulty: float | None = None
     increment: float | None = None
     created_at: datetime | None = None
+    superseded_at: datetime | None = None
+    superseded_by: str | None = None
+    recomputed_by: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"seq": self.seq, "action": self.action, "level": self.level, "previous_level": self.previous_level,

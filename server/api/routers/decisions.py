@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
@@ -60,14 +61,18 @@ def list_decisions(student_id: StudentId, caller: CallerDep, request: Request,
                                                       "page; omit to start at decision 0")] = None,
                    limit: Limit = 100,
                    format: Annotated[Format, Query(description="json: one page; jsonl or csv: every decision "
-                                                   "after `after`, streamed")] = "json"):
-    """Every decision, oldest first: 0 is the first assignment."""
+                                                   "after `after`, streamed")] = "json",
+                   superseded: Annotated[bool, Query(description="include the decisions a void superseded, marked, "
+                                                     "in the order stored; `after` is then the `next_after` of "
+                                                     "that order, not a seq")] = False):
+    """Every decision in force, oldest first: 0 is the first assignment. A void's superseded decisions are kept,
+    and listed with `?superseded=true`."""
     start = -1 if after is None else after
     budget = request.app.state.settings.max_page_bytes
+    lister = partial(caller.store.list_decisions, superseded=superseded)
     if format != "json":
-        pages = caller.store.iter_pages(caller.store.list_decisions, caller.tenant_id, student_id, start,
-                                        max_bytes=budget)
+        pages = caller.store.iter_pages(lister, caller.tenant_id, student_id, start, max_bytes=budget)
         return stream(pages, DecisionRecord, format, f"{student_id}-decisions")
-    page = caller.store.list_decisions(caller.tenant_id, student_id, after=start, limit=limit, max_bytes=budget)
+    page = lister(caller.tenant_id, student_id, after=start, limit=limit, max_bytes=budget)
     return json_response(DecisionList(items=[DecisionPublic.of(d) for d in page.items], count=page.count,
                                       next_after=page.next_after))

@@ -1,4 +1,4 @@
-"""/v1/students: create or confirm, read, list, archive (POST .../archive)."""
+"""/v1/students: create or confirm, read, list, archive (POST .../archive) and unarchive."""
 
 from __future__ import annotations
 
@@ -52,3 +52,10 @@ async def archive_student(student_id: StudentId, caller: CallerDep) -> Response:
     """Archive the student: its data stays readable; it takes no more trials; its id is not reused. Idempotent:
     archiving an archived student answers it as it is."""
     return json_response(StudentPublic.of(await caller.service.archive_student(caller.tenant_id, student_id)))
+
+
+@router.post("/{student_id}/unarchive", operation_id="unarchive_student", response_model=StudentPublic)
+async def unarchive_student(student_id: StudentId, caller: CallerDep) -> Response:
+    """Undo an archive: the student takes trials again, its data as it was; `last_archived_at` and
+    `unarchived_at` record both. Idempotent: unarchiving a student that is not archived answers it as it is."""
+    return json_response(StudentPublic.of(await caller.service.unarchive_student(caller.tenant_id, student_id)))

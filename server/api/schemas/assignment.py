@@ -53,6 +53,12 @@ class DecisionPublic(BaseModel):
     difficulty: float | None = None
     increment: float | None = None
     created_at: datetime
+    superseded_at: datetime | None = Field(None, description="a void recomputed it away (listed only with "
+                                           "?superseded=true); null: the decision stands")
+    superseded_by: str | None = Field(None, description="the trial_id of the voided trial whose correction "
+                                      "superseded it")
+    recomputed_by: str | None = Field(None, description="the trial_id of the voided trial whose correction made "
+                                      "it (null: made as the trials came)")
 
     @classmethod
     def of(cls, d: DecisionRecord) -> DecisionPublic:
@@ -60,7 +66,8 @@ class DecisionPublic(BaseModel):
         return cls.model_construct(seq=d.seq, action=d.action, level=d.level, previous_level=d.previous_level,
                                    estimate=d.estimate, graduated=d.graduated, trial_count=d.trial_count,
                                    reason=d.reason, difficulty=d.difficulty, increment=d.increment,
-                                   created_at=d.created_at)
+                                   created_at=d.created_at, superseded_at=d.superseded_at,
+                                   superseded_by=d.superseded_by, recomputed_by=d.recomputed_by)
 
 
 class DecisionList(BaseModel):

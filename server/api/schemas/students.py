@@ -69,6 +69,9 @@ class StudentPublic(BaseModel):
     created_at: datetime
     archived: bool
     archived_at: datetime | None
+    last_archived_at: datetime | None = Field(None, description="when it was last archived (kept once "
+                                              "unarchived)")
+    unarchived_at: datetime | None = Field(None, description="when it was last unarchived")
     trial_count: int
     version: int = Field(..., description="grows by one with every change to the student")
     assignment: AssignmentPublic
@@ -80,7 +83,8 @@ class StudentPublic(BaseModel):
                    estimator=c["estimator"], decide_every=c["decide_every"], count_omission=c["count_omission"],
                    count_abort=c["count_abort"], seed=c["seed"], metadata=r.metadata,
                    config_sha256=r.config_sha256, created_at=r.created_at, archived=r.archived_at is not None,
-                   archived_at=r.archived_at, trial_count=r.trial_count, version=r.version,
+                   archived_at=r.archived_at, last_archived_at=r.last_archived_at, unarchived_at=r.unarchived_at,
+                   trial_count=r.trial_count, version=r.version,
                    assignment=AssignmentPublic.of(r.assignment))
 
 

@@ -92,7 +92,8 @@ class TrialPublic(BaseModel):
     outcome: Outcome
     verdict: Verdict | None = Field(..., description="counted; off_level (run at a level other than the "
                                     "assignment); not_counted (an omission or abort the config does not count); "
-                                    "null while the trial awaits the teacher")
+                                    "voided (a correction took it out of the count); null while the trial awaits "
+                                    "the teacher")
     assigned_level: int | None = Field(..., description="the assignment in force when the trial was applied "
                                        "(null while it awaits the teacher)")
     started_at: datetime | None
@@ -101,12 +102,17 @@ class TrialPublic(BaseModel):
     rig_id: str | None
     params: Shown | None
     received_at: datetime
+    voided_at: datetime | None = Field(None, description="when it was voided (POST .../trials/{trial_id}/void); "
+                                       "null: it stands")
+    void_reason: str | None = None
+    voided_by: str | None = None
 
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
         return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, difficulty=t.difficulty, outcome=t.outcome,
                    verdict=t.verdict, assigned_level=t.assigned_level, started_at=t.started_at, ended_at=t.ended_at,
-                   response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at)
+                   response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at,
+                   voided_at=t.voided_at, void_reason=t.void_reason, voided_by=t.voided_by)
 
 
 class TrialList(BaseModel):
