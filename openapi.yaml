@@ -268,6 +268,73 @@ paths:
               schema: *id001
       security:
       - bearer: []
+  /v1/students/{student_id}/unarchive:
+    post:
+      tags:
+      - students
+      summary: Unarchive Student
+      description: 'Undo an archive: the student takes trials again, its data as it was; `last_archived_at` and
+
+        `unarchived_at` record both. Idempotent: unarchiving a student that is not archived answers it as it is.'
+      operationId: unarchive_student
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudentPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
   /v1/students/{student_id}/trials:
     get:
       tags:
@@ -659,7 +726,9 @@ paths:
       tags:
       - decisions
       summary: List Decisions
-      description: 'Every decision, oldest first: 0 is the first assignment.'
+      description: 'Every decision in force, oldest first: 0 is the first assignment. A void''s superseded decisions are kept,
+
+        and listed with `?superseded=true`.'
       operationId: list_decisions
       parameters:
       - name: student_id
@@ -709,6 +778,17 @@ paths:
           default: json
           title: Format
         description: 'json: one page; jsonl or csv: every decision after `after`, streamed'
+      - name: superseded
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: include the decisions a void superseded, marked, in the order stored; `after` is then the `next_after`
+            of that order, not a seq
+          default: false
+          title: Superseded
+        description: include the decisions a void superseded, marked, in the order stored; `after` is then the `next_after`
+          of that order, not a seq
       responses:
         '200':
           description: Successful Response
@@ -736,6 +816,94 @@ paths:
               schema: *id001
         '404':
           description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students/{student_id}/trials/{trial_id}/void:
+    post:
+      tags:
+      - corrections
+      summary: Void Trial
+      description: 'Void a wrongly entered trial: it stays in the transcript, marked (when, by whom, why; verdict `voided`),
+
+        and no longer counts. The decisions after it are recomputed by replaying the corrected transcript; those they
+
+        replace are kept, marked superseded (`GET .../decisions?superseded=true`). The same void again (same reason)
+
+        answers the same; another reason for a voided trial is 409. Unknown trial: 404; archived student: 409.'
+      operationId: void_trial
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      - name: trial_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the trial: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Trial Id
+        description: 'the client''s id of the trial: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/VoidCreate'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/VoidedPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
           content:
             application/problem+json:
               schema: *id001
@@ -1064,6 +1232,28 @@ components:
           format: date-time
           title: Created At
           type: string
+        superseded_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          default: null
+          description: 'a void recomputed it away (listed only with ?superseded=true); null: the decision stands'
+          title: Superseded At
+        superseded_by:
+          anyOf:
+          - type: string
+          - type: 'null'
+          default: null
+          description: the trial_id of the voided trial whose correction superseded it
+          title: Superseded By
+        recomputed_by:
+          anyOf:
+          - type: string
+          - type: 'null'
+          default: null
+          description: 'the trial_id of the voided trial whose correction made it (null: made as the trials came)'
+          title: Recomputed By
       required:
       - seq
       - action
@@ -1387,6 +1577,20 @@ components:
             format: date-time
           - type: 'null'
           title: Archived At
+        last_archived_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Last Archived At
+          description: when it was last archived (kept once unarchived)
+        unarchived_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Unarchived At
+          description: when it was last unarchived
         trial_count:
           type: integer
           title: Trial Count
@@ -1539,10 +1743,11 @@ components:
             - counted
             - off_level
             - not_counted
+            - voided
           - type: 'null'
           title: Verdict
           description: counted; off_level (run at a level other than the assignment); not_counted (an omission or abort the
-            config does not count); null while the trial awaits the teacher
+            config does not count); voided (a correction took it out of the count); null while the trial awaits the teacher
         assigned_level:
           anyOf:
           - type: integer
@@ -1581,6 +1786,23 @@ components:
           type: string
           format: date-time
           title: Received At
+        voided_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Voided At
+          description: 'when it was voided (POST .../trials/{trial_id}/void); null: it stands'
+        void_reason:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Void Reason
+        voided_by:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Voided By
       type: object
       required:
       - seq
@@ -1596,6 +1818,85 @@ components:
       - params
       - received_at
       title: TrialPublic
+    VoidCreate:
+      properties:
+        reason:
+          type: string
+          maxLength: 2000
+          minLength: 1
+          pattern: ^[^\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ud800-\udfff]*$
+          title: Reason
+          description: why, for the record; a retry with the same reason answers the same void
+        by:
+          anyOf:
+          - type: string
+            maxLength: 128
+            minLength: 1
+            pattern: ^[^\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ud800-\udfff]*$
+          - type: 'null'
+          title: By
+          description: 'who voids it; default: the calling key''s id'
+      additionalProperties: false
+      type: object
+      required:
+      - reason
+      title: VoidCreate
+      description: Take a wrongly entered trial out of the count. It stays in the transcript, marked.
+    VoidPublic:
+      properties:
+        trial_id:
+          type: string
+          title: Trial Id
+        seq:
+          type: integer
+          title: Seq
+          description: the trial's position in the transcript (it keeps it)
+        voided_at:
+          type: string
+          format: date-time
+          title: Voided At
+        reason:
+          type: string
+          title: Reason
+        by:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: By
+      type: object
+      required:
+      - trial_id
+      - seq
+      - voided_at
+      - reason
+      - by
+      title: VoidPublic
+    VoidedPublic:
+      properties:
+        void:
+          $ref: '#/components/schemas/VoidPublic'
+        superseded:
+          items:
+            $ref: '#/components/schemas/DecisionPublic'
+          type: array
+          title: Superseded
+          description: the decisions it superseded (kept, marked)
+        decisions:
+          items:
+            $ref: '#/components/schemas/DecisionPublic'
+          type: array
+          title: Decisions
+          description: the decisions the replay stored in their place
+        assignment:
+          $ref: '#/components/schemas/AssignmentPublic'
+      type: object
+      required:
+      - void
+      - superseded
+      - decisions
+      - assignment
+      title: VoidedPublic
+      description: 'A void and what it did: the decisions after the trial, recomputed by replaying the corrected transcript.'
     TrialCreate:
       additionalProperties: false
       anyOf:
