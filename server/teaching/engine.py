@@ -25,7 +25,9 @@ Rules, in the order the engine applies them to each trial:
    passes that level.
 2. **Outcome.** ``success`` counts 1 and ``failure`` 0; ``omission`` and
    ``abort`` count 0 only when ``count_omission`` / ``count_abort`` say so,
-   otherwise they are recorded and not counted (verdict ``not_counted``).
+   otherwise they are recorded and not counted (verdict ``not_counted``). A
+   trial a correction voided (``TrialObservation.voided``) keeps its place in
+   the transcript and counts nothing (verdict ``voided``).
 3. **Blocks.** Counted outcomes collect in ``pending``; each time
    ``decide_every`` of them are there the teacher takes one step over exactly
    that block, and a decision is recorded. Because blocks are cut per trial, the
