@@ -12,8 +12,9 @@ the daemon would have decided had the trial never counted:
    ``teachd replay`` checks with) in the compute pool, no lock held.
 4. The decisions up to the voided trial come out as stored (replay is a pure
    function of the transcript; a difference there means the stored history
-   does not replay, and nothing is written). Those after it are superseded,
-   the replayed ones stored under their seqs, with the new snapshot and the
+   does not replay, and nothing is written). From the first decision after it
+   that the replay makes otherwise, the stored ones are superseded and the
+   replayed ones stored under their seqs, with the new snapshot and the
    verdicts of every trial from the voided one on, in one write conditional
    on the head's version (``Store.void_tx``). A post, a settle or another void
    that moved the version meanwhile sends it back to 1; a post that appended
@@ -90,13 +91,15 @@ class Corrections(Replay):
 
 
 def _first_recomputed(stored: list[DecisionRecord], replayed: list[DecisionRecord], seq: int) -> int:
-    """The index of the first decision a void of trial ``seq`` recomputes: the first taken after the trial.
-    ``Conflict`` when a decision before it does not replay as stored (the history is not this engine's)."""
+    """The index of the first decision a void of trial ``seq`` changes: the first after the trial that the replay
+    makes otherwise (the ones before it stand; a trial that counted nothing may change nothing). ``Conflict`` when
+    a decision before the trial does not replay as stored (the history is not this engine's)."""
     for i, (s, r) in enumerate(zip(stored, replayed, strict=False)):
+        if not differing(s, r):
+            continue
         if s.trial_count >= seq:
             return i
-        if differing(s, r):
-            raise Conflict(f"decision {s.seq} does not replay as stored, so the decisions after the trial cannot "
-                           "be recomputed: run `teachd replay` on the student; nothing was written",
-                           code="replay-mismatch")
+        raise Conflict(f"decision {s.seq} does not replay as stored, so the decisions after the trial cannot "
+                       "be recomputed: run `teachd replay` on the student; nothing was written",
+                       code="replay-mismatch")
     return min(len(stored), len(replayed))

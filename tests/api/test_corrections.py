@@ -91,7 +91,9 @@ def test_a_void_answers_and_stores_the_replay_of_the_corrected_transcript(http, 
         "verdict": "voided", "void_reason": "entered twice", "voided_by": key_id, "voided_at": None}
     assert trials[5]["voided_at"] == answer["void"]["voided_at"] and len(trials) == 40
     # The answer's decisions are the recomputed ones; the superseded are the old ones after the trial.
-    first = next(i for i, d in enumerate(before) if d["trial_count"] >= 6)
+    first = next(i for i, (old, new) in enumerate(zip(engine_fields(before), engine_fields(decisions),
+                                                       strict=False)) if old != new)
+    assert all(d["trial_count"] >= 6 for d in before[first:]) and answer["superseded"]
     assert engine_fields(answer["decisions"]) == engine_fields(decisions[first:])
     assert answer["superseded"] == [d | {"superseded_at": answer["void"]["voided_at"], "superseded_by": victim}
                                     for d in before[first:]]

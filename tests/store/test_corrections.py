@@ -78,7 +78,9 @@ def test_a_void_stores_the_replay_of_the_corrected_transcript_and_keeps_the_old_
     assert snapshot(store, tenant, "m1") == state
     assert (assignment.seq, assignment.level, pending) == (decisions[-1].seq, decisions[-1].level, False)
     # The answer: the decisions after the trial, old and new; those before it untouched.
-    first = next(i for i, d in enumerate(before) if d.trial_count >= 11)
+    first = next(i for i, (old, new) in enumerate(zip(engine_fields(before), engine_fields(decisions),
+                                                       strict=False)) if old != new)
+    assert all(d.trial_count >= 11 for d in before[first:])
     assert 0 < first < len(before) and voided.superseded and voided.decisions
     assert engine_fields(voided.decisions) == engine_fields(decisions[first:])
     assert engine_fields(voided.superseded) == engine_fields(before[first:])
@@ -175,6 +177,21 @@ def test_voids_compose_and_a_void_of_a_recomputed_stretch_supersedes_it_again(st
     assert teaching.replay(tenant, "m1").ok
 
 
+def test_a_void_that_changes_nothing_supersedes_nothing(store, teaching, tenant):
+    s = Transcript(teaching, tenant, "m1", config("adaptive", 5))
+    s.post(6)
+    off = NewTrial(trial_id="off", level=4 if s.level != 4 else 3, outcome="failure")  # off level: never counted
+    teaching.post_trials(tenant, "m1", [off])
+    s.trials.append(off)
+    s.post(9)
+    before = store.list_decisions(tenant, "m1").items
+    voided, _, _ = teaching.void_trial(tenant, "m1", "off", "wrong rig", None)
+    assert (voided.superseded, voided.decisions) == ([], [])
+    assert store.list_decisions(tenant, "m1").items == before
+    assert store.list_trials(tenant, "m1", after=6, limit=1).items[0].verdict == "voided"
+    assert teaching.replay(tenant, "m1").ok
+
+
 def test_unarchive_undoes_an_archive_and_keeps_its_audit(store, teaching, tenant):
     s = Transcript(teaching, tenant, "m1", config("adaptive", 5))
     s.post(3)
@@ -193,3 +210,39 @@ def test_unarchive_undoes_an_archive_and_keeps_its_audit(store, teaching, tenant
     with pytest.raises(NotFound):
         teaching.unarchive_student(tenant, "ghost")
     assert teaching.replay(tenant, "m1").ok
+
+
+def test_migration_0004_keeps_every_row_and_records_the_last_archive(db_url):
+    """A database at 0002 with an archived student, trials and decisions: after `teachd migrate` every row reads
+    back, nothing is voided or superseded, and the archive's time is the last archived."""
+    from sqlalchemy import text
+
+    from server.store import Store
+    from server.store.migrate import upgrade
+
+    store = Store(db_url)
+    try:
+        upgrade(store.db, "0002")
+        with store.db.write() as conn:
+            conn.execute(text("INSERT INTO tenants (id, name, created_at) VALUES (1, 'lab', '2026-01-01 00:00:00')"))
+            conn.execute(text("INSERT INTO students (id, tenant_id, student_id, config, config_sha256, metadata, "
+                              "created_at, archived_at) VALUES (1, 1, 'old', '{}', 'x', '{}', '2026-01-01 00:00:00', "
+                              "'2026-01-02 00:00:00')"))
+            conn.execute(text("INSERT INTO student_states (student_pk, version, state, level, decision_seq, "
+                              "trial_count, appended, graduated, updated_at) VALUES (1, 2, '{}', 1, 1, 1, 1, false, "
+                              "'2026-01-01 00:00:00')"))
+            conn.execute(text("INSERT INTO trials (student_pk, seq, trial_id, body_sha256, level, outcome, verdict, "
+                              "assigned_level, block_end, received_at) VALUES (1, 1, 't1', 'h', 1, 'success', "
+                              "'counted', 1, false, '2026-01-01 00:00:00')"))
+            for seq in (0, 1):
+                conn.execute(text("INSERT INTO decisions (student_pk, seq, action, level, previous_level, estimate, "
+                                  "graduated, trial_count, created_at) VALUES (1, :seq, 'stay', 1, 1, '{}', false, "
+                                  ":seq, '2026-01-01 00:00:00')"), {"seq": seq})
+        store.migrate()
+        record = store.get_student(1, "old")
+        assert record.archived_at is not None and record.last_archived_at == record.archived_at
+        assert record.unarchived_at is None and record.assignment.seq == 1
+        assert [d.superseded_at for d in store.list_decisions(1, "old").items] == [None, None]
+        assert store.list_trials(1, "old").items[0].voided_at is None
+    finally:
+        store.close()
