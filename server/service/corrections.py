@@ -6,20 +6,22 @@ the daemon would have decided had the trial never counted:
 1. Read the head (no lock) and find the trial; an unknown id is 404, an
    archived student 409. A trial voided already answers its void again when
    the reason is the same (a retry), and 409 when it is another.
-2. Settle first: the trials awaiting the teacher are judged before the
-   transcript is corrected, so the trial is always a judged one.
-3. Replay the corrected transcript (``Replay.replayed``: the one replay
-   ``teachd replay`` checks with) in the compute pool, no lock held.
+2. A trial still awaiting the teacher is judged first (``Settler``).
+3. Replay the corrected transcript of the trials judged at that head
+   (``Replay.replayed``: the one replay ``teachd replay`` checks with) in the
+   compute pool, no lock held.
 4. The decisions up to the voided trial come out as stored (replay is a pure
    function of the transcript; a difference there means the stored history
    does not replay, and nothing is written). From the first decision after it
    that the replay makes otherwise, the stored ones are superseded and the
    replayed ones stored under their seqs, with the new snapshot and the
-   verdicts of every trial from the voided one on, in one write conditional
-   on the head's version (``Store.void_tx``). A post, a settle or another void
-   that moved the version meanwhile sends it back to 1; a post that appended
-   trials meanwhile (without moving the version) leaves them awaiting the
-   teacher, who judges them from the corrected snapshot.
+   verdicts of the trials from the voided one on, in one short write under
+   the student's lock (``Store.void_tx``). Trials posted and judged meanwhile
+   do not invalidate the replay (it holds for the transcript up to the head it
+   read): they go back to the teacher, who judges them from the corrected
+   snapshot, so a void is never starved by a stream of posts. Anything else
+   that moved the head (another void, an override, a block end of its own)
+   sends it back to 1.
 
 So a void keeps the post's guarantees: per student, the stored decisions are
 those of a serial replay of the transcript, and every acknowledged trial stays.
@@ -27,16 +29,18 @@ those of a serial replay of the transcript, and every acknowledged trial stays.
 
 from __future__ import annotations
 
+import asyncio
+import json
 import logging
 
-from ..store import Conflict, InvalidInput, NotFound, Step, StudentRecord, Unavailable, Voided
+from ..store import Conflict, InvalidInput, NotFound, Step, StudentRecord, Unavailable, VoidBasis, Voided
 from ..teaching.engine import DecisionRecord
 from .replay import Replay, differing
 
 log = logging.getLogger(__name__)
-#: Reads of a head that keeps moving before a void is answered 503: each attempt replays the transcript, and a
-#: student under a steady stream of posts moves between the read and the write now and then.
-VOID_ATTEMPTS = 16
+#: Replays before a void is answered 503: only a head moved by something other than trials (another void, an
+#: override, a block end of its own) sends a void back to replay.
+VOID_ATTEMPTS = 8
 
 
 class Corrections(Replay):
@@ -60,20 +64,26 @@ class Corrections(Replay):
                                    f"because {trial.reason!r}; a trial is voided once", code="already-voided")
                 return await self._answer(tenant_id, student_id, await store.read_async(store.void_of, head.pk,
                                                                                         trial_id))
-            if not head.settled:
+            if trial.seq > head.judged:  # it awaits the teacher: judged first, then corrected
                 await self.settler.settle(tenant_id, head.pk)
                 continue
             trials, stored = await store.read_async(store.transcript, head.pk, head.judged)
+            basis = VoidBasis(seq=trial.seq, voided=frozenset(t.seq for t in trials if t.voided_at is not None),
+                              decision_seq=json.loads(head.state)["seq"])
+            stored = [d for d in stored if d.seq <= basis.decision_seq or d.superseded_at is not None]
             decisions, verdicts, state = await self.replayed(tenant_id, head.config_sha256, head.pk, trials, stored,
                                                              void=trial.seq)
             first = _first_recomputed([d for d in stored if d.superseded_at is None], decisions, trial.seq)
             step = Step(verdicts=[(v.verdict, v.assigned_level) for v in verdicts[trial.seq - 1:]],
                         decisions=decisions[first:], state=state)
-            voided = await store.write_async(store.void_tx(head, trial.seq, trial_id, reason, by, step))
+            voided = await store.write_async(store.void_tx(tenant_id, student_id, head, basis, trial_id, reason,
+                                                           by, step))
             self.heads.drop(tenant_id, student_id)
             if voided is not None:
                 self.settler.changed(head.pk)
-                self.settler.settle(tenant_id, head.pk)  # trials a post appended meanwhile, judged from here
+                # The trials after the replay's end, judged from the corrected state; answered within the wait
+                # budget, as a post is (else the answer says decision_pending).
+                await asyncio.wait([self.settler.settle(tenant_id, head.pk)], timeout=self.wait_s)
                 log.info("trial voided", extra={"tenant_id": tenant_id, "student_id": student_id,
                                                 "trial_id": trial_id, "superseded": len(voided.superseded)})
                 return await self._answer(tenant_id, student_id, voided)

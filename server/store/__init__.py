@@ -4,6 +4,7 @@
 ``records`` what it takes and returns; ``errors`` what it refuses.
 """
 
+from .corrections import VoidBasis
 from .database import DatabaseOptions, display_url, normalise_url
 from .errors import (
     AlreadyStored,
@@ -57,6 +58,7 @@ __all__ = [
     "StudentRecord",
     "TrialRecord",
     "Unavailable",
+    "VoidBasis",
     "Voided",
     "display_url",
     "new_trials",

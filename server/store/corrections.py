@@ -5,8 +5,10 @@ gains ``voided_at`` / ``void_reason`` / ``voided_by`` (verdict ``voided``); the
 decisions the corrected transcript recomputes are marked ``superseded_at`` /
 ``superseded_by`` (the voided trial's id) and their replacements are stored
 under the same seqs with ``recomputed_by``. ``void_tx`` writes all of it, with
-the new snapshot, only if the snapshot's version is the one the replay started
-from: the same optimistic concurrency as every other decision (``commit_tx``).
+the new snapshot, in one short transaction under the student's lock, after a
+replay computed with no lock held: if the head moved meanwhile by anything but
+trials, it writes nothing and the caller replays again (optimistic
+concurrency, as ``commit_tx``); trials posted meanwhile go back to the teacher.
 """
 
 from __future__ import annotations
@@ -15,16 +17,28 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import TYPE_CHECKING
 
-from sqlalchemy import Connection, insert, select, update
+from sqlalchemy import Connection, and_, insert, select, update
 
-from ..teaching.engine import DecisionRecord
+from ..teaching.engine import BLOCK_END, DecisionRecord
+from .core import not_found
+from .errors import Conflict
 from .records import Head, Step, Voided
 from .statements import CURRENT, DECISION_COLUMNS, D, T
 from .tenants import now
-from .transcript import Transcript, decision_row
+from .transcript import Transcript, decision_row, head_from_row
 
 if TYPE_CHECKING:
     from .writer import Tx
+
+
+@dataclass(frozen=True)
+class VoidBasis:
+    """What a void's replay was computed from, besides its head: the trial's seq, the trials voided already, and
+    the last decision in force then."""
+
+    seq: int
+    voided: frozenset[int]
+    decision_seq: int
 
 
 @dataclass(frozen=True)
@@ -50,23 +64,42 @@ class Corrections(Transcript):
         with self.guard(), self.db.read() as conn:
             return _voided(conn, pk, trial_id)
 
-    def void_tx(self, head: Head, seq: int, trial_id: str, reason: str, by: str | None, step: Step
-                ) -> Tx[Voided | None]:
-        """Void trial ``seq`` (``trial_id``) over ``head``: ``step`` is the replay of the corrected transcript from
-        that trial on (a verdict per trial ``seq..head.judged``, the decisions from the first recomputed one, the
-        new state). Supersedes every current decision from ``step.decisions[0].seq`` on (none recomputed: from the
-        state's next seq). None (nothing written) when the snapshot moved since ``head`` was read."""
+    def void_tx(self, tenant_id: int, student_id: str, read: Head, basis: VoidBasis, trial_id: str, reason: str,
+                by: str | None, step: Step) -> Tx[Voided | None]:
+        """Void trial ``basis.seq`` (``trial_id``), under the student's lock. ``step`` is the replay of the
+        corrected transcript of the trials judged at ``read`` (a verdict per trial from the voided one to
+        ``read.judged``, the decisions from the first it changes, the new state); every current decision from
+        ``step.decisions[0].seq`` on (none changed: from the state's next seq) is superseded.
+
+        The head may have moved since ``read`` by trials alone (posts, settles): the replay still holds for the
+        transcript up to ``read.judged``, so it is stored there and the trials after it are handed back to the
+        teacher (their verdicts null, the decisions they made superseded), who judges them from the corrected
+        state. Anything else that moved it (another void, an override, a block end of its own) and the replay no
+        longer holds: None, nothing written. ``Conflict`` when the student was archived meanwhile."""
         first = step.decisions[0].seq if step.decisions else step.state["seq"] + 1
 
         def tx(conn: Connection) -> Voided | None:
+            row = self.sql.lock_head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
+            if row is None:
+                raise not_found(student_id)
+            head = head_from_row(row, {})
+            if head.archived:
+                raise Conflict(f"student {student_id!r} is archived: unarchive it (POST /v1/students/{student_id}"
+                               "/unarchive) to correct its transcript", code="archived")
+            if head.version != read.version and not _moved_by_trials_alone(conn, head.pk, read, basis):
+                return None
             at = now()
             if not self._write_snapshot(conn, head, step, at):
                 return None
-            marked = conn.execute(update(T).where(T.c.student_pk == head.pk, T.c.seq == seq, T.c.voided_at.is_(None))
+            if head.judged > read.judged:  # judged since from the uncorrected state: the teacher judges them again
+                conn.execute(update(T).where(T.c.student_pk == head.pk, T.c.seq > read.judged,
+                                             T.c.seq <= head.judged).values(verdict=None, assigned_level=None))
+            marked = conn.execute(update(T).where(T.c.student_pk == head.pk, T.c.seq == basis.seq,
+                                                  T.c.voided_at.is_(None))
                                   .values(voided_at=at, void_reason=reason, voided_by=by)).rowcount
-            assert marked == 1, "a trial is voided once: every void moves the version this write was checked on"
+            assert marked == 1, "a trial is voided once: another void fails the checks above"
             self.sql.update_verdict.executemany(conn, [
-                {"pk": head.pk, "at": seq + i, "verdict": v, "assigned_level": level}
+                {"pk": head.pk, "at": basis.seq + i, "verdict": v, "assigned_level": level}
                 for i, (v, level) in enumerate(step.verdicts)])
             conn.execute(update(D).where(D.c.student_pk == head.pk, CURRENT, D.c.seq >= first)
                          .values(superseded_at=at, superseded_by=trial_id))
@@ -75,6 +108,20 @@ class Corrections(Transcript):
                                          for d in step.decisions])
             return _voided(conn, head.pk, trial_id)
         return tx
+
+
+def _moved_by_trials_alone(conn: Connection, pk: int, read: Head, basis: VoidBasis) -> bool:
+    """Whether everything stored since ``read`` (at decision ``basis.decision_seq``) is trials and what they
+    decided: no trial voided since, and every decision since taken on trials after ``read.judged`` by the teacher
+    (at most at a block end a trial carries), none an override or a block end of its own."""
+    voided = conn.execute(select(T.c.seq).where(T.c.student_pk == pk, T.c.voided_at.is_not(None))).scalars().all()
+    if set(voided) != basis.voided:
+        return False
+    since = conn.execute(select(D.c.action, D.c.trial_count, D.c.reason, T.c.block_end)
+                         .outerjoin(T, and_(T.c.student_pk == D.c.student_pk, T.c.seq == D.c.trial_count))
+                         .where(D.c.student_pk == pk, CURRENT, D.c.seq > basis.decision_seq)).all()
+    return all(action != "override" and trial_count > read.judged and (reason is None or (reason == BLOCK_END
+               and block_end)) for action, trial_count, reason, block_end in since)
 
 
 def _voided(conn: Connection, pk: int, trial_id: str) -> Voided:

@@ -66,11 +66,11 @@ class Transcript(StoreCore):
             known = json.loads(found[7]) if found is not None else None
         if found is None:
             raise not_found(student_id)
-        return _head(found[:7], dict(known or ()))
+        return head_from_row(found[:7], dict(known or ()))
 
     def head_of(self, pk: int) -> Head:
         with self.guard(), self.db.read() as conn:
-            return _head(self.sql.head_by_pk.first(conn, {"pk": pk}), {})
+            return head_from_row(self.sql.head_by_pk.first(conn, {"pk": pk}), {})
 
     def backlog(self, pk: int, after: int, limit: int) -> list[PendingTrial]:
         """Stored trials after position ``after`` (those awaiting the teacher), oldest first."""
@@ -130,7 +130,7 @@ class Transcript(StoreCore):
             if row is None:
                 raise not_found(student_id)
             known = self._known(conn, row[0], [t.trial_id for t, _ in trials])
-            head = _head(row, known)
+            head = head_from_row(row, known)
             if head.archived:
                 raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
             fresh = new_trials(trials, known)
@@ -276,7 +276,7 @@ def new_trials(trials: Sequence[tuple[NewTrial, str]], known: dict[str, str]) ->
     return fresh
 
 
-def _head(row: Any, known: dict[str, str]) -> Head:
+def head_from_row(row: Any, known: dict[str, str]) -> Head:
     pk, sha, archived_at, version, state, judged, appended = row
     return Head(pk=pk, config_sha256=sha, archived=archived_at is not None, version=version, state=state,
                 judged=judged, appended=appended, known=known)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import random
 import subprocess
 import threading
+import time
 import uuid
 
 import httpx
@@ -109,6 +110,8 @@ def test_a_void_answers_and_stores_the_replay_of_the_corrected_transcript(http, 
         items += history["items"]
     assert len(items) == history["count"] == len(before) + len(answer["decisions"])
     assert [d for d in items if d["superseded_at"] is not None] == answer["superseded"]
+    exported = http.get(f"/v1/students/{sid}/decisions", params={"superseded": "true", "format": "csv"}).text
+    assert len(exported.strip().splitlines()) == 1 + len(items) and "superseded_by" in exported.splitlines()[0]
     # teachd replay agrees with what is stored.
     done = subprocess.run([*teachd_command(), "replay", sid, "--db", server.db_url], capture_output=True,
                           text=True, timeout=120, check=False)
@@ -192,6 +195,9 @@ def test_voids_racing_posts_end_as_a_serial_replay_and_lose_no_trial(http, serve
         t.start()
     voided = []
     try:
+        deadline = time.monotonic() + 60
+        while len(acknowledged) < 60 and not errors and time.monotonic() < deadline:  # the posters are going
+            time.sleep(0.01)
         rng = random.Random(0)
         for _ in range(6):
             with lock:
@@ -201,12 +207,17 @@ def test_voids_racing_posts_end_as_a_serial_replay_and_lose_no_trial(http, serve
             r = void(http, sid, tid, "race")
             assert r.status_code == 200, r.text
             voided.append(tid)
+        with lock:
+            when_voided = len(acknowledged)
+        deadline = time.monotonic() + 60
+        while len(acknowledged) < when_voided + 8 and not errors and time.monotonic() < deadline:
+            time.sleep(0.01)  # and still going after the voids: they raced
     finally:
         posting.clear()
         for t in threads:
             t.join(timeout=120)
     assert not errors, errors[:3]
-    assert len(voided) >= 3
+    assert len(voided) >= 3 and 60 <= when_voided < len(acknowledged) - 8 + 1
     http.get(f"/v1/students/{sid}/assignment", params={"wait": 30})
     trials = listed(http, f"/v1/students/{sid}/trials")
     while len(trials) % 1000 == 0 and trials:  # pragma: no cover - more than a page

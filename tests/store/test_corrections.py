@@ -8,7 +8,7 @@ import random
 
 import pytest
 
-from server.store import Conflict, InvalidInput, NewTrial, NotFound
+from server.store import Conflict, InvalidInput, NewTrial, NotFound, Step, VoidBasis
 from server.teaching.engine import Engine, Override, TrialObservation, resolve_config
 
 from .helpers import next_trial
@@ -151,7 +151,7 @@ def test_a_void_is_idempotent_and_refuses_what_it_cannot_do_writing_nothing(stor
     assert [t.voided_at is not None for t in store.list_trials(tenant, "m1").items].count(True) == 1
 
 
-def test_a_void_judges_the_trials_awaiting_the_teacher_first(store, teaching, tenant):
+def test_trials_awaiting_the_teacher_at_a_void_are_judged_from_the_corrected_state(store, teaching, tenant):
     s = Transcript(teaching, tenant, "m1", config("adaptive", 5))
     s.post(10)
     late = [NewTrial(**next_trial(s.rng, "late", i, s.level, 5)) for i in range(4)]
@@ -162,6 +162,55 @@ def test_a_void_judges_the_trials_awaiting_the_teacher_first(store, teaching, te
     assert engine_fields(store.list_decisions(tenant, "m1").items) == engine_fields(decisions)
     assert [t.verdict for t in store.list_trials(tenant, "m1").items] == [v.verdict for v in verdicts]
     assert snapshot(store, tenant, "m1") == state
+
+
+def _stale_void(store, tenant, s, tid):
+    """A void's replay computed at the head as it is now, to be written later (``Store.void_tx``)."""
+    with store.db.read() as conn:
+        pk = store.require(conn, tenant, s.sid).id
+    head = store.head_of(pk)
+    seq = next(t.seq for t in store.list_trials(tenant, s.sid, limit=1000).items if t.trial_id == tid)
+    decisions, verdicts, state = s.expected({tid})
+    stored = store.list_decisions(tenant, s.sid, limit=1000).items
+    first = next(i for i, (a, b) in enumerate(zip(engine_fields(stored), engine_fields(decisions), strict=False))
+                 if a != b)
+    step = Step([(v.verdict, v.assigned_level) for v in verdicts[seq - 1:]], decisions[first:], state)
+    basis = VoidBasis(seq=seq, voided=frozenset(), decision_seq=json.loads(head.state)["seq"])
+    return head, basis, step
+
+
+def test_a_void_written_after_more_trials_hands_them_back_to_the_teacher(store, teaching, tenant):
+    """The replay of a void holds for the trials judged when it was read: trials posted and judged before it is
+    written go back to the teacher, who judges them from the corrected state; the end is a serial replay."""
+    s = Transcript(teaching, tenant, "m1", config("adaptive", 5))
+    s.post(15)
+    tid = s.trials[2].trial_id
+    head, basis, step = _stale_void(store, tenant, s, tid)
+    s.post(12)  # judged from the uncorrected state, with their decisions
+    voided = store.write(store.void_tx(tenant, "m1", head, basis, tid, "late", None, step))
+    assert voided is not None
+    assert [t.verdict for t in store.list_trials(tenant, "m1", after=15).items] == [None] * 12
+    assert teaching.assignment(tenant, "m1", 10)[1] is False  # judged again, from the corrected state
+    decisions, verdicts, state = s.expected({tid})
+    assert engine_fields(store.list_decisions(tenant, "m1", limit=1000).items) == engine_fields(decisions)
+    assert [t.verdict for t in store.list_trials(tenant, "m1", limit=1000).items] == [v.verdict for v in verdicts]
+    assert snapshot(store, tenant, "m1") == state
+    assert teaching.replay(tenant, "m1").ok
+
+
+@pytest.mark.parametrize("meanwhile", ["override", "void"])
+def test_a_void_written_after_an_override_or_another_void_writes_nothing(store, teaching, tenant, meanwhile):
+    s = Transcript(teaching, tenant, "m1", config("adaptive", 5))
+    s.post(15)
+    head, basis, step = _stale_void(store, tenant, s, s.trials[2].trial_id)
+    if meanwhile == "override":
+        teaching.override(tenant, "m1", 3, "trainer")
+    else:
+        teaching.void_trial(tenant, "m1", s.trials[9].trial_id, "other", None)
+    rows = count_rows(store, "decisions")
+    assert store.write(store.void_tx(tenant, "m1", head, basis, s.trials[2].trial_id, "late", None, step)) is None
+    assert count_rows(store, "decisions") == rows
+    assert store.list_trials(tenant, "m1").items[2].voided_at is None
 
 
 def test_voids_compose_and_a_void_of_a_recomputed_stretch_supersedes_it_again(store, teaching, tenant):
