@@ -3,7 +3,8 @@
 Talks to the daemon over HTTP only (never imports ``server``). Retries
 connection errors, timeouts, 429 and 5xx with the same request, which is safe
 because every request is idempotent: trials carry ids fixed before the first
-attempt, overrides an ``override_id``, and PUT / archive are idempotent.
+attempt, overrides an ``override_id``, PUT / archive / unarchive are idempotent,
+and so is a void with the same reason.
 
     with TeachdClient(url, key) as c:
         c.put_student("mouse-7", curriculum=10, teacher="adaptive")
@@ -13,7 +14,7 @@ attempt, overrides an ``override_id``, and PUT / archive are idempotent.
 
 from .client import AsyncTeachdClient, TeachdClient
 from .errors import ApiError, Conflict, NotFound, TeachdError, Unavailable
-from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
+from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted, Voided
 from .retry import NO_RETRY, RetryPolicy
 
 __all__ = [
@@ -33,4 +34,5 @@ __all__ = [
            "TrialRecord",
            "TrialsPosted",
            "Unavailable",
+           "Voided",
 ]

@@ -19,7 +19,7 @@ from typing import Any, Self
 import httpx
 
 from .errors import ApiError, Conflict, NotFound, Unavailable
-from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted
+from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted, Voided
 from .retry import DEFAULT_RETRY, RetryPolicy, retryable_error, retryable_status
 
 #: How long ``post_trials`` waits, by default, for a decision the server had not made when it answered.
@@ -99,6 +99,18 @@ class _Requests:
         return _Call("POST", f"/v1/students/{student_id}/archive", lambda r: Student.from_json(r.json()))
 
     @staticmethod
+    def unarchive_student(student_id: str) -> _Call:
+        return _Call("POST", f"/v1/students/{student_id}/unarchive", lambda r: Student.from_json(r.json()))
+
+    @staticmethod
+    def void_trial(student_id: str, trial_id: str, reason: str, by: str | None = None) -> _Call:
+        body: dict[str, Any] = {"reason": reason}
+        if by is not None:
+            body["by"] = by
+        return _Call("POST", f"/v1/students/{student_id}/trials/{trial_id}/void",
+                     lambda r: Voided.from_json(r.json()), json=body)
+
+    @staticmethod
     def post_trials(student_id: str, trials: Iterable[TrialLike], block_end: bool = False) -> _Call:
         body: dict[str, Any] = {"trials": [_trial_json(t) for t in trials]}
         if block_end:
@@ -134,10 +146,13 @@ class _Requests:
                      params={"after": after, "limit": limit})
 
     @staticmethod
-    def list_decisions(student_id: str, after: int | None = None, limit: int = 100) -> _Call:
+    def list_decisions(student_id: str, after: int | None = None, limit: int = 100,
+                       superseded: bool = False) -> _Call:
         params: dict[str, Any] = {"limit": limit}
         if after is not None:
             params["after"] = after
+        if superseded:
+            params["superseded"] = "true"
         return _Call("GET", f"/v1/students/{student_id}/decisions", _page(Decision.from_json), params=params)
 
     @staticmethod
@@ -264,6 +279,15 @@ class TeachdClient(_Base):
     def archive_student(self, student_id: str) -> Student:
         return self._run(_Requests.archive_student(student_id))
 
+    def unarchive_student(self, student_id: str) -> Student:
+        """Undo an archive (idempotent): the student takes trials again."""
+        return self._run(_Requests.unarchive_student(student_id))
+
+    def void_trial(self, student_id: str, trial_id: str, reason: str, by: str | None = None) -> Voided:
+        """Take a wrongly entered trial out of the count (kept, marked); the decisions after it are recomputed.
+        A retry with the same reason answers the same void."""
+        return self._run(_Requests.void_trial(student_id, trial_id, reason, by))
+
     def post_trials(self, student_id: str, trials: Iterable[TrialLike], *,
                     block_end: bool = False, wait_pending_s: float = DEFAULT_WAIT_PENDING_S) -> TrialsPosted:
         """Post trials in order; ids missing from dicts are made now, so retries resend the same ones.
@@ -310,8 +334,11 @@ class TeachdClient(_Base):
                 return
             after = page.next_after
 
-    def list_decisions(self, student_id: str, after: int | None = None, limit: int = 100) -> Page[Decision]:
-        return self._run(_Requests.list_decisions(student_id, after, limit))
+    def list_decisions(self, student_id: str, after: int | None = None, limit: int = 100, *,
+                       superseded: bool = False) -> Page[Decision]:
+        """The decisions in force; ``superseded``: every decision stored, those a void superseded too (in the
+        order stored; ``after`` is then the page's ``next_after``)."""
+        return self._run(_Requests.list_decisions(student_id, after, limit, superseded))
 
     def iter_decisions(self, student_id: str) -> Iterator[Decision]:
         after = None
@@ -393,6 +420,12 @@ class AsyncTeachdClient(_Base):
     async def archive_student(self, student_id: str) -> Student:
         return await self._run(_Requests.archive_student(student_id))
 
+    async def unarchive_student(self, student_id: str) -> Student:
+        return await self._run(_Requests.unarchive_student(student_id))
+
+    async def void_trial(self, student_id: str, trial_id: str, reason: str, by: str | None = None) -> Voided:
+        return await self._run(_Requests.void_trial(student_id, trial_id, reason, by))
+
     async def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False,
                           wait_pending_s: float = DEFAULT_WAIT_PENDING_S) -> TrialsPosted:
         """``TeachdClient.post_trials``, awaited."""
@@ -422,9 +455,9 @@ class AsyncTeachdClient(_Base):
     async def list_trials(self, student_id: str, after: int = 0, limit: int = 100) -> Page[TrialRecord]:
         return await self._run(_Requests.list_trials(student_id, after, limit))
 
-    async def list_decisions(self, student_id: str, after: int | None = None, limit: int = 100
-                             ) -> Page[Decision]:
-        return await self._run(_Requests.list_decisions(student_id, after, limit))
+    async def list_decisions(self, student_id: str, after: int | None = None, limit: int = 100, *,
+                             superseded: bool = False) -> Page[Decision]:
+        return await self._run(_Requests.list_decisions(student_id, after, limit, superseded))
 
     async def export(self, student_id: str, what: str = "trials", format: str = "jsonl") -> str:
         return await self._run(_Requests.export(student_id, what, format))

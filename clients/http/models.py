@@ -88,11 +88,16 @@ class Decision:
     reason: str | None = None
     difficulty: float | None = None
     increment: float | None = None
+    #: A void recomputed it away (listed with ``superseded=True`` only): when, and the voided trial's id.
+    superseded_at: datetime | None = None
+    superseded_by: str | None = None
+    recomputed_by: str | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> Decision:
         values = _take(cls, doc)
         values["created_at"] = _time(doc.get("created_at"))
+        values["superseded_at"] = _time(doc.get("superseded_at"))
         return cls(**values)
 
 
@@ -113,11 +118,14 @@ class TrialRecord:
     rig_id: str | None = None
     params: dict[str, Any] | None = None
     difficulty: float | None = None
+    voided_at: datetime | None = None  # a void took it out of the count (verdict "voided")
+    void_reason: str | None = None
+    voided_by: str | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> TrialRecord:
         values = _take(cls, doc)
-        for name in ("received_at", "started_at", "ended_at"):
+        for name in ("received_at", "started_at", "ended_at", "voided_at"):
             values[name] = _time(doc.get(name))
         return cls(**values)
 
@@ -140,13 +148,15 @@ class Student:
     count_abort: bool = False
     created_at: datetime | None = None
     archived_at: datetime | None = None
+    last_archived_at: datetime | None = None
+    unarchived_at: datetime | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> Student:
         values = _take(cls, doc)
         values["assignment"] = Assignment.from_json(doc["assignment"])
-        values["created_at"] = _time(doc.get("created_at"))
-        values["archived_at"] = _time(doc.get("archived_at"))
+        for name in ("created_at", "archived_at", "last_archived_at", "unarchived_at"):
+            values[name] = _time(doc.get(name))
         return cls(**values)
 
 
@@ -168,6 +178,30 @@ class TrialsPosted:
                    decisions=[Decision.from_json(d) for d in doc.get("decisions", [])],
                    assignment=Assignment.from_json(doc["assignment"]),
                    decision_pending=bool(doc.get("decision_pending", False)))
+
+
+@dataclass(frozen=True)
+class Voided:
+    """A void: the trial, when, why and by whom; the decisions it superseded and those recomputed in their
+    place; the assignment after it."""
+
+    trial_id: str
+    seq: int
+    voided_at: datetime | None
+    reason: str
+    by: str | None
+    superseded: list[Decision]
+    decisions: list[Decision]
+    assignment: Assignment
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> Voided:
+        void = doc["void"]
+        return cls(trial_id=void["trial_id"], seq=void["seq"], voided_at=_time(void.get("voided_at")),
+                   reason=void["reason"], by=void.get("by"),
+                   superseded=[Decision.from_json(d) for d in doc.get("superseded", [])],
+                   decisions=[Decision.from_json(d) for d in doc.get("decisions", [])],
+                   assignment=Assignment.from_json(doc["assignment"]))
 
 
 @dataclass(frozen=True)

@@ -229,3 +229,21 @@ def test_voids_racing_posts_end_as_a_serial_replay_and_lose_no_trial(http, serve
     done = subprocess.run([*teachd_command(), "replay", sid, "--db", server.db_url], capture_output=True,
                           text=True, timeout=120, check=False)
     assert done.returncode == 0 and ": ok:" in done.stdout, done.stdout + done.stderr
+
+
+def test_the_python_client_voids_and_unarchives(client, http):
+    sid = new_student(http)
+    drive(http, sid, 12)
+    voided = client.void_trial(sid, f"{sid}-1", "mistyped", by="carol")
+    assert (voided.trial_id, voided.seq, voided.reason, voided.by) == (f"{sid}-1", 2, "mistyped", "carol")
+    assert voided.superseded and all(d.superseded_by == f"{sid}-1" for d in voided.superseded)
+    assert client.void_trial(sid, f"{sid}-1", "mistyped", by="carol") == voided
+    assert client.list_trials(sid).items[1].voided_at == voided.voided_at
+    current = client.list_decisions(sid, limit=1000).items
+    assert [d.seq for d in current] == list(range(len(current)))
+    everything = client.list_decisions(sid, limit=1000, superseded=True)
+    assert everything.count == len(current) + len(voided.superseded)
+    assert client.get_assignment(sid).seq == voided.assignment.seq
+    client.archive_student(sid)
+    back = client.unarchive_student(sid)
+    assert not back.archived and back.last_archived_at is not None and back.unarchived_at is not None
