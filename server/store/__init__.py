@@ -4,6 +4,7 @@
 ``records`` what it takes and returns; ``errors`` what it refuses.
 """
 
+from .corrections import VoidBasis
 from .database import DatabaseOptions, display_url, normalise_url
 from .errors import (
     AlreadyStored,
@@ -28,6 +29,7 @@ from .records import (
     Step,
     StudentRecord,
     TrialRecord,
+    Voided,
 )
 from .store import MAX_PAGE, Store
 from .transcript import new_trials
@@ -56,6 +58,8 @@ __all__ = [
     "StudentRecord",
     "TrialRecord",
     "Unavailable",
+    "VoidBasis",
+    "Voided",
     "display_url",
     "new_trials",
     "normalise_url",

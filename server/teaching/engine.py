@@ -25,7 +25,9 @@ Rules, in the order the engine applies them to each trial:
    passes that level.
 2. **Outcome.** ``success`` counts 1 and ``failure`` 0; ``omission`` and
    ``abort`` count 0 only when ``count_omission`` / ``count_abort`` say so,
-   otherwise they are recorded and not counted (verdict ``not_counted``).
+   otherwise they are recorded and not counted (verdict ``not_counted``). A
+   trial a correction voided (``TrialObservation.voided``) keeps its place in
+   the transcript and counts nothing (verdict ``voided``).
 3. **Blocks.** Counted outcomes collect in ``pending``; each time
    ``decide_every`` of them are there the teacher takes one step over exactly
    that block, and a decision is recorded. Because blocks are cut per trial, the
@@ -189,7 +191,10 @@ class Engine:
         return late if self.config.count_late else None
 
     def _verdict(self, trial: TrialObservation, level: int) -> str:
-        """Rules 1 and 2: ``off_level``, ``not_counted`` or ``counted``; ValueError for an unknown outcome."""
+        """Rules 1 and 2: ``off_level``, ``not_counted`` or ``counted`` (``voided`` for a trial a correction took
+        out); ValueError for an unknown outcome."""
+        if trial.voided:
+            return "voided"
         if trial.level != level:
             return "off_level"
         if trial.outcome not in self._counts:

@@ -33,8 +33,9 @@ OUTCOMES: tuple[str, ...] = ("success", "failure", "omission", "abort")
 DECISION_ACTIONS: tuple[str, ...] = ("init", "increment", "stay", "decrement", "graduate", "override")
 #: How the engine judged a stored trial (``engine``'s rules 1, 2 and 5): counted in a block; run at a level
 #: other than the assignment; an outcome the config does not count; run at the level assigned one decision
-#: earlier and kept as evidence about that level (``count_late`` configs only).
-VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted", "late")
+#: earlier and kept as evidence about that level (``count_late`` configs only); taken out of the count by a
+#: correction (``voided``: it stays in place).
+VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted", "late", "voided")
 
 #: The one table of outcome words, for the API and the rig client alike: a word (ASCII, any case; spaces, hyphens
 #: and underscores alike) -> the outcome stored. Booleans (and 1 / 0) are a trial's correctness. "miss" is not
@@ -80,6 +81,7 @@ REASONS: dict[str | None, str | None] = {
                     "created with count_{outcome} true counts it as a failure)"),
     "late": ("delivered level {level}, the level assigned one decision before level {assigned}: kept as "
              "evidence about level {level} (count_late)"),
+    "voided": "voided by a correction: kept in place, counts nothing",
     "duplicate": "trial_id already stored: acknowledged, not applied again",
     None: ("awaiting the teacher (decision_pending): GET .../assignment?wait=S waits for the decision, then "
            "GET .../trials?after=<seq - 1> gives each trial's verdict"),
@@ -100,11 +102,16 @@ class TrialObservation:
     ``block_end``: a block ended after this trial (rule 5 of ``engine``): the
     teacher steps at once over the counted outcomes pending, if any, and later
     trials meet the new assignment.
+
+    ``voided``: a correction took the trial out of the count (verdict
+    ``voided``). It keeps its place, so every later position (overrides, block
+    ends, ``trial_count``) stays where it was.
     """
 
     level: int
     outcome: str
     block_end: bool = False
+    voided: bool = False
 
 
 @dataclass(frozen=True)
@@ -125,7 +132,10 @@ class DecisionRecord:
 
     ``trial_count``: trials in the transcript when it was made. ``created_at``:
     when it was stored (set by the store; the engine, which has no clock, leaves
-    it None, and it is not part of the engine state).
+    it None, and it is not part of the engine state). The store's audit of
+    corrections, None from the engine too: ``superseded_at`` / ``superseded_by``
+    (the id of the voided trial whose correction recomputed it away) and
+    ``recomputed_by`` (the voided trial whose correction made it).
     """
 
     seq: int
@@ -140,6 +150,9 @@ class DecisionRecord:
     difficulty: float | None = None
     increment: float | None = None
     created_at: datetime | None = None
+    superseded_at: datetime | None = None
+    superseded_by: str | None = None
+    recomputed_by: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"seq": self.seq, "action": self.action, "level": self.level, "previous_level": self.previous_level,

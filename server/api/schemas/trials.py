@@ -150,7 +150,8 @@ class TrialPublic(BaseModel):
     verdict: Verdict | None = Field(..., description="counted; off_level (run at a level other than the "
                                     "assignment); not_counted (an omission or abort the config does not count); "
                                     "late (count_late: run at the level assigned one decision earlier, kept as "
-                                    "evidence about that level); null while the trial awaits the teacher")
+                                    "evidence about that level); voided (a correction took it out of the count); "
+                                    "null while the trial awaits the teacher")
     assigned_level: int | None = Field(..., description="the assignment in force when the trial was applied "
                                        "(null while it awaits the teacher)")
     reason: str | None = Field(None, description="why it did not count, in words (null when it counted)")
@@ -160,6 +161,10 @@ class TrialPublic(BaseModel):
     rig_id: str | None
     params: Shown | None
     received_at: datetime
+    voided_at: datetime | None = Field(None, description="when it was voided (POST .../trials/{trial_id}/void); "
+                                       "null: it stands")
+    void_reason: str | None = None
+    voided_by: str | None = None
 
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
@@ -167,7 +172,8 @@ class TrialPublic(BaseModel):
                    verdict=t.verdict, assigned_level=t.assigned_level,
                    reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome),
                    started_at=t.started_at, ended_at=t.ended_at,
-                   response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at)
+                   response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at,
+                   voided_at=t.voided_at, void_reason=t.void_reason, voided_by=t.voided_by)
 
 
 class TrialList(BaseModel):
