@@ -37,6 +37,7 @@ class Trial:
     rig_id: str | None = None
     params: dict[str, Any] | None = None
     difficulty: float | None = None
+    session_id: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         doc: dict[str, Any] = {"trial_id": self.trial_id, "outcome": self.outcome}
@@ -46,7 +47,7 @@ class Trial:
             value = getattr(self, name)
             if value is not None:
                 doc[name] = value.isoformat() if isinstance(value, datetime) else value
-        for name in ("response_time_s", "rig_id", "params", "difficulty"):
+        for name in ("response_time_s", "rig_id", "params", "difficulty", "session_id"):
             value = getattr(self, name)
             if value is not None:
                 doc[name] = value
@@ -113,6 +114,7 @@ class TrialRecord:
     rig_id: str | None = None
     params: dict[str, Any] | None = None
     difficulty: float | None = None
+    session_id: str | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> TrialRecord:

@@ -33,7 +33,9 @@ Trial id: ``<session>:<trial index>``, or an explicit ``trial_id`` field. It is
 a pure function of the record, so a record read or sent twice is one trial.
 A session id teachd ids cannot hold (characters outside ``A-Z a-z 0-9 . _ @ ~ +
 = -``, or too long) is replaced by ``s`` + the first 24 hex digits of its
-SHA-256: still stable, and the original is kept in ``params.session_id``.
+SHA-256: still stable. The session itself is sent as the trial's
+``session_id`` (as written, up to 128 printable characters; a longer one is
+kept in ``params.session_id``), so exports and ``GET .../sessions`` group by it.
 
 What is refused and what is tolerated (``RecordError`` says which field and
 what to do):
@@ -241,7 +243,11 @@ def parse_record(raw: dict[str, Any], options: RecordOptions = RecordOptions()) 
     if name is not None:
         params["stimulus"] = _jsonable(_maybe_json(value))
     if session_name is not None:
-        params.setdefault("session_id", _jsonable(session))
+        text = str(_as_int(session)) if isinstance(session, float) else str(session).strip()
+        if 1 <= len(text) <= 128 and text.isprintable():
+            body["session_id"] = text
+        else:
+            params.setdefault("session_id", _jsonable(session))
     if index is not None:
         params["trial_index"] = _as_int(index)
     for key, value in f.rest().items():

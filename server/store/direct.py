@@ -58,15 +58,17 @@ WITH s AS (
   RETURNING student_pk
 ), t AS (
   INSERT INTO trials (student_pk, seq, trial_id, body_sha256, level, difficulty, outcome, verdict, assigned_level,
-                      block_end, started_at, ended_at, response_time_s, rig_id, params, received_at)
+                      block_end, started_at, ended_at, response_time_s, rig_id, params, received_at, session_id)
   SELECT s.student_pk, u.seq, u.trial_id, u.body_sha256, u.level, u.difficulty, u.outcome, u.verdict,
-         u.assigned_level, u.block_end, u.started_at, u.ended_at, u.response_time_s, u.rig_id, u.params::json, %(at)s
+         u.assigned_level, u.block_end, u.started_at, u.ended_at, u.response_time_s, u.rig_id, u.params::json, %(at)s,
+         u.session_id
     FROM s, unnest(%(t_seq)s::int[], %(t_trial_id)s::text[], %(t_body)s::text[], %(t_level)s::int[],
                    %(t_difficulty)s::float8[], %(t_outcome)s::text[], %(t_verdict)s::text[], %(t_assigned)s::int[],
                    %(t_block_end)s::bool[], %(t_started)s::timestamptz[], %(t_ended)s::timestamptz[],
-                   %(t_response)s::float8[], %(t_rig)s::text[], %(t_params)s::text[])
+                   %(t_response)s::float8[], %(t_rig)s::text[], %(t_params)s::text[],
+                   %(t_session)s::text[])
       AS u(seq, trial_id, body_sha256, level, difficulty, outcome, verdict, assigned_level, block_end, started_at,
-           ended_at, response_time_s, rig_id, params)
+           ended_at, response_time_s, rig_id, params, session_id)
 ), d AS (
   INSERT INTO decisions (student_pk, seq, action, level, previous_level, estimate, graduated, trial_count, reason,
                          difficulty, increment, request_id, created_at)
@@ -98,6 +100,7 @@ def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[
         "t_block_end": [block_end and i == last for i in range(len(trials))],
         "t_started": [t.started_at for t, _ in trials], "t_ended": [t.ended_at for t, _ in trials],
         "t_response": [t.response_time_s for t, _ in trials], "t_rig": [t.rig_id for t, _ in trials],
+        "t_session": [t.session_id for t, _ in trials],
         "t_params": [None if t.params is None else json.dumps(t.params) for t, _ in trials],
         "d_seq": [d.seq for d in decisions], "d_action": [d.action for d in decisions],
         "d_level": [d.level for d in decisions], "d_previous": [d.previous_level for d in decisions],

@@ -118,6 +118,8 @@ class Trial(Base):
     student_pk: Mapped[int] = mapped_column(ForeignKey("students.id"))
     seq: Mapped[int] = mapped_column(Integer)
     trial_id: Mapped[str] = mapped_column(String(128))
+    #: The client's session (a lab's run of trials) the trial belongs to; null when it sent none.
+    session_id: Mapped[str | None] = mapped_column(String(128))
     #: sha256 of the trial's canonical body: a repeated id with another body is refused.
     body_sha256: Mapped[str] = mapped_column(String(64))
     #: The grid level the trial ran at (from ``difficulty`` when only that was reported).
@@ -160,5 +162,6 @@ class Decision(Base):
 
 
 Index("ix_students_tenant_archived", Student.tenant_id, Student.archived_at)
+Index("ix_trials_student_session", Trial.student_pk, Trial.session_id, Trial.seq)
 
 TABLES = Base.metadata.tables

@@ -73,17 +73,20 @@ class NewTrial:
     rig_id: str | None = None
     params: dict[str, Any] | None = None
     difficulty: float | None = None
+    session_id: str | None = None
 
     def body_sha256(self) -> str:
         """Hash of everything the client sent: the same id with another body is a conflict.
 
-        ``difficulty`` enters only when given, so a level-only body hashes as it always has.
+        ``difficulty`` and ``session_id`` enter only when given, so a body without them hashes as it always has.
         """
         body = {"trial_id": self.trial_id, "level": self.level, "outcome": self.outcome,
                 "started_at": _iso(self.started_at), "ended_at": _iso(self.ended_at),
                 "response_time_s": self.response_time_s, "rig_id": self.rig_id, "params": self.params}
         if self.difficulty is not None:
             body["difficulty"] = self.difficulty
+        if self.session_id is not None:
+            body["session_id"] = self.session_id
         return sha256_of(body)
 
 
@@ -169,6 +172,7 @@ class Step:
 class TrialRecord:
     seq: int
     trial_id: str
+    session_id: str | None
     level: int
     difficulty: float | None  # as reported (continuous curricula); level is its grid index
     outcome: str

@@ -273,7 +273,7 @@ def _trial_rows(head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: b
                 verdicts: Sequence[tuple[str, int]] | None, at: datetime) -> list[dict[str, Any]]:
     last = len(trials) - 1
     return [{"student_pk": head.pk, "seq": head.appended + i + 1, "trial_id": t.trial_id, "body_sha256": digest,
-             "level": t.level, "difficulty": t.difficulty, "outcome": t.outcome,
+             "session_id": t.session_id, "level": t.level, "difficulty": t.difficulty, "outcome": t.outcome,
              "verdict": verdicts[i][0] if verdicts else None, "assigned_level": verdicts[i][1] if verdicts else None,
              "block_end": block_end and i == last, "started_at": t.started_at, "ended_at": t.ended_at,
              "response_time_s": t.response_time_s, "rig_id": t.rig_id, "params": t.params, "received_at": at}

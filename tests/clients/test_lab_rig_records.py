@@ -21,7 +21,8 @@ def test_the_canonical_record():
     assert t.body["started_at"] == "2026-01-05T08:00:00+00:00"  # converted to UTC
     assert t.body["ended_at"] == "2026-01-05T09:00:03+00:00"  # no zone: UTC
     assert t.body["response_time_s"] == 0.41 and t.body["rig_id"] == "rig-3"
-    assert t.body["params"] == {"stimulus": {"contrast": 0.25}, "session_id": "2026-01-05", "trial_index": 4}
+    assert t.body["session_id"] == "2026-01-05"  # a field of its own, for exports and per-session summaries
+    assert t.body["params"] == {"stimulus": {"contrast": 0.25}, "trial_index": 4}
     assert t.warnings == ()
 
 
@@ -68,7 +69,8 @@ def test_trial_ids_are_stable_and_hash_what_ids_cannot_hold():
     a = parse_record({**BASE, "session_id": "2026-01-05/001 (rig 2)"})
     b = parse_record({**BASE, "session_id": "2026-01-05/001 (rig 2)", "response_time": 1.0})
     assert a.trial_id == b.trial_id and a.trial_id.startswith("s") and a.trial_id.endswith(":4")
-    assert a.body["params"]["session_id"] == "2026-01-05/001 (rig 2)"
+    assert a.body["session_id"] == "2026-01-05/001 (rig 2)" and "session_id" not in a.body["params"]
+    assert parse_record({**BASE, "session_id": "x" * 200}).body["params"]["session_id"] == "x" * 200
     assert parse_record({**BASE, "trial_id": "my-own-7"}).trial_id == "my-own-7"
     assert parse_record(BASE).body == parse_record(dict(BASE)).body  # a pure function of the record
 

@@ -27,6 +27,9 @@ class TrialCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra=LEVEL_OR_DIFFICULTY)
 
     trial_id: ClientId = Field(..., description="the client's id: a repeat is acknowledged, never applied twice")
+    session_id: Text | None = Field(None, min_length=1, max_length=128, description="the session (a lab's run "
+                                    "of trials, an RL rollout) the trial belongs to: exports and "
+                                    "GET .../sessions group by it")
     level: Annotated[int, Field(ge=1, le=MAX_GRID_LEVEL), WHOLE] | None = Field(
         None, description="the level actually delivered (continuous "
                               "curricula: the grid index); give level, difficulty or both")
@@ -52,7 +55,7 @@ class TrialCreate(BaseModel):
     def record(self) -> NewTrial:
         return NewTrial(trial_id=self.trial_id, level=self.level, outcome=self.outcome, started_at=self.started_at,
                         ended_at=self.ended_at, response_time_s=self.response_time_s, rig_id=self.rig_id,
-                        params=self.params, difficulty=self.difficulty)
+                        params=self.params, difficulty=self.difficulty, session_id=self.session_id)
 
 
 class TrialBatch(BaseModel):
@@ -87,6 +90,7 @@ class TrialsPostedPublic(BaseModel):
 class TrialPublic(BaseModel):
     seq: int = Field(..., description="position in the transcript, from 1")
     trial_id: str
+    session_id: str | None = Field(None, description="the session the client said the trial belongs to")
     level: int = Field(..., description="the grid level the trial ran at (from difficulty when only that was sent)")
     difficulty: float | None = Field(None, description="continuous curricula: the difficulty as reported")
     outcome: Outcome
@@ -104,7 +108,8 @@ class TrialPublic(BaseModel):
 
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
-        return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, difficulty=t.difficulty, outcome=t.outcome,
+        return cls(seq=t.seq, trial_id=t.trial_id, session_id=t.session_id, level=t.level, difficulty=t.difficulty,
+                   outcome=t.outcome,
                    verdict=t.verdict, assigned_level=t.assigned_level, started_at=t.started_at, ended_at=t.ended_at,
                    response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at)
 
