@@ -32,7 +32,7 @@ from . import problems
 from .auth import Authentication, Authenticator
 from .middleware import BodyLimit, HeadAsGet, Metrics, Stopping
 from .openapi import install_openapi
-from .routers import decisions, health, students, teachers, trials
+from .routers import decisions, health, sessions, students, teachers, trials
 from .schemas.common import JsonLimits, set_json_limits
 
 log = logging.getLogger(__name__)
@@ -104,7 +104,8 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
                                bytes=settings.max_json_bytes))
     problems.install(app)
     app.router.routes.append(trials.POST_TRIALS)  # first: the route that carries the load matches at once
-    for router in (students.router, trials.router, decisions.router, teachers.router, health.router):
+    for router in (students.router, trials.router, decisions.router, sessions.router, teachers.router,
+                   health.router):
         app.include_router(router)
     # Outermost last: Metrics sees every answer, BodyLimit refuses a large or slow body before a key is looked up.
     app.add_middleware(Authentication, app_state=app.state)

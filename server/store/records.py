@@ -187,6 +187,49 @@ class TrialRecord:
 
 
 @dataclass(frozen=True)
+class ExportedTrial:
+    """A trial as the exports write it: a ``TrialRecord`` with whose it is and its place in its session."""
+
+    cursor: int  # the trial's row id, increasing across the tenant: GET /v1/trials?since=<cursor> goes on after it
+    student_id: str
+    seq: int  # its position in the student's transcript, from 1
+    trial_id: str
+    session_id: str | None
+    trial_index: int  # its position among the student's trials of the same session, from 1 (no session: one group)
+    level: int
+    difficulty: float | None
+    outcome: str
+    verdict: str | None
+    assigned_level: int | None
+    started_at: datetime | None
+    ended_at: datetime | None
+    response_time_s: float | None
+    rig_id: str | None
+    params: dict[str, Any] | None
+    received_at: datetime
+
+
+@dataclass(frozen=True)
+class SessionSummary:
+    """One session of a student's: what its trials were and what the teacher did after them."""
+
+    session_id: str | None  # None: the trials sent without a session
+    trials: int
+    successes: int
+    failures: int
+    omissions: int
+    aborts: int
+    level_min: int
+    level_max: int
+    decisions: int  # the teacher's decisions after one of its trials (not the first assignment, not overrides)
+    overrides: int
+    first_seq: int
+    last_seq: int
+    first_trial_at: datetime  # the earliest start (received, where a trial has none)
+    last_trial_at: datetime  # the latest end (start, then received, where a trial has none)
+
+
+@dataclass(frozen=True)
 class Page(Generic[T]):
     """Items oldest first; ``next_after`` is the cursor of the next page (None on the last)."""
 

@@ -19,8 +19,9 @@ S, ST, T, D, TENANTS = (cast(Table, m.__table__) for m in (Student, StudentState
 #: A decision as stored, in ``DecisionRecord``'s field order.
 DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
                     D.c.trial_count, D.c.reason, D.c.difficulty, D.c.increment, D.c.created_at]
-TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.session_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict, T.c.assigned_level,
-                 T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params, T.c.received_at]
+TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.session_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict,
+                 T.c.assigned_level, T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params,
+                 T.c.received_at]
 SNAPSHOT_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "graduated", "updated_at")
 
 

@@ -4,7 +4,8 @@
 cases live in ``server.service``). Its parts, one concern each:
 ``tenants`` (tenants and keys), ``students`` (create, read, list, archive),
 ``transcript`` (the write head, appends, conditional snapshot writes, the
-transcript's pages).
+transcript's pages), ``exports`` (trials with their sessions, per student or
+per tenant; per-session summaries).
 
 Contract (the shared suite in ``tests/store`` checks it on every backend):
 
@@ -31,6 +32,7 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 
 from __future__ import annotations
 
+from .exports import Exports
 from .students import Students
 from .tenants import Tenants
 from .transcript import MAX_PAGE, Transcript
@@ -38,5 +40,5 @@ from .transcript import MAX_PAGE, Transcript
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Transcript):
+class Store(Tenants, Students, Transcript, Exports):
     """See the module docstring for the contract."""

@@ -1,9 +1,13 @@
-"""``?format=jsonl|csv``: a whole transcript, streamed page by page (each page its own short read, bounded by
-count and bytes).
+"""``?format=jsonl|csv|parquet``: a whole transcript, streamed page by page (each page its own short read,
+bounded by count and bytes).
 
 Every row is written whole: a stored value that cannot be written as it is (free-form JSON nested deeper than
 the encoder goes, a NaN, stored before teachd bounded such fields) is written as ``unshown`` text instead, so an
 export never stops with half a body on a bad row.
+
+CSV is what pandas' ``read_csv`` and MATLAB's ``readtable`` read as it is: a header row, ISO 8601 times, an
+empty cell for null, a free-form JSON value (``params``) as one quoted JSON text cell. Parquet (with pyarrow
+installed) writes a row group per page, the same columns typed, JSON values as JSON text.
 """
 
 from __future__ import annotations
@@ -22,19 +26,30 @@ from fastapi.responses import StreamingResponse
 from ..schemas.common import unshown
 
 Format = Literal["json", "jsonl", "csv"]
-MEDIA = {"jsonl": "application/x-ndjson", "csv": "text/csv; charset=utf-8"}
+MEDIA = {"jsonl": "application/x-ndjson", "csv": "text/csv; charset=utf-8",
+         "parquet": "application/vnd.apache.parquet"}
 
 
-def export_content(json_model: type) -> dict[str, Any]:
-    """The 200 response's content in the OpenAPI document: JSON page, JSON lines, or CSV."""
-    return {"application/json": {"schema": {"$ref": f"#/components/schemas/{json_model.__name__}"}},
-            "application/x-ndjson": {"schema": {"type": "string"}, "description": "one JSON object per line"},
-            "text/csv": {"schema": {"type": "string"}, "description": "a header row, then one row each"}}
+def export_content(json_model: type | None, parquet: bool = False) -> dict[str, Any]:
+    """The 200 response's content in the OpenAPI document: JSON page, JSON lines, CSV (or Parquet)."""
+    content: dict[str, Any] = {}
+    if json_model is not None:
+        content["application/json"] = {"schema": {"$ref": f"#/components/schemas/{json_model.__name__}"}}
+    content["application/x-ndjson"] = {"schema": {"type": "string"}, "description": "one JSON object per line"}
+    content["text/csv"] = {"schema": {"type": "string"}, "description": "a header row, then one row each"}
+    if parquet:
+        content[MEDIA["parquet"]] = {"schema": {"type": "string", "format": "binary"},
+                                     "description": "Parquet, a row group per page (needs pyarrow on the server)"}
+    return content
 
 
 def stream(pages: Iterator[list], record_type: type, fmt: str, filename: str,
-           to_public: Callable[[Any], Any] | None = None) -> StreamingResponse:
-    names = [f.name for f in fields(record_type)]
+           columns: list[str] | None = None) -> StreamingResponse:
+    """The rows of ``pages`` (records of ``record_type``) as ``fmt``: ``columns`` of its fields, or all."""
+    names = columns or [f.name for f in fields(record_type)]
+    if fmt == "parquet":
+        from .parquet import parquet_body
+        return _response(parquet_body(pages, record_type, names), fmt, filename)
     encode = _jsonl if fmt == "jsonl" else _csv(names)
 
     def row(item: Any) -> bytes:
@@ -50,7 +65,11 @@ def stream(pages: Iterator[list], record_type: type, fmt: str, filename: str,
         for items in pages:
             yield b"".join(row(item) for item in items)
 
-    return StreamingResponse(body(), media_type=MEDIA[fmt],
+    return _response(body(), fmt, filename)
+
+
+def _response(body: Iterator[bytes], fmt: str, filename: str) -> StreamingResponse:
+    return StreamingResponse(body, media_type=MEDIA[fmt],
                              headers={"Content-Disposition": f'attachment; filename="{filename}.{fmt}"'})
 
 

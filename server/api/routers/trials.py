@@ -15,21 +15,24 @@ from __future__ import annotations
 
 import inspect
 import re
-from typing import Annotated, Any
+from dataclasses import fields
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
 from starlette.routing import Route
 
-from ...store import TrialRecord
+from ...store import ExportedTrial
 from ..deps import CallerDep, Limit, StudentId, caller_of, check_student_id, reject_unknown_query
 from ..responses import json_response
 from ..schemas.common import ID_DESCRIPTION, ID_PATTERN, json_limits, json_path_at
 from ..schemas.trials import TrialBatch, TrialList, TrialPublic, TrialsPostedPublic
-from .exports import Format, export_content, stream
+from .exports import export_content, stream
+from .parquet import require_pyarrow
 
 PATH = "/v1/students/{student_id}/trials"
+EXPORT_FIELDS = [f.name for f in fields(ExportedTrial)]
 router = APIRouter(prefix=PATH, tags=["trials"])
 
 
@@ -97,20 +100,31 @@ OPERATION: dict[str, Any] = {
 }
 
 
+#: The columns of a student's export: the tenant's but the cursor (a student's export goes on from a seq).
+EXPORT_COLUMNS = [name for name in EXPORT_FIELDS if name != "cursor"]
+
+
 @router.get("", operation_id="list_trials", response_model=TrialList,
-            responses={200: {"content": export_content(TrialList)}})
+            responses={200: {"content": export_content(TrialList, parquet=True)}})
 def list_trials(student_id: StudentId, caller: CallerDep, request: Request,
                 after: Annotated[int, Query(ge=0, le=2**31 - 1, description="last seq of the previous page")] = 0,
                 limit: Limit = 100,
-                format: Annotated[Format, Query(description="json: one page; jsonl or csv: every trial after "
-                                                "`after`, streamed")] = "json"):
+                format: Annotated[Literal["json", "jsonl", "csv", "parquet"], Query(
+                    description="json: one page; jsonl, csv or parquet (needs pyarrow on the server): every "
+                    "trial after `after`, streamed")] = "json"):
     """The transcript, oldest first. A page ends at `limit` trials or when it carries about the server's page
-    budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues."""
+    budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues.
+
+    The exports (jsonl, csv, parquet) have a column each for `student_id`, `seq` (the position in the
+    transcript), `session_id`, `trial_index` (the position among the student's trials of the same session,
+    from 1; the trials without a session count as one, so there it equals `seq`), the outcome and the
+    `verdict`; `params` is one JSON text column."""
     budget = request.app.state.settings.max_page_bytes
     if format != "json":
-        pages = caller.store.iter_pages(caller.store.list_trials, caller.tenant_id, student_id, after,
-                                        max_bytes=budget)
-        return stream(pages, TrialRecord, format, f"{student_id}-trials")
+        if format == "parquet":
+            require_pyarrow()
+        pages = caller.store.export_pages(caller.tenant_id, student_id, after=after, max_bytes=budget)
+        return stream(pages, ExportedTrial, format, f"{student_id}-trials", EXPORT_COLUMNS)
     page = caller.store.list_trials(caller.tenant_id, student_id, after=after, limit=limit, max_bytes=budget)
     return json_response(TrialList(items=[TrialPublic.of(t) for t in page.items], count=page.count,
                                    next_after=page.next_after))
