@@ -275,7 +275,16 @@ paths:
       summary: List Trials
       description: 'The transcript, oldest first. A page ends at `limit` trials or when it carries about the server''s page
 
-        budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues.'
+        budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues.
+
+
+        The exports (jsonl, csv, parquet) have a column each for `student_id`, `seq` (the position in the
+
+        transcript), `session_id`, `trial_index` (the position among the student''s trials of the same session,
+
+        from 1; the trials without a session count as one, so there it equals `seq`), the outcome and the
+
+        `verdict`; `params` is one JSON text column.'
       operationId: list_trials
       parameters:
       - name: student_id
@@ -319,11 +328,12 @@ paths:
           - json
           - jsonl
           - csv
+          - parquet
           type: string
-          description: 'json: one page; jsonl or csv: every trial after `after`, streamed'
+          description: 'json: one page; jsonl, csv or parquet (needs pyarrow on the server): every trial after `after`, streamed'
           default: json
           title: Format
-        description: 'json: one page; jsonl or csv: every trial after `after`, streamed'
+        description: 'json: one page; jsonl, csv or parquet (needs pyarrow on the server): every trial after `after`, streamed'
       responses:
         '200':
           description: Successful Response
@@ -339,6 +349,11 @@ paths:
               schema:
                 type: string
               description: a header row, then one row each
+            application/vnd.apache.parquet:
+              schema:
+                type: string
+                format: binary
+              description: Parquet, a row group per page (needs pyarrow on the server)
         '422':
           description: 'invalid input: the problem''s errors name each field'
           content:
@@ -736,6 +751,150 @@ paths:
               schema: *id001
         '404':
           description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/students/{student_id}/sessions:
+    get:
+      tags:
+      - exports
+      summary: List Sessions
+      description: 'Per session of the student''s trials (their `session_id`): trials, successes, failures, omissions,
+
+        aborts, the level range, the decisions made after them, the first and last trial time.'
+      operationId: list_sessions
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      - name: format
+        in: query
+        required: false
+        schema:
+          enum:
+          - json
+          - csv
+          type: string
+          description: json or csv
+          default: json
+          title: Format
+        description: json or csv
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SessionList'
+            text/csv:
+              schema:
+                type: string
+              description: a header row, then one row each
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/trials:
+    get:
+      tags:
+      - exports
+      summary: Export Trials
+      description: 'Every trial of the tenant''s students (archived ones too), in the order they were stored, one row each
+
+        with `student_id`, `session_id` and `trial_index` (see GET .../trials); streamed page by page within the
+
+        server''s page budget (TEACHD_MAX_PAGE_BYTES). `cursor` increases down the export: pass the last one as
+
+        `since` to fetch only what came after.'
+      operationId: export_trials
+      parameters:
+      - name: since
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            pattern: ^(\d{1,18}|\d{4}-\d{2}-\d{2}([T ]\d{2}:\d{2}(:\d{2}(\.\d{1,6})?)?(Z|[+-]\d{2}:?\d{2})?)?)$
+          - type: 'null'
+          description: 'where to start: a `cursor` (the last row''s of an earlier export: the trials stored after it), or
+            an ISO 8601 time (the trials received then or later; without a zone, UTC); omit for every trial'
+          title: Since
+        description: 'where to start: a `cursor` (the last row''s of an earlier export: the trials stored after it), or an
+          ISO 8601 time (the trials received then or later; without a zone, UTC); omit for every trial'
+      - name: format
+        in: query
+        required: false
+        schema:
+          enum:
+          - jsonl
+          - csv
+          - parquet
+          type: string
+          description: jsonl, csv, or parquet (needs pyarrow on the server)
+          default: jsonl
+          title: Format
+        description: jsonl, csv, or parquet (needs pyarrow on the server)
+      responses:
+        '200':
+          description: every trial since `since`, streamed
+          content:
+            application/x-ndjson:
+              schema:
+                type: string
+              description: one JSON object per line
+            text/csv:
+              schema:
+                type: string
+              description: a header row, then one row each
+            application/vnd.apache.parquet:
+              schema:
+                type: string
+                format: binary
+              description: Parquet, a row group per page (needs pyarrow on the server)
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
           content:
             application/problem+json:
               schema: *id001
@@ -1251,6 +1410,94 @@ components:
       - code
       title: Problem
       type: object
+    SessionList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/SessionPublic'
+          type: array
+          title: Items
+          description: one per session, in the order the sessions began
+        count:
+          type: integer
+          title: Count
+      type: object
+      required:
+      - items
+      - count
+      title: SessionList
+    SessionPublic:
+      properties:
+        session_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Session Id
+          description: 'the trials'' session_id; null: the trials sent without one'
+        trials:
+          type: integer
+          title: Trials
+        successes:
+          type: integer
+          title: Successes
+        failures:
+          type: integer
+          title: Failures
+        omissions:
+          type: integer
+          title: Omissions
+        aborts:
+          type: integer
+          title: Aborts
+        level_min:
+          type: integer
+          title: Level Min
+          description: the lowest level a trial of the session ran at
+        level_max:
+          type: integer
+          title: Level Max
+        decisions:
+          type: integer
+          title: Decisions
+          description: the teacher's decisions made after one of the session's trials (not the first assignment, not overrides)
+        overrides:
+          type: integer
+          title: Overrides
+          description: a trainer's overrides made after one of the session's trials
+        first_seq:
+          type: integer
+          title: First Seq
+          description: transcript position of the session's first trial
+        last_seq:
+          type: integer
+          title: Last Seq
+        first_trial_at:
+          type: string
+          format: date-time
+          title: First Trial At
+          description: the earliest started_at (received_at where a trial has none)
+        last_trial_at:
+          type: string
+          format: date-time
+          title: Last Trial At
+          description: the latest ended_at (started_at, then received_at, where a trial has none)
+      type: object
+      required:
+      - session_id
+      - trials
+      - successes
+      - failures
+      - omissions
+      - aborts
+      - level_min
+      - level_max
+      - decisions
+      - overrides
+      - first_seq
+      - last_seq
+      - first_trial_at
+      - last_trial_at
+      title: SessionPublic
     StudentCreate:
       properties:
         curriculum:
@@ -1514,6 +1761,12 @@ components:
         trial_id:
           type: string
           title: Trial Id
+        session_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Session Id
+          description: the session the client said the trial belongs to
         level:
           type: integer
           title: Level
@@ -1621,6 +1874,17 @@ components:
           pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
           title: Trial Id
           type: string
+        session_id:
+          anyOf:
+          - maxLength: 128
+            minLength: 1
+            pattern: ^[^\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ud800-\udfff]*$
+            type: string
+          - type: 'null'
+          default: null
+          description: 'the session (a lab''s run of trials, an RL rollout) the trial belongs to: exports and GET .../sessions
+            group by it'
+          title: Session Id
         level:
           anyOf:
           - maximum: 100000

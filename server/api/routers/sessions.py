@@ -23,6 +23,8 @@ router = APIRouter(tags=["exports"])
 #: The columns of a tenant's export: a trial with whose it is and where to go on from (``cursor``).
 TENANT_COLUMNS = [f.name for f in fields(ExportedTrial)]
 _CURSOR = re.compile(r"\d{1,18}")
+#: A cursor, or an ISO 8601 date or time (a zone only with a time); one outside the calendar is a 422 too.
+SINCE_PATTERN = r"^(\d{1,18}|\d{4}-\d{2}-\d{2}([T ]\d{2}:\d{2}(:\d{2}(\.\d{1,6})?)?(Z|[+-]\d{2}:?\d{2})?)?)$"
 
 
 @router.get("/v1/students/{student_id}/sessions", operation_id="list_sessions", response_model=SessionList,
@@ -44,7 +46,7 @@ def list_sessions(student_id: StudentId, caller: CallerDep,
             responses={200: {"description": "every trial since `since`, streamed",
                              "content": export_content(None, parquet=True)}})
 def export_trials(caller: CallerDep, request: Request,
-                  since: Annotated[str | None, Query(max_length=64, description=(
+                  since: Annotated[str | None, Query(pattern=SINCE_PATTERN, description=(
                       "where to start: a `cursor` (the last row's of an earlier export: the trials stored after "
                       "it), or an ISO 8601 time (the trials received then or later; without a zone, UTC); omit "
                       "for every trial"))] = None,
