@@ -1361,6 +1361,10 @@ components:
       description: 'A trainer sets the level (or, on a continuous curriculum, the difficulty). Recorded as a decision; the
 
         teacher continues from it.'
+      examples:
+      - level: 2
+        override_id: ov-2026-01-05-1
+        reason: 'back one stage: a side bias since Monday'
     Problem:
       additionalProperties: true
       description: An error, as RFC 9457 problem details (``application/problem+json``).
@@ -1557,6 +1561,27 @@ components:
       description: 'PUT body. Repeating the same body is a no-op; another body for an existing id is 409. Strict types (the
 
         curriculum''s too): a number is not taken from a string or a boolean.'
+      examples:
+      - count_omission: false
+        curriculum:
+          kind: discrete
+          levels: 5
+        decide_every: 3
+        metadata:
+          cohort: c12
+          species: mouse
+        seed: 7
+        teacher:
+          name: adaptive
+          params: {}
+      - curriculum:
+          high: 10
+          increment: 1
+          kind: continuous
+          resolution: 0.01
+        teacher:
+          name: adaptive-cont
+          params: {}
     StudentList:
       properties:
         items:
@@ -1960,6 +1985,31 @@ components:
       type: object
     TrialBatch:
       additionalProperties: false
+      examples:
+      - block_end: false
+        trials:
+        - ended_at: '2026-01-05T09:00:02.5Z'
+          level: 1
+          outcome: success
+          params:
+            stimulus:
+              contrast: 0.25
+          response_time_s: 0.41
+          rig_id: rig-3
+          session_id: '2026-01-05'
+          started_at: '2026-01-05T09:00:00Z'
+          trial_id: 2026-01-05:0
+        - ended_at: '2026-01-05T09:00:06Z'
+          level: 1
+          outcome: failure
+          params:
+            stimulus:
+              contrast: 0.25
+          response_time_s: 0.41
+          rig_id: rig-3
+          session_id: '2026-01-05'
+          started_at: '2026-01-05T09:00:04Z'
+          trial_id: 2026-01-05:1
       properties:
         trials:
           description: applied in order; 1 to 1000

@@ -30,6 +30,7 @@ from ..service import ServiceOptions, TeachingService
 from ..store import DatabaseOptions, Principal, Store, display_url
 from . import problems
 from .auth import Authentication, Authenticator
+from .docs import install_docs
 from .middleware import BodyLimit, HeadAsGet, Metrics, Stopping
 from .openapi import install_openapi
 from .routers import decisions, health, sessions, students, teachers, trials
@@ -95,6 +96,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     if not logging.getLogger().handlers:  # a worker process of `serve --workers N` starts with bare logging
         logs.configure(settings.log_level)
     app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan, redirect_slashes=False,
+                docs_url=None, redoc_url=None,  # docs.install_docs: the pages with their assets served here
                 summary="Teacher-as-a-service: report trial outcomes, get the next level.",
                 description="Errors are RFC 9457 problem details (application/problem+json). "
                 "Every /v1 call needs `Authorization: Bearer <key>`.")
@@ -114,4 +116,5 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.add_middleware(Stopping)
     app.add_middleware(Metrics)
     install_openapi(app)
+    install_docs(app)
     return app

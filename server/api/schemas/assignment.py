@@ -73,7 +73,8 @@ class OverrideCreate(BaseModel):
     """A trainer sets the level (or, on a continuous curriculum, the difficulty). Recorded as a decision; the
     teacher continues from it."""
 
-    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra=LEVEL_OR_DIFFICULTY)
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={**LEVEL_OR_DIFFICULTY, "examples": [
+        {"level": 2, "reason": "back one stage: a side bias since Monday", "override_id": "ov-2026-01-05-1"}]})
 
     level: Annotated[int, Field(ge=1, le=MAX_GRID_LEVEL), WHOLE] | None = Field(
         None, description="the level to set (within the curriculum; on "

@@ -22,7 +22,11 @@ class StudentCreate(BaseModel):
     """PUT body. Repeating the same body is a no-op; another body for an existing id is 409. Strict types (the
     curriculum's too): a number is not taken from a string or a boolean."""
 
-    model_config = ConfigDict(extra="forbid", strict=True)
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [
+        {"curriculum": {"kind": "discrete", "levels": 5}, "teacher": {"name": "adaptive", "params": {}},
+         "decide_every": 3, "count_omission": False, "seed": 7, "metadata": {"species": "mouse", "cohort": "c12"}},
+        {"curriculum": {"kind": "continuous", "high": 10, "resolution": 0.01, "increment": 1},
+         "teacher": {"name": "adaptive-cont", "params": {}}}]})
 
     curriculum: Curriculum
     teacher: TeacherSpec

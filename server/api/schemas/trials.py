@@ -58,8 +58,16 @@ class TrialCreate(BaseModel):
                         params=self.params, difficulty=self.difficulty, session_id=self.session_id)
 
 
+_EXAMPLE_TRIAL = {"trial_id": "2026-01-05:0", "session_id": "2026-01-05", "level": 1, "outcome": "success",
+                  "started_at": "2026-01-05T09:00:00Z", "ended_at": "2026-01-05T09:00:02.5Z",
+                  "response_time_s": 0.41, "rig_id": "rig-3", "params": {"stimulus": {"contrast": 0.25}}}
+
+
 class TrialBatch(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [
+        {"trials": [_EXAMPLE_TRIAL, {**_EXAMPLE_TRIAL, "trial_id": "2026-01-05:1", "outcome": "failure",
+                                     "started_at": "2026-01-05T09:00:04Z", "ended_at": "2026-01-05T09:00:06Z"}],
+         "block_end": False}]})
 
     trials: list[TrialCreate] = Field(..., min_length=1, max_length=MAX_BATCH,
                                       description=f"applied in order; 1 to {MAX_BATCH}")
