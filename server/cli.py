@@ -12,14 +12,30 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 from importlib.metadata import entry_points
 
 _BUILTIN: list[str] = ["server.commands.serve", "server.commands.admin"]
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse, taking a word that starts like a negative number (``-2,-1,0``, ``-1e-3``) as a value, not an
+    option, so ``--eps -2,-1,0`` works as written. Python's own parser does so from 3.13 on (its
+    ``_negative_number_matcher`` became this pattern); before, only a lone number (``-2``) passed. No teachd option
+    starts with a digit, so none is mistaken the other way. Subcommands' parsers (``add_subparsers``, of every
+    package) are of this class too."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+
+_NEGATIVE_NUMBER = re.compile(r"^-\.?\d")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="teachd", description="teachd: teacher-as-a-service for curricula")
+    parser = Parser(prog="teachd", description="teachd: teacher-as-a-service for curricula")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in _BUILTIN:

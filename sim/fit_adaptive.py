@@ -35,6 +35,7 @@ from scipy.optimize import differential_evolution
 from server.teaching.teachers import make_teacher
 from server.teaching.teachers.continuous import REFERENCE_TREE
 from sim.bench.sequence import run_teacher
+from sim.cli_args import comma_list
 
 log = logging.getLogger(__name__)
 
@@ -138,10 +139,6 @@ def fit(family: Family, rounds: int = 4, de_maxiter: int = 10, de_popsize: int =
             "family": asdict(family), "history": history, "wall_s": time.perf_counter() - t0}
 
 
-def _csv(kind):
-    return lambda s: [kind(x) for x in s.split(",") if x.strip()]
-
-
 def _run(args) -> int:
     family = Family(teacher=args.teacher, levels=args.levels, eps=args.eps, repeats=args.repeats,
                     cap=args.cap)
@@ -160,8 +157,8 @@ def _run(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("fit-adaptive", help="optimise an Adaptive tree for a family of students (thesis B.4)")
     p.add_argument("--teacher", default="adaptive", choices=["adaptive", "adaptive-cont"])
-    p.add_argument("--levels", type=_csv(int), default=[10])
-    p.add_argument("--eps", type=_csv(float), default=[-2.0, -1.0, 0.0])
+    p.add_argument("--levels", type=comma_list(int), default=[10])
+    p.add_argument("--eps", type=comma_list(float), default=[-2.0, -1.0, 0.0])
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--cap", type=int, default=500, help="interactions per run before it counts as failed")
     p.add_argument("--rounds", type=int, default=4, help="at most this many split/leaf rounds")

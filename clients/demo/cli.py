@@ -10,11 +10,9 @@ import time
 import uuid
 from pathlib import Path
 
+from sim.cli_args import comma_list
+
 log = logging.getLogger("teachd.demo")
-
-
-def _csv(kind):
-    return lambda s: tuple(kind(x) for x in s.split(",") if x.strip())
 
 
 def register_demo(sub) -> None:
@@ -24,9 +22,9 @@ def register_demo(sub) -> None:
                        "sequence students under Incremental, Adaptive and POMCP with several eps, shows "
                        "their progress live and writes plots (demo.png and friends) to --out.")
     p.add_argument("--out", default="teachd-demo", help="directory for the plots and demo.json")
-    p.add_argument("--teachers", type=_csv(str), default=("incremental", "adaptive", "pomcp"))
-    p.add_argument("--eps", type=_csv(float), default=(-2.0, 0.0, 2.0),
-                   help="student biases, comma-separated (write --eps=-2,0,2)")
+    p.add_argument("--teachers", type=comma_list(str), default=("incremental", "adaptive", "pomcp"))
+    p.add_argument("--eps", type=comma_list(float), default=(-2.0, 0.0, 2.0),
+                   help="student biases, comma-separated (--eps -2,0,2)")
     p.add_argument("--levels", type=int, default=8, help="curriculum length N")
     p.add_argument("--repeats", type=int, default=2, help="students per (teacher, eps)")
     p.add_argument("--budget", type=int, default=300, help="interactions per student at most")

@@ -12,6 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 from tqdm import tqdm
 
+from ..cli_args import comma_list
 from . import reference, report
 from .sequence import run_teacher
 
@@ -22,10 +23,6 @@ FIG_5_3_TEACHERS = ["adaptive-cont", "incremental-cont", "adaptive-cont-thesis"]
 FIG_3_7_TITLE = "Sequence task (thesis Figure 3.7)"
 FIG_A_5_TITLE = "Estimators (thesis Figure A.5)"
 FIG_5_3_TITLE = "Continuous sequence task (thesis Figure 5.3)"
-
-
-def _csv(kind):
-    return lambda s: [kind(x) for x in s.split(",") if x.strip()]
 
 
 def _one(args):
@@ -92,9 +89,9 @@ def run_figure(args, default_teachers, title, grid=None) -> int:
 
 
 def _add_common(p, levels, eps, cap):
-    p.add_argument("--teachers", type=_csv(str), default=None, help="comma-separated teacher names")
-    p.add_argument("--levels", type=_csv(int), default=levels, help="task lengths N")
-    p.add_argument("--eps", type=_csv(float), default=eps, help="student biases")
+    p.add_argument("--teachers", type=comma_list(str), default=None, help="comma-separated teacher names")
+    p.add_argument("--levels", type=comma_list(int), default=levels, help="task lengths N")
+    p.add_argument("--eps", type=comma_list(float), default=eps, help="student biases")
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--cap-factor", type=int, default=100, help="cap = factor * N interactions")
     p.add_argument("--cap", type=int, default=cap, help="a fixed cap instead of factor * N")

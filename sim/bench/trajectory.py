@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from server.teaching.teachers import make_teacher
+from sim.cli_args import comma_list
 from sim.sequence import SequenceStudents
 
 
@@ -73,15 +74,11 @@ def plot(teachers: list[str], n: int, eps_values: list[float], path: str, seed: 
     plt.close(fig)
 
 
-def _csv(kind):
-    return lambda s: [kind(x) for x in s.split(",") if x.strip()]
-
-
 def register(sub) -> None:
     p = sub.add_parser("trajectory", help="one student's levels and Q-values over time (Figures 3.3, 3.6)")
-    p.add_argument("--teachers", type=_csv(str), default=["incremental", "adaptive"])
+    p.add_argument("--teachers", type=comma_list(str), default=["incremental", "adaptive"])
     p.add_argument("--levels", type=int, default=10)
-    p.add_argument("--eps", type=_csv(float), default=[-2.0, 0.0, 2.0])
+    p.add_argument("--eps", type=comma_list(float), default=[-2.0, 0.0, 2.0])
     p.add_argument("--blocks", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", required=True, help="PNG to write")

@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from sim.bench import report
+from sim.cli_args import comma_list
 
 from .families import FAMILIES
 from .run import DEFAULT_TEACHERS, LEVELS, ORACLE_SCOPES, run_zoo
@@ -83,10 +84,6 @@ def against_baseline(results: list[dict], baseline: str = BASELINE) -> str:
     return "\n".join(lines)
 
 
-def _csv(s: str) -> list[str]:
-    return [x.strip() for x in s.split(",") if x.strip()]
-
-
 def _assignment(s: str) -> tuple[str, object]:
     name, sep, value = s.partition("=")
     if not sep:
@@ -116,8 +113,10 @@ def _run(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("zoo", help="teachers against the student zoo: trials to proficiency per family")
-    p.add_argument("--teachers", type=_csv, default=list(DEFAULT_TEACHERS), help="comma-separated teacher names")
-    p.add_argument("--families", type=_csv, default=None, help=f"comma-separated, or all: {', '.join(FAMILIES)}")
+    p.add_argument("--teachers", type=comma_list(str), default=list(DEFAULT_TEACHERS),
+                   help="comma-separated teacher names")
+    p.add_argument("--families", type=comma_list(str), default=None,
+                   help=f"comma-separated, or all: {', '.join(FAMILIES)}")
     p.add_argument("--points", choices=("default", "ends"), default="ends",
                    help="each family at its default only, or also at both ends of each range")
     p.add_argument("--set", type=_assignment, action="append", metavar="NAME=VALUE",
