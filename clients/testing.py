@@ -130,6 +130,20 @@ class LocalServer:
                            f"{self.log_tail()}")
 
 
+def _check_free(port: int) -> None:
+    """A port asked for is checked before the server starts: another server already on it would answer the
+    readiness probe in the new one's place."""
+    if not 1 <= port <= 65535:
+        raise ValueError(f"port {port} is not a TCP port (1 to 65535)")
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn: a port left in TIME_WAIT is free
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            raise RuntimeError(f"port {port} is taken on 127.0.0.1: stop what uses it, or leave port out for a "
+                               "free one") from None
+
+
 def _run_teachd(args: Sequence[str], env: dict[str, str]) -> str:
     done = subprocess.run([*teachd_command(), *args], capture_output=True, text=True, env=env, timeout=120,
                           check=False)
@@ -148,12 +162,15 @@ def _new_key(db_url: str, tenant: str, label: str | None, env: dict[str, str]) -
 @contextmanager
 def local_server(*, db_url: str | None = None, tenant: str = "test", workers: int = 1, dev: bool = False,
                  extra_args: Sequence[str] = (), env: dict[str, str] | None = None,
-                 startup_timeout_s: float = 60.0) -> Iterator[LocalServer]:
+                 startup_timeout_s: float = 60.0, port: int | None = None) -> Iterator[LocalServer]:
     """A running ``teachd serve`` on loopback; see the module docstring.
 
     ``db_url``: another database (a PostgreSQL test database, say; it is
     migrated first). ``dev``: serve without keys (the key yielded is then "").
+    ``port``: this port (a ``RuntimeError`` saying so if it is taken) instead of a free one.
     """
+    if port is not None:
+        _check_free(port)
     workdir = Path(tempfile.mkdtemp(prefix="teachd-local-"))
     full_env = {k: v for k, v in os.environ.items()
                 if not k.startswith("TEACHD_") or k == "TEACHD_EXECUTABLE"}
@@ -166,15 +183,19 @@ def local_server(*, db_url: str | None = None, tenant: str = "test", workers: in
         key = "" if dev else _new_key(db, tenant, "local_server", full_env)
         args = [*(["--dev"] if dev else []), "--workers", str(workers), *extra_args]
         for attempt in range(3):  # a free port can be taken between probing and binding
-            port = free_port()
-            server = LocalServer(url=f"http://127.0.0.1:{port}", key=key, db_url=db, port=port,
+            chosen = port or free_port()
+            server = LocalServer(url=f"http://127.0.0.1:{chosen}", key=key, db_url=db, port=chosen,
                                  workdir=workdir, args=args, env=full_env,
                                  startup_timeout_s=startup_timeout_s)
             try:
                 server.start()
                 break
-            except RuntimeError:
-                if attempt == 2 or "address already in use" not in server.log_tail().lower():
+            except RuntimeError as exc:
+                taken = "address already in use" in server.log_tail().lower()
+                if port is not None and taken:
+                    raise RuntimeError(f"port {port} is taken on 127.0.0.1: stop what uses it, or leave port "
+                                       "out for a free one") from exc
+                if attempt == 2 or not taken:
                     raise
         yield server
     finally:

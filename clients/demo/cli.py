@@ -30,6 +30,8 @@ def register_demo(sub) -> None:
     p.add_argument("--budget", type=int, default=300, help="interactions per student at most")
     p.add_argument("--pomcp-simulations", type=int, default=2000,
                    help="POMCP simulations per decision (its own default is 5000)")
+    p.add_argument("--port", type=int, default=None,
+                   help="the port of the daemon the demo starts (default: a free one), to watch it meanwhile")
     p.add_argument("--url", default=None, help="use this running daemon instead of starting one")
     p.add_argument("--key", default=os.environ.get("TEACHD_KEY"), help="API key for --url ($TEACHD_KEY)")
     p.set_defaults(func=demo)
@@ -64,10 +66,14 @@ def demo(args: argparse.Namespace) -> int:
                         repeats=args.repeats, budget=args.budget, pomcp_simulations=args.pomcp_simulations,
                         prefix=prefix)
     t0 = time.perf_counter()
+    if args.url and args.port is not None:
+        print("teachd demo: --port is for the daemon the demo starts; with --url it uses that one",
+              file=sys.stderr)
+        return 2
     if args.url:
         doc = run_demo(args.url, args.key, config, args.out)
     else:
-        with _local_daemon() as (url, key):
+        with _local_daemon(args.port) as (url, key):
             print(f"teachd demo: daemon at {url} on a temporary SQLite file "
                   f"(started in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
             doc = run_demo(url, key, config, args.out)
@@ -77,10 +83,10 @@ def demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _local_daemon():
+def _local_daemon(port: int | None = None):
     from clients.testing import local_server
 
-    return local_server()
+    return local_server(port=port)
 
 
 def _summary(doc) -> str:

@@ -92,7 +92,8 @@ def test_a_students_export_has_session_columns_and_pandas_reads_it(lab):
         tail = pd.read_csv(io.StringIO(http.get("/v1/students/m1/trials", params={"format": "csv", "after": 4}).text))
         assert tail["seq"].tolist() == [5, 6, 7, 8] and tail["trial_index"].tolist() == INDEX[4:]
 
-        lines = [json.loads(x) for x in http.get("/v1/students/m1/trials", params={"format": "jsonl"}).text.splitlines()]
+        jsonl = http.get("/v1/students/m1/trials", params={"format": "jsonl"}).text
+        lines = [json.loads(x) for x in jsonl.splitlines()]
         assert [x["trial_index"] for x in lines] == INDEX and [x["session_id"] for x in lines] == SESSIONS
         assert lines[1]["started_at"] is None and lines[0]["params"] == PARAMS and list(lines[0]) == COLUMNS
 

@@ -12,14 +12,15 @@ from server.cli import main as teachd
 
 testing = pytest.importorskip("clients.testing")
 
-TINY = ["--levels", "4", "--eps=-1,1", "--repeats", "1", "--budget", "12", "--pomcp-simulations", "50"]
+TINY = ["--levels", "4", "--eps", "-1,1", "--repeats", "1", "--budget", "12", "--pomcp-simulations", "50"]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.timeout(120)
 def test_demo_with_a_tiny_budget_writes_its_plots(tmp_path, capsys):
+    port = testing.free_port()
     t0 = time.perf_counter()
-    assert teachd(["demo", "--out", str(tmp_path), *TINY]) == 0
+    assert teachd(["demo", "--out", str(tmp_path), "--port", str(port), *TINY]) == 0
     elapsed = time.perf_counter() - t0
     for name in ("demo.png", "demo_trajectories.png", "demo_proficiency.png"):
         data = (tmp_path / name).read_bytes()
@@ -29,6 +30,7 @@ def test_demo_with_a_tiny_budget_writes_its_plots(tmp_path, capsys):
     assert len(doc["students"]) == 6 and all(1 <= r["steps"] <= 12 for r in doc["students"])
     captured = capsys.readouterr()
     assert "Incremental [" in captured.err and "interactions" in captured.err  # live progress
+    assert f"daemon at http://127.0.0.1:{port} " in captured.err
     assert "interactions to proficiency" in captured.out
     assert elapsed < 60
 

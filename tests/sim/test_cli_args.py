@@ -36,7 +36,7 @@ def test_other_options_after_a_negative_list_still_parse():
 
 @pytest.mark.parametrize("text", ["", " , ", "a,b", "1,,x"])
 def test_a_bad_list_is_refused_with_what_is_wrong(text):
-    with pytest.raises(argparse.ArgumentTypeError, match="comma-separated|one float"):
+    with pytest.raises(argparse.ArgumentTypeError, match=r"comma-separated|one float"):
         comma_list(float)(text)
 
 
