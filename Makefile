@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 # Serves on the embedded default: a SQLite file teachd.db here, http://127.0.0.1:8470.
-# Create a key first: .venv/bin/teachd keys create --tenant lab  (or RUN_ARGS=--dev for loopback without keys).
+# Create a key first: .venv/bin/teachd keys create --create --tenant lab  (or RUN_ARGS=--dev for loopback without keys).
 run: $(STAMP)
 	$(VENV)/bin/teachd serve $(RUN_ARGS)
 

@@ -140,7 +140,7 @@ def bench_env() -> dict:
 def start_teachd(name: str, db_url: str, workdir: Path, env: dict, cleanup=(), cpu: int | None = SERVER_CPU,
                  extra_args: tuple[str, ...] | list[str] = ()) -> Target:
     """Migrate ``db_url``, make a key, start ``teachd serve`` on it (pinned to ``cpu``; None: not pinned)."""
-    teachd_run(["migrate", "--db", db_url], env)
+    teachd_run(["migrate", "--create", "--db", db_url], env)
     key = teachd_run(["keys", "create", "--tenant", "bench", "--db", db_url], env)
     port = free_port()
     log = open(workdir / f"{name}.log", "wb")  # noqa: SIM115 - the child holds it for its lifetime

@@ -152,8 +152,8 @@ def _run_teachd(args: Sequence[str], env: dict[str, str]) -> str:
     return done.stdout
 
 
-def _new_key(db_url: str, tenant: str, label: str | None, env: dict[str, str]) -> str:
-    args = ["keys", "create", "--tenant", tenant, "--db", db_url]
+def _new_key(db_url: str, tenant: str, label: str | None, env: dict[str, str], create: bool = False) -> str:
+    args = ["keys", "create", "--tenant", tenant, "--db", db_url, *(["--create"] if create else [])]
     if label:
         args += ["--label", label]
     return _run_teachd(args, env).strip().splitlines()[-1]
@@ -178,9 +178,9 @@ def local_server(*, db_url: str | None = None, tenant: str = "test", workers: in
     db = db_url or f"sqlite:///{workdir / 'teachd.db'}"
     server: LocalServer | None = None
     try:
-        if not db.startswith("sqlite") or dev:  # `keys create` sets up a new SQLite file itself
-            _run_teachd(["migrate", "--db", db], full_env)
-        key = "" if dev else _new_key(db, tenant, "local_server", full_env)
+        if not db.startswith("sqlite") or dev:  # `keys create --create` sets up a new SQLite file itself
+            _run_teachd(["migrate", "--create", "--db", db], full_env)
+        key = "" if dev else _new_key(db, tenant, "local_server", full_env, create=True)
         args = [*(["--dev"] if dev else []), "--workers", str(workers), *extra_args]
         for attempt in range(3):  # a free port can be taken between probing and binding
             chosen = port or free_port()

@@ -8,22 +8,34 @@ import sys
 from .. import logs
 from ..service import SyncTeaching
 from ..store import display_url
-from ._common import add_db_option, fail, open_store, settings_from, store_errors
+from ._common import (
+    add_create_option,
+    add_db_option,
+    database_name,
+    fail,
+    open_store,
+    settings_from,
+    sqlite_path,
+    store_errors,
+)
 
 
 def register(sub) -> None:
     p = sub.add_parser("migrate", help="create or upgrade the database schema",
                        description="Upgrade the schema to this teachd's; back the database up first.")
     add_db_option(p)
+    add_create_option(p)
     p.set_defaults(func=migrate)
 
     keys = sub.add_parser("keys", help="create, list and revoke API keys")
     ksub = keys.add_subparsers(dest="keys_command", metavar="ACTION", required=True)
     c = ksub.add_parser("create", help="a new key for a tenant (created if new); prints the key once",
-                        description="A new SQLite file is created and migrated first, as `teachd serve` does.")
+                        description="With --create, a new SQLite file is created and migrated first, as "
+                        "`teachd serve` does.")
     c.add_argument("--tenant", required=True, help="tenant name: a key sees only its tenant's students")
     c.add_argument("--label", default=None, help="what the key is for (a rig, a trainer)")
     add_db_option(c)
+    add_create_option(c)
     c.set_defaults(func=keys_create)
     ls = ksub.add_parser("list", help="keys (never their secrets)")
     ls.add_argument("--tenant", default=None)
@@ -46,8 +58,17 @@ def register(sub) -> None:
 
 
 def _store(args):
+    """The store the command names, said on stderr (stdout stays the command's answer: a key, a table)."""
     logs.configure("DEBUG" if getattr(args, "verbose", False) else "WARNING")
-    return open_store(settings_from(args))
+    settings = settings_from(args)
+    path = sqlite_path(settings)
+    created = path is not None and not path.exists()
+    store = open_store(settings, create=getattr(args, "create", False))
+    if created:
+        print(f"teachd: created new database at {path}", file=sys.stderr)
+    else:
+        print(f"teachd: database {database_name(settings)}", file=sys.stderr)
+    return store
 
 
 @store_errors
@@ -66,7 +87,7 @@ def migrate(args: argparse.Namespace) -> int:
 def keys_create(args: argparse.Namespace) -> int:
     store = _store(args)
     try:
-        if store.dialect == "sqlite" and store.is_empty():  # as `teachd serve` does: a new file is set up
+        if store.dialect == "sqlite" and store.is_empty():  # a new (or empty) file is set up, as serve does
             store.migrate()
         store.check_schema()
         created = store.create_key(args.tenant, args.label)

@@ -13,7 +13,7 @@ import tempfile
 from .. import logs
 from ..config import DEFAULT_PORT
 from ..store import SchemaMismatch, Unavailable, display_url
-from ._common import add_db_option, fail, open_store, settings_from, store_errors
+from ._common import add_db_option, database_name, fail, open_store, settings_from, sqlite_path, store_errors
 
 log = logging.getLogger("teachd.serve")
 
@@ -50,11 +50,16 @@ def serve(args: argparse.Namespace) -> int:
     if settings.dev and not _is_loopback(settings.host):
         return fail(f"--dev serves without authentication and binds loopback only, not {settings.host!r}: "
                     "drop --host, or run without --dev and create keys with `teachd keys create`")
-    store = open_store(settings)
+    path = sqlite_path(settings)
+    new_file = path is not None and not path.exists()
+    store = open_store(settings, create=True)
     try:
         if store.dialect == "sqlite" and store.is_empty():
             store.migrate()
-            log.info("created a new database", extra={"db": display_url(store.db.url)})
+        if new_file:
+            log.info(f"created new database at {path}")
+        else:
+            log.info(f"database {database_name(settings)}")
         store.check_schema()
     except SchemaMismatch as exc:
         return fail(exc.message)

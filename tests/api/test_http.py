@@ -194,7 +194,7 @@ def test_serve_refuses_a_database_it_cannot_serve_and_says_what_to_do(tmp_path):
     done = _teachd("serve", "--db", f"sqlite:///{unmigrated}", "--port", "0")
     assert done.returncode == 2 and "run `teachd migrate --db" in done.stderr, done.stderr
     newer = tmp_path / "newer.db"
-    assert _teachd("migrate", "--db", f"sqlite:///{newer}").returncode == 0
+    assert _teachd("migrate", "--create", "--db", f"sqlite:///{newer}").returncode == 0
     with sqlite3.connect(newer) as conn:
         conn.execute("UPDATE alembic_version SET version_num = 'ffff'")
     done = _teachd("serve", "--db", f"sqlite:///{newer}", "--port", "0")

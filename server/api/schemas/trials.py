@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -58,9 +58,10 @@ class TrialCreate(BaseModel):
                         params=self.params, difficulty=self.difficulty, session_id=self.session_id)
 
 
-_EXAMPLE_TRIAL = {"trial_id": "2026-01-05:0", "session_id": "2026-01-05", "level": 1, "outcome": "success",
-                  "started_at": "2026-01-05T09:00:00Z", "ended_at": "2026-01-05T09:00:02.5Z",
-                  "response_time_s": 0.41, "rig_id": "rig-3", "params": {"stimulus": {"contrast": 0.25}}}
+_EXAMPLE_TRIAL: dict[str, Any] = {
+    "trial_id": "2026-01-05:0", "session_id": "2026-01-05", "level": 1, "outcome": "success",
+    "started_at": "2026-01-05T09:00:00Z", "ended_at": "2026-01-05T09:00:02.5Z", "response_time_s": 0.41,
+    "rig_id": "rig-3", "params": {"stimulus": {"contrast": 0.25}}}
 
 
 class TrialBatch(BaseModel):
