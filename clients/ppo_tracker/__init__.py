@@ -12,29 +12,42 @@
   daemon student.
 * ``Tracker`` (tracker): all of it around one PPO student.
 
-Needs the ``rl`` extra. Talks to the daemon over HTTP only; the in-process
-link imports ``server.teaching`` when it is used.
+* ``CurriculumEnv``, ``LevelCurriculum``, ``LevelQueue``, ``CurriculumOutcome``
+  (contract): what an env, a curriculum and a training env must provide.
+
+The links, the poster and the contract need only the base install; the
+wrapper, the callback and the tracker need the ``rl`` extra (importing them
+without it is an ImportError that says ``pip install 'teachd[rl]'``). Talks to
+the daemon over HTTP only; the in-process link imports ``server.teaching``
+when it is used.
 """
 
 from __future__ import annotations
 
+import importlib
+
+from .contract import RL_EXTRA, CurriculumEnv, CurriculumOutcome, LevelCurriculum, LevelQueue
 from .links import Assignment, HttpLink, InProcessLink, LinkError, TeacherLink
 from .poster import OutcomePoster
 from .presets import student_spec
-from .wrapper import CurriculumWrapper
+
+#: The RL pieces, imported when asked for: they import gymnasium, SB3 and torch (the rl extra).
+_RL = {"CurriculumWrapper": ".wrapper", "TeacherCallback": ".callback", "Tracker": ".tracker"}
 
 
-def __getattr__(name):  # the SB3 pieces import torch: only when asked for
-    if name == "TeacherCallback":
-        from .callback import TeacherCallback
+def __getattr__(name):
+    if name not in _RL:
+        raise AttributeError(name)
+    try:
+        module = importlib.import_module(_RL[name], __name__)
+    except ImportError as exc:
+        if RL_EXTRA in str(exc):
+            raise
+        raise ImportError(f"clients.ppo_tracker.{name} needs {exc.name or 'the RL libraries'}, from the rl extra: "
+                          f"{RL_EXTRA}", name=exc.name) from exc
+    return getattr(module, name)
 
-        return TeacherCallback
-    if name == "Tracker":
-        from .tracker import Tracker
 
-        return Tracker
-    raise AttributeError(name)
-
-
-__all__ = ["Assignment", "CurriculumWrapper", "HttpLink", "InProcessLink", "LinkError", "OutcomePoster",
-           "TeacherCallback", "TeacherLink", "Tracker", "student_spec"]
+__all__ = ["Assignment", "CurriculumEnv", "CurriculumOutcome", "CurriculumWrapper", "HttpLink", "InProcessLink",
+           "LevelCurriculum", "LevelQueue", "LinkError", "OutcomePoster", "TeacherCallback", "TeacherLink", "Tracker",
+           "student_spec"]

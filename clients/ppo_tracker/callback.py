@@ -28,14 +28,29 @@ from __future__ import annotations
 
 import logging
 
-from stable_baselines3.common.callbacks import BaseCallback
-
+from .contract import CurriculumOutcome, LevelQueue, rl_import
+from .links import Assignment
 from .poster import OutcomePoster
 
+BaseCallback = rl_import("stable_baselines3.common.callbacks", "clients.ppo_tracker.TeacherCallback").BaseCallback
 log = logging.getLogger(__name__)
 
 
 class TeacherCallback(BaseCallback):
+    """An SB3 callback that lets teachd set the level of every training env.
+
+    Give it to ``model.learn(callback=...)`` with training envs that are ``LevelQueue``s (each a
+    ``CurriculumWrapper`` around a ``CurriculumEnv``). It reports every finished episode's
+    ``CurriculumOutcome`` to ``poster`` (an ``OutcomePoster``: batched, off the training loop) with the trial
+    id ``{run_id}.{segment}.{env}.{episode}``, and queues the newest assigned level on every env (applied at
+    each env's next reset). ``block_end_rollouts``: every that many PPO rollouts, a block end (the teacher
+    decides on what is pending); ``stop_on_graduation``: end ``learn`` when the teacher graduates the student.
+    ``trajectory``: ``(num_timesteps, level, seq, decision)`` per assignment applied.
+    """
+
+    #: What the callback calls on each training env (``VecEnv.env_method``): ``LevelQueue.queue_level``.
+    ENV_METHOD = LevelQueue.queue_level.__name__
+
     def __init__(self, poster: OutcomePoster, *, run_id: str = "run", segment: int = 0,
                  stop_on_graduation: bool = False, block_end_rollouts: int = 0, verbose: int = 0):
         super().__init__(verbose=verbose)
@@ -54,9 +69,9 @@ class TeacherCallback(BaseCallback):
             a = self.poster.start()
         self._apply(a)
 
-    def _apply(self, a) -> None:
+    def _apply(self, a: Assignment) -> None:
         if a.level != self.level:
-            self.training_env.env_method("queue_level", a.level)
+            self.training_env.env_method(self.ENV_METHOD, a.level)
         if a.seq != self.applied_seq:
             self.trajectory.append((int(self.num_timesteps), a.level, a.seq, a.decision))
         self.level, self.applied_seq = a.level, a.seq
@@ -65,7 +80,7 @@ class TeacherCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         for i, info in enumerate(self.locals.get("infos", ())):
-            out = info.get("curriculum_outcome")
+            out: CurriculumOutcome | None = info.get("curriculum_outcome")
             if out is None:
                 continue
             self.poster.submit({"trial_id": f"{self.run_id}.{self.segment}.{i}.{out['episode']}",

@@ -16,11 +16,30 @@ the level assigned.
 
 from __future__ import annotations
 
-import gymnasium as gym
+from typing import Any
+
+from .contract import CurriculumEnv, CurriculumOutcome, LevelCurriculum, rl_import
+
+gym = rl_import("gymnasium", "clients.ppo_tracker.CurriculumWrapper")
 
 
 class CurriculumWrapper(gym.Wrapper):
-    def __init__(self, env, curriculum, level: int = 1):
+    """A curriculum env taught by teachd: the level assigned runs from the env's next reset on, and every
+    finished episode reports the level it ran at and whether it succeeded.
+
+    ``env``: a gymnasium env whose ``unwrapped`` is a ``CurriculumEnv`` (it has ``set_params``, and puts
+    ``is_success`` in the info of an episode's last step); ``curriculum``: a ``LevelCurriculum`` (its
+    ``params(level)`` are what ``set_params`` gets); ``level``: the first level, 1-based.
+
+    ``queue_level(n)`` (the ``LevelQueue`` the callback calls through ``VecEnv.env_method``) takes effect at
+    the next ``reset``. At an episode's end ``info["curriculum_outcome"]`` is a ``CurriculumOutcome``;
+    ``info["curriculum_level"]`` is on every step and reset.
+    """
+
+    def __init__(self, env: Any, curriculum: LevelCurriculum, level: int = 1):
+        if not isinstance(env.unwrapped, CurriculumEnv):
+            raise TypeError(f"{type(env.unwrapped).__name__} cannot be taught: a curriculum env has "
+                            "set_params(params), reset and step (clients.ppo_tracker.contract.CurriculumEnv)")
         super().__init__(env)
         self.curriculum = curriculum
         self.level = int(level)
@@ -47,7 +66,8 @@ class CurriculumWrapper(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["curriculum_level"] = self.level
         if terminated or truncated:
-            info["curriculum_outcome"] = {"level": self.level, "success": bool(info.get("is_success", False)),
+            outcome: CurriculumOutcome = {"level": self.level, "success": bool(info.get("is_success", False)),
                                           "episode": self.episodes}
+            info["curriculum_outcome"] = outcome
             self.episodes += 1
         return obs, reward, terminated, truncated, info
