@@ -209,6 +209,32 @@ def test_a_level_only_body_hashes_as_before_difficulty_existed():
     assert trial("t1", level=2, difficulty=0.02).body_sha256() != trial("t1", level=2).body_sha256()
 
 
+def test_a_trials_session_is_stored_on_both_write_paths_and_exported_with_its_place_in_it(store, teaching, tenant):
+    teaching.create_student(tenant, "m1", config(), {})
+    teaching.post_trials(tenant, "m1", [trial("a", session_id="d1"), trial("b", session_id="d2"), trial("c")])
+    late = trial("d", session_id="d1")  # stored before the teacher judges it (the durable-first path)
+    store.write(store.append_tx(tenant, "m1", [(late, late.body_sha256())], False))
+    assert [t.session_id for t in store.list_trials(tenant, "m1").items] == ["d1", "d2", None, "d1"]
+    assert late.body_sha256() != trial("d").body_sha256()  # the session is part of the body
+
+    rows = [r for page in store.export_pages(tenant, "m1", page=1) for r in page]  # a page a row
+    assert [(r.trial_id, r.session_id, r.trial_index, r.student_id) for r in rows] == [
+        ("a", "d1", 1, "m1"), ("b", "d2", 1, "m1"), ("c", None, 1, "m1"), ("d", "d1", 2, "m1")]
+    assert rows[-1].verdict is None and rows[0].verdict == "counted"
+    assert [r.trial_index for page in store.export_pages(tenant, "m1", after=3) for r in page] == [2]
+    everyone = [r for page in store.export_pages(tenant, page=2) for r in page]
+    assert [r.cursor for r in everyone] == [r.cursor for r in rows] and sorted(r.cursor for r in rows) == [
+        r.cursor for r in rows]
+    other = store.ensure_tenant("other")
+    assert [r for page in store.export_pages(other) for r in page] == []
+    with pytest.raises(NotFound):
+        store.export_pages(other, "m1")
+
+    summaries = store.session_summaries(tenant, "m1")
+    assert [(s.session_id, s.trials, s.first_seq, s.last_seq) for s in summaries] == [
+        ("d1", 2, 1, 4), ("d2", 1, 2, 2), (None, 1, 3, 3)]
+
+
 def test_engine_rules_block_counting_and_off_level(store, teaching, tenant):
     teaching.create_student(tenant, "m1", config(count_omission=False), {})
     r = teaching.post_trials(tenant, "m1", [trial("a"), trial("b", level=3), trial("c", outcome="omission"),
