@@ -55,7 +55,10 @@ def export_trials(caller: CallerDep, request: Request,
     """Every trial of the tenant's students (archived ones too), in the order they were stored, one row each
     with `student_id`, `session_id` and `trial_index` (see GET .../trials); streamed page by page within the
     server's page budget (TEACHD_MAX_PAGE_BYTES). `cursor` increases down the export: pass the last one as
-    `since` to fetch only what came after."""
+    `since` to fetch only what came after. On PostgreSQL with several writers, a trial whose write was still
+    committing when an export ran can carry a lower cursor than the last one read: a reader that polls and
+    must miss none passes a time a few seconds before its previous poll instead, and drops the rows it has by
+    (`student_id`, `seq`)."""
     after, start = _since(since)
     if format == "parquet":
         require_pyarrow()
