@@ -4,6 +4,8 @@ and types are strict on the wire (G)."""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import uuid
 from pathlib import Path
@@ -138,8 +140,8 @@ def test_stored_values_an_answer_cannot_carry_never_fail_a_read(http, server):
     lines = http.get(f"/v1/students/{s}/trials", params={"format": "jsonl"}).text.splitlines()
     rows = [json.loads(line) for line in lines]  # every row whole; an export's encoder carries this one as it is
     assert [r["seq"] for r in rows] == [1, 2, 3] and rows[1]["params"] == deep
-    csv_rows = http.get(f"/v1/students/{s}/trials", params={"format": "csv"}).text.splitlines()
-    assert len(csv_rows) == 4 and csv_rows[-1].startswith("3,")
+    csv_text = http.get(f"/v1/students/{s}/trials", params={"format": "csv"}).text
+    assert [r["seq"] for r in csv.DictReader(io.StringIO(csv_text))] == ["1", "2", "3"]  # every row whole
     archived = http.post(f"/v1/students/{s}/archive")
     assert archived.status_code == 200 and archived.json()["archived"] and shown(archived.json()["metadata"])
 
