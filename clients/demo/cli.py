@@ -10,11 +10,9 @@ import time
 import uuid
 from pathlib import Path
 
+from sim.cli_args import comma_list
+
 log = logging.getLogger("teachd.demo")
-
-
-def _csv(kind):
-    return lambda s: tuple(kind(x) for x in s.split(",") if x.strip())
 
 
 def register_demo(sub) -> None:
@@ -24,14 +22,16 @@ def register_demo(sub) -> None:
                        "sequence students under Incremental, Adaptive and POMCP with several eps, shows "
                        "their progress live and writes plots (demo.png and friends) to --out.")
     p.add_argument("--out", default="teachd-demo", help="directory for the plots and demo.json")
-    p.add_argument("--teachers", type=_csv(str), default=("incremental", "adaptive", "pomcp"))
-    p.add_argument("--eps", type=_csv(float), default=(-2.0, 0.0, 2.0),
-                   help="student biases, comma-separated (write --eps=-2,0,2)")
+    p.add_argument("--teachers", type=comma_list(str), default=("incremental", "adaptive", "pomcp"))
+    p.add_argument("--eps", type=comma_list(float), default=(-2.0, 0.0, 2.0),
+                   help="student biases, comma-separated (--eps -2,0,2)")
     p.add_argument("--levels", type=int, default=8, help="curriculum length N")
     p.add_argument("--repeats", type=int, default=2, help="students per (teacher, eps)")
     p.add_argument("--budget", type=int, default=300, help="interactions per student at most")
     p.add_argument("--pomcp-simulations", type=int, default=2000,
                    help="POMCP simulations per decision (its own default is 5000)")
+    p.add_argument("--port", type=int, default=None,
+                   help="the port of the daemon the demo starts (default: a free one), to watch it meanwhile")
     p.add_argument("--url", default=None, help="use this running daemon instead of starting one")
     p.add_argument("--key", default=os.environ.get("TEACHD_KEY"), help="API key for --url ($TEACHD_KEY)")
     p.set_defaults(func=demo)
@@ -66,10 +66,14 @@ def demo(args: argparse.Namespace) -> int:
                         repeats=args.repeats, budget=args.budget, pomcp_simulations=args.pomcp_simulations,
                         prefix=prefix)
     t0 = time.perf_counter()
+    if args.url and args.port is not None:
+        print("teachd demo: --port is for the daemon the demo starts; with --url it uses that one",
+              file=sys.stderr)
+        return 2
     if args.url:
         doc = run_demo(args.url, args.key, config, args.out)
     else:
-        with _local_daemon() as (url, key):
+        with _local_daemon(args.port) as (url, key):
             print(f"teachd demo: daemon at {url} on a temporary SQLite file "
                   f"(started in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
             doc = run_demo(url, key, config, args.out)
@@ -79,10 +83,10 @@ def demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _local_daemon():
+def _local_daemon(port: int | None = None):
     from clients.testing import local_server
 
-    return local_server()
+    return local_server(port=port)
 
 
 def _summary(doc) -> str:

@@ -73,17 +73,20 @@ class NewTrial:
     rig_id: str | None = None
     params: dict[str, Any] | None = None
     difficulty: float | None = None
+    session_id: str | None = None
 
     def body_sha256(self) -> str:
         """Hash of everything the client sent: the same id with another body is a conflict.
 
-        ``difficulty`` enters only when given, so a level-only body hashes as it always has.
+        ``difficulty`` and ``session_id`` enter only when given, so a body without them hashes as it always has.
         """
         body = {"trial_id": self.trial_id, "level": self.level, "outcome": self.outcome,
                 "started_at": _iso(self.started_at), "ended_at": _iso(self.ended_at),
                 "response_time_s": self.response_time_s, "rig_id": self.rig_id, "params": self.params}
         if self.difficulty is not None:
             body["difficulty"] = self.difficulty
+        if self.session_id is not None:
+            body["session_id"] = self.session_id
         return sha256_of(body)
 
 
@@ -171,6 +174,7 @@ class Step:
 class TrialRecord:
     seq: int
     trial_id: str
+    session_id: str | None
     level: int
     difficulty: float | None  # as reported (continuous curricula); level is its grid index
     outcome: str
@@ -199,6 +203,49 @@ class Voided:
     by: str | None
     superseded: list[DecisionRecord]  # the decisions it recomputed away, as stored (marked superseded)
     decisions: list[DecisionRecord]  # the decisions the replay of the corrected transcript stored in their place
+
+
+@dataclass(frozen=True)
+class ExportedTrial:
+    """A trial as the exports write it: a ``TrialRecord`` with whose it is and its place in its session."""
+
+    cursor: int  # the trial's row id, increasing across the tenant: GET /v1/trials?since=<cursor> goes on after it
+    student_id: str
+    seq: int  # its position in the student's transcript, from 1
+    trial_id: str
+    session_id: str | None
+    trial_index: int  # its position among the student's trials of the same session, from 1 (no session: one group)
+    level: int
+    difficulty: float | None
+    outcome: str
+    verdict: str | None
+    assigned_level: int | None
+    started_at: datetime | None
+    ended_at: datetime | None
+    response_time_s: float | None
+    rig_id: str | None
+    params: dict[str, Any] | None
+    received_at: datetime
+
+
+@dataclass(frozen=True)
+class SessionSummary:
+    """One session of a student's: what its trials were and what the teacher did after them."""
+
+    session_id: str | None  # None: the trials sent without a session
+    trials: int
+    successes: int
+    failures: int
+    omissions: int
+    aborts: int
+    level_min: int
+    level_max: int
+    decisions: int  # the teacher's decisions after one of its trials (not the first assignment, not overrides)
+    overrides: int
+    first_seq: int
+    last_seq: int
+    first_trial_at: datetime  # the earliest start (received, where a trial has none)
+    last_trial_at: datetime  # the latest end (start, then received, where a trial has none)
 
 
 @dataclass(frozen=True)

@@ -22,9 +22,9 @@ DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.esti
                     D.c.superseded_by, D.c.recomputed_by]
 #: The decisions in force (a correction's superseded ones are history).
 CURRENT = D.c.superseded_at.is_(None)
-TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict, T.c.assigned_level,
-                 T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params, T.c.received_at,
-                 T.c.voided_at, T.c.void_reason, T.c.voided_by]
+TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.session_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict,
+                 T.c.assigned_level, T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params,
+                 T.c.received_at, T.c.voided_at, T.c.void_reason, T.c.voided_by]
 #: Columns a correction sets later: never in an insert (they start null).
 _LATER = {"id", "voided_at", "void_reason", "voided_by", "superseded_at", "superseded_by", "recomputed_by"}
 SNAPSHOT_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "graduated", "updated_at")

@@ -5,7 +5,8 @@ cases live in ``server.service``). Its parts, one concern each:
 ``tenants`` (tenants and keys), ``students`` (create, read, list, archive,
 unarchive), ``transcript`` (the write head, appends, conditional snapshot
 writes, the transcript's pages), ``corrections`` (voiding a trial, with its
-audit trail).
+audit trail), ``exports`` (trials with their sessions, per student or per
+tenant; per-session summaries).
 
 Contract (the shared suite in ``tests/store`` checks it on every backend):
 
@@ -35,6 +36,7 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 from __future__ import annotations
 
 from .corrections import Corrections
+from .exports import Exports
 from .students import Students
 from .tenants import Tenants
 from .transcript import MAX_PAGE
@@ -42,5 +44,5 @@ from .transcript import MAX_PAGE
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Corrections):
+class Store(Tenants, Students, Corrections, Exports):
     """See the module docstring for the contract."""

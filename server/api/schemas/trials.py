@@ -56,6 +56,9 @@ class TrialCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra=LEVEL_OR_DIFFICULTY)
 
     trial_id: ClientId = Field(..., description="the client's id: a repeat is acknowledged, never applied twice")
+    session_id: Text | None = Field(None, min_length=1, max_length=128, description="the session (a lab's run "
+                                    "of trials, an RL rollout) the trial belongs to: exports and "
+                                    "GET .../sessions group by it")
     level: Annotated[int, Field(ge=1, le=MAX_GRID_LEVEL), WHOLE] | None = Field(
         None, description="the level actually delivered (continuous "
                               "curricula: the grid index); give level, difficulty or both")
@@ -85,11 +88,20 @@ class TrialCreate(BaseModel):
     def record(self) -> NewTrial:
         return NewTrial(trial_id=self.trial_id, level=self.level, outcome=self.outcome, started_at=self.started_at,
                         ended_at=self.ended_at, response_time_s=self.response_time_s, rig_id=self.rig_id,
-                        params=self.params, difficulty=self.difficulty)
+                        params=self.params, difficulty=self.difficulty, session_id=self.session_id)
+
+
+_EXAMPLE_TRIAL: dict[str, Any] = {
+    "trial_id": "2026-01-05:0", "session_id": "2026-01-05", "level": 1, "outcome": "success",
+    "started_at": "2026-01-05T09:00:00Z", "ended_at": "2026-01-05T09:00:02.5Z", "response_time_s": 0.41,
+    "rig_id": "rig-3", "params": {"stimulus": {"contrast": 0.25}}}
 
 
 class TrialBatch(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [
+        {"trials": [_EXAMPLE_TRIAL, {**_EXAMPLE_TRIAL, "trial_id": "2026-01-05:1", "outcome": "failure",
+                                     "started_at": "2026-01-05T09:00:04Z", "ended_at": "2026-01-05T09:00:06Z"}],
+         "block_end": False}]})
 
     trials: list[TrialCreate] = Field(..., min_length=1, max_length=MAX_BATCH,
                                       description=f"applied in order; 1 to {MAX_BATCH}")
@@ -144,6 +156,7 @@ class TrialsPostedPublic(BaseModel):
 class TrialPublic(BaseModel):
     seq: int = Field(..., description="position in the transcript, from 1")
     trial_id: str
+    session_id: str | None = Field(None, description="the session the client said the trial belongs to")
     level: int = Field(..., description="the grid level the trial ran at (from difficulty when only that was sent)")
     difficulty: float | None = Field(None, description="continuous curricula: the difficulty as reported")
     outcome: Outcome
@@ -168,8 +181,8 @@ class TrialPublic(BaseModel):
 
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
-        return cls(seq=t.seq, trial_id=t.trial_id, level=t.level, difficulty=t.difficulty, outcome=t.outcome,
-                   verdict=t.verdict, assigned_level=t.assigned_level,
+        return cls(seq=t.seq, trial_id=t.trial_id, session_id=t.session_id, level=t.level, difficulty=t.difficulty,
+                   outcome=t.outcome, verdict=t.verdict, assigned_level=t.assigned_level,
                    reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome),
                    started_at=t.started_at, ended_at=t.ended_at,
                    response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at,

@@ -5,11 +5,11 @@
 unique constraint: a recomputed decision takes the seq of the one it supersedes); ``students.last_archived_at``
 and ``unarchived_at``.
 
-Self-contained (it touches no column another revision adds): if another revision is merged beside it, chain it
-by setting ``down_revision``.
+Self-contained (it touches no column another revision adds); it follows 0003 (sessions), merged beside it.
+
 
 Revision ID: 0004
-Revises: 0002
+Revises: 0003
 Create Date: 2026-12-16
 """
 
@@ -19,7 +19,7 @@ from alembic import op
 from server.store.types import UTCDateTime
 
 revision = "0004"
-down_revision = "0002"
+down_revision = "0003"
 branch_labels = None
 depends_on = None
 
