@@ -247,3 +247,18 @@ def test_the_python_client_voids_and_unarchives(client, http):
     client.archive_student(sid)
     back = client.unarchive_student(sid)
     assert not back.archived and back.last_archived_at is not None and back.unarchived_at is not None
+
+
+def test_session_summaries_count_a_voided_trial_in_no_outcome_and_superseded_decisions_not_at_all(http):
+    sid = new_student(http)
+    level = http.get(f"/v1/students/{sid}/assignment").json()["level"]
+    trials = [{"trial_id": f"s{i}", "session_id": "day-1", "level": level, "outcome": "success"} for i in range(6)]
+    post(http, sid, trials)
+    (before,) = http.get(f"/v1/students/{sid}/sessions").json()["items"]
+    assert (before["trials"], before["successes"]) == (6, 6)
+    assert before["decisions"] == len(listed(http, f"/v1/students/{sid}/decisions")) - 1 == 2
+    assert void(http, sid, "s0").status_code == 200
+    (after,) = http.get(f"/v1/students/{sid}/sessions").json()["items"]
+    assert (after["trials"], after["successes"]) == (6, 5)
+    # Five counted trials make one decision now; the two superseded ones are not counted.
+    assert after["decisions"] == len(listed(http, f"/v1/students/{sid}/decisions")) - 1 == 1
