@@ -75,6 +75,9 @@ def register(sub) -> None:
     g.add_argument("--decide-every", type=int, default=3, help="counted trials per decision")
     g.add_argument("--count-omission", action="store_true", help="count omissions as failures")
     g.add_argument("--count-abort", action="store_true", help="count aborts as failures")
+    g.add_argument("--count-late", action="store_true",
+                   help="keep a trial run at the level the teacher just left (the rig a trial behind) as evidence "
+                   "about that level (verdict late) instead of off_level; teachers with an estimator or a belief")
     g.add_argument("--seed", type=int, default=None,
                    help="teacher seed for every new subject (default: derived from each subject's id)")
     g.add_argument("--subject", action="append", default=[],
@@ -138,7 +141,8 @@ def _subject_config(args) -> SubjectConfig:
     return SubjectConfig(curriculum=curriculum, teacher=teacher,
                          estimator={"name": args.estimator} if args.estimator else None,
                          decide_every=args.decide_every, count_omission=args.count_omission,
-                         count_abort=args.count_abort, seed=args.seed, applies=args.applies)
+                         count_abort=args.count_abort, seed=args.seed, applies=args.applies,
+                         count_late=args.count_late)
 
 
 def _sinks(args) -> list[Sink]:

@@ -87,6 +87,8 @@ class SubjectConfig:
     metadata: dict[str, Any] = field(default_factory=dict)
     #: When a new level applies on the rig (``now``, ``next_trial``, ``next_session``); None: the daemon's default.
     applies: str | None = None
+    #: Keep a trial run at the level the teacher just left (a rig a trial behind) as evidence (verdict ``late``).
+    count_late: bool = False
 
     @classmethod
     def discrete(cls, levels: int, teacher: str = "incremental", params: dict[str, Any] | None = None,
@@ -108,6 +110,8 @@ class SubjectConfig:
             body["seed"] = self.seed
         if self.applies is not None:
             body["applies"] = self.applies
+        if self.count_late:  # sent only when set: a daemon from before count_late takes the body as it did
+            body["count_late"] = True
         return body
 
 
