@@ -15,6 +15,7 @@ late/off over the same runs, with its standard error.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 
@@ -34,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=12)
     p.add_argument("--concurrency", type=int, default=4)
     args = p.parse_args(argv)
+    logging.getLogger("clients.http").setLevel(logging.ERROR)  # one warning per off_level trial otherwise
     teachers = args.teachers.split(",")
     runs: dict[tuple[int, bool], dict[tuple, float]] = {}
     with local_server() as (url, key):

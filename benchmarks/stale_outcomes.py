@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     logging.getLogger("httpx").setLevel(logging.WARNING)
+    logging.getLogger("clients.http").setLevel(logging.ERROR)  # one warning per off_level trial otherwise
     print(f"PPO tracker, trail world (trails of {SHORT_TRAILS}, 40-step episodes), {args.n_envs} envs, "
           f"{args.timesteps} env steps, teacher {args.teacher}"
           f"{' (daemon defaults)' if args.teacher_defaults else ' (tracking preset)'}, seed {args.seed}")
