@@ -73,9 +73,10 @@ class LocalServer:
         yield self.url
         yield self.key
 
-    def create_key(self, tenant: str, label: str | None = None) -> str:
-        """A key for another tenant (created if new) on this server's database."""
-        return _new_key(self.db_url, tenant, label, self.env)
+    def create_key(self, tenant: str, label: str | None = None, scope: str | None = None) -> str:
+        """A key for a tenant (created if new) on this server's database; ``scope``: read, write or admin
+        (the default)."""
+        return _new_key(self.db_url, tenant, label, self.env, scope)
 
     def start(self) -> None:
         if self.process is not None and self.process.poll() is None:
@@ -138,10 +139,12 @@ def _run_teachd(args: Sequence[str], env: dict[str, str]) -> str:
     return done.stdout
 
 
-def _new_key(db_url: str, tenant: str, label: str | None, env: dict[str, str]) -> str:
+def _new_key(db_url: str, tenant: str, label: str | None, env: dict[str, str], scope: str | None = None) -> str:
     args = ["keys", "create", "--tenant", tenant, "--db", db_url]
     if label:
         args += ["--label", label]
+    if scope:
+        args += ["--scope", scope]
     return _run_teachd(args, env).strip().splitlines()[-1]
 
 

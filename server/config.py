@@ -35,6 +35,8 @@ class Settings(BaseSettings):
     max_page_bytes: int = Field(4 * 1_048_576, ge=1024, le=1024 * 1_048_576, description="about the most a page "
                                 "of a list (students, trials, decisions) carries: a page ends when its budget is "
                                 "spent (at least one item), with the cursor of the next")
+    session_s: int = Field(12 * 3600, ge=60, le=30 * 24 * 3600,
+                           description="how long a dashboard sign-in lasts (the session cookie's lifetime)")
     key_cache_s: float = Field(5.0, ge=0.0, le=300.0,
                                description="how long a verified key is trusted before it is checked again "
                                "(revocations are seen sooner: revocation_check_s)")

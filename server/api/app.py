@@ -5,6 +5,9 @@ schema is not this version's (the message says to run ``teachd migrate``),
 then starts the application layer (``server.service.TeachingService``) and
 settles any student whose trials a stopped process left unjudged.
 
+The dashboard (``server.dashboard``: pages at ``/``, assets at ``/static``) is
+mounted on the same app, behind the same stack.
+
 Every request goes through one middleware stack (``Metrics``, ``Stopping``,
 ``HeadAsGet``, ``BodyLimit``, ``Authentication``) and one route; no
 trailing-slash redirect (Starlette builds its Location from the Host header).
@@ -32,7 +35,7 @@ from . import problems
 from .auth import Authentication, Authenticator
 from .middleware import BodyLimit, HeadAsGet, Metrics, Stopping
 from .openapi import install_openapi
-from .routers import decisions, health, students, teachers, trials
+from .routers import cohort, decisions, health, students, teachers, trials
 from .schemas.common import JsonLimits, set_json_limits
 
 log = logging.getLogger(__name__)
@@ -104,8 +107,11 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
                                bytes=settings.max_json_bytes))
     problems.install(app)
     app.router.routes.append(trials.POST_TRIALS)  # first: the route that carries the load matches at once
-    for router in (students.router, trials.router, decisions.router, teachers.router, health.router):
+    for router in (students.router, trials.router, decisions.router, teachers.router, cohort.router, health.router):
         app.include_router(router)
+    from .. import dashboard  # the pages import the API's auth and schemas: imported once these exist
+
+    dashboard.install(app)
     # Outermost last: Metrics sees every answer, BodyLimit refuses a large or slow body before a key is looked up.
     app.add_middleware(Authentication, app_state=app.state)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)

@@ -25,6 +25,17 @@ In ``--dev`` mode every request acts for the dev tenant and no key is read.
 app's middleware stack, in front of every ``/v1`` route, that refuses a
 request without a valid key (401) before any route runs and hands the
 principal on in the request's scope (``principal_of``).
+
+A person signs in to the dashboard with a key (``server.dashboard``) and then
+holds a session cookie (``SESSION_COOKIE``: a token that names the key, says
+when it expires and is signed with the key's stored hash, ``store.keys``;
+HttpOnly, SameSite=Strict). The cookie stands for the key on the dashboard's
+pages and on the ``/v1`` reads (GET, HEAD) the pages make; a ``/v1`` request
+that changes something needs the ``Authorization`` header, so a page of
+another site can never make a signed-in browser change anything through the
+API (the dashboard's own forms carry a CSRF token). Sessions go through the
+same cache and revocation checks as keys. What a principal may do is its
+key's scope, checked per route (``deps.caller_of``).
 """
 
 from __future__ import annotations
@@ -44,6 +55,8 @@ from .problems import problem, store_problem
 _CACHE_SIZE = 10_000
 _SCOPE_KEY = "teachd.principal"
 _CHALLENGE = {"WWW-Authenticate": "Bearer"}
+SESSION_COOKIE = "teachd_session"
+_SAFE_METHODS = ("GET", "HEAD")
 
 
 class Authenticator:
@@ -94,7 +107,12 @@ class Authenticator:
                 self._generation = generation
         self._generation_read_at = max(self._generation_read_at, began)
 
-    async def principal(self, key: str) -> Principal | None:
+    async def session(self, token: str) -> Principal | None:
+        """The principal of a session token (``SESSION_COOKIE``), as ``principal`` finds a key's. A cached
+        session may be used up to ``ttl_s`` past its expiry."""
+        return await self.principal(token, self.store.authenticate_session)
+
+    async def principal(self, key: str, lookup=None) -> Principal | None:
         """The key's principal, from the cache or else the database; None for an unknown or revoked key.
 
         Concurrent lookups of one key share one query: when a key's cache entry expires under load, every
@@ -108,9 +126,10 @@ class Authenticator:
         now = time.monotonic()
         generation = self._generation  # what the query below can have missed, a later reading will not
         slot = (id(asyncio.get_running_loop()), digest)
-        lookup = self._lookups.get(slot)
+        query, lookup = lookup, self._lookups.get(slot)
         if lookup is None:
-            lookup = self._lookups[slot] = asyncio.ensure_future(run_in_threadpool(self.store.authenticate, key))
+            lookup = self._lookups[slot] = asyncio.ensure_future(
+                run_in_threadpool(query or self.store.authenticate, key))
             lookup.add_done_callback(lambda _: self._lookups.pop(slot, None))
         found = await asyncio.shield(lookup)  # one waiter cancelled does not cancel the others' lookup
         if found is not None and self.ttl_s > 0:
@@ -157,6 +176,21 @@ def principal_of(scope: Scope) -> Principal:
     return scope[_SCOPE_KEY]
 
 
+def signed_in(scope: Scope) -> Principal | None:
+    """The principal of a request outside ``/v1`` (a dashboard page): its session's, or None."""
+    return scope.get(_SCOPE_KEY)
+
+
+def session_cookie(scope: Scope) -> str | None:
+    for name, value in scope["headers"]:
+        if name == b"cookie":
+            for part in value.decode("latin-1").split(";"):
+                key, _, token = part.strip().partition("=")
+                if key == SESSION_COOKIE and token:
+                    return token
+    return None
+
+
 class Authentication:
     """ASGI: every ``/v1`` request acts for the principal of its key (or ``--dev``'s); others get 401.
 
@@ -169,9 +203,11 @@ class Authentication:
         self.app_state = app_state
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or not scope["path"].startswith("/v1/"):
+        if scope["type"] != "http":
             return await self.app(scope, receive, send)
         auth: Authenticator = self.app_state.auth
+        if not scope["path"].startswith("/v1/"):
+            return await self._page(auth, scope, receive, send)
         if auth.dev:
             return await self._admitted(auth, auth.dev_principal, scope, receive, send)
         header = None
@@ -180,6 +216,16 @@ class Authentication:
                 header = value.decode("latin-1")
                 break
         key = bearer_key(header)
+        token = session_cookie(scope) if key is None and scope["method"] in _SAFE_METHODS else None
+        if token is not None:
+            try:
+                principal = await auth.session(token)
+            except StoreError as exc:
+                return await store_problem(exc, scope["path"])(scope, receive, send)
+            if principal is None:
+                return await problem(401, "invalid-session", "the session expired or its key was revoked: sign "
+                                     "in again at /login", scope["path"], headers=_CHALLENGE)(scope, receive, send)
+            return await self._admitted(auth, principal, scope, receive, send)
         if key is None:
             return await problem(401, "missing-key", "send `Authorization: Bearer <key>`; create a key with "
                                  "`teachd keys create --tenant NAME`", scope["path"], headers=_CHALLENGE
@@ -192,6 +238,20 @@ class Authentication:
             return await problem(401, "invalid-key", "the key is unknown or revoked; `teachd keys list` shows the "
                                  "keys, `teachd keys create` makes one", scope["path"], headers=_CHALLENGE
                                  )(scope, receive, send)
+        await self._admitted(auth, principal, scope, receive, send)
+
+    async def _page(self, auth: Authenticator, scope: Scope, receive: Receive, send: Send) -> None:
+        """Outside ``/v1``: the session's principal when there is a valid one (the page decides what to do
+        without: the dashboard sends a person to /login); never a refusal here."""
+        principal = auth.dev_principal
+        token = None if principal is not None else session_cookie(scope)
+        if token is not None:
+            try:
+                principal = await auth.session(token)
+            except StoreError as exc:
+                return await store_problem(exc, scope["path"])(scope, receive, send)
+        if principal is None:
+            return await self.app(scope, receive, send)
         await self._admitted(auth, principal, scope, receive, send)
 
     async def _admitted(self, auth: Authenticator, principal, scope: Scope, receive: Receive, send: Send) -> None:

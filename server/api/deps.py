@@ -57,15 +57,23 @@ def reject_unknown_query(request: Request) -> None:
                            f"this endpoint takes {', '.join(sorted(names)) or 'none'}")
 
 
-def caller_of(request: Request) -> Caller:
-    """The caller of a request that passed ``Authentication``, with the store and the service."""
+def caller_of(request: Request, scope: str = "read") -> Caller:
+    """The caller of a request that passed ``Authentication``, with the store and the service; 403 when its key's
+    scope does not allow ``scope`` (``store.SCOPES``)."""
     state = request.app.state
-    return Caller(principal_of(request.scope), state.store, state.service)
+    principal = principal_of(request.scope)
+    if not principal.allows(scope):
+        raise ProblemError(403, "insufficient-scope", f"this key's scope is {principal.scope!r} and this needs "
+                           f"{scope!r}: use a key made with `teachd keys create --scope {scope}`")
+    return Caller(principal, state.store, state.service)
 
 
-async def get_caller(request: Request) -> Caller:
-    reject_unknown_query(request)
-    return caller_of(request)
+def _caller_with(scope: str):
+    async def get_caller(request: Request) -> Caller:
+        reject_unknown_query(request)
+        return caller_of(request, scope)
+    get_caller.scope = scope  # type: ignore[attr-defined]  # read by tests/api/test_scopes.py
+    return get_caller
 
 
 _STUDENT_ID = re.compile(ID_PATTERN)
@@ -79,6 +87,9 @@ def check_student_id(student_id: str) -> str:
     return student_id
 
 
-CallerDep = Annotated[Caller, Depends(get_caller)]
+#: The caller of a route that reads (any key), writes (``write`` or ``admin``) or administers (``admin``).
+CallerDep = Annotated[Caller, Depends(_caller_with("read"))]
+WriterDep = Annotated[Caller, Depends(_caller_with("write"))]
+AdminDep = Annotated[Caller, Depends(_caller_with("admin"))]
 StudentId = Annotated[str, Path(pattern=ID_PATTERN, description=f"the client's id of the student: {ID_DESCRIPTION}")]
 Limit = Annotated[int, Query(ge=1, le=MAX_PAGE, description=f"items per page, 1 to {MAX_PAGE}")]

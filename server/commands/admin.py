@@ -7,7 +7,7 @@ import sys
 
 from .. import logs
 from ..service import SyncTeaching
-from ..store import display_url
+from ..store import SCOPES, display_url
 from ._common import add_db_option, fail, open_store, settings_from, store_errors
 
 
@@ -23,6 +23,9 @@ def register(sub) -> None:
                         description="A new SQLite file is created and migrated first, as `teachd serve` does.")
     c.add_argument("--tenant", required=True, help="tenant name: a key sees only its tenant's students")
     c.add_argument("--label", default=None, help="what the key is for (a rig, a trainer)")
+    c.add_argument("--scope", choices=SCOPES, default="admin",
+                   help="what the key may do: read (see students, the dashboard), write (also post trials, "
+                   "override), admin (also archive; the default, what keys could always do)")
     add_db_option(c)
     c.set_defaults(func=keys_create)
     ls = ksub.add_parser("list", help="keys (never their secrets)")
@@ -69,10 +72,11 @@ def keys_create(args: argparse.Namespace) -> int:
         if store.dialect == "sqlite" and store.is_empty():  # as `teachd serve` does: a new file is set up
             store.migrate()
         store.check_schema()
-        created = store.create_key(args.tenant, args.label)
+        created = store.create_key(args.tenant, args.label, args.scope)
     finally:
         store.close()
-    print(f"key {created.info.key_id} for tenant {args.tenant!r} (shown once; store it now):", file=sys.stderr)
+    print(f"key {created.info.key_id} ({args.scope}) for tenant {args.tenant!r} (shown once; store it now):",
+          file=sys.stderr)
     print(created.key)
     return 0
 
@@ -85,10 +89,11 @@ def keys_list(args: argparse.Namespace) -> int:
         infos = store.list_keys(args.tenant)
     finally:
         store.close()
-    print(f"{'key_id':<14} {'tenant':<20} {'created':<20} {'revoked':<20} label")
+    print(f"{'key_id':<14} {'tenant':<20} {'scope':<6} {'created':<20} {'revoked':<20} label")
     for k in infos:
         revoked = k.revoked_at.strftime("%Y-%m-%d %H:%M:%S") if k.revoked_at else "-"
-        print(f"{k.key_id:<14} {k.tenant:<20} {k.created_at:%Y-%m-%d %H:%M:%S}  {revoked:<20} {k.label or ''}")
+        print(f"{k.key_id:<14} {k.tenant:<20} {k.scope:<6} {k.created_at:%Y-%m-%d %H:%M:%S}  {revoked:<20} "
+              f"{k.label or ''}")
     return 0
 
 

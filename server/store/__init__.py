@@ -16,6 +16,7 @@ from .errors import (
     Unavailable,
 )
 from .records import (
+    SCOPES,
     Appended,
     CreatedKey,
     Head,
@@ -34,6 +35,7 @@ from .transcript import new_trials
 
 __all__ = [
     "MAX_PAGE",
+    "SCOPES",
     "AlreadyStored",
     "Appended",
     "Conflict",

@@ -74,6 +74,8 @@ class ApiKey(Base):
     label: Mapped[str | None] = mapped_column(String(128))
     created_at: Mapped[datetime]
     revoked_at: Mapped[datetime | None]
+    #: What the key may do: ``read``, ``write`` (and read) or ``admin`` (everything); ``records.SCOPES``.
+    scope: Mapped[str] = mapped_column(String(16), server_default="admin")
 
 
 class Student(Base):

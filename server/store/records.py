@@ -32,13 +32,22 @@ def sha256_of(value: Any) -> str:
     return hashlib.sha256(canonical_json(value).encode()).hexdigest()
 
 
+#: A key's scopes, each allowing what the ones before it allow: ``read`` sees, ``write`` also posts trials and
+#: overrides, ``admin`` also archives (and is what every key made before scopes existed has).
+SCOPES = ("read", "write", "admin")
+
+
 @dataclass(frozen=True)
 class Principal:
-    """Who a request acts for: a tenant, through one key (None in --dev mode)."""
+    """Who a request acts for: a tenant, through one key (None in --dev mode), with the key's scope."""
 
     tenant_id: int
     tenant: str
     key_id: str | None = None
+    scope: str = "admin"
+
+    def allows(self, needed: str) -> bool:
+        return SCOPES.index(self.scope) >= SCOPES.index(needed)
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,7 @@ class KeyInfo:
     label: str | None
     created_at: datetime
     revoked_at: datetime | None
+    scope: str = "admin"
 
 
 @dataclass(frozen=True)

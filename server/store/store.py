@@ -4,7 +4,7 @@
 cases live in ``server.service``). Its parts, one concern each:
 ``tenants`` (tenants and keys), ``students`` (create, read, list, archive),
 ``transcript`` (the write head, appends, conditional snapshot writes, the
-transcript's pages).
+transcript's pages), ``cohort`` (reads over many students: the dashboard's).
 
 Contract (the shared suite in ``tests/store`` checks it on every backend):
 
@@ -31,6 +31,7 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 
 from __future__ import annotations
 
+from .cohort import Cohort
 from .students import Students
 from .tenants import Tenants
 from .transcript import MAX_PAGE, Transcript
@@ -38,5 +39,5 @@ from .transcript import MAX_PAGE, Transcript
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Transcript):
+class Store(Tenants, Students, Transcript, Cohort):
     """See the module docstring for the contract."""

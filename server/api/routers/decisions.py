@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response
 
 from ...teaching.engine import DecisionRecord
-from ..deps import CallerDep, Limit, StudentId
+from ..deps import CallerDep, Limit, StudentId, WriterDep
 from ..responses import json_response
 from ..schemas.assignment import (
     AssignmentPublic,
@@ -36,7 +36,7 @@ async def get_assignment(student_id: StudentId, caller: CallerDep,
 
 
 @router.post("/override", operation_id="post_override", response_model=AssignmentPublic)
-async def post_override(student_id: StudentId, body: OverrideCreate, caller: CallerDep) -> Response:
+async def post_override(student_id: StudentId, body: OverrideCreate, caller: WriterDep) -> Response:
     """A trainer sets the level (continuous curricula: or the difficulty, taken at its grid level), with a reason.
     Recorded as a decision; the teacher continues from it; outcomes pending on the old level are dropped. A
     repeated override_id is applied once."""
@@ -46,7 +46,7 @@ async def post_override(student_id: StudentId, body: OverrideCreate, caller: Cal
 
 
 @router.post("/block-end", operation_id="post_block_end", response_model=AssignmentPublic)
-async def post_block_end(student_id: StudentId, body: BlockEndCreate, caller: CallerDep) -> Response:
+async def post_block_end(student_id: StudentId, body: BlockEndCreate, caller: WriterDep) -> Response:
     """The end of a block (an RL rollout, a session): the teacher decides now on the counted outcomes pending,
     even fewer than decide_every; the decision's reason is "block end". None pending: nothing changes. Trials
     may carry the mark instead (`block_end` on POST .../trials). A repeated block_end_id is applied once."""

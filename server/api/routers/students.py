@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
 
-from ..deps import CallerDep, Limit, StudentId
+from ..deps import AdminDep, CallerDep, Limit, StudentId, WriterDep
 from ..responses import json_response
 from ..schemas.common import ID_PATTERN
 from ..schemas.students import StudentCreate, StudentList, StudentPublic
@@ -17,7 +17,7 @@ router = APIRouter(prefix="/v1/students", tags=["students"])
 @router.put("/{student_id}", operation_id="put_student", response_model=StudentPublic,
             responses={201: {"model": StudentPublic, "description": "created"},
                        200: {"description": "already there with the same body: nothing changed"}})
-async def put_student(student_id: StudentId, body: StudentCreate, caller: CallerDep) -> Response:
+async def put_student(student_id: StudentId, body: StudentCreate, caller: WriterDep) -> Response:
     """Create the student, or confirm it: the same body again is a no-op (200), another body is 409."""
     record, created = await caller.service.create_student(caller.tenant_id, student_id, body.config(student_id),
                                                           body.metadata)
@@ -48,7 +48,7 @@ def list_students(caller: CallerDep, request: Request,
 # A POST, not DELETE: an archived student's data stays readable where it was, and after a DELETE it could not be
 # (a read after DELETE answers 404, as schemathesis's use-after-free check holds).
 @router.post("/{student_id}/archive", operation_id="archive_student", response_model=StudentPublic)
-async def archive_student(student_id: StudentId, caller: CallerDep) -> Response:
+async def archive_student(student_id: StudentId, caller: AdminDep) -> Response:
     """Archive the student: its data stays readable; it takes no more trials; its id is not reused. Idempotent:
     archiving an archived student answers it as it is."""
     return json_response(StudentPublic.of(await caller.service.archive_student(caller.tenant_id, student_id)))

@@ -40,7 +40,7 @@ async def post_trials(request: Request) -> Response:
     GET .../assignment?wait=S picks the decision up)."""
     student_id = check_student_id(request.path_params["student_id"])
     reject_unknown_query(request)
-    caller = caller_of(request)
+    caller = caller_of(request, "write")
     # Parsed and validated in one step by pydantic's JSON parser.
     body = await request.body()
     try:

@@ -1,0 +1,56 @@
+"""/v1/cohort, /v1/activity, /v1/compare: the data of the dashboard's pages (``server.dashboard``), for any
+client."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response
+from starlette.concurrency import run_in_threadpool
+
+from ...service.cohort import FLAGS, SORTS, CohortQuery, cohort_view, compare
+from ..deps import CallerDep
+from ..problems import ProblemError
+from ..responses import json_response
+from ..schemas.cohort import ActivityPublic, CohortPublic, ComparedPublic, CompareList
+
+router = APIRouter(prefix="/v1", tags=["cohort"])
+MAX_COMPARE = 50
+
+
+@router.get("/cohort", operation_id="get_cohort", response_model=CohortPublic)
+def get_cohort(caller: CallerDep, q: Annotated[str, Query(max_length=200, description="a substring of the id or a "
+                                                          "metadata value")] = "",
+               teacher: Annotated[str, Query(max_length=64)] = "",
+               tag: Annotated[str, Query(max_length=200, description="`key:value`: a metadata entry")] = "",
+               flag: Annotated[str, Query(pattern=f"^({'|'.join(FLAGS)})?$",
+                                          description=f"one of {', '.join(FLAGS)}")] = "",
+               sort: Annotated[str, Query(pattern=f"^({'|'.join(SORTS)})$")] = "id",
+               desc: bool = False,
+               offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0,
+               limit: Annotated[int, Query(ge=1, le=500)] = 50,
+               block: Annotated[int, Query(ge=0, le=100_000, description="trials per progress-grid cell; 0: no "
+                                           "cells")] = 0) -> Response:
+    """The tenant's students with the flags a person needs, filtered, sorted and paged as the cohort page shows
+    them; with `block`, each student's progress-grid cells."""
+    query = CohortQuery(q=q, teacher=teacher, tag=tag, flag=flag, sort=sort, desc=desc, offset=offset, limit=limit)
+    return json_response(CohortPublic.of(cohort_view(caller.store, caller.tenant_id, query, block), bool(block)))
+
+
+@router.get("/activity", operation_id="get_activity", response_model=ActivityPublic)
+async def get_activity(caller: CallerDep) -> ActivityPublic:
+    """A cheap summary of the tenant that changes whenever a trial, decision or student does."""
+    students, trials, versions = await run_in_threadpool(caller.store.activity, caller.tenant_id)
+    return ActivityPublic(students=students, trials=trials, token=f"{students}.{trials}.{versions}")
+
+
+@router.get("/compare", operation_id="get_compare", response_model=CompareList)
+def get_compare(caller: CallerDep, student: Annotated[list[str], Query(
+        description=f"student ids (1 to {MAX_COMPARE}); an id of no student of this tenant is 404")]) -> Response:
+    """Trials to each level, per student."""
+    if not 1 <= len(student) <= MAX_COMPARE:
+        raise ProblemError(422, "invalid-input", f"give 1 to {MAX_COMPARE} students (`?student=a&student=b`)")
+    return json_response(CompareList(items=[
+        ComparedPublic(student_id=c.student_id, trials_to_level={str(k): v for k, v in c.reached.items()},
+                       levels=c.levels, graduated=c.graduated)
+        for c in compare(caller.store, caller.tenant_id, student)]))

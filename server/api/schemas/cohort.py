@@ -1,0 +1,85 @@
+"""The cohort's views as JSON: ``/v1/cohort`` (the cohort page and progress grid), ``/v1/activity``,
+``/v1/compare``."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from ...service.cohort import Cell, CohortView, Entry
+
+
+class CellPublic(BaseModel):
+    first: int = Field(description="the block's first trial (seq)")
+    last: int
+    level: int = Field(description="the level most of its trials ran at")
+    assigned: int = Field(description="the level assigned at its end")
+    decrement: bool
+    override: bool
+
+    @classmethod
+    def of(cls, c: Cell) -> CellPublic:
+        return cls(first=c.first, last=c.last, level=c.level, assigned=c.assigned, decrement=c.decrement,
+                   override=c.override)
+
+
+class CohortEntryPublic(BaseModel):
+    student_id: str
+    metadata: dict[str, Any]
+    teacher: str
+    level: int
+    levels: int | None = Field(description="N of a discrete curriculum")
+    difficulty: float | None
+    high: float | None = Field(description="the top difficulty of a continuous curriculum")
+    graduated: bool
+    progress: float = Field(description="progress to graduation, 0 to 1")
+    trials: int
+    decisions: int
+    decision: str = Field(description="the decision in force")
+    success: float | None = Field(description="the teacher's success estimate in the decision in force")
+    last_trial_at: datetime | None
+    flags: list[str] = Field(description="stuck (no higher level than 10 decisions ago), idle (no trial for a "
+                             "day), off-level (a fifth or more of the last 50 trials at another level)")
+    cells: list[CellPublic] | None = Field(None, description="the progress grid's cells (with `block`)")
+
+    @classmethod
+    def of(cls, e: Entry, with_cells: bool) -> CohortEntryPublic:
+        r = e.row
+        return cls(student_id=r.student_id, metadata=r.metadata, teacher=r.teacher, level=r.level, levels=r.levels,
+                   difficulty=r.difficulty, high=r.high, graduated=r.graduated, progress=e.progress,
+                   trials=r.trials, decisions=r.decisions, decision=r.action, success=r.success,
+                   last_trial_at=r.last_trial_at, flags=e.flags,
+                   cells=[CellPublic.of(c) for c in e.cells] if with_cells else None)
+
+
+class CohortPublic(BaseModel):
+    items: list[CohortEntryPublic]
+    count: int = Field(description="students that match the filters")
+    students: int = Field(description="students of the tenant (not archived)")
+    offset: int
+
+    @classmethod
+    def of(cls, view: CohortView, with_cells: bool) -> CohortPublic:
+        return cls(items=[CohortEntryPublic.of(e, with_cells) for e in view.entries], count=view.total,
+                   students=view.students, offset=view.query.offset)
+
+
+class ActivityPublic(BaseModel):
+    """Changes whenever anything of the tenant changes: a page polls it and redraws when it does."""
+
+    students: int
+    trials: int
+    token: str = Field(description="equal while nothing changed")
+
+
+class ComparedPublic(BaseModel):
+    student_id: str
+    trials_to_level: dict[str, int] = Field(description="level -> trials after which it was first assigned")
+    levels: int | None
+    graduated: bool
+
+
+class CompareList(BaseModel):
+    items: list[ComparedPublic]

@@ -1,0 +1,303 @@
+"""The dashboard's routes: sign-in, the cohort page, the progress grid, a student's page, compare, the override
+form. Not in the OpenAPI document (their data is: ``/v1/cohort``, ``/v1/students/...``, ``/v1/compare``).
+
+A page needs a signed-in person (a session cookie, ``api.auth``; ``--dev``
+needs none) and reads what its key's tenant owns, through the same store and
+service calls as the ``/v1`` routes. A form that changes something carries a
+CSRF token (a double-submitted random cookie, ``CSRF_COOKIE``) and must come
+from this origin; the override form also needs a key with the ``write`` scope.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs, urlencode
+
+from fastapi import APIRouter, Request, Response
+from fastapi.responses import RedirectResponse
+from fastapi.templating import Jinja2Templates
+from jinja2 import Environment, FileSystemLoader
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
+
+from ..api.auth import SESSION_COOKIE, signed_in
+from ..api.schemas.assignment import OverrideCreate
+from ..service.cohort import FLAGS, SORTS, CohortQuery, cohort_view, compare
+from ..store import Principal, StoreError
+from . import charts
+
+router = APIRouter(include_in_schema=False)
+templates = Jinja2Templates(env=Environment(loader=FileSystemLoader(Path(__file__).parent / "templates"),
+                                           autoescape=True))
+templates.env.globals.update(colour=charts.colour, grid_row=charts.grid_row)
+CSRF_COOKIE = "teachd_csrf"
+PAGE_SIZE = 50
+MAX_FORM_BYTES = 16_384
+#: The trials listed on a student's page (the exports have every one).
+LAST_TRIALS = 200
+
+
+class _Refused(Exception):
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status, self.message = status, message
+
+
+def _render(request: Request, name: str, principal: Principal | None, status: int = 200, **context: Any
+            ) -> Response:
+    csrf = request.cookies.get(CSRF_COOKIE) or secrets.token_urlsafe(24)
+    response = templates.TemplateResponse(request, name, {"principal": principal, "csrf": csrf,
+                                                          "dev": request.app.state.auth.dev, **context},
+                                          status_code=status)
+    if request.cookies.get(CSRF_COOKIE) != csrf:
+        response.set_cookie(CSRF_COOKIE, csrf, httponly=True, samesite="strict", secure=_https(request), path="/")
+    response.headers["Cache-Control"] = "no-store"
+    return response
+
+
+def _https(request: Request) -> bool:
+    return request.url.scheme == "https"
+
+
+def _who(request: Request) -> Principal | Response:
+    principal = signed_in(request.scope)
+    if principal is None:
+        return RedirectResponse("/login?" + urlencode({"next": request.url.path + (
+            f"?{request.url.query}" if request.url.query else "")}), status_code=303)
+    return principal
+
+
+async def _form(request: Request) -> dict[str, str]:
+    """An urlencoded form of this origin with its CSRF token; ``_Refused`` otherwise."""
+    origin = request.headers.get("origin")
+    if origin is not None and origin != f"{request.url.scheme}://{request.url.netloc}":
+        raise _Refused(403, f"a form from another origin ({origin}) is refused")
+    body = await request.body()
+    if len(body) > MAX_FORM_BYTES:
+        raise _Refused(413, "the form is too large")
+    form = {k: v[0] for k, v in parse_qs(body.decode("utf-8", "replace"), keep_blank_values=True).items()}
+    token = request.cookies.get(CSRF_COOKIE)
+    if not token or not secrets.compare_digest(form.get("csrf", ""), token):
+        raise _Refused(403, "the form's CSRF token is missing or stale: reload the page and send it again")
+    return form
+
+
+def _safe_next(target: str | None) -> str:
+    return target if target and target.startswith("/") and not target.startswith("//") else "/"
+
+
+@router.get("/login")
+def login_page(request: Request, next: str = "/") -> Response:
+    if request.app.state.auth.dev:
+        return RedirectResponse(_safe_next(next), status_code=303)
+    return _render(request, "login.html", None, next=_safe_next(next))
+
+
+@router.post("/login")
+async def login(request: Request) -> Response:
+    try:
+        form = await _form(request)
+    except _Refused as exc:
+        return _render(request, "login.html", None, exc.status, error=exc.message, next="/")
+    settings = request.app.state.settings
+    try:
+        opened = await run_in_threadpool(request.app.state.store.open_session, form.get("key", "").strip(),
+                                         settings.session_s)
+    except StoreError as exc:
+        return _render(request, "login.html", None, 503, error=str(exc), next=_safe_next(form.get("next")))
+    if opened is None:
+        return _render(request, "login.html", None, 401, next=_safe_next(form.get("next")),
+                       error="that key is unknown or revoked; `teachd keys list` shows the keys")
+    token, _ = opened
+    response = RedirectResponse(_safe_next(form.get("next")), status_code=303)
+    response.set_cookie(SESSION_COOKIE, token, max_age=settings.session_s, httponly=True, samesite="strict",
+                        secure=_https(request), path="/")
+    return response
+
+
+@router.post("/logout")
+async def logout(request: Request) -> Response:
+    try:
+        await _form(request)
+    except _Refused as exc:
+        return _render(request, "error.html", signed_in(request.scope), exc.status, message=exc.message)
+    response = RedirectResponse("/login", status_code=303)
+    response.delete_cookie(SESSION_COOKIE, path="/")
+    return response
+
+
+def _cohort_query(request: Request) -> CohortQuery:
+    p = request.query_params
+
+    def number(name: str, default: int, high: int) -> int:
+        try:
+            return max(0, min(high, int(p.get(name, default))))
+        except ValueError:
+            return default
+    sort = p.get("sort", "id")
+    return CohortQuery(q=p.get("q", "")[:200], teacher=p.get("teacher", "")[:64], tag=p.get("tag", "")[:200],
+                       flag=p.get("flag", "") if p.get("flag", "") in FLAGS else "",
+                       sort=sort if sort in SORTS else "id", desc=p.get("desc") in ("1", "true"),
+                       offset=number("offset", 0, 10_000_000), limit=max(1, number("limit", PAGE_SIZE, 500)))
+
+
+def _links(query: CohortQuery, path: str, total: int) -> dict[str, Any]:
+    """URLs of this view with one thing changed: the state of a view lives in its URL."""
+    base = {k: v for k, v in (("q", query.q), ("teacher", query.teacher), ("tag", query.tag), ("flag", query.flag),
+                              ("sort", query.sort), ("desc", "1" if query.desc else "")) if v}
+
+    def url(**change: Any) -> str:
+        params = {**base, **change}
+        return f"{path}?{urlencode({k: v for k, v in params.items() if v not in ('', None, 0)})}"
+    sort_urls = {s: url(sort=s, desc="" if query.sort == s and query.desc else ("1" if query.sort == s else ""),
+                        offset=0) for s in SORTS}
+    prev = url(offset=max(0, query.offset - query.limit)) if query.offset else None
+    after = url(offset=query.offset + query.limit) if query.offset + query.limit < total else None
+    return {"sort_urls": sort_urls, "prev": prev, "next": after, "base": base}
+
+
+@router.get("/")
+def cohort_page(request: Request) -> Response:
+    return _cohort(request, "cohort.html", block=0)
+
+
+@router.get("/grid")
+def grid_page(request: Request) -> Response:
+    return _cohort(request, "grid.html", block=-1)
+
+
+def _cohort(request: Request, template: str, block: int) -> Response:
+    who = _who(request)
+    if isinstance(who, Response):
+        return who
+    store = request.app.state.store
+    query = _cohort_query(request)
+    if block < 0 and request.query_params.get("block", "").isdigit():
+        block = min(100_000, int(request.query_params["block"])) or -1
+    view = cohort_view(store, who.tenant_id, query, block)
+    teachers = sorted({e.row.teacher for e in view.entries} | ({query.teacher} if query.teacher else set()))
+    return _render(request, template, who, view=view, query=query, teachers=teachers, flags=FLAGS, block=view.block,
+                   activity=_token(store, who), **_links(query, request.url.path, view.total))
+
+
+def _token(store, who: Principal) -> str:
+    students, trials, versions = store.activity(who.tenant_id)
+    return f"{students}.{trials}.{versions}"
+
+
+@router.get("/students/{student_id}")
+def student_page(request: Request, student_id: str) -> Response:
+    who = _who(request)
+    if isinstance(who, Response):
+        return who
+    store = request.app.state.store
+    try:
+        return _student(request, who, store, student_id)
+    except StoreError as exc:
+        return _render(request, "error.html", who, 404 if exc.code == "not-found" else 503, message=str(exc))
+
+
+def _student(request: Request, who: Principal, store, student_id: str, **extra: Any) -> Response:
+    record = store.get_student(who.tenant_id, student_id)
+    budget = request.app.state.settings.max_page_bytes
+    decisions = [d for page in store.iter_pages(store.list_decisions, who.tenant_id, student_id, -1,
+                                                max_bytes=budget) for d in page]
+    trials = [t for page in store.iter_pages(store.list_trials, who.tenant_id, student_id, 0, max_bytes=budget)
+              for t in page]
+    curriculum = record.config["curriculum"]
+    levels = curriculum.get("levels") or max([1, *(d.level for d in decisions)])
+    outcomes = [(t.seq, t.outcome == "success") for t in trials if t.verdict == "counted"]
+    return _render(request, "student.html", who, student=record, levels=levels, curriculum=curriculum,
+                   teacher=record.config["teacher"], decisions=decisions, trials=trials[-LAST_TRIALS:][::-1],
+                   trial_count=len(trials), sessions=_sessions(trials, decisions),
+                   level_chart=charts.level_chart(decisions, record.trial_count, levels),
+                   success_chart=charts.success_chart(decisions, outcomes, record.trial_count),
+                   titles={d.seq: charts.decision_title(d) for d in decisions},
+                   can_write=who.allows("write"), activity=_token(store, who), **extra)
+
+
+def _sessions(trials, decisions) -> list[dict[str, Any]]:
+    """Trials grouped by day and rig (a session, until sessions are their own records): counts, success, levels,
+    and the decrements and overrides that fell in it."""
+    groups: dict[tuple[str, str], list] = defaultdict(list)
+    for t in trials:
+        when = t.started_at or t.received_at
+        groups[(when.date().isoformat(), t.rig_id or "")].append(t)
+    out = []
+    for (day, rig), group in groups.items():
+        first, last = group[0].seq, group[-1].seq
+        counted = [t for t in group if t.verdict == "counted"]
+        moves = [d.action for d in decisions if first <= d.trial_count <= last]
+        out.append({"day": day, "rig": rig, "trials": len(group), "first": first, "last": last,
+                    "success": sum(t.outcome == "success" for t in counted) / len(counted) if counted else None,
+                    "levels": sorted({t.level for t in group}), "off_level": sum(t.verdict == "off_level"
+                                                                                  for t in group),
+                    "decrements": moves.count("decrement"), "overrides": moves.count("override")})
+    return out
+
+
+@router.post("/students/{student_id}/override")
+async def override(request: Request, student_id: str) -> Response:
+    who = signed_in(request.scope)
+    if who is None:
+        return RedirectResponse("/login", status_code=303)
+    try:
+        form = await _form(request)
+        if not who.allows("write"):
+            raise _Refused(403, f"this key's scope is {who.scope!r}: an override needs a key made with "
+                           "`teachd keys create --scope write`")
+        body = _override_body(form, who)
+    except _Refused as exc:
+        return _render(request, "error.html", who, exc.status, message=exc.message)
+    try:
+        await request.app.state.service.override(who.tenant_id, student_id, body.level, body.reason,
+                                                 body.override_id, body.difficulty)
+    except StoreError as exc:
+        status = {"not-found": 404}.get(exc.code, 409 if exc.code in ("archived", "conflict") else 422)
+        return _render(request, "error.html", who, status, message=str(exc))
+    return RedirectResponse(f"/students/{student_id}", status_code=303)
+
+
+def _override_body(form: dict[str, str], who: Principal) -> OverrideCreate:
+    """The form as the API's override body (the same checks), the reason saying who and why."""
+    person, why = form.get("who", "").strip(), form.get("reason", "").strip()
+    if not person or not why:
+        raise _Refused(422, "say who you are and why you override")
+    body: dict[str, Any] = {"reason": f"{person}: {why} (key {who.key_id or 'dev'})",
+                            "override_id": form.get("override_id") or None}
+    for name, kind in (("level", int), ("difficulty", float)):
+        if form.get(name, "").strip():
+            try:
+                body[name] = kind(form[name])
+            except ValueError:
+                raise _Refused(422, f"{name}: {form[name]!r} is not a number") from None
+    try:
+        return OverrideCreate.model_validate_json(json.dumps(body))
+    except ValidationError as exc:
+        raise _Refused(422, "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+                       ) from None
+
+
+@router.get("/compare")
+def compare_page(request: Request) -> Response:
+    who = _who(request)
+    if isinstance(who, Response):
+        return who
+    store = request.app.state.store
+    ids = [s for s in request.query_params.getlist("student") if s][:50]
+    tag = request.query_params.get("tag", "")
+    if tag:
+        view = cohort_view(store, who.tenant_id, CohortQuery(tag=tag, limit=50))
+        ids += [e.row.student_id for e in view.entries]
+    try:
+        compared = compare(store, who.tenant_id, ids) if ids else []
+    except StoreError as exc:
+        return _render(request, "error.html", who, 404, message=str(exc))
+    levels = max([2, *(c.levels or max(c.reached, default=1) for c in compared)])
+    chart = charts.compare_chart([(c.student_id, c.reached) for c in compared], levels) if compared else None
+    return _render(request, "compare.html", who, compared=compared, chart=chart, ids=ids, tag=tag, levels=levels,
+                   activity=_token(store, who))
