@@ -783,6 +783,201 @@ paths:
               schema: *id001
       security:
       - bearer: []
+  /v1/cohort:
+    get:
+      tags:
+      - cohort
+      summary: Get Cohort
+      description: 'The tenant''s students with the flags a person needs, filtered, sorted and paged as the cohort page shows
+
+        them; with `block`, each student''s progress-grid cells.'
+      operationId: get_cohort
+      parameters:
+      - name: q
+        in: query
+        required: false
+        schema:
+          type: string
+          maxLength: 200
+          description: a substring of the id or a metadata value
+          default: ''
+          title: Q
+        description: a substring of the id or a metadata value
+      - name: teacher
+        in: query
+        required: false
+        schema:
+          type: string
+          maxLength: 64
+          default: ''
+          title: Teacher
+      - name: tag
+        in: query
+        required: false
+        schema:
+          type: string
+          maxLength: 200
+          description: '`key:value`: a metadata entry'
+          default: ''
+          title: Tag
+        description: '`key:value`: a metadata entry'
+      - name: flag
+        in: query
+        required: false
+        schema:
+          type: string
+          pattern: ^(idle|stuck|graduated|active)?$
+          description: one of idle, stuck, graduated, active
+          default: ''
+          title: Flag
+        description: one of idle, stuck, graduated, active
+      - name: sort
+        in: query
+        required: false
+        schema:
+          type: string
+          pattern: ^(id|progress|level|trials|last_trial|success|teacher)$
+          default: id
+          title: Sort
+      - name: desc
+        in: query
+        required: false
+        schema:
+          type: boolean
+          default: false
+          title: Desc
+      - name: offset
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 10000000
+          minimum: 0
+          default: 0
+          title: Offset
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 500
+          minimum: 1
+          default: 50
+          title: Limit
+      - name: block
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 100000
+          minimum: 0
+          description: 'trials per progress-grid cell; 0: no cells'
+          default: 0
+          title: Block
+        description: 'trials per progress-grid cell; 0: no cells'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CohortPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/activity:
+    get:
+      tags:
+      - cohort
+      summary: Get Activity
+      description: A cheap summary of the tenant that changes whenever a trial, decision or student does.
+      operationId: get_activity
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ActivityPublic'
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/compare:
+    get:
+      tags:
+      - cohort
+      summary: Get Compare
+      description: Trials to each level, per student.
+      operationId: get_compare
+      parameters:
+      - name: student
+        in: query
+        required: true
+        schema:
+          type: array
+          items:
+            type: string
+          description: student ids (1 to 50); an id of no student of this tenant is 404
+          title: Student
+        description: student ids (1 to 50); an id of no student of this tenant is 404
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CompareList'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
   /livez:
     get:
       tags:
@@ -834,6 +1029,25 @@ paths:
                 type: string
 components:
   schemas:
+    ActivityPublic:
+      properties:
+        students:
+          type: integer
+          title: Students
+        trials:
+          type: integer
+          title: Trials
+        token:
+          type: string
+          title: Token
+          description: equal while nothing changed
+      type: object
+      required:
+      - students
+      - trials
+      - token
+      title: ActivityPublic
+      description: 'Changes whenever anything of the tenant changes: a page polls it and redraws when it does.'
     AssignmentPublic:
       description: What the student should be given next, and why.
       properties:
@@ -970,6 +1184,194 @@ components:
       - estimators
       - recommended
       title: Catalogue
+    CellPublic:
+      properties:
+        first:
+          type: integer
+          title: First
+          description: the block's first trial (seq)
+        last:
+          type: integer
+          title: Last
+        level:
+          type: integer
+          title: Level
+          description: the level most of its trials ran at
+        assigned:
+          type: integer
+          title: Assigned
+          description: the level assigned at its end
+        decrement:
+          type: boolean
+          title: Decrement
+        override:
+          type: boolean
+          title: Override
+      type: object
+      required:
+      - first
+      - last
+      - level
+      - assigned
+      - decrement
+      - override
+      title: CellPublic
+    CohortEntryPublic:
+      properties:
+        student_id:
+          type: string
+          title: Student Id
+        metadata:
+          additionalProperties: true
+          type: object
+          title: Metadata
+        teacher:
+          type: string
+          title: Teacher
+        level:
+          type: integer
+          title: Level
+        levels:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Levels
+          description: N of a discrete curriculum
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Difficulty
+        high:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: High
+          description: the top difficulty of a continuous curriculum
+        graduated:
+          type: boolean
+          title: Graduated
+        progress:
+          type: number
+          title: Progress
+          description: progress to graduation, 0 to 1
+        trials:
+          type: integer
+          title: Trials
+        decisions:
+          type: integer
+          title: Decisions
+        decision:
+          type: string
+          title: Decision
+          description: the decision in force
+        success:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Success
+          description: the teacher's success estimate in the decision in force
+        last_trial_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Last Trial At
+        flags:
+          items:
+            type: string
+          type: array
+          title: Flags
+          description: stuck (no higher level than 10 decisions ago), idle (no trial for a day), off-level (a fifth or more
+            of the last 50 trials at another level)
+        cells:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/CellPublic'
+            type: array
+          - type: 'null'
+          title: Cells
+          description: the progress grid's cells (with `block`)
+      type: object
+      required:
+      - student_id
+      - metadata
+      - teacher
+      - level
+      - levels
+      - difficulty
+      - high
+      - graduated
+      - progress
+      - trials
+      - decisions
+      - decision
+      - success
+      - last_trial_at
+      - flags
+      title: CohortEntryPublic
+    CohortPublic:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/CohortEntryPublic'
+          type: array
+          title: Items
+        count:
+          type: integer
+          title: Count
+          description: students that match the filters
+        students:
+          type: integer
+          title: Students
+          description: students of the tenant (not archived)
+        offset:
+          type: integer
+          title: Offset
+      type: object
+      required:
+      - items
+      - count
+      - students
+      - offset
+      title: CohortPublic
+    CompareList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/ComparedPublic'
+          type: array
+          title: Items
+      type: object
+      required:
+      - items
+      title: CompareList
+    ComparedPublic:
+      properties:
+        student_id:
+          type: string
+          title: Student Id
+        trials_to_level:
+          additionalProperties:
+            type: integer
+          type: object
+          title: Trials To Level
+          description: level -> trials after which it was first assigned
+        levels:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Levels
+        graduated:
+          type: boolean
+          title: Graduated
+      type: object
+      required:
+      - student_id
+      - trials_to_level
+      - levels
+      - graduated
+      title: ComparedPublic
     ContinuousCurriculum:
       properties:
         kind:

@@ -9,6 +9,7 @@ from clients.testing import local_server
 
 from .browser import Browser
 
+
 @pytest.fixture(scope="module")
 def lab():
     """A server; tenant ``lab`` (an admin key, a read key) with students m1, m2; tenant ``other`` with o1."""

@@ -1,0 +1,156 @@
+"""The dashboard over plain HTTP, on every backend: sign-in and its cookie, CSRF, tenant isolation of every page
+and its data endpoint, the pages' content."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import time
+from contextlib import contextmanager
+from html import escape
+
+import httpx
+import pytest
+
+from clients.http import TeachdClient
+from clients.testing import teachd_command
+from tests.api.conftest import serve
+from tests.store.backends import BACKENDS
+
+
+@pytest.fixture(scope="module", params=BACKENDS)
+def lab(request):
+    with serve(request.param, tenant="lab") as server:
+        server.read_key = server.create_key("lab", "viewer", scope="read")
+        server.other_key = server.create_key("other", "other lab")
+        with TeachdClient(server.url, server.key) as c:
+            c.put_student("m1", 5, "adaptive", metadata={"cohort": "A", "rig": "r1"})
+            c.put_student("m2", 5, "incremental", decide_every=1, metadata={"cohort": "B"})
+            c.post_trials("m1", [{"trial_id": f"t{i}", "level": 1, "outcome": "success"} for i in range(30)])
+        with TeachdClient(server.url, server.other_key) as c:
+            c.put_student("o1", 5, "adaptive", metadata={"cohort": "secret"})
+        yield server
+
+
+@contextmanager
+def browser_for(server, key: str):
+    """A client that signs in with ``key`` as the login form does and then holds the cookies."""
+    with httpx.Client(base_url=server.url, follow_redirects=False, timeout=30) as client:
+        page = client.get("/login")
+        r = client.post("/login", data={"key": key, "csrf": csrf_of(page.text), "next": "/"})
+        assert r.status_code == 303, r.text
+        yield client
+
+
+def csrf_of(html: str) -> str:
+    return re.search(r'name="csrf" value="([^"]+)"', html).group(1)
+
+
+def test_pages_need_a_sign_in(lab):
+    for path in ("/", "/grid", "/students/m1", "/compare"):
+        r = httpx.get(lab.url + path, follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"].startswith("/login?next="), path
+
+
+def test_the_session_cookie_is_http_only_same_site_and_expires(lab):
+    client = httpx.Client(base_url=lab.url, follow_redirects=False)
+    page = client.get("/login")
+    r = client.post("/login", data={"key": lab.key, "csrf": csrf_of(page.text)})
+    cookie = next(v for k, v in r.headers.multi_items() if k == "set-cookie" and v.startswith("teachd_session="))
+    attributes = {a.strip().split("=")[0].lower(): a.strip() for a in cookie.split(";")[1:]}
+    assert "httponly" in attributes and attributes["samesite"].lower() == "samesite=strict"
+    assert int(attributes["max-age"].split("=")[1]) == 12 * 3600
+    assert lab.key not in cookie  # the browser holds a session, never the key
+
+
+def test_a_bad_key_or_a_missing_csrf_token_signs_nobody_in(lab):
+    client = httpx.Client(base_url=lab.url, follow_redirects=False)
+    page = client.get("/login")
+    assert client.post("/login", data={"key": "tdk_000000000000_x", "csrf": csrf_of(page.text)}).status_code == 401
+    assert client.post("/login", data={"key": lab.key}).status_code == 403  # no CSRF token
+    assert "teachd_session" not in client.cookies
+
+
+def test_the_cohort_page_and_its_data_show_one_tenant(lab):
+    with browser_for(lab, lab.key) as b:
+        html = b.get("/").text
+        assert set(re.findall(r'data-student="([^"]+)"', html)) == {"m1", "m2"}
+        assert "secret" not in html
+        data = b.get("/v1/cohort").json()  # the page's data endpoint, on the session cookie
+        assert [e["student_id"] for e in data["items"]] == ["m1", "m2"] and data["students"] == 2
+        grid = b.get("/v1/cohort", params={"block": 10}).json()["items"][0]
+        assert [c["last"] for c in grid["cells"]] == [10, 20, 30]
+
+
+def test_the_cohort_filters_and_sorts_as_the_url_says(lab):
+    with browser_for(lab, lab.key) as b:
+        only_a = b.get("/", params={"tag": "cohort:A"}).text
+        assert re.findall(r'data-student="([^"]+)"', only_a) == ["m1"]
+        by_trials = b.get("/v1/cohort", params={"sort": "trials", "desc": "true"}).json()["items"]
+        assert [e["student_id"] for e in by_trials] == ["m1", "m2"]
+        assert [e["student_id"] for e in b.get("/v1/cohort", params={"q": "m2"}).json()["items"]] == ["m2"]
+        assert b.get("/v1/cohort", params={"sort": "nonsense"}).status_code == 422
+
+
+def test_another_tenants_student_is_not_found_on_every_page_and_endpoint(lab):
+    with browser_for(lab, lab.key) as b:
+        for path in ("/students/o1", "/v1/students/o1", "/v1/students/o1/trials", "/v1/students/o1/decisions",
+                     "/v1/compare?student=o1"):
+            assert b.get(path).status_code == 404, path
+        assert "o1" not in b.get("/compare", params={"tag": "cohort:secret"}).text
+        form = b.get("/students/m1")
+        r = b.post("/students/o1/override", data={"csrf": csrf_of(form.text), "level": 2, "who": "x", "reason": "y"})
+        assert r.status_code == 404
+    with TeachdClient(lab.url, lab.other_key) as c:
+        assert [d.action for d in c.list_decisions("o1").items] == ["init"]
+
+
+def test_forms_are_protected_against_csrf(lab):
+    with browser_for(lab, lab.key) as b:
+        before = b.get("/v1/students/m2/decisions").json()["count"]
+        form = {"level": "2", "who": "x", "reason": "y"}
+        assert b.post("/students/m2/override", data=form).status_code == 403  # no token
+        assert b.post("/students/m2/override", data={**form, "csrf": "forged"}).status_code == 403
+        token = csrf_of(b.get("/students/m2").text)
+        assert b.post("/students/m2/override", data={**form, "csrf": token},
+                      headers={"Origin": "http://evil.example"}).status_code == 403
+        # The cookie alone never changes anything through /v1: that needs the key in the Authorization header.
+        assert b.post("/v1/students/m2/override", json={"level": 2, "reason": "cookie"}).status_code == 401
+        assert b.get("/v1/students/m2/decisions").json()["count"] == before
+        r = b.post("/students/m2/override", data={**form, "csrf": token})
+        assert r.status_code == 303
+        assert b.get("/v1/students/m2/decisions").json()["count"] == before + 1
+
+
+def test_an_override_form_with_bad_input_writes_nothing(lab):
+    with browser_for(lab, lab.key) as b:
+        token = csrf_of(b.get("/students/m2").text)
+        before = b.get("/v1/students/m2/decisions").json()["count"]
+        for bad in ({"level": "99", "who": "x", "reason": "y"}, {"level": "two", "who": "x", "reason": "y"},
+                    {"level": "2", "who": "", "reason": "y"}):
+            assert b.post("/students/m2/override", data={**bad, "csrf": token}).status_code == 422, bad
+        assert b.get("/v1/students/m2/decisions").json()["count"] == before
+
+
+def test_the_student_page_shows_the_decisions_and_their_reasons(lab):
+    with browser_for(lab, lab.key) as b:
+        html = b.get("/students/m1").text
+    decisions = TeachdClient(lab.url, lab.key).list_decisions("m1", limit=1000).items
+    markers = re.findall(r'<circle class="decision d-(\w+)" data-seq="(\d+)"', html)
+    assert [(a, int(s)) for a, s in markers] == [(d.action, d.seq) for d in decisions]
+    increments = [d for d in decisions if d.action == "increment"]
+    branch = increments[0].estimate["branch"] if increments else None
+    assert branch and escape(f"branch = {branch}") in html  # the tree branch, on hover
+    assert 'href="/v1/students/m1/trials?format=csv"' in html
+
+
+def test_a_revoked_key_ends_its_sessions(lab):
+    key = lab.create_key("lab", "soon revoked", scope="read")
+    with browser_for(lab, key) as b:
+        assert b.get("/").status_code == 200
+        subprocess.run([*teachd_command(), "keys", "revoke", key.split("_")[1], "--db", lab.db_url], check=True,
+                       capture_output=True, env=lab.env)
+        deadline = time.monotonic() + 10
+        while b.get("/").status_code == 200 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert b.get("/").status_code == 303 and b.get("/v1/cohort").status_code == 401
