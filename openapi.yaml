@@ -60,6 +60,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
         '404':
           description: no such student for this key's tenant
           content:
@@ -116,6 +121,11 @@ paths:
               schema: *id001
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -192,6 +202,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
         '503':
           description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
             nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
@@ -241,6 +256,11 @@ paths:
               schema: *id001
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -349,6 +369,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
         '404':
           description: no such student for this key's tenant
           content:
@@ -407,6 +432,11 @@ paths:
               schema: *id001
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -490,6 +520,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
         '404':
           description: no such student for this key's tenant
           content:
@@ -552,6 +587,11 @@ paths:
               schema: *id001
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -627,6 +667,11 @@ paths:
               schema: *id001
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -734,6 +779,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
         '404':
           description: no such student for this key's tenant
           content:
@@ -766,6 +816,11 @@ paths:
                 $ref: '#/components/schemas/Catalogue'
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -892,6 +947,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
         '503':
           description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
             nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
@@ -917,6 +977,11 @@ paths:
                 $ref: '#/components/schemas/ActivityPublic'
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -959,6 +1024,11 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/CompareList'
+        '404':
+          description: a student id of no student of this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
         '422':
           description: 'invalid input: the problem''s errors name each field'
           content:
@@ -966,6 +1036,11 @@ paths:
               schema: *id001
         '401':
           description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001

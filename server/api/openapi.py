@@ -21,6 +21,7 @@ from .schemas.trials import TrialBatch, TrialsPostedPublic
 _PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
 _DESCRIPTIONS = {
     "400": "the body is not parseable", "401": "no key, or an unknown or revoked one",
+    "403": "the key's scope does not allow this (code insufficient-scope): read < write < admin",
     "404": "no such student for this key's tenant", "409": "contradicts what is stored",
     "413": "the body is too large", "422": "invalid input: the problem's errors name each field",
     "503": ("database trouble, retry after Retry-After: code database-unavailable (busy, locked or "
@@ -32,7 +33,7 @@ _DESCRIPTIONS = {
 def _errors_for(path: str, method: str, secured: bool) -> list[str]:
     codes = ["422", "503"] if path.startswith("/v1/") else []
     if secured:
-        codes.append("401")
+        codes += ["401", "403"]
     if "{student_id}" in path:
         codes.append("404")
     if method in ("put", "post", "delete") and "{student_id}" in path:

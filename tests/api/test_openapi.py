@@ -21,5 +21,5 @@ def test_operation_ids_are_stable():
     ids = sorted(op["operationId"] for item in doc["paths"].values() for op in item.values())
     assert ids == sorted(["put_student", "get_student", "list_students", "archive_student", "post_trials",
                           "list_trials", "get_assignment", "post_override", "post_block_end", "list_decisions",
-                          "list_teachers",
+                          "list_teachers", "get_cohort", "get_activity", "get_compare",
                           "livez", "readyz", "metrics"])

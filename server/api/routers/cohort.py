@@ -44,7 +44,8 @@ async def get_activity(caller: CallerDep) -> ActivityPublic:
     return ActivityPublic(students=students, trials=trials, token=f"{students}.{trials}.{versions}")
 
 
-@router.get("/compare", operation_id="get_compare", response_model=CompareList)
+@router.get("/compare", operation_id="get_compare", response_model=CompareList,
+            responses={404: {"description": "a student id of no student of this key's tenant"}})
 def get_compare(caller: CallerDep, student: Annotated[list[str], Query(
         description=f"student ids (1 to {MAX_COMPARE}); an id of no student of this tenant is 404")]) -> Response:
     """Trials to each level, per student."""
