@@ -8,7 +8,9 @@
 chance of success at a level grows with practice and falls on a harder level, sessions of 100 trials a day on
 a rig per cohort, a few animals that stopped days ago (idle) or make no progress (stuck), and an override.
 ``timing`` makes a few such students and clones them by SQL (trials and decisions included) to the count asked,
-then times each page over loopback on a real ``teachd serve`` (the median of 5, after one warm-up).
+then times each page on a real ``teachd serve``: the server's mean time per request (its
+``teachd_http_request_duration_seconds``, from request to the end of the response) over 5 requests after one
+warm-up, and the client's median over loopback.
 """
 
 from __future__ import annotations
@@ -116,18 +118,35 @@ def timing(students: int, trials: int, db_url: str | None = None, repeats: int =
             csrf = page.text.split('name="csrf" value="')[1].split('"')[0]
             client.post("/login", data={"key": server.key, "csrf": csrf})
             out = {}
-            for name, path in (("cohort page", "/"), ("cohort page sorted by progress", "/?sort=progress&desc=1"),
-                               ("progress grid", "/grid"), ("GET /v1/cohort", "/v1/cohort"),
-                               ("GET /v1/activity", "/v1/activity")):
+            print(f"{'page':34s} {'server':>9s} {'client':>9s}")
+            for name, path, route in (("cohort page", "/", "/"),
+                                      ("cohort page sorted by progress", "/?sort=progress&desc=1", "/"),
+                                      ("cohort page, tag filter", "/?tag=cohort:A", "/"),
+                                      ("progress grid", "/grid", "/grid"),
+                                      ("progress grid, page 100", "/grid?offset=5000", "/grid"),
+                                      ("GET /v1/cohort", "/v1/cohort", "/v1/cohort"),
+                                      ("GET /v1/activity", "/v1/activity", "/v1/activity")):
                 client.get(path).raise_for_status()
+                before = _server_seconds(client, route)
                 times = []
                 for _ in range(repeats):
                     t0 = time.perf_counter()
                     client.get(path).raise_for_status()
                     times.append(time.perf_counter() - t0)
-                out[name] = statistics.median(times)
-                print(f"{name:34s} {out[name] * 1000:8.0f} ms")
+                server_s = (_server_seconds(client, route) - before) / repeats
+                out[name] = server_s
+                print(f"{name:34s} {server_s * 1000:6.0f} ms {statistics.median(times) * 1000:6.0f} ms")
             return out
+
+
+def _server_seconds(client: httpx.Client, route: str) -> float:
+    """The server's own time answering GETs of ``route`` so far (its Prometheus histogram's sum)."""
+    total = 0.0
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith("teachd_http_request_duration_seconds_sum{") and f'route="{route}"' in line \
+                and 'method="GET"' in line:
+            total += float(line.rsplit(" ", 1)[1])
+    return total
 
 
 def screenshots(db_url: str, out: Path) -> None:

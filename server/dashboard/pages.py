@@ -74,7 +74,9 @@ def _who(request: Request) -> Principal | Response:
 async def _form(request: Request) -> dict[str, str]:
     """An urlencoded form of this origin with its CSRF token; ``_Refused`` otherwise."""
     origin = request.headers.get("origin")
-    if origin is not None and origin != f"{request.url.scheme}://{request.url.netloc}":
+    # The host only, not the scheme: behind a proxy that ends TLS the app sees http for a page the browser
+    # loaded over https.
+    if origin is not None and origin.partition("://")[2] != request.headers.get("host"):
         raise _Refused(403, f"a form from another origin ({origin}) is refused")
     body = await request.body()
     if len(body) > MAX_FORM_BYTES:

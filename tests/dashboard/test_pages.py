@@ -154,3 +154,14 @@ def test_a_revoked_key_ends_its_sessions(lab):
         while b.get("/").status_code == 200 and time.monotonic() < deadline:
             time.sleep(0.1)
         assert b.get("/").status_code == 303 and b.get("/v1/cohort").status_code == 401
+
+
+def test_dev_mode_needs_no_sign_in():
+    from clients.testing import local_server
+
+    with local_server(dev=True) as server:
+        with TeachdClient(server.url, "") as c:
+            c.put_student("d1", 5, "adaptive")
+        assert httpx.get(server.url + "/login", follow_redirects=False).headers["location"] == "/"
+        page = httpx.get(server.url + "/")
+        assert page.status_code == 200 and re.findall(r'data-student="([^"]+)"', page.text) == ["d1"]
