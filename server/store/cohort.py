@@ -12,12 +12,14 @@ cheap aggregate a page polls to know whether anything changed.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from functools import cached_property
 from typing import Any
 
-from sqlalchemy import and_, func, select
+from sqlalchemy import Text, and_, cast, func, select
 from sqlalchemy.orm import aliased
 
 from .core import StoreCore
@@ -33,7 +35,7 @@ class CohortRow:
 
     pk: int
     student_id: str
-    metadata: dict[str, Any]
+    metadata_json: str  # decoded when asked (``metadata``): most rows of a cohort are never shown
     teacher: str
     curriculum: str  # discrete | continuous
     levels: int | None  # N of a discrete curriculum
@@ -48,6 +50,10 @@ class CohortRow:
     last_trial_at: datetime | None
     level_before: int | None  # the level STUCK_DECISIONS decisions ago (None: fewer decisions)
     archived: bool
+
+    @cached_property
+    def metadata(self) -> dict[str, Any]:
+        return json.loads(self.metadata_json) if self.metadata_json else {}
 
 
 @dataclass(frozen=True)
@@ -64,7 +70,7 @@ class Cohort(StoreCore):
         """Every student of the tenant (not archived unless asked), by id."""
         last, before = aliased(T), aliased(D)
         cfg = S.c.config
-        q = (select(S.c.id, S.c.student_id, S.c.metadata, cfg[("teacher", "name")].as_string(),
+        q = (select(S.c.id, S.c.student_id, cast(S.c.metadata, Text), cfg[("teacher", "name")].as_string(),
                     cfg[("curriculum", "kind")].as_string(), cfg[("curriculum", "levels")].as_integer(),
                     cfg[("curriculum", "high")].as_float(), D.c.level, D.c.difficulty, D.c.graduated,
                     ST.c.appended, ST.c.decision_seq, D.c.action, D.c.estimate["success"].as_float(),
@@ -80,7 +86,7 @@ class Cohort(StoreCore):
             q = q.where(S.c.archived_at.is_(None))
         with self.guard(), self.db.read() as conn:
             rows = conn.execute(q).all()
-        return [CohortRow(r[0], r[1], r[2] or {}, r[3] or "?", r[4] or "discrete", r[5], r[6], r[7], r[8], r[9],
+        return [CohortRow(r[0], r[1], r[2] or "", r[3] or "?", r[4] or "discrete", r[5], r[6], r[7], r[8], r[9],
                           r[10], r[11] + 1, r[12], r[13], _aware(r[14]), r[15], bool(r[16])) for r in rows]
 
     def histories(self, tenant_id: int, pks: Sequence[int]) -> dict[int, History]:
