@@ -165,3 +165,15 @@ def test_dev_mode_needs_no_sign_in():
         assert httpx.get(server.url + "/login", follow_redirects=False).headers["location"] == "/"
         page = httpx.get(server.url + "/")
         assert page.status_code == 200 and re.findall(r'data-student="([^"]+)"', page.text) == ["d1"]
+
+
+def test_what_people_wrote_is_shown_as_text_never_as_markup(lab):
+    key = lab.create_key("xss lab")  # a tenant of its own: the other tests' cohort stays as it is
+    with TeachdClient(lab.url, key) as c:
+        c.put_student("x1", 5, "adaptive", metadata={"cohort": "<script>alert(1)</script>"})
+        c.override("x1", 2, '<img src=x onerror="alert(2)">')
+    with browser_for(lab, key) as b:
+        for path in ("/", "/students/x1", "/grid", "/compare?student=x1"):
+            html = b.get(path).text
+            assert "<script>alert" not in html and "<img src=x" not in html, path
+        assert "&lt;img src=x onerror=" in b.get("/students/x1").text  # the reason, shown as the text it is
