@@ -1004,19 +1004,30 @@ paths:
       tags:
       - cohort
       summary: Get Compare
-      description: Trials to each level, per student.
+      description: Trials to each level, per student or per group of students.
       operationId: get_compare
       parameters:
       - name: student
         in: query
-        required: true
+        required: false
         schema:
           type: array
           items:
             type: string
-          description: student ids (1 to 50); an id of no student of this tenant is 404
+          description: student ids (at most 50); an id of no student of this tenant is 404
+          default: []
           title: Student
-        description: student ids (1 to 50); an id of no student of this tenant is 404
+        description: student ids (at most 50); an id of no student of this tenant is 404
+      - name: by
+        in: query
+        required: false
+        schema:
+          type: string
+          maxLength: 64
+          description: 'a metadata key (cohort, rig): one line per value of it instead, the median of its students'
+          default: ''
+          title: By
+        description: 'a metadata key (cohort, rig): one line per value of it instead, the median of its students'
       responses:
         '200':
           description: Successful Response
@@ -1423,15 +1434,25 @@ components:
       title: CompareList
     ComparedPublic:
       properties:
-        student_id:
+        name:
           type: string
-          title: Student Id
+          title: Name
+          description: 'the student''s id, or the group''s `key: value`'
+        group:
+          type: boolean
+          title: Group
+          description: a group of students (`by`), not one
+        students:
+          type: integer
+          title: Students
+          description: 1, or the students of the group
         trials_to_level:
           additionalProperties:
             type: integer
           type: object
           title: Trials To Level
-          description: level -> trials after which it was first assigned
+          description: 'level -> trials after which it was first assigned (a group''s: the median over its students that reached
+            the level)'
         levels:
           anyOf:
           - type: integer
@@ -1440,9 +1461,12 @@ components:
         graduated:
           type: boolean
           title: Graduated
+          description: 'a group''s: every one of its students'
       type: object
       required:
-      - student_id
+      - name
+      - group
+      - students
       - trials_to_level
       - levels
       - graduated

@@ -26,7 +26,7 @@ from starlette.concurrency import run_in_threadpool
 
 from ..api.auth import SESSION_COOKIE, signed_in
 from ..api.schemas.assignment import OverrideCreate
-from ..service.cohort import FLAGS, SORTS, CohortQuery, cohort_view, compare
+from ..service.cohort import FLAGS, SORTS, CohortQuery, cohort_view, compare, compare_groups
 from ..store import Principal, StoreError
 from . import charts
 
@@ -290,16 +290,18 @@ def compare_page(request: Request) -> Response:
     if isinstance(who, Response):
         return who
     store = request.app.state.store
-    ids = [s for s in request.query_params.getlist("student") if s][:50]
-    tag = request.query_params.get("tag", "")
+    ids = list(dict.fromkeys(s for s in request.query_params.getlist("student") if s))[:50]
+    tag, by = request.query_params.get("tag", ""), request.query_params.get("by", "")[:64]
     if tag:
         view = cohort_view(store, who.tenant_id, CohortQuery(tag=tag, limit=50))
-        ids += [e.row.student_id for e in view.entries]
+        ids = list(dict.fromkeys([*ids, *(e.row.student_id for e in view.entries)]))[:50]
     try:
         compared = compare(store, who.tenant_id, ids) if ids else []
     except StoreError as exc:
         return _render(request, "error.html", who, 404, message=str(exc))
+    if by:
+        compared += compare_groups(store, who.tenant_id, by)
     levels = max([2, *(c.levels or max(c.reached, default=1) for c in compared)])
-    chart = charts.compare_chart([(c.student_id, c.reached) for c in compared], levels) if compared else None
-    return _render(request, "compare.html", who, compared=compared, chart=chart, ids=ids, tag=tag, levels=levels,
-                   activity=_token(store, who))
+    chart = charts.compare_chart([(c.name, c.reached) for c in compared], levels) if compared else None
+    return _render(request, "compare.html", who, compared=compared, chart=chart, ids=ids, tag=tag, by=by,
+                   levels=levels, activity=_token(store, who))

@@ -11,6 +11,7 @@ filtered on across the whole cohort; "off-level" is shown per student.
 from __future__ import annotations
 
 import math
+import statistics
 from collections import Counter
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
@@ -190,10 +191,16 @@ def trials_to_levels(history: History) -> dict[int, int]:
 
 @dataclass(frozen=True)
 class Compared:
-    student_id: str
-    reached: dict[int, int]  # level -> trials after which it was first assigned
+    name: str  # a student's id, or a group's "key: value"
+    reached: dict[int, int]  # level -> trials after which it was first assigned (a group's: the median)
     levels: int | None
-    graduated: bool
+    graduated: bool  # a group's: all of its students
+    students: int = 1  # a group's: how many; reached counts those that reached the level
+    group: bool = False
+
+
+#: At most this many students are read into the groups of a compare (their decisions, not their trials).
+MAX_GROUPED = 2000
 
 
 def compare(store: Store, tenant_id: int, student_ids: list[str]) -> list[Compared]:
@@ -204,10 +211,30 @@ def compare(store: Store, tenant_id: int, student_ids: list[str]) -> list[Compar
     if missing:
         raise NotFound(f"no student {missing[0]!r}")
     chosen = [rows[s] for s in dict.fromkeys(student_ids)]
-    histories = store.histories(tenant_id, [r.pk for r in chosen])
+    histories = store.histories(tenant_id, [r.pk for r in chosen], with_trials=False)
     return [Compared(r.student_id, trials_to_levels(histories.get(r.pk, History([], []))), r.levels, r.graduated)
             for r in chosen]
 
 
+def compare_groups(store: Store, tenant_id: int, key: str) -> list[Compared]:
+    """Trials to each level per group of students with the same metadata ``key`` (a cohort, a rig): the median
+    over the group's students that reached each level; the first ``MAX_GROUPED`` students with the key."""
+    groups: dict[str, list[CohortRow]] = {}
+    for row in store.cohort(tenant_id):
+        if key in row.metadata and sum(map(len, groups.values())) < MAX_GROUPED:
+            groups.setdefault(str(row.metadata[key]), []).append(row)
+    histories = store.histories(tenant_id, [r.pk for rows in groups.values() for r in rows], with_trials=False)
+    out = []
+    for value, rows in sorted(groups.items()):
+        reached: dict[int, list[int]] = {}
+        for r in rows:
+            for level, trials in trials_to_levels(histories.get(r.pk, History([], []))).items():
+                reached.setdefault(level, []).append(trials)
+        out.append(Compared(f"{key}: {value}", {lv: int(statistics.median(t)) for lv, t in sorted(reached.items())},
+                            max((r.levels or 0 for r in rows), default=None) or None,
+                            all(r.graduated for r in rows), len(rows), group=True))
+    return out
+
+
 __all__ = ["FLAGS", "SORTS", "STUCK_DECISIONS", "Cell", "CohortQuery", "CohortView", "Compared", "Entry",
-           "block_size", "cells", "cohort_view", "compare", "trials_to_levels"]
+           "block_size", "cells", "cohort_view", "compare", "compare_groups", "trials_to_levels"]

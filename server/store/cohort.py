@@ -89,16 +89,17 @@ class Cohort(StoreCore):
         return [CohortRow(r[0], r[1], r[2] or "", r[3] or "?", r[4] or "discrete", r[5], r[6], r[7], r[8], r[9],
                           r[10], r[11] + 1, r[12], r[13], _aware(r[14]), r[15], bool(r[16])) for r in rows]
 
-    def histories(self, tenant_id: int, pks: Sequence[int]) -> dict[int, History]:
-        """The trials' levels and the decisions of these students (by primary key) that belong to the tenant."""
+    def histories(self, tenant_id: int, pks: Sequence[int], with_trials: bool = True) -> dict[int, History]:
+        """The trials' levels (unless not ``with_trials``) and the decisions of these students (by primary key)
+        that belong to the tenant."""
         pks = list(pks)
         if not pks:
             return {}
         mine = select(S.c.id).where(S.c.tenant_id == tenant_id, S.c.id.in_(pks)).scalar_subquery()
         with self.guard(), self.db.read() as conn:
-            trials = conn.execute(select(T.c.student_pk, T.c.seq, T.c.level, T.c.assigned_level, T.c.outcome,
-                                         T.c.verdict).where(T.c.student_pk.in_(mine))
-                                  .order_by(T.c.student_pk, T.c.seq)).all()
+            trials = [] if not with_trials else conn.execute(
+                select(T.c.student_pk, T.c.seq, T.c.level, T.c.assigned_level, T.c.outcome, T.c.verdict)
+                .where(T.c.student_pk.in_(mine)).order_by(T.c.student_pk, T.c.seq)).all()
             decisions = conn.execute(select(D.c.student_pk, D.c.seq, D.c.action, D.c.level, D.c.trial_count)
                                      .where(D.c.student_pk.in_(mine)).order_by(D.c.student_pk, D.c.seq)).all()
         out: dict[int, History] = {}

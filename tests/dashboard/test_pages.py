@@ -177,3 +177,18 @@ def test_what_people_wrote_is_shown_as_text_never_as_markup(lab):
             html = b.get(path).text
             assert "<script>alert" not in html and "<img src=x" not in html, path
         assert "&lt;img src=x onerror=" in b.get("/students/x1").text  # the reason, shown as the text it is
+
+
+def test_compare_students_and_cohorts(lab):
+    with browser_for(lab, lab.key) as b:
+        one = b.get("/v1/compare", params={"student": "m1"}).json()["items"]
+        decisions = TeachdClient(lab.url, lab.key).list_decisions("m1", limit=1000).items
+        first_at_2 = next(d.trial_count for d in decisions if d.level >= 2)
+        assert one[0]["name"] == "m1" and one[0]["trials_to_level"]["2"] == first_at_2
+        groups = b.get("/v1/compare", params={"by": "cohort"}).json()["items"]
+        assert [(g["name"], g["students"], g["group"]) for g in groups] == [("cohort: A", 1, True),
+                                                                            ("cohort: B", 1, True)]
+        assert groups[0]["trials_to_level"] == one[0]["trials_to_level"]
+        assert b.get("/v1/compare").status_code == 422
+        page = b.get("/compare", params={"by": "cohort", "student": "m2"}).text
+        assert 'class="series"' in page and "cohort: A" in page

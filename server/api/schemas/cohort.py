@@ -8,7 +8,7 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from ...service.cohort import Cell, CohortView, Entry
+from ...service.cohort import Cell, CohortView, Compared, Entry
 
 
 class CellPublic(BaseModel):
@@ -75,10 +75,18 @@ class ActivityPublic(BaseModel):
 
 
 class ComparedPublic(BaseModel):
-    student_id: str
-    trials_to_level: dict[str, int] = Field(description="level -> trials after which it was first assigned")
+    name: str = Field(description="the student's id, or the group's `key: value`")
+    group: bool = Field(description="a group of students (`by`), not one")
+    students: int = Field(description="1, or the students of the group")
+    trials_to_level: dict[str, int] = Field(description="level -> trials after which it was first assigned (a "
+                                            "group's: the median over its students that reached the level)")
     levels: int | None
-    graduated: bool
+    graduated: bool = Field(description="a group's: every one of its students")
+
+    @classmethod
+    def of(cls, c: Compared) -> ComparedPublic:
+        return cls(name=c.name, group=c.group, students=c.students, trials_to_level={str(k): v for k, v in c.reached.items()},
+                   levels=c.levels, graduated=c.graduated)
 
 
 class CompareList(BaseModel):
