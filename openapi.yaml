@@ -1004,7 +1004,7 @@ paths:
       tags:
       - cohort
       summary: Get Compare
-      description: Trials to each level, per student or per group of students.
+      description: 'Trials to each level: of each student named, then of each group of students by `by`. Neither: no items.'
       operationId: get_compare
       parameters:
       - name: student
@@ -1014,6 +1014,7 @@ paths:
           type: array
           items:
             type: string
+          maxItems: 50
           description: student ids (at most 50); an id of no student of this tenant is 404
           default: []
           title: Student
@@ -1024,10 +1025,10 @@ paths:
         schema:
           type: string
           maxLength: 64
-          description: 'a metadata key (cohort, rig): one line per value of it instead, the median of its students'
+          description: 'a metadata key (cohort, rig): also a line per value of it, the median of its students'
           default: ''
           title: By
-        description: 'a metadata key (cohort, rig): one line per value of it instead, the median of its students'
+        description: 'a metadata key (cohort, rig): also a line per value of it, the median of its students'
       responses:
         '200':
           description: Successful Response

@@ -189,6 +189,7 @@ def test_compare_students_and_cohorts(lab):
         assert [(g["name"], g["students"], g["group"]) for g in groups] == [("cohort: A", 1, True),
                                                                             ("cohort: B", 1, True)]
         assert groups[0]["trials_to_level"] == one[0]["trials_to_level"]
-        assert b.get("/v1/compare").status_code == 422
+        assert b.get("/v1/compare").json()["items"] == []
+        assert b.get("/v1/compare", params={"student": ["m1"] * 51}).status_code == 422
         page = b.get("/compare", params={"by": "cohort", "student": "m2"}).text
         assert 'class="series"' in page and "cohort: A" in page

@@ -10,7 +10,6 @@ from starlette.concurrency import run_in_threadpool
 
 from ...service.cohort import FLAGS, SORTS, CohortQuery, cohort_view, compare, compare_groups
 from ..deps import CallerDep
-from ..problems import ProblemError
 from ..responses import json_response
 from ..schemas.cohort import ActivityPublic, CohortPublic, ComparedPublic, CompareList
 
@@ -47,14 +46,13 @@ async def get_activity(caller: CallerDep) -> ActivityPublic:
 @router.get("/compare", operation_id="get_compare", response_model=CompareList,
             responses={404: {"description": "a student id of no student of this key's tenant"}})
 def get_compare(caller: CallerDep,
-                student: Annotated[list[str], Query(description=f"student ids (at most {MAX_COMPARE}); an id of "
-                                                    "no student of this tenant is 404")] = [],  # noqa: B006
-                by: Annotated[str, Query(max_length=64, description="a metadata key (cohort, rig): one line per "
-                                         "value of it instead, the median of its students")] = "") -> Response:
-    """Trials to each level, per student or per group of students."""
-    if bool(student) == bool(by) or len(student) > MAX_COMPARE:
-        raise ProblemError(422, "invalid-input", f"give 1 to {MAX_COMPARE} students (`?student=a&student=b`) or "
-                           "a metadata key to group by (`?by=cohort`), not both")
-    compared = (compare_groups(caller.store, caller.tenant_id, by) if by
-                else compare(caller.store, caller.tenant_id, student))
+                student: Annotated[list[str], Query(max_length=MAX_COMPARE, description=f"student ids (at most "
+                                                    f"{MAX_COMPARE}); an id of no student of this tenant is "
+                                                    "404")] = [],  # noqa: B006
+                by: Annotated[str, Query(max_length=64, description="a metadata key (cohort, rig): also a line per "
+                                         "value of it, the median of its students")] = "") -> Response:
+    """Trials to each level: of each student named, then of each group of students by `by`. Neither: no items."""
+    compared = compare(caller.store, caller.tenant_id, student) if student else []
+    if by:
+        compared += compare_groups(caller.store, caller.tenant_id, by)
     return json_response(CompareList(items=[ComparedPublic.of(c) for c in compared]))

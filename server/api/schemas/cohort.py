@@ -85,8 +85,8 @@ class ComparedPublic(BaseModel):
 
     @classmethod
     def of(cls, c: Compared) -> ComparedPublic:
-        return cls(name=c.name, group=c.group, students=c.students, trials_to_level={str(k): v for k, v in c.reached.items()},
-                   levels=c.levels, graduated=c.graduated)
+        return cls(name=c.name, group=c.group, students=c.students, levels=c.levels, graduated=c.graduated,
+                   trials_to_level={str(k): v for k, v in c.reached.items()})
 
 
 class CompareList(BaseModel):
