@@ -18,7 +18,8 @@ def test_sign_in_lists_this_tenants_students_only(browser, lab):
     sign_in(browser, lab, lab.key)
     assert browser.eval("location.pathname") == "/"
     shown = browser.eval("[...document.querySelectorAll('#cohort tr[data-student]')].map(r => r.dataset.student)")
-    assert sorted(shown) == ["m1", "m2"]  # o1 is the other tenant's
+    assert {"m1", "m2"} <= set(shown) and "o1" not in shown  # o1 is the other tenant's
+    assert all(not s.startswith("o") for s in shown)
     assert "secret" not in browser.eval("document.body.innerText")
     assert browser.eval("document.getElementById('tenant').textContent") == "lab"
     # The session cookie is HttpOnly: the page's script cannot read it.
@@ -75,3 +76,13 @@ def test_a_read_only_key_cannot_override(browser, lab):
     assert status == 403
     with TeachdClient(lab.url, lab.key) as c:
         assert c.list_decisions("m1", limit=1000).count == before
+
+
+def test_the_cohort_page_shows_a_new_student_without_a_reload(browser, lab):
+    sign_in(browser, lab, lab.read_key)
+    loaded_at = browser.eval("window.teachdLoadedAt")
+    new = f"m-{uuid.uuid4().hex[:6]}"
+    with TeachdClient(lab.url, lab.key) as c:
+        c.put_student(new, 5, "incremental", metadata={"cohort": "A"})
+    browser.wait_for(f"!!document.querySelector('#cohort tr[data-student=\"{new}\"]')")
+    assert browser.eval("window.teachdLoadedAt") == loaded_at
