@@ -80,11 +80,11 @@ class Authenticator:
     def dev(self) -> bool:
         return self.dev_principal is not None
 
-    def cached(self, key: str) -> Principal | None:
-        """The principal of a key verified less than ``ttl_s`` ago and since the last revocation seen; None when
-        the cache cannot say."""
+    def cached(self, key: str, session: bool = False) -> Principal | None:
+        """The principal of a key (or session token) verified less than ``ttl_s`` ago and since the last
+        revocation seen; None when the cache cannot say."""
         with self._lock:
-            hit = self._cache.get(_digest(key))
+            hit = self._cache.get(_digest(key, session))
         return hit[0] if hit is not None and hit[1] > time.monotonic() and hit[2] == self._generation else None
 
     async def _revocations_seen(self) -> None:
@@ -110,26 +110,26 @@ class Authenticator:
     async def session(self, token: str) -> Principal | None:
         """The principal of a session token (``SESSION_COOKIE``), as ``principal`` finds a key's. A cached
         session may be used up to ``ttl_s`` past its expiry."""
-        return await self.principal(token, self.store.authenticate_session)
+        return await self.principal(token, session=True)
 
-    async def principal(self, key: str, lookup=None) -> Principal | None:
+    async def principal(self, key: str, session: bool = False) -> Principal | None:
         """The key's principal, from the cache or else the database; None for an unknown or revoked key.
 
         Concurrent lookups of one key share one query: when a key's cache entry expires under load, every
         request that holds it would otherwise query the database at once.
         """
         await self._revocations_seen()
-        found = self.cached(key)
+        found = self.cached(key, session)
         if found is not None:
             return found
-        digest = _digest(key)
+        digest = _digest(key, session)
         now = time.monotonic()
         generation = self._generation  # what the query below can have missed, a later reading will not
         slot = (id(asyncio.get_running_loop()), digest)
-        query, lookup = lookup, self._lookups.get(slot)
-        if lookup is None:
-            lookup = self._lookups[slot] = asyncio.ensure_future(
-                run_in_threadpool(query or self.store.authenticate, key))
+        lookup = self._lookups.get(slot)
+        if lookup is None:  # cached and looked up apart: a session token is never taken for a key, nor a key for one
+            query = self.store.authenticate_session if session else self.store.authenticate
+            lookup = self._lookups[slot] = asyncio.ensure_future(run_in_threadpool(query, key))
             lookup.add_done_callback(lambda _: self._lookups.pop(slot, None))
         found = await asyncio.shield(lookup)  # one waiter cancelled does not cancel the others' lookup
         if found is not None and self.ttl_s > 0:
@@ -167,8 +167,8 @@ def bearer_key(header: str | None) -> str | None:
     return key if scheme.lower() == "bearer" and key else None
 
 
-def _digest(key: str) -> bytes:
-    return hashlib.sha256(key.encode("utf-8", "surrogatepass")).digest()
+def _digest(key: str, session: bool = False) -> bytes:
+    return hashlib.sha256((b"session:" if session else b"key:") + key.encode("utf-8", "surrogatepass")).digest()
 
 
 def principal_of(scope: Scope) -> Principal:

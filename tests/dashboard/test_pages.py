@@ -193,3 +193,11 @@ def test_compare_students_and_cohorts(lab):
         assert b.get("/v1/compare", params={"student": ["m1"] * 51}).status_code == 422
         page = b.get("/compare", params={"by": "cohort", "student": "m2"}).text
         assert 'class="series"' in page and "cohort: A" in page
+
+
+def test_a_session_token_is_not_a_key(lab):
+    with browser_for(lab, lab.key) as b:
+        assert b.get("/v1/cohort").status_code == 200  # the session is now in the server's cache
+        token = b.cookies["teachd_session"]
+    r = httpx.get(f"{lab.url}/v1/cohort", headers={"Authorization": f"Bearer {token}"})
+    assert r.status_code == 401 and r.json()["code"] == "invalid-key"
