@@ -1,4 +1,5 @@
-"""Dependencies as ``Annotated`` aliases: who is calling (with the store and the service), path and paging.
+"""Dependencies as ``Annotated`` aliases: who is calling (with the store and the service) and what its key's
+scope must allow (``CallerDep`` reads, ``WriterDep`` writes, ``AdminDep`` administers), path and paging.
 
 One dependency per request, deliberately: FastAPI's per-dependency overhead is
 larger than what the dependencies themselves do, so the caller's principal,
