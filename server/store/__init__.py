@@ -17,6 +17,7 @@ from .errors import (
     Unavailable,
 )
 from .records import (
+    SCOPES,
     Appended,
     CreatedKey,
     ExportedTrial,
@@ -38,6 +39,7 @@ from .transcript import new_trials
 
 __all__ = [
     "MAX_PAGE",
+    "SCOPES",
     "AlreadyStored",
     "Appended",
     "Conflict",

@@ -6,7 +6,8 @@ cases live in ``server.service``). Its parts, one concern each:
 unarchive), ``transcript`` (the write head, appends, conditional snapshot
 writes, the transcript's pages), ``corrections`` (voiding a trial, with its
 audit trail), ``exports`` (trials with their sessions, per student or per
-tenant; per-session summaries).
+tenant; per-session summaries), ``cohort`` (reads over many students: the
+dashboard's).
 
 Contract (the shared suite in ``tests/store`` checks it on every backend):
 
@@ -35,6 +36,7 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 
 from __future__ import annotations
 
+from .cohort import Cohort
 from .corrections import Corrections
 from .exports import Exports
 from .students import Students
@@ -44,5 +46,5 @@ from .transcript import MAX_PAGE
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Corrections, Exports):
+class Store(Tenants, Students, Corrections, Exports, Cohort):
     """See the module docstring for the contract."""

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Response
 
-from ..deps import CallerDep, StudentId
+from ..deps import StudentId, WriterDep
 from ..responses import json_response
 from ..schemas.common import ID_DESCRIPTION, ID_PATTERN
 from ..schemas.corrections import VoidCreate, VoidedPublic
@@ -16,7 +16,7 @@ TrialId = Annotated[str, Path(pattern=ID_PATTERN, description=f"the client's id 
 
 
 @router.post("/trials/{trial_id}/void", operation_id="void_trial", response_model=VoidedPublic)
-async def void_trial(student_id: StudentId, trial_id: TrialId, body: VoidCreate, caller: CallerDep) -> Response:
+async def void_trial(student_id: StudentId, trial_id: TrialId, body: VoidCreate, caller: WriterDep) -> Response:
     """Void a wrongly entered trial: it stays in the transcript, marked (when, by whom, why; verdict `voided`),
     and no longer counts. The decisions after it are recomputed by replaying the corrected transcript; those they
     replace are kept, marked superseded (`GET .../decisions?superseded=true`). The same void again (same reason)

@@ -45,7 +45,7 @@ async def post_trials(request: Request) -> Response:
     `Content-Type: application/json` (else 415)."""
     student_id = check_student_id(request.path_params["student_id"])
     reject_unknown_query(request)
-    caller = caller_of(request)
+    caller = caller_of(request, "write")
     # Parsed and validated in one step by pydantic's JSON parser.
     body = await request.body()
     try:
