@@ -23,7 +23,7 @@ from sqlalchemy import Text, and_, cast, func, select
 from sqlalchemy.orm import aliased
 
 from .core import StoreCore
-from .statements import ST, D, S, T
+from .statements import CURRENT, ST, D, S, T
 
 #: "Stuck": the level in force is no higher than it was this many decisions ago.
 STUCK_DECISIONS = 10
@@ -77,9 +77,9 @@ class Cohort(StoreCore):
                     func.coalesce(last.c.ended_at, last.c.received_at), before.c.level,
                     S.c.archived_at.is_not(None))
              .join(ST, ST.c.student_pk == S.c.id)
-             .join(D, and_(D.c.student_pk == S.c.id, D.c.seq == ST.c.decision_seq))
+             .join(D, and_(D.c.student_pk == S.c.id, D.c.seq == ST.c.decision_seq, CURRENT))
              .outerjoin(last, and_(last.c.student_pk == S.c.id, last.c.seq == ST.c.appended))
-             .outerjoin(before, and_(before.c.student_pk == S.c.id,
+             .outerjoin(before, and_(before.c.student_pk == S.c.id, before.c.superseded_at.is_(None),
                                      before.c.seq == ST.c.decision_seq - STUCK_DECISIONS))
              .where(S.c.tenant_id == tenant_id).order_by(S.c.student_id))
         if not include_archived:
@@ -101,7 +101,8 @@ class Cohort(StoreCore):
                 select(T.c.student_pk, T.c.seq, T.c.level, T.c.assigned_level, T.c.outcome, T.c.verdict)
                 .where(T.c.student_pk.in_(mine)).order_by(T.c.student_pk, T.c.seq)).all()
             decisions = conn.execute(select(D.c.student_pk, D.c.seq, D.c.action, D.c.level, D.c.trial_count)
-                                     .where(D.c.student_pk.in_(mine)).order_by(D.c.student_pk, D.c.seq)).all()
+                                     .where(D.c.student_pk.in_(mine), CURRENT)  # a void's superseded: history
+                                     .order_by(D.c.student_pk, D.c.seq)).all()
         out: dict[int, History] = {}
         for t in trials:
             out.setdefault(t[0], History([], [])).trials.append((t[1], t[2], t[3], t[4], t[5]))
