@@ -45,7 +45,7 @@ def run(n_envs: int, timesteps: int, decide_every: int, teacher: str, count_late
     if teacher_defaults:  # the daemon's defaults (Adaptive: the thesis's tree on an EMA of discount 0.8)
         spec = {**spec, "teacher": {"name": teacher, "params": {}}, "estimator": None}
     with local_server() as (url, key):
-        link = HttpLink(url, key, "stale", spec)
+        link = HttpLink(url, key, "stale", spec, max_refusals=None)  # measure the off_level, do not stop on them
         tracker = Tracker("trail", curriculum, link, n_envs=n_envs, vec="dummy", device="cpu", seed=seed,
                           env_kwargs={"obs_size": 64}, ppo_overrides={"n_steps": 128, "batch_size": 64,
                                                                       "n_epochs": 1},

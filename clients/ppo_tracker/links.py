@@ -28,6 +28,8 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
 
+from clients.http.client import DEFAULT_MAX_REFUSALS
+
 log = logging.getLogger(__name__)
 
 MAX_BATCH = 1000
@@ -155,14 +157,16 @@ class HttpLink(TeacherLink):
     A training run must not die of a daemon restart: the default retry policy
     keeps trying for about a minute (connection errors, timeouts, 429, 5xx)
     before the poster gives up on a batch; a 4xx becomes ``LinkError``.
+    ``max_refusals``: trials in a row the teacher may refuse or not count as
+    off-level before training stops (``FatalLinkError``); None: never.
     """
 
     def __init__(self, url: str, key: str | None, student_id: str, spec: dict[str, Any], *,
-                 timeout_s: float = 30.0, retry=None):
+                 timeout_s: float = 30.0, retry=None, max_refusals: int | None = DEFAULT_MAX_REFUSALS):
         from clients.http import RetryPolicy, TeachdClient
 
         retry = retry or RetryPolicy(attempts=16, backoff_s=0.1, max_backoff_s=5.0)
-        self.client = TeachdClient(url, key, timeout_s=timeout_s, retry=retry)
+        self.client = TeachdClient(url, key, timeout_s=timeout_s, retry=retry, max_refusals=max_refusals)
         self.student_id, self.spec = student_id, spec
 
     def _call(self, fn, *args):
