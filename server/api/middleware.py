@@ -2,10 +2,12 @@
 
 * ``BodyLimit``: a request body over the limit gets 413 before any endpoint
   runs. The body (at most the limit) is read whole, within ``timeout_s``
-  (slower: 408), and handed on in one piece. A body is JSON on every route:
-  one sent as anything else (curl ``-d``'s form encoding, MATLAB ``webwrite``'s,
-  no Content-Type at all) gets 415 saying which header to send; checked here,
-  where the body is read, so no route can miss it.
+  (slower: 408), and handed on in one piece. A body is JSON on every ``/v1``
+  route: one sent as anything else (curl ``-d``'s form encoding, MATLAB
+  ``webwrite``'s, no Content-Type at all) gets 415 saying which header to send;
+  checked here, where the body is read, so no route can miss it. The
+  dashboard's forms (``/login``, ``/logout``, ``/students/.../override``) are
+  urlencoded, as a browser sends them, and check their own CSRF token.
 * ``Stopping``: a request still running when a graceful stop gives up on it
   (uvicorn cancels it after ``shutdown_timeout_s``) answers 503 with
   Retry-After instead of uvicorn's bare 500.
@@ -78,7 +80,7 @@ class BodyLimit:
             return None  # the client went away
         if isinstance(body, int):
             return await _too_large(scope, send, self._detail(body))
-        if body and not _is_json(media):
+        if body and not _is_json(media) and scope.get("path", "").startswith("/v1/"):
             return await problem(415, "unsupported-media-type", _not_json(media), scope.get("path"))(
                 scope, receive, send)
         return await self.app(scope, replay_body(body, receive), send)
