@@ -1037,9 +1037,11 @@ paths:
       summary: List Sessions
       description: 'Per session of the student''s trials (their `session_id`): trials, successes, failures, omissions,
 
-        aborts (a voided trial is among the trials and in none of these), the level range, the decisions in force
+        aborts (a voided trial is among the trials and in none of these), the trials counted and their success
 
-        made after them, the first and last trial time.'
+        rate, the off-level trials, the level range, the decisions in force made after them (and the decrements
+
+        among them), the overrides, the first and last trial time, the rigs.'
       operationId: list_sessions
       parameters:
       - name: student_id
@@ -1670,10 +1672,11 @@ components:
         first:
           type: integer
           title: First
-          description: the block's first trial (seq)
+          description: its first trial (seq)
         last:
           type: integer
           title: Last
+          description: its last trial (seq); a session's trials may be interleaved with another's
         level:
           type: integer
           title: Level
@@ -1685,9 +1688,17 @@ components:
         decrement:
           type: boolean
           title: Decrement
+          description: a decrement was made after one of its trials
         override:
           type: boolean
           title: Override
+          description: an override was made after one of its trials
+        session_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Session Id
+          description: 'the session''s id; null: a block of trials, or the trials sent without a session beside sessions'
       type: object
       required:
       - first
@@ -1697,6 +1708,9 @@ components:
       - decrement
       - override
       title: CellPublic
+      description: 'A session of the student''s trials, or (a student whose trials carry no `session_id`) a block of `block`
+
+        trials.'
     CohortEntryPublic:
       properties:
         student_id:
@@ -1772,7 +1786,8 @@ components:
             type: array
           - type: 'null'
           title: Cells
-          description: the progress grid's cells (with `block`)
+          description: 'the progress grid''s cells (with `block`): one per session, in the order they began, or per `block`
+            trials for a student whose trials carry no session'
       type: object
       required:
       - student_id
@@ -2276,6 +2291,30 @@ components:
           format: date-time
           title: Last Trial At
           description: the latest ended_at (started_at, then received_at, where a trial has none)
+        counted:
+          type: integer
+          title: Counted
+          description: trials the teacher counted (verdict `counted`)
+        success_rate:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Success Rate
+          description: 'successes among the counted trials; null: none counted'
+        off_level:
+          type: integer
+          title: Off Level
+          description: 'trials run at another level than assigned (verdict `off_level`): recorded, not counted'
+        decrements:
+          type: integer
+          title: Decrements
+          description: of `decisions`, those that lowered the level
+        rigs:
+          items:
+            type: string
+          type: array
+          title: Rigs
+          description: the rigs its trials ran on (`rig_id`), by name
       type: object
       required:
       - session_id
@@ -2292,6 +2331,11 @@ components:
       - last_seq
       - first_trial_at
       - last_trial_at
+      - counted
+      - success_rate
+      - off_level
+      - decrements
+      - rigs
       title: SessionPublic
     StudentCreate:
       properties:

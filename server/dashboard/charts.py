@@ -120,15 +120,15 @@ def success_chart(decisions: Sequence[DecisionRecord], outcomes: Sequence[tuple[
 
 
 def grid_row(cells: Sequence[Cell], levels: int, columns: int) -> Markup:
-    """A progress-grid row: a cell per block, fill = the level run, edge = the level assigned, ▼ a decrement,
-    ● an override."""
+    """A progress-grid row: a cell per session (or block), fill = the level run, edge = the level assigned,
+    ▼ a decrement, ● an override; the session and trials on hover."""
     size = 16
     out = [f'<svg class="gridrow" viewBox="0 0 {columns * size} {size}" width="{columns * size}" height="{size}">']
     for i, c in enumerate(cells[:columns]):
         x = i * size
         out.append(f'<rect x="{x + 1}" y="1" width="{size - 2}" height="{size - 2}" fill="{colour(c.level, levels)}" '
                    f'stroke="{colour(c.assigned, levels)}" stroke-width="{2 if c.assigned != c.level else 0}">'
-                   f"<title>trials {c.first}–{c.last}: ran level {c.level}, assigned {c.assigned}"
+                   f"<title>{_session(c)}trials {c.first}–{c.last}: ran level {c.level}, assigned {c.assigned}"
                    f"{', a decrement' if c.decrement else ''}{', an override' if c.override else ''}</title></rect>")
         if c.decrement:
             out.append(f'<path class="mark-decrement" d="M{x + 4} {5} L{x + 12} {5} L{x + 8} {12} Z"/>')
@@ -136,6 +136,10 @@ def grid_row(cells: Sequence[Cell], levels: int, columns: int) -> Markup:
             out.append(f'<circle class="mark-override" cx="{x + 8}" cy="8" r="3"/>')
     out.append("</svg>")
     return Markup("".join(out))
+
+
+def _session(c: Cell) -> str:
+    return "" if c.session_id is None else f"session {escape(c.session_id)}, "
 
 
 def compare_chart(series: Sequence[tuple[str, dict[int, int]]], levels: int) -> Markup:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import secrets
-from collections import defaultdict
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlencode
@@ -215,31 +214,11 @@ def _student(request: Request, who: Principal, store, student_id: str, **extra: 
     outcomes = [(t.seq, t.outcome == "success") for t in trials if t.verdict == "counted"]
     return _render(request, "student.html", who, student=record, levels=levels, curriculum=curriculum,
                    teacher=record.config["teacher"], decisions=decisions, trials=trials[-LAST_TRIALS:][::-1],
-                   trial_count=len(trials), sessions=_sessions(trials, decisions),
+                   trial_count=len(trials), sessions=store.session_summaries(who.tenant_id, student_id),
                    level_chart=charts.level_chart(decisions, record.trial_count, levels),
                    success_chart=charts.success_chart(decisions, outcomes, record.trial_count),
                    titles={d.seq: charts.decision_title(d) for d in decisions},
                    can_write=who.allows("write"), activity=_token(store, who), **extra)
-
-
-def _sessions(trials, decisions) -> list[dict[str, Any]]:
-    """Trials grouped by day and rig (a session, until sessions are their own records): counts, success, levels,
-    and the decrements and overrides that fell in it."""
-    groups: dict[tuple[str, str], list] = defaultdict(list)
-    for t in trials:
-        when = t.started_at or t.received_at
-        groups[(when.date().isoformat(), t.rig_id or "")].append(t)
-    out = []
-    for (day, rig), group in groups.items():
-        first, last = group[0].seq, group[-1].seq
-        counted = [t for t in group if t.verdict == "counted"]
-        moves = [d.action for d in decisions if first <= d.trial_count <= last]
-        out.append({"day": day, "rig": rig, "trials": len(group), "first": first, "last": last,
-                    "success": sum(t.outcome == "success" for t in counted) / len(counted) if counted else None,
-                    "levels": sorted({t.level for t in group}), "off_level": sum(t.verdict == "off_level"
-                                                                                  for t in group),
-                    "decrements": moves.count("decrement"), "overrides": moves.count("override")})
-    return out
 
 
 @router.post("/students/{student_id}/override")

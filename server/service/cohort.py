@@ -64,15 +64,17 @@ class Entry:
 
 @dataclass(frozen=True)
 class Cell:
-    """A block of trials of the progress grid: the level most of them ran at (fill), the level assigned at its
-    end (edge), and whether a decrement or an override fell in it."""
+    """A session (or a block of trials) of the progress grid: the level most of its trials ran at (fill), the
+    level assigned at its end (edge), and whether a decrement or an override fell in it (was made after one of
+    its trials)."""
 
-    first: int
-    last: int
+    first: int  # seq of its first trial
+    last: int  # and of its last (a session's trials may be interleaved with another's)
     level: int
     assigned: int
     decrement: bool
     override: bool
+    session_id: str | None = None  # a session's cell: its id (None: a block, or the trials without a session)
 
 
 @dataclass(frozen=True)
@@ -128,8 +130,9 @@ def _sort_key(query: CohortQuery):
 
 def cohort_view(store: Store, tenant_id: int, query: CohortQuery, block: int = 0, now: datetime | None = None
                 ) -> CohortView:
-    """The page of the cohort ``query`` asks for; with ``block``, each entry's progress-grid cells (blocks of
-    ``block`` trials; -1: sized so that the longest transcript fills about 40 cells)."""
+    """The page of the cohort ``query`` asks for; with ``block``, each entry's progress-grid cells (``cells``: a
+    cell per session, or per ``block`` trials for a student whose trials carry none; -1: blocks sized so that
+    the longest transcript fills about 40 cells)."""
     now = now or datetime.now(UTC)
     rows = store.cohort(tenant_id)
     if block < 0:
@@ -151,23 +154,30 @@ def cohort_view(store: Store, tenant_id: int, query: CohortQuery, block: int = 0
 
 
 def cells(history: History, block: int) -> list[Cell]:
-    """The progress grid's cells of one student: a cell per ``block`` trials."""
+    """The progress grid's cells of one student: a cell per session, in the order the sessions began, when its
+    trials carry session ids (the trials without one are one more, as in ``Store.session_summaries``); a cell
+    per ``block`` trials otherwise."""
+    trials = history.trials
+    groups: dict[str | None, list] = {}
+    if any(t[5] is not None for t in trials):
+        for t in trials:
+            groups.setdefault(t[5], []).append(t)
+        chunks = list(groups.values())  # a dict keeps the order its keys came in: the sessions' first trials
+    else:
+        chunks = [trials[start:start + block] for start in range(0, len(trials), block)]
+    where = {t[0]: i for i, chunk in enumerate(chunks) for t in chunk}  # seq -> its cell
+    decrement, override = [False] * len(chunks), [False] * len(chunks)
+    for _, action, _, trial_count in history.decisions:  # a decision follows the trial it was made after
+        i = where.get(trial_count)
+        if i is not None:
+            decrement[i] |= action == "decrement"
+            override[i] |= action == "override"
     out = []
-    decisions = history.decisions
-    d = 0
-    for start in range(0, len(history.trials), block):
-        chunk = history.trials[start:start + block]
-        first, last = chunk[0][0], chunk[-1][0]
-        decrement = override = False
-        while d < len(decisions) and decisions[d][3] <= last:
-            action = decisions[d][1]
-            if decisions[d][3] >= first:
-                decrement |= action == "decrement"
-                override |= action == "override"
-            d += 1
+    for i, chunk in enumerate(chunks):
         level = Counter(t[1] for t in chunk).most_common(1)[0][0]
         assigned = next((t[2] for t in reversed(chunk) if t[2] is not None), level)
-        out.append(Cell(first, last, level, assigned, decrement, override))
+        out.append(Cell(chunk[0][0], chunk[-1][0], level, assigned, decrement[i], override[i],
+                        chunk[0][5] if groups else None))
     return out
 
 

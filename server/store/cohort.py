@@ -5,7 +5,7 @@
 each (no config, no state), the time of its last trial and the level it had
 ``STUCK_DECISIONS`` decisions ago, each an indexed lookup per student, so
 10,000 students are read in one pass. ``histories`` reads the trials'
-levels and the decisions of a page of students (tens), what the progress grid
+levels (and sessions) and the decisions of a page of students (tens), what the progress grid
 and the flags that need a transcript are drawn from. ``activity`` is the
 cheap aggregate a page polls to know whether anything changed.
 """
@@ -58,10 +58,10 @@ class CohortRow:
 
 @dataclass(frozen=True)
 class History:
-    """A student's trials (seq, level run, level assigned, outcome, verdict) and decisions (seq, action, level,
-    trial_count), oldest first."""
+    """A student's trials (seq, level run, level assigned, outcome, verdict, session_id) and decisions (seq,
+    action, level, trial_count), oldest first."""
 
-    trials: list[tuple[int, int, int | None, str, str | None]]
+    trials: list[tuple[int, int, int | None, str, str | None, str | None]]
     decisions: list[tuple[int, str, int, int]]
 
 
@@ -98,14 +98,15 @@ class Cohort(StoreCore):
         mine = select(S.c.id).where(S.c.tenant_id == tenant_id, S.c.id.in_(pks)).scalar_subquery()
         with self.guard(), self.db.read() as conn:
             trials = [] if not with_trials else conn.execute(
-                select(T.c.student_pk, T.c.seq, T.c.level, T.c.assigned_level, T.c.outcome, T.c.verdict)
+                select(T.c.student_pk, T.c.seq, T.c.level, T.c.assigned_level, T.c.outcome, T.c.verdict,
+                       T.c.session_id)
                 .where(T.c.student_pk.in_(mine)).order_by(T.c.student_pk, T.c.seq)).all()
             decisions = conn.execute(select(D.c.student_pk, D.c.seq, D.c.action, D.c.level, D.c.trial_count)
                                      .where(D.c.student_pk.in_(mine), CURRENT)  # a void's superseded: history
                                      .order_by(D.c.student_pk, D.c.seq)).all()
         out: dict[int, History] = {}
         for t in trials:
-            out.setdefault(t[0], History([], [])).trials.append((t[1], t[2], t[3], t[4], t[5]))
+            out.setdefault(t[0], History([], [])).trials.append((t[1], t[2], t[3], t[4], t[5], t[6]))
         for d in decisions:
             out.setdefault(d[0], History([], [])).decisions.append((d[1], d[2], d[3], d[4]))
         return out

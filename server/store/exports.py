@@ -80,27 +80,42 @@ class Exports(StoreCore):
 
 
 def _summaries(conn: Connection, pk: int) -> list[SessionSummary]:
-    def count(outcome: str) -> Any:  # a voided trial counts nothing: it is in trials, in none of the outcomes
-        return func.coalesce(func.sum(case(((T.c.outcome == outcome) & T.c.voided_at.is_(None), 1), else_=0)), 0)
+    def total(condition: Any) -> Any:
+        return func.coalesce(func.sum(case((condition, 1), else_=0)), 0)
 
+    def count(outcome: str) -> Any:  # a voided trial counts nothing: it is in trials, in none of the outcomes
+        return total((T.c.outcome == outcome) & T.c.voided_at.is_(None))
+
+    counted = T.c.verdict == "counted"
     rows = conn.execute(
         select(T.c.session_id, func.count(), count("success"), count("failure"), count("omission"),
                count("abort"), func.min(T.c.level), func.max(T.c.level), func.min(T.c.seq), func.max(T.c.seq),
                func.min(func.coalesce(T.c.started_at, T.c.received_at)),
-               func.max(func.coalesce(T.c.ended_at, T.c.started_at, T.c.received_at)))
+               func.max(func.coalesce(T.c.ended_at, T.c.started_at, T.c.received_at)),
+               total(counted), total(counted & (T.c.outcome == "success")), total(T.c.verdict == "off_level"))
         .where(T.c.student_pk == pk).group_by(T.c.session_id).order_by(func.min(T.c.seq))).all()
     # A decision follows the trial it was made after: the one whose seq is the decision's trial_count.
     made = conn.execute(
-        select(T.c.session_id, func.coalesce(func.sum(case((D.c.action == "override", 0), else_=1)), 0),
-               func.coalesce(func.sum(case((D.c.action == "override", 1), else_=0)), 0))
+        select(T.c.session_id, total(D.c.action != "override"), total(D.c.action == "override"),
+               total(D.c.action == "decrement"))
         .join(D, (D.c.student_pk == T.c.student_pk) & (D.c.trial_count == T.c.seq))
         .where(T.c.student_pk == pk, D.c.action != "init", CURRENT).group_by(T.c.session_id)).all()
-    decided = {r[0]: (int(r[1]), int(r[2])) for r in made}
-    return [SessionSummary(session_id=r[0], trials=r[1], successes=int(r[2]), failures=int(r[3]),
-                           omissions=int(r[4]), aborts=int(r[5]), level_min=r[6], level_max=r[7],
-                           decisions=decided.get(r[0], (0, 0))[0], overrides=decided.get(r[0], (0, 0))[1],
-                           first_seq=r[8], last_seq=r[9], first_trial_at=r[10], last_trial_at=r[11])
-            for r in rows]
+    decided = {r[0]: (int(r[1]), int(r[2]), int(r[3])) for r in made}
+    rigs: dict[str | None, list[str]] = {}
+    for session, rig in conn.execute(select(T.c.session_id, T.c.rig_id).distinct()
+                                     .where(T.c.student_pk == pk, T.c.rig_id.is_not(None))
+                                     .order_by(T.c.rig_id)).all():
+        rigs.setdefault(session, []).append(rig)
+    out = []
+    for r in rows:
+        decisions, overrides, decrements = decided.get(r[0], (0, 0, 0))
+        out.append(SessionSummary(
+            session_id=r[0], trials=r[1], successes=int(r[2]), failures=int(r[3]), omissions=int(r[4]),
+            aborts=int(r[5]), level_min=r[6], level_max=r[7], decisions=decisions, overrides=overrides,
+            first_seq=r[8], last_seq=r[9], first_trial_at=r[10], last_trial_at=r[11],
+            counted=int(r[12]), success_rate=int(r[13]) / int(r[12]) if r[12] else None, off_level=int(r[14]),
+            decrements=decrements, rigs=rigs.get(r[0], [])))
+    return out
 
 
 class _Numbering:

@@ -256,6 +256,11 @@ class SessionSummary:
     last_seq: int
     first_trial_at: datetime  # the earliest start (received, where a trial has none)
     last_trial_at: datetime  # the latest end (start, then received, where a trial has none)
+    counted: int = 0  # trials the teacher counted (verdict ``counted``)
+    success_rate: float | None = None  # successes among the counted trials (None: none counted)
+    off_level: int = 0  # trials run at another level than assigned (verdict ``off_level``): recorded, not counted
+    decrements: int = 0  # of ``decisions``, those that lowered the level
+    rigs: list[str] = field(default_factory=list)  # the rigs its trials ran on, by name
 
 
 @dataclass(frozen=True)

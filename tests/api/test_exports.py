@@ -210,6 +210,49 @@ def test_sessions_are_summarised(lab):
         assert http.get("/v1/students/nobody/sessions").status_code == 404
 
 
+def test_session_summaries_count_the_counted_off_level_decrements_and_rigs(lab):
+    with http_for(lab, new_tenant(lab)) as http:
+        create(http, "m1")
+        assert http.post("/v1/students/m1/override", json={"level": 3, "reason": "start high"}).status_code == 200
+        sent = []
+        for i, (session, outcome, rig) in enumerate([("a", "failure", "r1"), ("a", "failure", "r1"),
+                                                     ("a", "failure", "r1"), ("a", "failure", "r1"),
+                                                     ("b", "success", "r2"), ("b", "success", "r1"),
+                                                     ("b", "success", None), (None, "failure", None)]):
+            level = http.get("/v1/students/m1/assignment").json()["level"]
+            t = {"trial_id": f"t{i}", "level": 4 if i == 6 else level, "outcome": outcome}  # t6: off-level
+            t.update({k: v for k, v in (("session_id", session), ("rig_id", rig)) if v})
+            sent.append(t)
+            post(http, "m1", [t])
+        trials, decisions = ([json.loads(line) for line in http.get(f"/v1/students/m1/{what}",
+                                                                    params={"format": "jsonl"}).text.splitlines()]
+                             for what in ("trials", "decisions"))
+        assert len(trials) == len(sent)
+        doc = http.get("/v1/students/m1/sessions").json()
+        assert [s["session_id"] for s in doc["items"]] == ["a", "b", None]
+        for summary in doc["items"]:
+            mine = [t for t in trials if t["session_id"] == summary["session_id"]]
+            seqs = {t["seq"] for t in mine}
+            counted = [t for t in mine if t["verdict"] == "counted"]
+            assert summary["counted"] == len(counted)
+            assert summary["success_rate"] == (sum(t["outcome"] == "success" for t in counted) / len(counted)
+                                               if counted else None)
+            assert summary["off_level"] == sum(t["verdict"] == "off_level" for t in mine)
+            assert summary["decrements"] == sum(d["action"] == "decrement" and d["trial_count"] in seqs
+                                                for d in decisions)
+            assert summary["decrements"] <= summary["decisions"]
+        a, b, none = doc["items"]
+        assert a["decrements"] >= 1 and a["success_rate"] == 0.0 and a["rigs"] == ["r1"]
+        assert b["off_level"] == 1 and b["counted"] == 2 and b["rigs"] == ["r1", "r2"]
+        assert none["rigs"] == [] and none["off_level"] == 0
+
+        df = pd.read_csv(io.StringIO(http.get("/v1/students/m1/sessions", params={"format": "csv"}).text))
+        for column in ("counted", "success_rate", "off_level", "decrements", "rigs"):
+            assert column in df.columns, column
+        assert df["off_level"].tolist() == [0, 1, 0] and json.loads(df["rigs"][1]) == ["r1", "r2"]
+        assert df["decrements"].tolist() == [a["decrements"], b["decrements"], none["decrements"]]
+
+
 def test_parquet_without_pyarrow_is_a_clear_422(tmp_path):
     shadow = tmp_path / "pyarrow"
     shadow.mkdir()

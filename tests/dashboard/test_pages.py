@@ -23,7 +23,8 @@ def lab(request):
     with serve(request.param, tenant="lab") as server:
         server.read_key = server.create_key("lab", "viewer", scope="read")
         server.other_key = server.create_key("other", "other lab")
-        with TeachdClient(server.url, server.key) as c:
+        # m1's trials stay at level 1 whatever it is assigned: off-level ones, on purpose (max_refusals=None).
+        with TeachdClient(server.url, server.key, max_refusals=None) as c:
             c.put_student("m1", 5, "adaptive", metadata={"cohort": "A", "rig": "r1"})
             c.put_student("m2", 5, "incremental", decide_every=1, metadata={"cohort": "B"})
             c.post_trials("m1", [{"trial_id": f"t{i}", "level": 1, "outcome": "success"} for i in range(30)])
@@ -80,6 +81,45 @@ def test_the_cohort_page_and_its_data_show_one_tenant(lab):
         assert [e["student_id"] for e in data["items"]] == ["m1", "m2"] and data["students"] == 2
         grid = b.get("/v1/cohort", params={"block": 10}).json()["items"][0]
         assert [c["last"] for c in grid["cells"]] == [10, 20, 30]
+
+
+def test_the_grid_has_a_cell_per_session_and_the_student_page_a_row_per_session(lab):
+    key = lab.create_key("sessions lab")  # a tenant of its own: the other tests' cohort stays as it is
+    # s1: sessions d1 (4 trials), d2 (3, one of them interleaved after d3's first), d3 (2), and 1 without one.
+    plan = ["d1"] * 4 + ["d2", "d2", "d3", "d2", "d3", None]
+    with TeachdClient(lab.url, key) as c:
+        c.put_student("s1", 5, "incremental", decide_every=1)
+        c.put_student("b1", 5, "incremental", decide_every=1)
+        for i, session in enumerate(plan):
+            level = c.get_assignment("s1").level
+            trial = {"trial_id": f"s{i}", "level": level if i != 5 else level % 5 + 1, "outcome": "success",
+                     "rig_id": "rig-7"}  # s5 (seq 6): off-level
+            c.post_trials("s1", [{**trial, "session_id": session} if session else trial])
+        c.post_trials("b1", [{"trial_id": f"b{i}", "level": 1, "outcome": "failure"} for i in range(12)])
+    with browser_for(lab, key) as b:
+        items = {e["student_id"]: e for e in b.get("/v1/cohort", params={"block": 5}).json()["items"]}
+        cells = items["s1"]["cells"]
+        assert [(c["session_id"], c["first"], c["last"]) for c in cells] == [
+            ("d1", 1, 4), ("d2", 5, 8), ("d3", 7, 9), (None, 10, 10)]  # in the order the sessions began
+        assert all(c["level"] >= 1 and c["assigned"] >= 1 for c in cells)
+        blocks = items["b1"]["cells"]  # no sessions: blocks of `block` trials, as before
+        assert [(c["session_id"], c["first"], c["last"]) for c in blocks] == [(None, 1, 5), (None, 6, 10),
+                                                                               (None, 11, 12)]
+        grid = b.get("/grid", params={"block": 5}).text
+        assert "session d1, trials 1–4" in grid and "session d3, trials 7–9" in grid and "trials 6–10:" in grid
+
+        page = b.get("/students/s1").text
+        rows = re.findall(r'<tr data-session="([^"]*)"><td>[^<]*</td><td>[^<]*</td><td>([^<]*)</td>'
+                          r'<td class="num">(\d+)</td><td>(\d+)–(\d+)</td><td class="num">(\d+)</td>'
+                          r'<td class="num">[^<]*</td><td>[^<]*</td><td class="num">(\d+)</td>', page)
+        assert [(s, rig, int(n), int(first), int(last), int(counted), int(off)) for s, rig, n, first, last, counted,
+                off in rows] == [("d1", "rig-7", 4, 1, 4, 4, 0), ("d2", "rig-7", 3, 5, 8, 2, 1),
+                                 ("d3", "rig-7", 2, 7, 9, 2, 0), ("", "rig-7", 1, 10, 10, 1, 0)]
+        summaries = b.get("/v1/students/s1/sessions").json()["items"]
+        assert [(x["session_id"], x["trials"]) for x in summaries] == [("d1", 4), ("d2", 3), ("d3", 2), (None, 1)]
+        page = b.get("/students/b1").text
+        assert re.findall(r'<tr data-session="([^"]*)"><td>([^<]*)</td>', page) == [("", "(none)")]
+        assert '<td class="num">12</td><td>1–12</td>' in page
 
 
 def test_the_cohort_filters_and_sorts_as_the_url_says(lab):

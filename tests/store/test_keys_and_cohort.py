@@ -64,6 +64,8 @@ def test_the_cohort_reads_one_tenants_students_with_their_last_trial_and_progres
     assert histories[m1.pk].decisions[0][1] == "init"
     before = store.activity(tenant)
     assert before[:2] == (2, 12)
-    teaching.post_trials(tenant, "m2", [NewTrial(trial_id="x", level=1, outcome="success")], False)
+    assert {t[5] for t in histories[m1.pk].trials} == {None}  # sent without a session
+    teaching.post_trials(tenant, "m2", [NewTrial(trial_id="x", level=1, outcome="success", session_id="d1")], False)
     assert store.activity(tenant) != before
+    assert [(t[0], t[5]) for t in store.histories(tenant, [m2.pk])[m2.pk].trials] == [(1, "d1")]
     assert store.activity(other)[:2] == (1, 0)

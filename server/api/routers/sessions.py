@@ -35,8 +35,9 @@ def list_sessions(student_id: StudentId, caller: CallerDep,
                   format: Annotated[Literal["json", "csv"], Query(description="json or csv")] = "json"
                   ) -> Response:
     """Per session of the student's trials (their `session_id`): trials, successes, failures, omissions,
-    aborts (a voided trial is among the trials and in none of these), the level range, the decisions in force
-    made after them, the first and last trial time."""
+    aborts (a voided trial is among the trials and in none of these), the trials counted and their success
+    rate, the off-level trials, the level range, the decisions in force made after them (and the decrements
+    among them), the overrides, the first and last trial time, the rigs."""
     summaries = caller.store.session_summaries(caller.tenant_id, student_id)
     if format == "csv":
         return stream(iter([summaries]), SessionSummary, "csv", f"{student_id}-sessions")

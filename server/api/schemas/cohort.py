@@ -12,17 +12,22 @@ from ...service.cohort import Cell, CohortView, Compared, Entry
 
 
 class CellPublic(BaseModel):
-    first: int = Field(description="the block's first trial (seq)")
-    last: int
+    """A session of the student's trials, or (a student whose trials carry no `session_id`) a block of `block`
+    trials."""
+
+    first: int = Field(description="its first trial (seq)")
+    last: int = Field(description="its last trial (seq); a session's trials may be interleaved with another's")
     level: int = Field(description="the level most of its trials ran at")
     assigned: int = Field(description="the level assigned at its end")
-    decrement: bool
-    override: bool
+    decrement: bool = Field(description="a decrement was made after one of its trials")
+    override: bool = Field(description="an override was made after one of its trials")
+    session_id: str | None = Field(None, description="the session's id; null: a block of trials, or the trials "
+                                   "sent without a session beside sessions")
 
     @classmethod
     def of(cls, c: Cell) -> CellPublic:
         return cls(first=c.first, last=c.last, level=c.level, assigned=c.assigned, decrement=c.decrement,
-                   override=c.override)
+                   override=c.override, session_id=c.session_id)
 
 
 class CohortEntryPublic(BaseModel):
@@ -42,7 +47,9 @@ class CohortEntryPublic(BaseModel):
     last_trial_at: datetime | None
     flags: list[str] = Field(description="stuck (no higher level than 10 decisions ago), idle (no trial for a "
                              "day), off-level (a fifth or more of the last 50 trials at another level)")
-    cells: list[CellPublic] | None = Field(None, description="the progress grid's cells (with `block`)")
+    cells: list[CellPublic] | None = Field(None, description="the progress grid's cells (with "
+                                            "`block`): one per session, in the order they began, or per `block` "
+                                            "trials for a student whose trials carry no session")
 
     @classmethod
     def of(cls, e: Entry, with_cells: bool) -> CohortEntryPublic:

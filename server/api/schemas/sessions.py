@@ -27,6 +27,12 @@ class SessionPublic(BaseModel):
                                      "none)")
     last_trial_at: datetime = Field(..., description="the latest ended_at (started_at, then received_at, where "
                                     "a trial has none)")
+    counted: int = Field(..., description="trials the teacher counted (verdict `counted`)")
+    success_rate: float | None = Field(..., description="successes among the counted trials; null: none counted")
+    off_level: int = Field(..., description="trials run at another level than assigned (verdict `off_level`): "
+                           "recorded, not counted")
+    decrements: int = Field(..., description="of `decisions`, those that lowered the level")
+    rigs: list[str] = Field(..., description="the rigs its trials ran on (`rig_id`), by name")
 
     @classmethod
     def of(cls, s: SessionSummary) -> SessionPublic:
