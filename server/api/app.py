@@ -5,7 +5,7 @@ schema is not this version's (the message says to run ``teachd migrate``),
 then starts the application layer (``server.service.TeachingService``) and
 settles any student whose trials a stopped process left unjudged.
 
-The dashboard (``server.dashboard``: pages at ``/``, assets at ``/static``) is
+The dashboard (``server.dashboard``: pages at ``/``, assets at ``/dashboard/static``) is
 mounted on the same app, behind the same stack.
 
 Every request goes through one middleware stack (``Metrics``, ``Stopping``,

@@ -22,4 +22,4 @@ STATIC = Path(__file__).parent / "static"
 
 def install(app: FastAPI) -> None:
     app.include_router(router)
-    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.mount("/dashboard/static", StaticFiles(directory=STATIC), name="dashboard-static")  # /static: /docs' assets
