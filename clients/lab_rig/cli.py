@@ -75,6 +75,9 @@ def register(sub) -> None:
     g.add_argument("--decide-every", type=int, default=3, help="counted trials per decision")
     g.add_argument("--count-omission", action="store_true", help="count omissions as failures")
     g.add_argument("--count-abort", action="store_true", help="count aborts as failures")
+    g.add_argument("--max-off-level", type=int, default=None, metavar="N",
+                   help="stop (exit status 2) after N off-level trials in a row (default: never; a backlog "
+                   "delivered after an outage is off-level by construction)")
     g.add_argument("--count-late", action="store_true",
                    help="keep a trial run at the level the teacher just left (the rig a trial behind) as evidence "
                    "about that level (verdict late) instead of off_level; teachers with an estimator or a belief")
@@ -172,7 +175,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     options = RecordOptions(level_offset=args.level_offset, student_prefix=args.student_prefix)
     from .daemon import make_client
-    rig = Rig(make_client(args.url, args.key, timeout_s=args.timeout), spool, config, options=options,
+    rig = Rig(make_client(args.url, args.key, timeout_s=args.timeout, max_refusals=args.max_off_level), spool,
+              config, options=options,
               sinks=_sinks(args), on_change_only=args.emit == "change", retry_max_s=args.retry_max)
     stop = _Stop()
     try:

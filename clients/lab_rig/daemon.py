@@ -51,8 +51,13 @@ class TooManyRefusals(RuntimeError):
         self.posted = posted
 
 
-def make_client(url: str, key: str | None, timeout_s: float = 5.0) -> TeachdClient:
-    return TeachdClient(url, key, timeout_s=timeout_s, retry=RIG_RETRY)
+def make_client(url: str, key: str | None, timeout_s: float = 5.0, max_refusals: int | None = None
+                ) -> TeachdClient:
+    """The rig's client. ``max_refusals`` (off by default): stop after that many off-level trials in a row.
+    Off, because a rig's spool delivers its backlog after an outage, and every trial of it ran at the level the
+    rig held while the daemon was away: a teacher that moved meanwhile judges them all ``off_level``, and that is
+    no mistake of the rig's (the summary counts them, the client logs each with its reason)."""
+    return TeachdClient(url, key, timeout_s=timeout_s, retry=RIG_RETRY, max_refusals=max_refusals)
 
 
 def _plain(value: Any) -> dict[str, Any]:

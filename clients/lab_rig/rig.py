@@ -41,9 +41,9 @@ What the daemon stored but did not count (a trial run at another level than
 assigned: ``off_level``; an omission the config does not count:
 ``not_counted``) is counted in ``Delivery`` and ``Rig.not_counted`` (the
 summary ``teachd rig`` logs when it stops); the HTTP client logs each
-off-level trial with its reason. After ``max_refusals`` off-level trials in a
-row (``clients.http``: 20 by default; omissions not counted leave the run be),
-or trial ids refused as reused, delivery stops with ``RigError``: the rig is
+off-level trial with its reason. Given a client with ``max_refusals``
+(``teachd rig --max-off-level N``; off by default, see ``daemon.make_client``),
+that many off-level trials in a row stop delivery with ``RigError``: the rig is
 running levels the teacher does not count.
 """
 

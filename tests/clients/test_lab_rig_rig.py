@@ -120,7 +120,7 @@ def test_level_offset_round_trip(tmp_path):
 @pytest.fixture
 def fake(monkeypatch):
     daemon = FakeDaemon()
-    monkeypatch.setattr(rig_daemon, "make_client", lambda url, key, timeout_s=5.0: daemon.client())
+    monkeypatch.setattr(rig_daemon, "make_client", lambda url, key, timeout_s=5.0, max_refusals=None: daemon.client())
     return daemon
 
 
