@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import httpx
 import pytest
 
 from clients.http import TeachdClient
@@ -38,4 +39,16 @@ def server(request):
 @pytest.fixture
 def client(server):
     with TeachdClient(server.url, server.key) as c:
+        yield c
+
+
+def http_client(server, timeout_s: float = 30.0) -> httpx.Client:
+    """A plain HTTP client on ``server``, with its key."""
+    return httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=timeout_s)
+
+
+@pytest.fixture
+def http(server, request):
+    """``http_client`` on the module's server; a test module's ``HTTP_TIMEOUT_S`` sets its timeout (30 s)."""
+    with http_client(server, getattr(request.module, "HTTP_TIMEOUT_S", 30.0)) as c:
         yield c

@@ -11,7 +11,7 @@ import pytest
 
 from server.api.schemas.trials import OUTCOME_SCHEMA
 from server.teaching.records import OUTCOME_ALIASES, OUTCOMES, outcome_word
-from tests.api.conftest import serve
+from tests.api.conftest import http_client, serve
 
 PROBLEM = "application/problem+json"
 STUDENT = {"curriculum": {"kind": "discrete", "levels": 4}, "teacher": {"name": "adaptive"}, "seed": 3,
@@ -39,20 +39,11 @@ def sqlite_server():
         yield s
 
 
-def _http(server) -> httpx.Client:
-    return httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=30)
-
-
-@pytest.fixture
-def http(server):
-    with _http(server) as c:
-        yield c
-
 
 @pytest.fixture
 def plain(sqlite_server):
     """Pure validation: SQLite is enough."""
-    with _http(sqlite_server) as c:
+    with http_client(sqlite_server) as c:
         yield c
 
 
@@ -95,7 +86,7 @@ def test_each_trial_gets_its_verdict_and_the_reason_in_words(http):
 
 def test_a_pending_decision_says_the_verdicts_are_not_known_yet(server):
     backend = "sqlite" if server.db_url.startswith("sqlite") else "postgres"
-    with serve(backend, env={"TEACHD_DECISION_WAIT_S": "0.01"}) as slow, _http(slow) as http:
+    with serve(backend, env={"TEACHD_DECISION_WAIT_S": "0.01"}) as slow, http_client(slow) as http:
         s = student(http, SLOW)
         r = http.post(f"/v1/students/{s}/trials", json={"trials": [
             {"trial_id": f"p{i}", "level": 1, "outcome": "success"} for i in range(3)]})

@@ -33,10 +33,8 @@ def sid() -> str:
     return f"c-{uuid.uuid4().hex[:8]}"
 
 
-@pytest.fixture
-def http(server):
-    with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=10) as c:
-        yield c
+#: The timeout of the ``http`` fixture (tests/api/conftest.py).
+HTTP_TIMEOUT_S = 10
 
 
 def in_process(blocks: int) -> list[tuple[str, int, float, float]]:

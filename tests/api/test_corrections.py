@@ -9,22 +9,20 @@ import time
 import uuid
 
 import httpx
-import pytest
 
 from clients.testing import teachd_command
 from server.teaching.engine import Engine, Override, StudentConfig, TrialObservation, resolve_config
 
 from ..store.helpers import next_trial
+from .conftest import http_client
 
 STUDENT = {"curriculum": {"kind": "discrete", "levels": 5}, "teacher": {"name": "adaptive"}, "decide_every": 3,
            "count_omission": True, "seed": 7}
 ENGINE_FIELDS = ("seq", "action", "level", "previous_level", "estimate", "graduated", "trial_count", "reason")
 
 
-@pytest.fixture
-def http(server):
-    with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=60) as c:
-        yield c
+#: The timeout of the ``http`` fixture (tests/api/conftest.py).
+HTTP_TIMEOUT_S = 60
 
 
 def new_student(http, body=STUDENT) -> str:
@@ -178,7 +176,7 @@ def test_voids_racing_posts_end_as_a_serial_replay_and_lose_no_trial(http, serve
     def poster(k: int) -> None:
         rng = random.Random(k)
         level, i = 1, 0
-        with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=60) as c:
+        with http_client(server, 60) as c:
             while posting.is_set() and i < 200:
                 t = next_trial(rng, f"p{k}", i, level, 5)
                 r = c.post(f"/v1/students/{sid}/trials", json={"trials": [t]})

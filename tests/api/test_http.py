@@ -9,7 +9,6 @@ import subprocess
 import uuid
 
 import httpx
-import pytest
 
 from clients.http import Trial
 from clients.testing import local_server, teachd_command
@@ -18,10 +17,8 @@ PROBLEM = "application/problem+json"
 BODY = {"curriculum": {"kind": "discrete", "levels": 4}, "teacher": {"name": "adaptive"}, "seed": 3}
 
 
-@pytest.fixture
-def http(server):
-    with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=10) as c:
-        yield c
+#: The timeout of the ``http`` fixture (tests/api/conftest.py).
+HTTP_TIMEOUT_S = 10
 
 
 def sid() -> str:

@@ -33,10 +33,6 @@ def server(request):
         yield s
 
 
-@pytest.fixture
-def http(server):
-    with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=30) as c:
-        yield c
 
 
 def sid() -> str:

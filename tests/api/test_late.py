@@ -6,9 +6,6 @@ from __future__ import annotations
 import subprocess
 import uuid
 
-import httpx
-import pytest
-
 from clients.testing import teachd_command
 from server.teaching.config import StudentConfig, resolve_config
 from server.teaching.engine import Engine
@@ -22,10 +19,6 @@ def sid() -> str:
     return f"late-{uuid.uuid4().hex[:8]}"
 
 
-@pytest.fixture
-def http(server):
-    with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=30) as c:
-        yield c
 
 
 def drive_a_rig_one_trial_behind(http) -> str:

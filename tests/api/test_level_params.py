@@ -23,10 +23,6 @@ FIXED = {"curriculum": {"kind": "discrete", "levels": 3, "params": LEVEL_PARAMS}
          "seed": 3, "applies": "next_session"}
 
 
-@pytest.fixture
-def http(server):
-    with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}, timeout=30) as c:
-        yield c
 
 
 def sid() -> str:
