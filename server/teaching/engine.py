@@ -157,7 +157,8 @@ class Engine:
         for trial in trials:
             count += 1
             verdict = self._verdict(trial, level)
-            if verdict == "off_level" and trial.level == late_level and len(late) < self.config.decide_every:
+            if (verdict == "off_level" and trial.level == late_level and trial.outcome in self._counts
+                    and len(late) < self.config.decide_every):
                 verdict = "late" if self._counts[trial.outcome] is not None else "not_counted"
                 if verdict == "late":
                     late.append(self._counts[trial.outcome])

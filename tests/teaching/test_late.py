@@ -159,3 +159,9 @@ def test_configs_without_count_late_dump_and_hash_as_before_and_keep_no_late_fie
 def test_a_teacher_with_no_estimate_to_take_late_outcomes_into_is_refused(teacher):
     with pytest.raises(ConfigError, match="count_late"):
         engine(teacher)
+
+
+def test_an_unknown_outcome_at_the_level_just_left_stays_off_level_as_any_off_level_trial():
+    e = engine(tau=0.4)
+    state = moved_up(e)
+    assert [v.verdict for v in e.observe(state, [t(1, "bogus")]).verdicts] == ["off_level"]
