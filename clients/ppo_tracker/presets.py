@@ -51,13 +51,14 @@ def ema_discount(n_envs: int) -> float:
     return EMA_DISCOUNT ** (1.0 / max(1, n_envs))
 
 
-def takes_late(teacher: str, estimator: dict[str, Any] | None = None) -> bool:
-    """Whether a student taught by ``teacher`` may set ``count_late`` (the daemon's ``takes_late``)."""
+def takes_late(teacher: str) -> bool:
+    """Whether a student taught by ``teacher`` (or a preset of one) may set ``count_late`` (the daemon's
+    ``takes_late``: a preset's estimator is one its teacher takes by default, so the teacher's answer is the
+    preset's)."""
     from server.teaching.teachers import PRESETS, TEACHERS
 
-    preset = PRESETS.get(teacher, {})
-    cls = TEACHERS.get(preset.get("teacher", teacher))
-    return cls is not None and (cls.takes_late() or estimator is not None or "estimator" in preset)
+    cls = TEACHERS.get(PRESETS.get(teacher, {}).get("teacher", teacher))
+    return cls is not None and cls.takes_late()
 
 
 def student_spec(teacher: str, curriculum, *, n_envs: int = 8, decide_every: int = DECIDE_EVERY,
@@ -68,7 +69,7 @@ def student_spec(teacher: str, curriculum, *, n_envs: int = 8, decide_every: int
     p = {**TEACHER_PARAMS.get(teacher, {}), "graduate_tau": curriculum.tau, **(params or {})}
     if estimator is None and teacher in EMA_TEACHERS:
         estimator = {"name": "ema", "params": {"discount": ema_discount(n_envs)}}
-    late = takes_late(teacher, estimator) if count_late is None else count_late
+    late = takes_late(teacher) if count_late is None else count_late
     return {"curriculum": curriculum.daemon_curriculum(),
             "teacher": {"name": teacher, "params": p}, "estimator": estimator,
             "decide_every": int(decide_every), "seed": int(seed), **({"count_late": True} if late else {}),

@@ -42,7 +42,7 @@ def catalogue() -> Catalogue:
             name=name, kind="preset", curriculum=getattr(cls, "curriculum_kind", "discrete"),
             description=f"{preset['teacher']}" + (f" with the {est} estimator" if est else "")
             + (f" and preset {extra}" if extra else ""), estimator=est,
-            params_schema=cls.Config.model_json_schema(), takes_late=cls.takes_late() or est is not None,
+            params_schema=cls.Config.model_json_schema(), takes_late=cls.takes_late(),
             defaults=cls.Config.model_validate(preset.get("params", {})).model_dump(mode="json")))
     estimators = [EstimatorInfo(name=name, description=_summary(cls), params_schema=cls.Config.model_json_schema(),
                                 defaults=cls.Config().model_dump(mode="json"))
