@@ -67,13 +67,13 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, SerializationInfo, model_serializer, model_validator
 
 from .. import learner_model as lm
-from .. import rng
+from .. import priors, rng
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState, StateFormatError
 from .base import Teacher, TeacherConfig
@@ -111,6 +111,19 @@ class PomcpConfig(TeacherConfig):
                                                          "teacher's reward)")
     log_threshold: float = Field(lm.TRAINED_LOG_SUCCESS, lt=0.0,
                                  description="goal: log success probability on level N above this")
+    prior: priors.Prior | None = Field(None, description="a learned prior the belief is drawn from (a cohort's; "
+                                       "server.teaching.priors); null: the flat eps_prior and lr_prior")
+
+    #: The parameters of this teacher's belief a ``prior`` may cover.
+    prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr")
+
+    @model_serializer(mode="wrap")
+    def _without_unset_prior(self, handler: Any, info: SerializationInfo) -> dict[str, Any]:
+        """``prior`` is written only when set, so a config without one dumps (and hashes) as before it existed."""
+        data = handler(self)
+        if self.prior is None:
+            data.pop("prior", None)
+        return data
 
     @model_validator(mode="after")
     def _check_priors(self):
@@ -121,7 +134,14 @@ class PomcpConfig(TeacherConfig):
         lo, hi = self.lr_prior
         if lo < 0.0 or hi > 1.0:
             raise ValueError(f"lr_prior: learning rates must lie in [0, 1], got ({lo}, {hi})")
+        if self.prior is not None and not set(self.prior.params) <= set(self.prior_params):
+            raise ValueError(f"prior.params: this teacher's belief covers {list(self.prior_params)}, "
+                             f"not {list(self.prior.params)}")
         return self
+
+    def prior_bounds(self) -> dict[str, tuple[float, float]]:
+        """The flat prior's range of each parameter a ``prior`` may cover."""
+        return {"eps": self.eps_prior, "lr": self.lr_prior}
 
     @property
     def max_depth(self) -> int:
@@ -152,9 +172,18 @@ class PomcpTeacher(Teacher):
         (e_lo, e_hi), (l_lo, l_hi) = cfg.eps_prior, cfg.lr_prior
         eps = e_lo + (e_hi - e_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -1), (m,))
         lr = l_lo + (l_hi - l_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -2), (m,))
+        drawn = self._from_prior(seeds)
+        eps, lr = drawn.get("eps", eps), drawn.get("lr", lr)
         return {"level": np.ones(b, dtype=np.int64), "belief_format": np.full(b, BELIEF_FORMAT, dtype=np.int64),
                 "q": np.zeros((b, m, n_max), dtype=np.float32), "eps": eps.astype(np.float32),
                 "lr": lr.astype(np.float32), "degenerate": np.zeros(b, dtype=np.int64)}
+
+    def _from_prior(self, seeds: np.ndarray) -> dict[str, np.ndarray]:
+        """The initial particles of each parameter the config's learned ``prior`` covers (none without one)."""
+        cfg = self.config
+        if cfg.prior is None:
+            return {}
+        return priors.draw(cfg.prior, cfg.prior_bounds(), rng.key(seeds, rng.STREAM_PLANNER, -4), cfg.particles)
 
     def _eps_offset(self, state: BatchState, i: int) -> np.ndarray:
         """Per-level eps added to every particle's eps; zero for POMCP (the oracle sets it)."""

@@ -74,12 +74,17 @@ class RobustPomcpConfig(PomcpConfig):
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
 
+    prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
+
     @model_validator(mode="after")
     def _check_lapse(self):
         lo, hi = self.lapse_prior
         if not 0.0 <= lo <= hi < 1.0:
             raise ValueError(f"lapse_prior: need 0 <= low <= high < 1, got ({lo}, {hi})")
         return self
+
+    def prior_bounds(self) -> dict[str, tuple[float, float]]:
+        return {**super().prior_bounds(), "lapse": self.lapse_prior}
 
 
 class RobustPomcpTeacher(PomcpTeacher):
@@ -95,6 +100,7 @@ class RobustPomcpTeacher(PomcpTeacher):
         b, m = len(n_levels), self.config.particles
         lo, hi = self.config.lapse_prior
         lapse = lo + (hi - lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -3), (m,))
+        lapse = self._from_prior(seeds).get("lapse", lapse)
         state["lapse"] = lapse.astype(np.float32).reshape(b, m)
         state["block"] = np.full(b, float(self.config.episodes))
         return state

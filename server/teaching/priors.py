@@ -1,0 +1,192 @@
+"""Priors over the student model's static parameters, learned from the students taught before (issue 16).
+
+A planner (``pomcp``, ``pomcp-robust``) meets a new student with a belief drawn
+from its prior. By default that is the thesis's flat prior (``eps ~
+U(eps_prior)``, ``lr ~ U(lr_prior)``, and for ``pomcp-robust`` ``lapse ~
+U(lapse_prior)``). A cohort of students of one line is better served by the
+distribution of those parameters over the students already taught: ``Prior``.
+
+* ``Prior``: a mixture of diagonal Gaussians over the parameters in
+  unconstrained coordinates (``eps`` as is; ``lr`` and ``lapse`` by their
+  logit), plus a ``broad`` share drawn from the teacher's own flat prior, so a
+  student unlike the cohort (an outlier) still has particles near its truth.
+  It is a teacher parameter (``teacher.params.prior``), so a student's
+  decisions stay a pure function of its config and transcript.
+* ``draw``: the particles a belief starts from.
+* ``posterior_samples``: a finished student's belief particles, the data a
+  prior is fit on.
+* ``fit_prior``: empirical Bayes over the students' posteriors. Each student's
+  particles are samples from its posterior under the prior it started from,
+  so its marginal likelihood under a candidate prior ``g`` is proportional to
+  the mean over its particles of ``g(theta) / prior_i(theta)``; EM on that
+  fits the mixture's weights, means and sds (each sd at least ``min_sd``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from . import rng
+from .state import from_json
+
+#: The static parameters a prior may cover, in their order.
+PARAMS = ("eps", "lr", "lapse")
+_LOGIT = {"lr", "lapse"}
+_EDGE = 1e-4  # logits are taken of values clipped to [_EDGE, 1 - _EDGE]
+MAX_COMPONENTS = 8
+
+Bounds = Mapping[str, tuple[float, float]]
+
+
+class PriorComponent(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    weight: float = Field(..., gt=0.0, le=1.0, description="share of the mixture (the weights sum to 1)")
+    mean: tuple[float, ...] = Field(..., description="mean per parameter, in unconstrained coordinates (eps; "
+                                                     "logit of lr and lapse)")
+    sd: tuple[float, ...] = Field(..., description="sd per parameter, in the same coordinates")
+
+
+class Prior(BaseModel):
+    """A mixture of diagonal Gaussians over ``params``, and a ``broad`` share of the teacher's flat prior."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    params: tuple[str, ...] = Field(..., min_length=1, max_length=len(PARAMS),
+                                    description=f"the parameters covered, a subset of {list(PARAMS)} in that order")
+    components: tuple[PriorComponent, ...] = Field(..., min_length=1, max_length=MAX_COMPONENTS)
+    broad: float = Field(0.2, ge=0.0, lt=1.0, description="share of the belief's particles drawn from the "
+                                                          "teacher's flat prior instead (robustness to outliers)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if list(self.params) != [p for p in PARAMS if p in self.params]:
+            raise ValueError(f"params: a subset of {list(PARAMS)} in that order, got {list(self.params)}")
+        d = len(self.params)
+        for c in self.components:
+            if len(c.mean) != d or len(c.sd) != d:
+                raise ValueError(f"components: each mean and sd has {d} values, one per parameter")
+            if not all(math.isfinite(x) for x in (*c.mean, *c.sd)) or min(c.sd) <= 0.0:
+                raise ValueError("components: means finite and sds positive")
+        if abs(sum(c.weight for c in self.components) - 1.0) > 1e-6:
+            raise ValueError("components: the weights must sum to 1")
+        return self
+
+
+def to_free(name: str, x: np.ndarray) -> np.ndarray:
+    """Values of parameter ``name`` in unconstrained coordinates."""
+    if name not in _LOGIT:
+        return np.asarray(x, dtype=np.float64)
+    p = np.clip(np.asarray(x, dtype=np.float64), _EDGE, 1.0 - _EDGE)
+    return np.log(p) - np.log1p(-p)
+
+
+def from_free(name: str, z: np.ndarray) -> np.ndarray:
+    return z if name not in _LOGIT else 1.0 / (1.0 + np.exp(-z))
+
+
+def draw(prior: Prior, bounds: Bounds, keys: np.ndarray, m: int) -> dict[str, np.ndarray]:
+    """``m`` particles per key (shape ``keys.shape + (m,)``) of each parameter of ``prior``: a ``broad`` share
+    uniform within ``bounds`` (the teacher's flat prior), the rest from the mixture, clipped into ``bounds``."""
+    d = len(prior.params)
+    pick = rng.uniform(rng.key(keys, 0), (m,))
+    z = rng.normal(rng.key(keys, 1), (m, d))
+    flat = rng.uniform(rng.key(keys, 2), (m, d))
+    cum = np.cumsum([c.weight for c in prior.components])
+    comp = np.minimum(np.searchsorted(cum, (pick - prior.broad) / (1.0 - prior.broad), side="right"),
+                      len(cum) - 1)
+    mean = np.array([c.mean for c in prior.components])[comp]
+    sd = np.array([c.sd for c in prior.components])[comp]
+    out = {}
+    for j, name in enumerate(prior.params):
+        lo, hi = bounds[name]
+        x = np.clip(from_free(name, mean[..., j] + sd[..., j] * z[..., j]), lo, hi)
+        out[name] = np.where(pick < prior.broad, lo + (hi - lo) * flat[..., j], x)
+    return out
+
+
+def log_density(prior: Prior | None, bounds: Bounds, params: Sequence[str], free: np.ndarray) -> np.ndarray:
+    """Log density, in unconstrained coordinates, of points ``free`` (shape (n, len(params))) under ``prior``
+    (None: the flat prior within ``bounds``); ``params`` names the columns."""
+    log_flat = np.zeros(len(free))
+    for j, name in enumerate(params):
+        lo, hi = bounds[name]
+        log_flat -= math.log(hi - lo)
+        if name in _LOGIT:  # the Jacobian of the logit: dp/dz = p (1 - p)
+            p = from_free(name, free[:, j])
+            log_flat += np.log(p) + np.log1p(-p)
+    if prior is None:
+        return log_flat
+    cols = [list(params).index(p) for p in prior.params]
+    g = _log_mixture(prior.components, free[:, cols])
+    return np.logaddexp(math.log(prior.broad) + log_flat if prior.broad > 0 else -np.inf,
+                        math.log1p(-prior.broad) + g)
+
+
+def _log_mixture(components: Sequence[PriorComponent], x: np.ndarray) -> np.ndarray:
+    parts = [math.log(c.weight) + _log_normal(x, np.array(c.mean), np.array(c.sd)) for c in components]
+    return np.logaddexp.reduce(np.stack(parts), axis=0)
+
+
+def _log_normal(x: np.ndarray, mean: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    return -0.5 * (((x - mean) / sd) ** 2).sum(axis=1) - np.log(sd).sum() - 0.5 * len(sd) * math.log(2 * math.pi)
+
+
+def posterior_samples(state: Mapping[str, Any], params: Sequence[str]) -> np.ndarray:
+    """A stored planner state's belief particles, shape (particles, len(params)), in unconstrained
+    coordinates. KeyError when the state has no belief over one of ``params``."""
+    batch = from_json(dict(state))
+    return np.stack([to_free(p, batch[p][0]) for p in params], axis=1)
+
+
+def fit_prior(samples: Sequence[np.ndarray], started_from: Sequence[Prior | None], bounds: Bounds,
+              params: Sequence[str], *, components: int = 2, broad: float = 0.2, min_sd: float = 0.1,
+              iterations: int = 200) -> Prior:
+    """Empirical Bayes: the mixture of ``components`` Gaussians that best explains the students' posteriors.
+
+    ``samples[i]``: student i's posterior particles (``posterior_samples``), drawn under the prior
+    ``started_from[i]`` (None: the flat prior within ``bounds``). Deterministic (no random restarts)."""
+    if not samples:
+        raise ValueError("fit_prior: no students to fit on")
+    params = tuple(params)
+    # importance weight of each particle: 1 / prior_i(theta), normalised per student
+    logw = [-log_density(p, bounds, params, s) for s, p in zip(samples, started_from, strict=True)]
+    x = np.concatenate(samples)
+    owner = np.concatenate([np.full(len(s), i) for i, s in enumerate(samples)])
+    lw = np.concatenate(logw)
+    k = max(1, min(components, len(samples)))
+    # start: components spread over the quantiles of the students' posterior means of the first parameter
+    means = np.array([s.mean(axis=0) for s in samples])
+    order = np.argsort(means[:, 0])
+    mu = np.array([means[order[int((i + 0.5) * len(order) / k)]] for i in range(k)])
+    sd = np.maximum(np.tile(x.std(axis=0), (k, 1)), min_sd)
+    w = np.full(k, 1.0 / k)
+    n = len(samples)
+    for _ in range(iterations):
+        lg = np.stack([math.log(w[c]) + _log_normal(x, mu[c], sd[c]) for c in range(k)], axis=1) + lw[:, None]
+        # normalise over (particle, component) within each student
+        top = np.full(n, -np.inf)
+        np.maximum.at(top, owner, lg.max(axis=1))
+        r = np.exp(lg - top[owner][:, None])
+        tot = np.zeros(n)
+        np.add.at(tot, owner, r.sum(axis=1))
+        r /= tot[owner][:, None]
+        mass = r.sum(axis=0)
+        w_new = np.maximum(mass / n, 1e-9)
+        mu_new = (r.T @ x) / mass[:, None]
+        var = (r.T @ x**2) / mass[:, None] - mu_new**2
+        sd_new = np.maximum(np.sqrt(np.maximum(var, 0.0)), min_sd)
+        done = np.allclose(mu_new, mu, atol=1e-6) and np.allclose(sd_new, sd, atol=1e-6)
+        w, mu, sd = w_new / w_new.sum(), mu_new, sd_new
+        if done:
+            break
+    comps = tuple(PriorComponent(weight=float(w[c]), mean=tuple(map(float, mu[c])), sd=tuple(map(float, sd[c])))
+                  for c in range(k))
+    total = sum(c.weight for c in comps)
+    comps = tuple(c.model_copy(update={"weight": c.weight / total}) for c in comps)
+    return Prior(params=params, components=comps, broad=broad)
