@@ -149,4 +149,5 @@ class _Numbering:
                              trial_index=counts[session], level=r.level, difficulty=r.difficulty, outcome=r.outcome,
                              verdict=r.verdict, assigned_level=r.assigned_level, started_at=r.started_at,
                              ended_at=r.ended_at, response_time_s=r.response_time_s, rig_id=r.rig_id,
-                             params=r.params, received_at=r.received_at)
+                             params=r.params, received_at=r.received_at, voided_at=r.voided_at,
+                             void_reason=r.void_reason, voided_by=r.voided_by)

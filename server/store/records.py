@@ -236,6 +236,10 @@ class ExportedTrial:
     rig_id: str | None
     params: dict[str, Any] | None
     received_at: datetime
+    #: Set when a correction took it out of the count (``TrialRecord``'s void columns).
+    voided_at: datetime | None = None
+    void_reason: str | None = None
+    voided_by: str | None = None
 
 
 @dataclass(frozen=True)

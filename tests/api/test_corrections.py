@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import random
 import subprocess
 import threading
 import time
 import uuid
+from datetime import datetime
 
 import httpx
 
@@ -89,6 +91,12 @@ def test_a_void_answers_and_stores_the_replay_of_the_corrected_transcript(http, 
     assert trials[5] | {"voided_at": None} == trials[5] | {
         "verdict": "voided", "void_reason": "entered twice", "voided_by": key_id, "voided_at": None}
     assert trials[5]["voided_at"] == answer["void"]["voided_at"] and len(trials) == 40
+    # The exports carry the void as the trial list does.
+    rows = [json.loads(line) for line in
+            http.get(f"/v1/students/{sid}/trials", params={"format": "jsonl"}).text.splitlines()]
+    assert [(r["verdict"], r["void_reason"], r["voided_by"], r["voided_at"] is not None) for r in rows] == [
+        (t["verdict"], t["void_reason"], t["voided_by"], t["voided_at"] is not None) for t in trials]
+    assert datetime.fromisoformat(rows[5]["voided_at"]) == datetime.fromisoformat(trials[5]["voided_at"])
     # The answer's decisions are the recomputed ones; the superseded are the old ones after the trial.
     first = next(i for i, (old, new) in enumerate(zip(engine_fields(before), engine_fields(decisions),
                                                        strict=False)) if old != new)
