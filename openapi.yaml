@@ -1234,15 +1234,16 @@ paths:
               schema: *id001
       security:
       - bearer: []
-  /v1/cohort:
+  /v1/roster:
     get:
       tags:
-      - cohort
-      summary: Get Cohort
-      description: 'The tenant''s students with the flags a person needs, filtered, sorted and paged as the cohort page shows
+      - roster
+      summary: Get Roster
+      description: 'The tenant''s students with the flags a person needs, filtered, sorted and paged as the dashboard''s students
+        page shows
 
         them; with `block`, each student''s progress-grid cells.'
-      operationId: get_cohort
+      operationId: get_roster
       parameters:
       - name: q
         in: query
@@ -1332,7 +1333,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/CohortPublic'
+                $ref: '#/components/schemas/RosterPublic'
         '422':
           description: 'invalid input: the problem''s errors name each field'
           content:
@@ -1360,7 +1361,7 @@ paths:
   /v1/activity:
     get:
       tags:
-      - cohort
+      - roster
       summary: Get Activity
       description: A cheap summary of the tenant that changes whenever a trial, decision or student does.
       operationId: get_activity
@@ -1398,7 +1399,7 @@ paths:
   /v1/compare:
     get:
       tags:
-      - cohort
+      - roster
       summary: Get Compare
       description: 'Trials to each level: of each student named, then of each group of students by `by`. Neither: no items.'
       operationId: get_compare
@@ -1711,126 +1712,6 @@ components:
       description: 'A session of the student''s trials, or (a student whose trials carry no `session_id`) a block of `block`
 
         trials.'
-    CohortEntryPublic:
-      properties:
-        student_id:
-          type: string
-          title: Student Id
-        metadata:
-          additionalProperties: true
-          type: object
-          title: Metadata
-        teacher:
-          type: string
-          title: Teacher
-        level:
-          type: integer
-          title: Level
-        levels:
-          anyOf:
-          - type: integer
-          - type: 'null'
-          title: Levels
-          description: N of a discrete curriculum
-        difficulty:
-          anyOf:
-          - type: number
-          - type: 'null'
-          title: Difficulty
-        high:
-          anyOf:
-          - type: number
-          - type: 'null'
-          title: High
-          description: the top difficulty of a continuous curriculum
-        graduated:
-          type: boolean
-          title: Graduated
-        progress:
-          type: number
-          title: Progress
-          description: progress to graduation, 0 to 1
-        trials:
-          type: integer
-          title: Trials
-        decisions:
-          type: integer
-          title: Decisions
-        decision:
-          type: string
-          title: Decision
-          description: the decision in force
-        success:
-          anyOf:
-          - type: number
-          - type: 'null'
-          title: Success
-          description: the teacher's success estimate in the decision in force
-        last_trial_at:
-          anyOf:
-          - type: string
-            format: date-time
-          - type: 'null'
-          title: Last Trial At
-        flags:
-          items:
-            type: string
-          type: array
-          title: Flags
-          description: stuck (no higher level than 10 decisions ago), idle (no trial for a day), off-level (a fifth or more
-            of the last 50 trials at another level)
-        cells:
-          anyOf:
-          - items:
-              $ref: '#/components/schemas/CellPublic'
-            type: array
-          - type: 'null'
-          title: Cells
-          description: 'the progress grid''s cells (with `block`): one per session, in the order they began, or per `block`
-            trials for a student whose trials carry no session'
-      type: object
-      required:
-      - student_id
-      - metadata
-      - teacher
-      - level
-      - levels
-      - difficulty
-      - high
-      - graduated
-      - progress
-      - trials
-      - decisions
-      - decision
-      - success
-      - last_trial_at
-      - flags
-      title: CohortEntryPublic
-    CohortPublic:
-      properties:
-        items:
-          items:
-            $ref: '#/components/schemas/CohortEntryPublic'
-          type: array
-          title: Items
-        count:
-          type: integer
-          title: Count
-          description: students that match the filters
-        students:
-          type: integer
-          title: Students
-          description: students of the tenant (not archived)
-        offset:
-          type: integer
-          title: Offset
-      type: object
-      required:
-      - items
-      - count
-      - students
-      - offset
-      title: CohortPublic
     CompareList:
       properties:
         items:
@@ -2220,6 +2101,126 @@ components:
       - code
       title: Problem
       type: object
+    RosterEntryPublic:
+      properties:
+        student_id:
+          type: string
+          title: Student Id
+        metadata:
+          additionalProperties: true
+          type: object
+          title: Metadata
+        teacher:
+          type: string
+          title: Teacher
+        level:
+          type: integer
+          title: Level
+        levels:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Levels
+          description: N of a discrete curriculum
+        difficulty:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Difficulty
+        high:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: High
+          description: the top difficulty of a continuous curriculum
+        graduated:
+          type: boolean
+          title: Graduated
+        progress:
+          type: number
+          title: Progress
+          description: progress to graduation, 0 to 1
+        trials:
+          type: integer
+          title: Trials
+        decisions:
+          type: integer
+          title: Decisions
+        decision:
+          type: string
+          title: Decision
+          description: the decision in force
+        success:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Success
+          description: the teacher's success estimate in the decision in force
+        last_trial_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Last Trial At
+        flags:
+          items:
+            type: string
+          type: array
+          title: Flags
+          description: stuck (no higher level than 10 decisions ago), idle (no trial for a day), off-level (a fifth or more
+            of the last 50 trials at another level)
+        cells:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/CellPublic'
+            type: array
+          - type: 'null'
+          title: Cells
+          description: 'the progress grid''s cells (with `block`): one per session, in the order they began, or per `block`
+            trials for a student whose trials carry no session'
+      type: object
+      required:
+      - student_id
+      - metadata
+      - teacher
+      - level
+      - levels
+      - difficulty
+      - high
+      - graduated
+      - progress
+      - trials
+      - decisions
+      - decision
+      - success
+      - last_trial_at
+      - flags
+      title: RosterEntryPublic
+    RosterPublic:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/RosterEntryPublic'
+          type: array
+          title: Items
+        count:
+          type: integer
+          title: Count
+          description: students that match the filters
+        students:
+          type: integer
+          title: Students
+          description: students of the tenant (not archived)
+        offset:
+          type: integer
+          title: Offset
+      type: object
+      required:
+      - items
+      - count
+      - students
+      - offset
+      title: RosterPublic
     SessionList:
       properties:
         items:

@@ -119,12 +119,12 @@ def timing(students: int, trials: int, db_url: str | None = None, repeats: int =
             client.post("/login", data={"key": server.key, "csrf": csrf})
             out = {}
             print(f"{'page':34s} {'server':>9s} {'client':>9s}")
-            for name, path, route in (("cohort page", "/", "/"),
-                                      ("cohort page sorted by progress", "/?sort=progress&desc=1", "/"),
-                                      ("cohort page, tag filter", "/?tag=cohort:A", "/"),
+            for name, path, route in (("students page", "/", "/"),
+                                      ("students page sorted by progress", "/?sort=progress&desc=1", "/"),
+                                      ("students page, tag filter", "/?tag=cohort:A", "/"),
                                       ("progress grid", "/grid", "/grid"),
                                       ("progress grid, page 100", "/grid?offset=5000", "/grid"),
-                                      ("GET /v1/cohort", "/v1/cohort", "/v1/cohort"),
+                                      ("GET /v1/roster", "/v1/roster", "/v1/roster"),
                                       ("GET /v1/activity", "/v1/activity", "/v1/activity")):
                 client.get(path).raise_for_status()
                 before = _server_seconds(client, route)
@@ -159,7 +159,7 @@ def screenshots(db_url: str, out: Path) -> None:
     with local_server(db_url=db_url, tenant=TENANT) as server, Browser(binary) as b:
         b.open(f"{server.url}/login")
         b.submit("#login", key=server.key)
-        for name, path, height in (("cohort", "/?sort=progress&desc=1", 900), ("grid", "/grid?sort=progress&desc=1",
+        for name, path, height in (("roster", "/?sort=progress&desc=1", 900), ("grid", "/grid?sort=progress&desc=1",
                                                                               800),
                                    ("student", "/students/mouse-06", 1300)):
             b.open(server.url + path)

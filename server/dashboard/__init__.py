@@ -1,6 +1,6 @@
 """The dashboard: server-rendered pages at ``/`` over the same store and service reads as ``/v1``.
 
-``pages`` holds the routes (sign-in, cohort, progress grid, student, compare,
+``pages`` holds the routes (sign-in, students, cohorts, progress grid, student, compare,
 the override form), ``charts`` the hand-written SVG they draw, ``templates``
 and ``static`` ship in the package (no CDN, nothing fetched at run time). A
 page polls ``/v1/activity`` and redraws its live part when the tenant

@@ -9,7 +9,7 @@ from typing import Any
 
 from markupsafe import Markup, escape
 
-from ..service.cohort import Cell
+from ..service.roster import Cell
 from ..teaching.engine import DecisionRecord
 
 W, H, PAD = 900, 240, 36

@@ -1,5 +1,5 @@
-"""The dashboard's routes: sign-in, the cohort page, the progress grid, a student's page, compare, the override
-form. Not in the OpenAPI document (their data is: ``/v1/cohort``, ``/v1/students/...``, ``/v1/compare``).
+"""The dashboard's routes: sign-in, the students page (the roster), the progress grid, a student's page, compare, the override
+form. Not in the OpenAPI document (their data is: ``/v1/roster``, ``/v1/students/...``, ``/v1/compare``).
 
 A page needs a signed-in person (a session cookie, ``api.auth``; ``--dev``
 needs none) and reads what its key's tenant owns, through the same store and
@@ -25,7 +25,7 @@ from starlette.concurrency import run_in_threadpool
 
 from ..api.auth import SESSION_COOKIE, signed_in
 from ..api.schemas.assignment import OverrideCreate
-from ..service.cohort import FLAGS, SORTS, CohortQuery, cohort_view, compare, compare_groups
+from ..service.roster import FLAGS, SORTS, RosterQuery, roster_view, compare, compare_groups
 from ..store import Principal, StoreError
 from . import charts
 
@@ -131,7 +131,7 @@ async def logout(request: Request) -> Response:
     return response
 
 
-def _cohort_query(request: Request) -> CohortQuery:
+def _roster_query(request: Request) -> RosterQuery:
     p = request.query_params
 
     def number(name: str, default: int, high: int) -> int:
@@ -140,13 +140,13 @@ def _cohort_query(request: Request) -> CohortQuery:
         except ValueError:
             return default
     sort = p.get("sort", "id")
-    return CohortQuery(q=p.get("q", "")[:200], teacher=p.get("teacher", "")[:64], tag=p.get("tag", "")[:200],
+    return RosterQuery(q=p.get("q", "")[:200], teacher=p.get("teacher", "")[:64], tag=p.get("tag", "")[:200],
                        flag=p.get("flag", "") if p.get("flag", "") in FLAGS else "",
                        sort=sort if sort in SORTS else "id", desc=p.get("desc") in ("1", "true"),
                        offset=number("offset", 0, 10_000_000), limit=max(1, number("limit", PAGE_SIZE, 500)))
 
 
-def _links(query: CohortQuery, path: str, total: int) -> dict[str, Any]:
+def _links(query: RosterQuery, path: str, total: int) -> dict[str, Any]:
     """URLs of this view with one thing changed: the state of a view lives in its URL."""
     base = {k: v for k, v in (("q", query.q), ("teacher", query.teacher), ("tag", query.tag), ("flag", query.flag),
                               ("sort", query.sort), ("desc", "1" if query.desc else "")) if v}
@@ -162,24 +162,24 @@ def _links(query: CohortQuery, path: str, total: int) -> dict[str, Any]:
 
 
 @router.get("/")
-def cohort_page(request: Request) -> Response:
-    return _cohort(request, "cohort.html", block=0)
+def roster_page(request: Request) -> Response:
+    return _roster(request, "roster.html", block=0)
 
 
 @router.get("/grid")
 def grid_page(request: Request) -> Response:
-    return _cohort(request, "grid.html", block=-1)
+    return _roster(request, "grid.html", block=-1)
 
 
-def _cohort(request: Request, template: str, block: int) -> Response:
+def _roster(request: Request, template: str, block: int) -> Response:
     who = _who(request)
     if isinstance(who, Response):
         return who
     store = request.app.state.store
-    query = _cohort_query(request)
+    query = _roster_query(request)
     if block < 0 and request.query_params.get("block", "").isdigit():
         block = min(100_000, int(request.query_params["block"])) or -1
-    view = cohort_view(store, who.tenant_id, query, block)
+    view = roster_view(store, who.tenant_id, query, block)
     teachers = sorted({e.row.teacher for e in view.entries} | ({query.teacher} if query.teacher else set()))
     return _render(request, template, who, view=view, query=query, teachers=teachers, flags=FLAGS, block=view.block,
                    activity=_token(store, who), **_links(query, request.url.path, view.total))
@@ -272,7 +272,7 @@ def compare_page(request: Request) -> Response:
     ids = list(dict.fromkeys(s for s in request.query_params.getlist("student") if s))[:50]
     tag, by = request.query_params.get("tag", ""), request.query_params.get("by", "")[:64]
     if tag:
-        view = cohort_view(store, who.tenant_id, CohortQuery(tag=tag, limit=50))
+        view = roster_view(store, who.tenant_id, RosterQuery(tag=tag, limit=50))
         ids = list(dict.fromkeys([*ids, *(e.row.student_id for e in view.entries)]))[:50]
     try:
         compared = compare(store, who.tenant_id, ids) if ids else []

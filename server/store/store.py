@@ -6,7 +6,7 @@ cases live in ``server.service``). Its parts, one concern each:
 unarchive), ``transcript`` (the write head, appends, conditional snapshot
 writes, the transcript's pages), ``corrections`` (voiding a trial, with its
 audit trail), ``exports`` (trials with their sessions, per student or per
-tenant; per-session summaries), ``cohort`` (reads over many students: the
+tenant; per-session summaries), ``roster`` (reads over many students: the
 dashboard's).
 
 Contract (the shared suite in ``tests/store`` checks it on every backend):
@@ -36,7 +36,7 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 
 from __future__ import annotations
 
-from .cohort import Cohort
+from .roster import Roster
 from .corrections import Corrections
 from .exports import Exports
 from .students import Students
@@ -46,5 +46,5 @@ from .transcript import MAX_PAGE
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Corrections, Exports, Cohort):
+class Store(Tenants, Students, Corrections, Exports, Roster):
     """See the module docstring for the contract."""

@@ -262,13 +262,13 @@ def test_session_summaries_count_a_voided_trial_in_no_outcome_and_superseded_dec
     assert after["decisions"] == len(listed(http, f"/v1/students/{sid}/decisions")) - 1 == 1
 
 
-def test_the_cohort_view_after_a_void_lists_the_student_once_with_its_current_decisions(http):
+def test_the_roster_view_after_a_void_lists_the_student_once_with_its_current_decisions(http):
     sid = new_student(http)
     level = http.get(f"/v1/students/{sid}/assignment").json()["level"]
     post(http, sid, [{"trial_id": f"c{i}", "level": level, "outcome": "success"} for i in range(6)])
     assert void(http, sid, "c0").status_code == 200  # supersedes decisions 1 and 2, stores one in their place
     current = listed(http, f"/v1/students/{sid}/decisions")
-    entries = [e for e in http.get("/v1/cohort", params={"q": sid, "block": 5}).json()["items"]
+    entries = [e for e in http.get("/v1/roster", params={"q": sid, "block": 5}).json()["items"]
                if e["student_id"] == sid]
     assert len(entries) == 1
     (entry,) = entries

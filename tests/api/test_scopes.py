@@ -21,7 +21,7 @@ ROUTES = {
     ("POST", f"{S}/unarchive"): "admin", ("GET", f"{S}/sessions"): "read", ("GET", "/v1/trials"): "read",
     ("GET", f"{S}/trials"): "read", ("GET", f"{S}/assignment"): "read",
     ("POST", f"{S}/override"): "write", ("POST", f"{S}/block-end"): "write", ("GET", f"{S}/decisions"): "read",
-    ("GET", "/v1/teachers"): "read", ("GET", "/v1/cohort"): "read", ("GET", "/v1/activity"): "read",
+    ("GET", "/v1/teachers"): "read", ("GET", "/v1/roster"): "read", ("GET", "/v1/activity"): "read",
     ("GET", "/v1/compare"): "read",
 }
 BODIES = {

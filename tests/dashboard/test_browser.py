@@ -1,4 +1,4 @@
-"""The dashboard in a real headless Chromium: sign in with a key, the cohort of one tenant only, a student page
+"""The dashboard in a real headless Chromium: sign in with a key, the roster of one tenant only, a student page
 that follows trials posted through the API without a reload, the override form, a read-only key."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ def sign_in(browser, server, key: str, then: str = "/") -> None:
 def test_sign_in_lists_this_tenants_students_only(browser, lab):
     sign_in(browser, lab, lab.key)
     assert browser.eval("location.pathname") == "/"
-    shown = browser.eval("[...document.querySelectorAll('#cohort tr[data-student]')].map(r => r.dataset.student)")
+    shown = browser.eval("[...document.querySelectorAll('#roster tr[data-student]')].map(r => r.dataset.student)")
     assert {"m1", "m2"} <= set(shown) and "o1" not in shown  # o1 is the other tenant's
     assert all(not s.startswith("o") for s in shown)
     assert "secret" not in browser.eval("document.body.innerText")
@@ -78,11 +78,11 @@ def test_a_read_only_key_cannot_override(browser, lab):
         assert c.list_decisions("m1", limit=1000).count == before
 
 
-def test_the_cohort_page_shows_a_new_student_without_a_reload(browser, lab):
+def test_the_roster_page_shows_a_new_student_without_a_reload(browser, lab):
     sign_in(browser, lab, lab.read_key)
     loaded_at = browser.eval("window.teachdLoadedAt")
     new = f"m-{uuid.uuid4().hex[:6]}"
     with TeachdClient(lab.url, lab.key) as c:
         c.put_student(new, 5, "incremental", metadata={"cohort": "A"})
-    browser.wait_for(f"!!document.querySelector('#cohort tr[data-student=\"{new}\"]')")
+    browser.wait_for(f"!!document.querySelector('#roster tr[data-student=\"{new}\"]')")
     assert browser.eval("window.teachdLoadedAt") == loaded_at

@@ -72,19 +72,19 @@ def test_a_bad_key_or_a_missing_csrf_token_signs_nobody_in(lab):
     assert "teachd_session" not in client.cookies
 
 
-def test_the_cohort_page_and_its_data_show_one_tenant(lab):
+def test_the_roster_page_and_its_data_show_one_tenant(lab):
     with browser_for(lab, lab.key) as b:
         html = b.get("/").text
         assert set(re.findall(r'data-student="([^"]+)"', html)) == {"m1", "m2"}
         assert "secret" not in html
-        data = b.get("/v1/cohort").json()  # the page's data endpoint, on the session cookie
+        data = b.get("/v1/roster").json()  # the page's data endpoint, on the session cookie
         assert [e["student_id"] for e in data["items"]] == ["m1", "m2"] and data["students"] == 2
-        grid = b.get("/v1/cohort", params={"block": 10}).json()["items"][0]
+        grid = b.get("/v1/roster", params={"block": 10}).json()["items"][0]
         assert [c["last"] for c in grid["cells"]] == [10, 20, 30]
 
 
 def test_the_grid_has_a_cell_per_session_and_the_student_page_a_row_per_session(lab):
-    key = lab.create_key("sessions lab")  # a tenant of its own: the other tests' cohort stays as it is
+    key = lab.create_key("sessions lab")  # a tenant of its own: the other tests' roster stays as it is
     # s1: sessions d1 (4 trials), d2 (3, one of them interleaved after d3's first), d3 (2), and 1 without one.
     plan = ["d1"] * 4 + ["d2", "d2", "d3", "d2", "d3", None]
     with TeachdClient(lab.url, key) as c:
@@ -97,7 +97,7 @@ def test_the_grid_has_a_cell_per_session_and_the_student_page_a_row_per_session(
             c.post_trials("s1", [{**trial, "session_id": session} if session else trial])
         c.post_trials("b1", [{"trial_id": f"b{i}", "level": 1, "outcome": "failure"} for i in range(12)])
     with browser_for(lab, key) as b:
-        items = {e["student_id"]: e for e in b.get("/v1/cohort", params={"block": 5}).json()["items"]}
+        items = {e["student_id"]: e for e in b.get("/v1/roster", params={"block": 5}).json()["items"]}
         cells = items["s1"]["cells"]
         assert [(c["session_id"], c["first"], c["last"]) for c in cells] == [
             ("d1", 1, 4), ("d2", 5, 8), ("d3", 7, 9), (None, 10, 10)]  # in the order the sessions began
@@ -122,14 +122,14 @@ def test_the_grid_has_a_cell_per_session_and_the_student_page_a_row_per_session(
         assert '<td class="num">12</td><td>1–12</td>' in page
 
 
-def test_the_cohort_filters_and_sorts_as_the_url_says(lab):
+def test_the_roster_filters_and_sorts_as_the_url_says(lab):
     with browser_for(lab, lab.key) as b:
         only_a = b.get("/", params={"tag": "cohort:A"}).text
         assert re.findall(r'data-student="([^"]+)"', only_a) == ["m1"]
-        by_trials = b.get("/v1/cohort", params={"sort": "trials", "desc": "true"}).json()["items"]
+        by_trials = b.get("/v1/roster", params={"sort": "trials", "desc": "true"}).json()["items"]
         assert [e["student_id"] for e in by_trials] == ["m1", "m2"]
-        assert [e["student_id"] for e in b.get("/v1/cohort", params={"q": "m2"}).json()["items"]] == ["m2"]
-        assert b.get("/v1/cohort", params={"sort": "nonsense"}).status_code == 422
+        assert [e["student_id"] for e in b.get("/v1/roster", params={"q": "m2"}).json()["items"]] == ["m2"]
+        assert b.get("/v1/roster", params={"sort": "nonsense"}).status_code == 422
 
 
 def test_another_tenants_student_is_not_found_on_every_page_and_endpoint(lab):
@@ -193,7 +193,7 @@ def test_a_revoked_key_ends_its_sessions(lab):
         deadline = time.monotonic() + 10
         while b.get("/").status_code == 200 and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert b.get("/").status_code == 303 and b.get("/v1/cohort").status_code == 401
+        assert b.get("/").status_code == 303 and b.get("/v1/roster").status_code == 401
 
 
 def test_dev_mode_needs_no_sign_in():
@@ -208,7 +208,7 @@ def test_dev_mode_needs_no_sign_in():
 
 
 def test_what_people_wrote_is_shown_as_text_never_as_markup(lab):
-    key = lab.create_key("xss lab")  # a tenant of its own: the other tests' cohort stays as it is
+    key = lab.create_key("xss lab")  # a tenant of its own: the other tests' roster stays as it is
     with TeachdClient(lab.url, key) as c:
         c.put_student("x1", 5, "adaptive", metadata={"cohort": "<script>alert(1)</script>"})
         c.override("x1", 2, '<img src=x onerror="alert(2)">')
@@ -237,7 +237,7 @@ def test_compare_students_and_cohorts(lab):
 
 def test_a_session_token_is_not_a_key(lab):
     with browser_for(lab, lab.key) as b:
-        assert b.get("/v1/cohort").status_code == 200  # the session is now in the server's cache
+        assert b.get("/v1/roster").status_code == 200  # the session is now in the server's cache
         token = b.cookies["teachd_session"]
-    r = httpx.get(f"{lab.url}/v1/cohort", headers={"Authorization": f"Bearer {token}"})
+    r = httpx.get(f"{lab.url}/v1/roster", headers={"Authorization": f"Bearer {token}"})
     assert r.status_code == 401 and r.json()["code"] == "invalid-key"

@@ -1,4 +1,4 @@
-"""The cohort's views as JSON: ``/v1/cohort`` (the cohort page and progress grid), ``/v1/activity``,
+"""The roster's views as JSON: ``/v1/roster`` (the students page and progress grid), ``/v1/activity``,
 ``/v1/compare``."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from ...service.cohort import Cell, CohortView, Compared, Entry
+from ...service.roster import Cell, RosterView, Compared, Entry
 
 
 class CellPublic(BaseModel):
@@ -30,7 +30,7 @@ class CellPublic(BaseModel):
                    override=c.override, session_id=c.session_id)
 
 
-class CohortEntryPublic(BaseModel):
+class RosterEntryPublic(BaseModel):
     student_id: str
     metadata: dict[str, Any]
     teacher: str
@@ -52,7 +52,7 @@ class CohortEntryPublic(BaseModel):
                                             "trials for a student whose trials carry no session")
 
     @classmethod
-    def of(cls, e: Entry, with_cells: bool) -> CohortEntryPublic:
+    def of(cls, e: Entry, with_cells: bool) -> RosterEntryPublic:
         r = e.row
         return cls(student_id=r.student_id, metadata=r.metadata, teacher=r.teacher, level=r.level, levels=r.levels,
                    difficulty=r.difficulty, high=r.high, graduated=r.graduated, progress=e.progress,
@@ -61,15 +61,15 @@ class CohortEntryPublic(BaseModel):
                    cells=[CellPublic.of(c) for c in e.cells] if with_cells else None)
 
 
-class CohortPublic(BaseModel):
-    items: list[CohortEntryPublic]
+class RosterPublic(BaseModel):
+    items: list[RosterEntryPublic]
     count: int = Field(description="students that match the filters")
     students: int = Field(description="students of the tenant (not archived)")
     offset: int
 
     @classmethod
-    def of(cls, view: CohortView, with_cells: bool) -> CohortPublic:
-        return cls(items=[CohortEntryPublic.of(e, with_cells) for e in view.entries], count=view.total,
+    def of(cls, view: RosterView, with_cells: bool) -> RosterPublic:
+        return cls(items=[RosterEntryPublic.of(e, with_cells) for e in view.entries], count=view.total,
                    students=view.students, offset=view.query.offset)
 
 

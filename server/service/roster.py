@@ -1,11 +1,11 @@
-"""The cohort's views: every student of a tenant with the flags a person needs, filtered, sorted and paged; the
+"""The roster: every student of a tenant with the flags a person needs, filtered, sorted and paged; the
 progress grid; trials to each level. Read by the dashboard's pages and by their ``/v1`` data endpoints alike.
 
-Filtering and sorting run over ``Store.cohort`` (one read of every student's
+Filtering and sorting run over ``Store.roster`` (one read of every student's
 light columns), then only the page's students have their transcripts read
 (``Store.histories``): the off-level flag and the grid's cells come from
 those. So the flags that need no transcript (idle, stuck, graduated) can be
-filtered on across the whole cohort; "off-level" is shown per student.
+filtered on across the whole roster; "off-level" is shown per student.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 
 from ..store import NotFound, Store
-from ..store.cohort import STUCK_DECISIONS, CohortRow, History
+from ..store.roster import STUCK_DECISIONS, RosterRow, History
 
 #: "Idle": no trial for this long.
 IDLE_AFTER = timedelta(days=1)
@@ -29,8 +29,8 @@ FLAGS = ("idle", "stuck", "graduated", "active")
 
 
 @dataclass(frozen=True)
-class CohortQuery:
-    """What a person asked for; every field is a URL query parameter of the page and of ``/v1/cohort``."""
+class RosterQuery:
+    """What a person asked for; every field is a URL query parameter of the page and of ``/v1/roster``."""
 
     q: str = ""  # a substring of the id or of a metadata value
     teacher: str = ""
@@ -44,7 +44,7 @@ class CohortQuery:
 
 @dataclass
 class Entry:
-    row: CohortRow
+    row: RosterRow
     progress: float
     idle: bool
     stuck: bool
@@ -78,15 +78,15 @@ class Cell:
 
 
 @dataclass(frozen=True)
-class CohortView:
+class RosterView:
     entries: list[Entry]
     total: int  # students that match
     students: int  # students of the tenant
-    query: CohortQuery
+    query: RosterQuery
     block: int  # trials per grid cell (0: no cells)
 
 
-def progress(row: CohortRow) -> float:
+def progress(row: RosterRow) -> float:
     """Progress to graduation in [0, 1]: the level over N (or the difficulty over the top), 1 when graduated."""
     if row.graduated:
         return 1.0
@@ -95,13 +95,13 @@ def progress(row: CohortRow) -> float:
     return (row.level - 1) / max(1, (row.levels or 1) - 1) if row.levels and row.levels > 1 else 0.0
 
 
-def entry(row: CohortRow, now: datetime) -> Entry:
+def entry(row: RosterRow, now: datetime) -> Entry:
     idle = row.last_trial_at is None or now - row.last_trial_at > IDLE_AFTER
     stuck = not row.graduated and row.level_before is not None and row.level <= row.level_before
     return Entry(row, progress(row), idle, stuck)
 
 
-def _matches(e: Entry, query: CohortQuery) -> bool:
+def _matches(e: Entry, query: RosterQuery) -> bool:
     row = e.row
     if query.q:
         needle = query.q.lower()
@@ -117,7 +117,7 @@ def _matches(e: Entry, query: CohortQuery) -> bool:
             "active": not e.idle}.get(query.flag, True)
 
 
-def _sort_key(query: CohortQuery):
+def _sort_key(query: RosterQuery):
     def missing_last(value):  # None sorts after everything, either way round
         return (value is None) != query.desc, value if value is not None else 0
 
@@ -128,13 +128,13 @@ def _sort_key(query: CohortQuery):
     return keys[query.sort]
 
 
-def cohort_view(store: Store, tenant_id: int, query: CohortQuery, block: int = 0, now: datetime | None = None
-                ) -> CohortView:
-    """The page of the cohort ``query`` asks for; with ``block``, each entry's progress-grid cells (``cells``: a
+def roster_view(store: Store, tenant_id: int, query: RosterQuery, block: int = 0, now: datetime | None = None
+                ) -> RosterView:
+    """The page of the roster ``query`` asks for; with ``block``, each entry's progress-grid cells (``cells``: a
     cell per session, or per ``block`` trials for a student whose trials carry none; -1: blocks sized so that
     the longest transcript fills about 40 cells)."""
     now = now or datetime.now(UTC)
-    rows = store.cohort(tenant_id)
+    rows = store.roster(tenant_id)
     if block < 0:
         block = block_size(max([1, *(r.trials for r in rows)]))
     entries = [entry(r, now) for r in rows]
@@ -150,7 +150,7 @@ def cohort_view(store: Store, tenant_id: int, query: CohortQuery, block: int = 0
         e.off_level = sum(1 for t in recent if t[4] == "off_level")
         if block:
             e.cells = cells(history, block)
-    return CohortView(page, len(matching), len(rows), query, block)
+    return RosterView(page, len(matching), len(rows), query, block)
 
 
 def cells(history: History, block: int) -> list[Cell]:
@@ -216,7 +216,7 @@ MAX_GROUPED = 2000
 def compare(store: Store, tenant_id: int, student_ids: list[str]) -> list[Compared]:
     """Trials to each level of these students, in the order given; ``NotFound`` for an id of no student of the
     tenant (as every student read)."""
-    rows = {r.student_id: r for r in store.cohort(tenant_id, include_archived=True)}
+    rows = {r.student_id: r for r in store.roster(tenant_id, include_archived=True)}
     missing = [s for s in student_ids if s not in rows]
     if missing:
         raise NotFound(f"no student {missing[0]!r}")
@@ -229,8 +229,8 @@ def compare(store: Store, tenant_id: int, student_ids: list[str]) -> list[Compar
 def compare_groups(store: Store, tenant_id: int, key: str) -> list[Compared]:
     """Trials to each level per group of students with the same metadata ``key`` (a cohort, a rig): the median
     over the group's students that reached each level; the first ``MAX_GROUPED`` students with the key."""
-    groups: dict[str, list[CohortRow]] = {}
-    for row in store.cohort(tenant_id):
+    groups: dict[str, list[RosterRow]] = {}
+    for row in store.roster(tenant_id):
         if key in row.metadata and sum(map(len, groups.values())) < MAX_GROUPED:
             groups.setdefault(str(row.metadata[key]), []).append(row)
     histories = store.histories(tenant_id, [r.pk for rows in groups.values() for r in rows], with_trials=False)
@@ -246,5 +246,5 @@ def compare_groups(store: Store, tenant_id: int, key: str) -> list[Compared]:
     return out
 
 
-__all__ = ["FLAGS", "SORTS", "STUCK_DECISIONS", "Cell", "CohortQuery", "CohortView", "Compared", "Entry",
-           "block_size", "cells", "cohort_view", "compare", "compare_groups", "trials_to_levels"]
+__all__ = ["FLAGS", "SORTS", "STUCK_DECISIONS", "Cell", "RosterQuery", "RosterView", "Compared", "Entry",
+           "block_size", "cells", "roster_view", "compare", "compare_groups", "trials_to_levels"]

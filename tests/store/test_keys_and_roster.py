@@ -8,7 +8,7 @@ import pytest
 
 from server.store import InvalidInput, NewTrial
 from server.store import keys as keyring
-from server.store.cohort import STUCK_DECISIONS
+from server.store.roster import STUCK_DECISIONS
 
 from .test_contract import config
 
@@ -42,7 +42,7 @@ def test_a_session_stands_for_its_key_until_it_expires_or_the_key_is_revoked(sto
     assert store.open_session("tdk_000000000000_nope", 3600) is None
 
 
-def test_the_cohort_reads_one_tenants_students_with_their_last_trial_and_progress(store, teaching, tenant):
+def test_the_roster_reads_one_tenants_students_with_their_last_trial_and_progress(store, teaching, tenant):
     other = store.ensure_tenant("other lab")
     teaching.create_student(tenant, "m1", config("incremental", decide_every=1), {"cohort": "A"})
     teaching.create_student(tenant, "m2", config("adaptive"), {})
@@ -51,13 +51,13 @@ def test_the_cohort_reads_one_tenants_students_with_their_last_trial_and_progres
     for i in range(STUCK_DECISIONS + 2):  # failures at level 1: never higher, so stuck
         teaching.post_trials(tenant, "m1", [NewTrial(trial_id=f"t{i}", level=1, outcome="failure",
                                                      ended_at=ended)], False)
-    rows = {r.student_id: r for r in store.cohort(tenant)}
+    rows = {r.student_id: r for r in store.roster(tenant)}
     assert sorted(rows) == ["m1", "m2"]
     m1, m2 = rows["m1"], rows["m2"]
     assert (m1.teacher, m1.levels, m1.trials, m1.decisions, m1.metadata) == ("incremental", 5, 12, 13, {"cohort": "A"})
     assert m1.last_trial_at == ended and m1.level_before == 1 and m1.level == 1
     assert (m2.trials, m2.last_trial_at, m2.level_before) == (0, None, None)
-    histories = store.histories(tenant, [m1.pk, m2.pk, store.cohort(other)[0].pk])
+    histories = store.histories(tenant, [m1.pk, m2.pk, store.roster(other)[0].pk])
     assert set(histories) == {m1.pk, m2.pk}  # another tenant's student is never read
     assert histories[m2.pk].trials == [] and [d[1] for d in histories[m2.pk].decisions] == ["init"]
     assert [t[0] for t in histories[m1.pk].trials] == list(range(1, 13))

@@ -1,4 +1,4 @@
-"""/v1/cohort, /v1/activity, /v1/compare: the data of the dashboard's pages (``server.dashboard``), for any
+"""/v1/roster, /v1/activity, /v1/compare: the data of the dashboard's pages (``server.dashboard``), for any
 client."""
 
 from __future__ import annotations
@@ -8,17 +8,17 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response
 from starlette.concurrency import run_in_threadpool
 
-from ...service.cohort import FLAGS, SORTS, CohortQuery, cohort_view, compare, compare_groups
+from ...service.roster import FLAGS, SORTS, RosterQuery, roster_view, compare, compare_groups
 from ..deps import CallerDep
 from ..responses import json_response
-from ..schemas.cohort import ActivityPublic, CohortPublic, ComparedPublic, CompareList
+from ..schemas.roster import ActivityPublic, RosterPublic, ComparedPublic, CompareList
 
-router = APIRouter(prefix="/v1", tags=["cohort"])
+router = APIRouter(prefix="/v1", tags=["roster"])
 MAX_COMPARE = 50
 
 
-@router.get("/cohort", operation_id="get_cohort", response_model=CohortPublic)
-def get_cohort(caller: CallerDep, q: Annotated[str, Query(max_length=200, description="a substring of the id or a "
+@router.get("/roster", operation_id="get_roster", response_model=RosterPublic)
+def get_roster(caller: CallerDep, q: Annotated[str, Query(max_length=200, description="a substring of the id or a "
                                                           "metadata value")] = "",
                teacher: Annotated[str, Query(max_length=64)] = "",
                tag: Annotated[str, Query(max_length=200, description="`key:value`: a metadata entry")] = "",
@@ -30,10 +30,10 @@ def get_cohort(caller: CallerDep, q: Annotated[str, Query(max_length=200, descri
                limit: Annotated[int, Query(ge=1, le=500)] = 50,
                block: Annotated[int, Query(ge=0, le=100_000, description="trials per progress-grid cell; 0: no "
                                            "cells")] = 0) -> Response:
-    """The tenant's students with the flags a person needs, filtered, sorted and paged as the cohort page shows
+    """The tenant's students with the flags a person needs, filtered, sorted and paged as the dashboard's students page shows
     them; with `block`, each student's progress-grid cells."""
-    query = CohortQuery(q=q, teacher=teacher, tag=tag, flag=flag, sort=sort, desc=desc, offset=offset, limit=limit)
-    return json_response(CohortPublic.of(cohort_view(caller.store, caller.tenant_id, query, block), bool(block)))
+    query = RosterQuery(q=q, teacher=teacher, tag=tag, flag=flag, sort=sort, desc=desc, offset=offset, limit=limit)
+    return json_response(RosterPublic.of(roster_view(caller.store, caller.tenant_id, query, block), bool(block)))
 
 
 @router.get("/activity", operation_id="get_activity", response_model=ActivityPublic)

@@ -1,7 +1,7 @@
 """Reads over many students of a tenant at once, for the dashboard and its ``/v1`` data endpoints (a part of
 ``Store``).
 
-``cohort`` is one statement over the tenant's students: the light columns of
+``roster`` is one statement over the tenant's students: the light columns of
 each (no config, no state), the time of its last trial and the level it had
 ``STUCK_DECISIONS`` decisions ago, each an indexed lookup per student, so
 10,000 students are read in one pass. ``histories`` reads the trials'
@@ -30,12 +30,12 @@ STUCK_DECISIONS = 10
 
 
 @dataclass(frozen=True)
-class CohortRow:
-    """One student as the cohort page lists it."""
+class RosterRow:
+    """One student as the roster (the dashboard's students page) lists it."""
 
     pk: int
     student_id: str
-    metadata_json: str  # decoded when asked (``metadata``): most rows of a cohort are never shown
+    metadata_json: str  # decoded when asked (``metadata``): most rows of a roster are never shown
     teacher: str
     curriculum: str  # discrete | continuous
     levels: int | None  # N of a discrete curriculum
@@ -65,8 +65,8 @@ class History:
     decisions: list[tuple[int, str, int, int]]
 
 
-class Cohort(StoreCore):
-    def cohort(self, tenant_id: int, include_archived: bool = False) -> list[CohortRow]:
+class Roster(StoreCore):
+    def roster(self, tenant_id: int, include_archived: bool = False) -> list[RosterRow]:
         """Every student of the tenant (not archived unless asked), by id."""
         last, before = aliased(T), aliased(D)
         cfg = S.c.config
@@ -86,7 +86,7 @@ class Cohort(StoreCore):
             q = q.where(S.c.archived_at.is_(None))
         with self.guard(), self.db.read() as conn:
             rows = conn.execute(q).all()
-        return [CohortRow(r[0], r[1], r[2] or "", r[3] or "?", r[4] or "discrete", r[5], r[6], r[7], r[8], r[9],
+        return [RosterRow(r[0], r[1], r[2] or "", r[3] or "?", r[4] or "discrete", r[5], r[6], r[7], r[8], r[9],
                           r[10], r[11] + 1, r[12], r[13], _aware(r[14]), r[15], bool(r[16])) for r in rows]
 
     def histories(self, tenant_id: int, pks: Sequence[int], with_trials: bool = True) -> dict[int, History]:
