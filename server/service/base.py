@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..store import Store
+from .compute import ComputePool
 from .engines import Engines
 from .heads import HeadCache
 from .settle import Settler
@@ -31,7 +32,11 @@ class ServiceCore:
 
     store: Store
     options: ServiceOptions
+    pool: ComputePool
     engines: Engines
     settler: Settler
     heads: HeadCache
     wait_s: float
+
+    def student_finished(self, tenant_id: int, pk: int) -> None:
+        """A student graduated or was archived (``cohorts``: its cohort's prior may be due a refit)."""

@@ -24,6 +24,7 @@ import contextlib
 import functools
 import json
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -62,9 +63,12 @@ def judge(engine: Engine, state: dict[str, Any] | str, observations: list[TrialO
 
 
 class Settler:
-    def __init__(self, store: Store, engines: Engines):
+    def __init__(self, store: Store, engines: Engines,
+                 on_graduated: Callable[[int, int], None] | None = None):
         self.store = store
         self.engines = engines
+        #: Told (tenant id, student pk) once a stored step graduated the student (``graduates``).
+        self.on_graduated = on_graduated
         self._tasks: dict[int, asyncio.Task] = {}
         self._changed: dict[int, asyncio.Event] = {}
 
@@ -124,8 +128,15 @@ class Settler:
             if await self.store.write_async(self.store.commit_tx(head, step)) is not None:
                 count_decisions(step)
                 self.changed(pk)
+                if self.on_graduated is not None and graduates(step):
+                    self.on_graduated(tenant_id, pk)
             else:
                 metrics.child(metrics.SNAPSHOT_CONFLICTS, "settle").inc()
+
+
+def graduates(step: Step) -> bool:
+    """The step graduated its student (a teacher graduates a student once, until an override sends it back)."""
+    return any(d.action == "graduate" for d in step.decisions)
 
 
 def count_decisions(step: Step) -> None:

@@ -14,7 +14,10 @@ persists. No use case holds a database lock while a teacher computes:
   it applies);
 * **archive**, **replay** (``replay``);
 * **corrections** (``corrections``): void a trial (the decisions after it
-  recomputed by replay, the old ones kept, superseded), unarchive a student.
+  recomputed by replay, the old ones kept, superseded), unarchive a student;
+* **cohorts** (``cohorts``): put, archive; a student created in a cohort
+  (``create_cohort_student``) takes its shared config and current prior; the
+  prior's fit, by hand or after every ``refit_every`` finished students.
 
 The compute budget: a config whose one decision would run more than
 ``max_simulations`` planner simulations is refused when the student is
@@ -24,6 +27,7 @@ fairly between tenants and runs below request handling.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import time
@@ -43,17 +47,18 @@ from ..teaching.engine import (
     resolve_config,
 )
 from .base import ServiceOptions
+from .cohorts import Cohorts
 from .compute import ComputePool
 from .corrections import Corrections
 from .engines import Engines
 from .heads import HeadCache
-from .settle import Settler, Step, count_decisions
+from .settle import Settler, Step, count_decisions, graduates
 from .trials import ATTEMPTS, PostTrials
 
 log = logging.getLogger(__name__)
 
 
-class TeachingService(PostTrials, Corrections):
+class TeachingService(PostTrials, Corrections, Cohorts):
     def __init__(self, store: Store, options: ServiceOptions | None = None):
         options = options or ServiceOptions()
         self.store = store
@@ -62,10 +67,12 @@ class TeachingService(PostTrials, Corrections):
         self.pool = ComputePool(options.compute_threads, options.tenant_compute_threads, options.compute_nice,
                                 options.compute_processes)
         self.engines = Engines(store, self.pool)
-        self.settler = Settler(store, self.engines)
+        self.settler = Settler(store, self.engines, self.student_finished)
         self.heads = HeadCache()
+        self._refits, self._refit_again, self._finishing = {}, set(), set()
 
     async def close(self) -> None:
+        await asyncio.gather(*self.cancel_refits(), return_exceptions=True)
         await self.settler.close()
         self.pool.close()
 
@@ -91,13 +98,25 @@ class TeachingService(PostTrials, Corrections):
             resolved = resolve_config(config)
         except ConfigError as exc:
             raise InvalidInput(str(exc)) from None
-        cfg = resolved.model_dump(mode="json")
+        return await self._insert_student(tenant_id, student_id, resolved.model_dump(mode="json"), metadata)
+
+    async def create_cohort_student(self, tenant_id: int, student_id: str, cohort_id: str,
+                                    given: dict[str, Any], metadata: dict[str, Any]) -> tuple[StudentRecord, bool]:
+        """``create_student`` in a cohort: ``given`` holds the config fields the client sent (JSON; the seed
+        among them), the cohort's shared part the rest, and its current prior, if any, goes into the teacher's
+        parameters (``cohorts``). A repeat of the same body confirms the student whatever refits came since."""
+        cfg, prior_version = await self.cohort_student_config(tenant_id, student_id, cohort_id, given)
+        return await self._insert_student(tenant_id, student_id, cfg, metadata, cohort_id, prior_version)
+
+    async def _insert_student(self, tenant_id: int, student_id: str, cfg: dict[str, Any], metadata: dict[str, Any],
+                              cohort_id: str | None = None, prior_version: int | None = None
+                              ) -> tuple[StudentRecord, bool]:
         sha = sha256_of(cfg)
         engine = self.engines.cached(sha) or self.engines.build(sha, cfg)
         self._check_budget(engine)
         first, state = engine.start()
-        return await self.store.write_async(
-            self.store.insert_student_tx(tenant_id, student_id, cfg, sha, metadata, first, state))
+        return await self.store.write_async(self.store.insert_student_tx(
+            tenant_id, student_id, cfg, sha, metadata, first, state, cohort_id, prior_version))
 
     def _check_budget(self, engine: Engine) -> None:
         simulations = getattr(engine.teacher.config, "simulations", None)
@@ -108,7 +127,12 @@ class TeachingService(PostTrials, Corrections):
                                "bound the search by time_budget_ms as well", code="over-budget")
 
     async def archive_student(self, tenant_id: int, student_id: str) -> StudentRecord:
-        return await self.store.write_async(self.store.archive_student_tx(tenant_id, student_id))
+        """Archive (idempotent); a student of a cohort has finished (stopped by its trainer): its cohort's prior
+        may be due a refit."""
+        record = await self.store.write_async(self.store.archive_student_tx(tenant_id, student_id))
+        if record.cohort_id is not None:
+            self.refit_soon(tenant_id, record.cohort_id)
+        return record
 
     # -- decisions at the transcript's end -------------------------------------------------
     async def override(self, tenant_id: int, student_id: str, level: int | None, reason: str,
@@ -166,6 +190,8 @@ class TeachingService(PostTrials, Corrections):
             if at is not None:
                 count_decisions(step)
                 self.settler.changed(head.pk)
+                if graduates(step):
+                    self.student_finished(tenant_id, head.pk)
                 return replace(decision, created_at=at)
         raise Unavailable("the student changed on every attempt; nothing was written: retry")
 

@@ -33,7 +33,7 @@ from .. import metrics
 from ..store import AlreadyStored, Conflict, Head, InvalidInput, NewTrial, Step, Unavailable, new_trials
 from ..teaching.engine import DecisionRecord, Engine, StateError, TrialObservation, assignment_of
 from .base import ServiceCore
-from .settle import Hint, count_decisions, judge
+from .settle import Hint, count_decisions, graduates, judge
 
 ATTEMPTS = 8  # reads of a head that keeps moving before a decision at the transcript's end is answered 503
 
@@ -110,6 +110,8 @@ class PostTrials(ServiceCore):
             if at is not None:
                 self.heads.stored(tenant_id, student_id, head, step, head.appended + len(fresh))
                 self.settler.changed(head.pk)
+                if graduates(step):
+                    self.student_finished(tenant_id, head.pk)
                 return self._applied(step, at, trials, resolved, fresh, head.appended + 1)
             self.heads.drop(tenant_id, student_id)  # stale: the posts that read it would fail their write too
             work = None

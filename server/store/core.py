@@ -8,15 +8,15 @@ from contextlib import contextmanager
 from typing import Any, TypeVar
 
 import anyio.to_thread
-from sqlalchemy import Connection, Row
+from sqlalchemy import Connection, Row, select
 from sqlalchemy.exc import DataError, DBAPIError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from . import migrate
 from .database import DEFAULT_OPTIONS, Database, DatabaseOptions, postgres_connect_args
-from .errors import InvalidInput, NotFound, StoreError, Unavailable
+from .errors import Conflict, InvalidInput, NotFound, StoreError, Unavailable
 from .pgasync import AsyncStatements
-from .statements import SELECT_STUDENT, Statements
+from .statements import COHORTS, SELECT_STUDENT, Statements
 from .writer import Tx, writer_for
 
 log = logging.getLogger(__name__)
@@ -104,8 +104,6 @@ class StoreCore:
         with self.guard(), self.db.read() as conn:
             conn.exec_driver_sql("SELECT 1")
 
-
-
     # -- the student lookup every part needs -------------------------------------------
     def student_row(self, conn: Connection, tenant_id: int, student_id: str, lock: bool = False,
                     with_state: bool = False) -> Row | None:
@@ -117,6 +115,24 @@ class StoreCore:
         row = self.student_row(conn, tenant_id, student_id, lock, with_state)
         if row is None:
             raise not_found(student_id)
+        return row
+
+
+    # -- the cohort lookup of students and cohorts -------------------------------------------
+    def cohort_row(self, conn: Connection, tenant_id: int, cohort_id: str, lock: bool = False) -> Row:
+        """The cohort's row; ``NotFound`` (saying how to create it) when the tenant has none of that id."""
+        q = select(COHORTS).where(COHORTS.c.tenant_id == tenant_id, COHORTS.c.cohort_id == cohort_id)
+        row = conn.execute(q.with_for_update() if lock and self.db.locks_rows else q).first()
+        if row is None:
+            raise NotFound(f"no cohort {cohort_id!r}: create it with PUT /v1/cohorts/{cohort_id}")
+        return row
+
+    def open_cohort(self, conn: Connection, tenant_id: int, cohort_id: str) -> Row:
+        """``cohort_row``, refused (``Conflict``) when the cohort is archived: it takes no new students."""
+        row = self.cohort_row(conn, tenant_id, cohort_id)
+        if row.archived_at is not None:
+            raise Conflict(f"cohort {cohort_id!r} is archived: it takes no new students; unarchive it with POST "
+                           f"/v1/cohorts/{cohort_id}/unarchive", code="archived")
         return row
 
 

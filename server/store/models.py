@@ -25,6 +25,14 @@ Invariants the store keeps:
   from is still the stored one (optimistic concurrency, ``server.service``).
 * Nothing is ever deleted: archiving a student sets ``archived_at`` (and
   ``last_archived_at``), unarchiving clears it and sets ``unarchived_at``.
+  The same holds for cohorts.
+* A student's ``cohort_id`` names a cohort of its tenant (checked when it is
+  created; cohorts are never deleted, so no foreign key is needed, and none
+  can be added to ``students`` on SQLite without rebuilding the table), and
+  ``prior_version`` the version of that cohort's prior its stored config
+  carries (null: it started from the flat prior). Both are fixed at creation.
+* ``cohort_priors`` is append-only; ``version`` runs 1, 2, 3... per cohort, and
+  the highest is the cohort's current prior.
 
 Integer keys are 64-bit on PostgreSQL and SQLite's rowid alias there.
 Timestamps are UTC; JSON columns hold strict JSON (no NaN).
@@ -102,6 +110,48 @@ class Student(Base):
     #: The audit of archiving: when it was last archived (kept after an unarchive) and last unarchived.
     last_archived_at: Mapped[datetime | None]
     unarchived_at: Mapped[datetime | None]
+    #: The cohort it belongs to (``Cohort.cohort_id``, same tenant) and the version of the cohort's prior its
+    #: config carries; both null outside a cohort, ``prior_version`` null before the cohort's first fit.
+    cohort_id: Mapped[str | None] = mapped_column(String(128))
+    prior_version: Mapped[int | None] = mapped_column(Integer)
+
+
+class Cohort(Base):
+    """Students of one line taught one way: the config part they share, and when the prior is refit."""
+
+    __tablename__ = "cohorts"
+    __table_args__ = (UniqueConstraint("tenant_id", "cohort_id"),)
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True)
+    tenant_id: Mapped[int] = mapped_column(ForeignKey("tenants.id"))
+    cohort_id: Mapped[str] = mapped_column(String(128))
+    #: The shared part of its students' configs, resolved (curriculum, teacher, estimator, decide_every, the
+    #: counting rules, applies): ``service.cohorts.SHARED``.
+    config: Mapped[dict[str, Any]]
+    #: Refit the prior after every this many newly finished students (0: only when asked).
+    refit_every: Mapped[int] = mapped_column(Integer)
+    metadata_: Mapped[dict[str, Any]] = mapped_column("metadata")
+    created_at: Mapped[datetime]
+    archived_at: Mapped[datetime | None]
+    unarchived_at: Mapped[datetime | None]
+
+
+class CohortPrior(Base):
+    """One version of a cohort's learned prior, with the data it was fit on."""
+
+    __tablename__ = "cohort_priors"
+    __table_args__ = (UniqueConstraint("cohort_pk", "version"),)
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True)
+    cohort_pk: Mapped[int] = mapped_column(ForeignKey("cohorts.id"))
+    version: Mapped[int] = mapped_column(Integer)
+    #: ``teaching.priors.Prior`` as JSON: what a new student's ``teacher.params.prior`` becomes.
+    prior: Mapped[dict[str, Any]]
+    #: The students it was fit on: ``[{"student_id", "mean": {param: ...}, "sd": {...}}]`` (natural units).
+    fit_on: Mapped[list[Any]] = mapped_column(JSON)
+    fitted_at: Mapped[datetime]
+    #: What asked for it: ``auto`` (a refit after ``refit_every`` finished students), ``api:<key id>``, ``cli``.
+    trigger: Mapped[str] = mapped_column(String(128))
 
 
 class StudentState(Base):
@@ -183,6 +233,7 @@ class Decision(Base):
 
 
 Index("ix_students_tenant_archived", Student.tenant_id, Student.archived_at)
+Index("ix_students_tenant_cohort", Student.tenant_id, Student.cohort_id)
 #: One current decision per seq; superseded ones keep theirs.
 CURRENT_DECISION = Decision.__table__.c.superseded_at.is_(None)
 Index("uq_decisions_current_seq", Decision.student_pk, Decision.seq, unique=True,

@@ -118,6 +118,44 @@ class StudentRecord:
     judged: int
     version: int
     assignment: DecisionRecord  # the decision in force
+    cohort_id: str | None = None  # the cohort it belongs to
+    prior_version: int | None = None  # the version of the cohort's prior its config carries (None: flat)
+
+
+@dataclass(frozen=True)
+class CohortRecord:
+    """A cohort: the config part its students share (resolved), its refit rule, and where its prior stands."""
+
+    cohort_id: str
+    config: dict[str, Any]
+    refit_every: int  # refit after every this many newly finished students (0: only when asked)
+    metadata: dict[str, Any]
+    created_at: datetime
+    archived_at: datetime | None
+    unarchived_at: datetime | None
+    students: int  # in the cohort, archived ones included
+    finished: int  # of them graduated or archived: what a fit takes
+    prior_version: int | None  # the current prior's version (None: never fit)
+
+
+@dataclass(frozen=True)
+class PriorRecord:
+    """One version of a cohort's prior: the prior (``teaching.priors.Prior`` as JSON) and what it was fit on."""
+
+    version: int
+    prior: dict[str, Any]
+    fit_on: list[dict[str, Any]]  # per student: {"student_id", "mean": {param: x}, "sd": {param: x}}
+    fitted_at: datetime
+    trigger: str
+
+
+@dataclass(frozen=True)
+class FinishedStudent:
+    """A cohort's student that finished (graduated, or archived: stopped by its trainer): what a fit reads."""
+
+    student_id: str
+    config: dict[str, Any]
+    state: str  # its snapshot's engine state, as stored
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,11 @@ from sqlalchemy import String, Table, and_, any_, bindparam, column, func, inser
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.sql import Select
 
-from .models import Decision, Student, StudentState, Tenant, Trial
+from .models import Cohort, CohortPrior, Decision, Student, StudentState, Tenant, Trial
 from .prepared import Prepared
 
 S, ST, T, D, TENANTS = (cast(Table, m.__table__) for m in (Student, StudentState, Trial, Decision, Tenant))
+COHORTS, PRIORS = (cast(Table, m.__table__) for m in (Cohort, CohortPrior))
 
 #: A decision as stored, in ``DecisionRecord``'s field order.
 DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,
@@ -33,7 +34,8 @@ SNAPSHOT_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "gr
 def student_query(with_state: bool = False):
     """A student with its snapshot's counters and the decision in force (columns prefixed ``a_``)."""
     cols = [S.c.id, S.c.student_id, S.c.config, S.c.config_sha256, S.c.metadata, S.c.created_at,
-            S.c.archived_at, S.c.last_archived_at, S.c.unarchived_at, ST.c.version, ST.c.trial_count,
+            S.c.archived_at, S.c.last_archived_at, S.c.unarchived_at, S.c.cohort_id, S.c.prior_version,
+            ST.c.version, ST.c.trial_count,
             ST.c.appended, ST.c.decision_seq,
             *(c.label(f"a_{c.name}") for c in DECISION_COLUMNS)]
     if with_state:

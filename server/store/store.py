@@ -3,7 +3,8 @@
 ``Store`` reads and writes; it runs no teacher and decides nothing (the use
 cases live in ``server.service``). Its parts, one concern each:
 ``tenants`` (tenants and keys), ``students`` (create, read, list, archive,
-unarchive), ``transcript`` (the write head, appends, conditional snapshot
+unarchive), ``cohorts`` (cohorts, their finished students, the versions of
+their learned prior), ``transcript`` (the write head, appends, conditional snapshot
 writes, the transcript's pages), ``corrections`` (voiding a trial, with its
 audit trail), ``exports`` (trials with their sessions, per student or per
 tenant; per-session summaries), ``roster`` (reads over many students: the
@@ -37,6 +38,7 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 from __future__ import annotations
 
 from .roster import Roster
+from .cohorts import Cohorts
 from .corrections import Corrections
 from .exports import Exports
 from .students import Students
@@ -46,5 +48,5 @@ from .transcript import MAX_PAGE
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Corrections, Exports, Roster):
+class Store(Tenants, Students, Cohorts, Corrections, Exports, Roster):
     """See the module docstring for the contract."""

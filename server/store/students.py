@@ -34,11 +34,14 @@ def _inserts(dialect: str) -> tuple[Any, Any, Any]:
 
 class Students(StoreCore):
     def insert_student_tx(self, tenant_id: int, student_id: str, config: dict[str, Any], config_sha256: str,
-                          metadata: dict[str, Any], first: DecisionRecord, state: dict[str, Any]
+                          metadata: dict[str, Any], first: DecisionRecord, state: dict[str, Any],
+                          cohort_id: str | None = None, prior_version: int | None = None
                           ) -> Tx[tuple[StudentRecord, bool]]:
-        """Create the student with its first decision and state, or confirm it when the stored config and
-        metadata are the same. The transaction returns (record, created); ``Conflict`` when the student exists
-        with another config or metadata, or is archived."""
+        """Create the student with its first decision and state, or confirm it when the stored config (``as_sent``),
+        metadata and cohort are the same. The transaction returns (record, created); ``Conflict`` when the student
+        exists with another config, metadata or cohort, or is archived, or when its cohort is archived (a new
+        student only); ``NotFound`` when the cohort does not exist. ``prior_version``: the version of the cohort's
+        prior that ``config`` carries."""
         try:
             metadata = json.loads(canonical_json(metadata))  # strict JSON: a copy, and no NaN
         except (TypeError, ValueError) as exc:
@@ -47,11 +50,14 @@ class Students(StoreCore):
         def tx(conn: Connection) -> tuple[StudentRecord, bool]:
             existing = self.student_row(conn, tenant_id, student_id)
             if existing is None:
+                if cohort_id is not None:
+                    self.open_cohort(conn, tenant_id, cohort_id)
                 created = now()
                 student, snapshot, decision = _inserts(self.dialect)
                 pk = conn.execute(student, {"tenant_id": tenant_id, "student_id": student_id, "config": config,
                                             "config_sha256": config_sha256, "metadata": metadata,
-                                            "created_at": created}).scalar()
+                                            "created_at": created, "cohort_id": cohort_id,
+                                            "prior_version": prior_version}).scalar()
                 if pk is not None:
                     conn.execute(snapshot, {"student_pk": pk, "version": 1, "state": dump_state(state),
                                             "level": first.level, "decision_seq": 0, "trial_count": 0,
@@ -60,7 +66,7 @@ class Students(StoreCore):
                     log.info("student created", extra={"tenant_id": tenant_id, "student_id": student_id})
                     return record(self.require(conn, tenant_id, student_id)), True
                 existing = self.require(conn, tenant_id, student_id)  # created by a concurrent request
-            _confirm_same(existing, student_id, config, metadata)
+            _confirm_same(existing, student_id, as_sent(config, prior_version), metadata, cohort_id)
             return record(existing), False
         return tx
 
@@ -74,11 +80,15 @@ class Students(StoreCore):
             return conn.execute(select(S.c.config).where(S.c.id == pk)).scalar_one()
 
     def list_students(self, tenant_id: int, *, after: str | None = None, limit: int = 100,
-                      include_archived: bool = False, max_bytes: int | None = None) -> Page[StudentRecord]:
-        """Students by id (ascending); ``after`` is the last id of the previous page. ``limit`` at most and,
-        given ``max_bytes``, ending once their size (metadata, config, assignment) passes it (``read_page``)."""
+                      include_archived: bool = False, max_bytes: int | None = None, cohort_id: str | None = None
+                      ) -> Page[StudentRecord]:
+        """Students by id (ascending), of one cohort if given; ``after`` is the last id of the previous page.
+        ``limit`` at most and, given ``max_bytes``, ending once their size (metadata, config, assignment) passes
+        it (``read_page``)."""
         limit = check_limit(limit)
         where = [S.c.tenant_id == tenant_id]
+        if cohort_id is not None:
+            where.append(S.c.cohort_id == cohort_id)
         if not include_archived:
             where.append(S.c.archived_at.is_(None))
         size = (json_bytes(self.dialect, S.c.metadata) + json_bytes(self.dialect, S.c.config)
@@ -152,15 +162,28 @@ def record(row: Row) -> StudentRecord:
                          metadata=row.metadata, created_at=row.created_at, archived_at=row.archived_at,
                          last_archived_at=row.last_archived_at, unarchived_at=row.unarchived_at,
                          trial_count=row.appended, judged=row.trial_count, version=row.version,
-                         assignment=assignment)
+                         assignment=assignment, cohort_id=row.cohort_id, prior_version=row.prior_version)
 
 
-def _confirm_same(row: Row, student_id: str, cfg: dict[str, Any], metadata: dict[str, Any]) -> None:
+def as_sent(config: dict[str, Any], prior_version: int | None) -> dict[str, Any]:
+    """A stored config as its client sent it: without the cohort's prior that creation put into
+    ``teacher.params.prior`` (``prior_version`` set), which a repeated PUT after a refit would not carry again."""
+    if prior_version is None:
+        return config
+    params = {k: v for k, v in config["teacher"]["params"].items() if k != "prior"}
+    return {**config, "teacher": {**config["teacher"], "params": params}}
+
+
+def _confirm_same(row: Row, student_id: str, cfg: dict[str, Any], metadata: dict[str, Any],
+                  cohort_id: str | None) -> None:
     if row.archived_at is not None:
         raise Conflict(f"student {student_id!r} is archived; its id cannot be reused", code="archived")
-    differ = [k for k in sorted(set(cfg) | set(row.config)) if cfg.get(k) != row.config.get(k)]
+    stored = as_sent(row.config, row.prior_version)
+    differ = [k for k in sorted(set(cfg) | set(stored)) if cfg.get(k) != stored.get(k)]
     if metadata != row.metadata:
         differ.append("metadata")
+    if cohort_id != row.cohort_id:
+        differ.append("cohort")
     if differ:
         raise Conflict(f"student {student_id!r} exists with a different {', '.join(differ)}; a student's config "
                        "is fixed: use a new student id", code="student-exists")

@@ -1,0 +1,90 @@
+"""Fitting a cohort's prior: from its finished students' stored states to a ``teaching.priors.Prior``.
+
+Pure CPU work on data already read (the use case, ``cohorts``, runs it in the
+compute pool and stores the result in a short write of its own). Each
+student's data is its planner's belief particles as they stand now
+(``priors.posterior_samples`` of its snapshot), drawn under the prior its
+config started from (``teacher.params.prior``; None: the flat one), so that
+``priors.fit_prior`` can divide that prior out.
+
+``summary`` describes a distribution in natural units (eps as is, lr and lapse
+as rates): the mean, sd and 5 % / 95 % quantiles per parameter.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..store import FinishedStudent
+from ..teaching import priors, rng
+from ..teaching.engine import StudentConfig, build_teacher
+
+#: Fewer finished students than this and no prior is fit (one student's posterior is not a population).
+MIN_STUDENTS = 2
+#: Points drawn (with a fixed key: a summary is a function of the prior) to summarise a prior.
+SUMMARY_DRAWS = 4000
+_SUMMARY_KEY = 0x5EED
+
+
+class CannotFit(ValueError):
+    """A cohort whose prior cannot be fit: the message says why and what would do."""
+
+
+@dataclass(frozen=True)
+class Fit:
+    prior: priors.Prior
+    fit_on: list[dict[str, Any]]  # per student: {"student_id", "mean": {param: x}, "sd": {param: x}}
+
+
+def belief_of(config: dict[str, Any]) -> Any:
+    """The teacher config of a stored student or cohort config when its teacher has a belief a prior covers
+    (``prior_params``); None otherwise."""
+    teacher = build_teacher(StudentConfig.model_validate({"seed": 0, **config}))
+    return teacher.config if getattr(teacher.config, "prior_params", None) else None
+
+
+def fit(students: Sequence[FinishedStudent]) -> Fit:
+    """The prior that best explains these students' posteriors (``priors.fit_prior``, its defaults), and what it
+    was fit on. ``CannotFit`` with fewer than ``MIN_STUDENTS`` whose teacher has a belief."""
+    samples, started, fit_on = [], [], []
+    params: tuple[str, ...] = ()
+    bounds: dict[str, tuple[float, float]] = {}
+    for s in students:
+        cfg = belief_of(s.config)
+        if cfg is None:
+            continue
+        params, bounds = tuple(cfg.prior_params), cfg.prior_bounds()
+        x = priors.posterior_samples(json.loads(s.state)["teacher"], params)
+        samples.append(x)
+        started.append(cfg.prior)
+        natural = _natural(params, x)
+        fit_on.append({"student_id": s.student_id,
+                       "mean": {p: float(natural[:, j].mean()) for j, p in enumerate(params)},
+                       "sd": {p: float(natural[:, j].std()) for j, p in enumerate(params)}})
+    if len(samples) < MIN_STUDENTS:
+        raise CannotFit(f"{len(samples)} finished student(s) with a planner's belief; a prior is fit on at least "
+                        f"{MIN_STUDENTS}: let more of the cohort's students graduate (or archive those the trainer "
+                        "stopped), then fit again")
+    return Fit(priors.fit_prior(samples, started, bounds, params), fit_on)
+
+
+def summary(prior: priors.Prior, bounds: dict[str, tuple[float, float]]) -> dict[str, dict[str, float]]:
+    """Per parameter, in natural units: mean, sd, q05 and q95 of the population the prior describes (its mixture,
+    without the ``broad`` share that only guards a new student's belief against outliers)."""
+    population = prior.model_copy(update={"broad": 0.0})
+    drawn = priors.draw(population, bounds, rng.key(np.array([_SUMMARY_KEY], dtype=np.uint64)), SUMMARY_DRAWS)
+    return {p: _describe(drawn[p][0]) for p in prior.params}
+
+
+def _natural(params: Sequence[str], free: np.ndarray) -> np.ndarray:
+    return np.stack([priors.from_free(p, free[:, j]) for j, p in enumerate(params)], axis=1)
+
+
+def _describe(x: np.ndarray) -> dict[str, float]:
+    q05, q95 = np.quantile(x, [0.05, 0.95])
+    return {"mean": float(x.mean()), "sd": float(x.std()), "q05": float(q05), "q95": float(q95)}
