@@ -36,7 +36,7 @@ from .auth import Authentication, Authenticator
 from .docs import install_docs
 from .middleware import BodyLimit, HeadAsGet, Metrics, Stopping
 from .openapi import install_openapi
-from .routers import corrections, decisions, health, roster, sessions, students, teachers, trials
+from .routers import cohorts, corrections, decisions, health, roster, sessions, students, teachers, trials
 from .schemas.common import JsonLimits, set_json_limits
 
 log = logging.getLogger(__name__)
@@ -109,8 +109,8 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
                                bytes=settings.max_json_bytes))
     problems.install(app)
     app.router.routes.append(trials.POST_TRIALS)  # first: the route that carries the load matches at once
-    for router in (students.router, trials.router, decisions.router, corrections.router, sessions.router,
-                   teachers.router, roster.router, health.router):
+    for router in (students.router, cohorts.router, trials.router, decisions.router, corrections.router,
+                   sessions.router, teachers.router, roster.router, health.router):
         app.include_router(router)
     from .. import dashboard  # the pages import the API's auth and schemas: imported once these exist
 

@@ -1,5 +1,6 @@
-"""The dashboard's routes: sign-in, the students page (the roster), the progress grid, a student's page, compare, the override
-form. Not in the OpenAPI document (their data is: ``/v1/roster``, ``/v1/students/...``, ``/v1/compare``).
+"""The dashboard's routes: sign-in, the students page (the roster), the progress grid, a student's page, compare,
+the override form, the cohorts and a cohort's page. Not in the OpenAPI document (their data is: ``/v1/roster``,
+``/v1/students/...``, ``/v1/compare``, ``/v1/cohorts/...``).
 
 A page needs a signed-in person (a session cookie, ``api.auth``; ``--dev``
 needs none) and reads what its key's tenant owns, through the same store and
@@ -25,7 +26,7 @@ from starlette.concurrency import run_in_threadpool
 
 from ..api.auth import SESSION_COOKIE, signed_in
 from ..api.schemas.assignment import OverrideCreate
-from ..service.roster import FLAGS, SORTS, RosterQuery, roster_view, compare, compare_groups
+from ..service.roster import FLAGS, SORTS, RosterQuery, compare, compare_groups, roster_view
 from ..store import Principal, StoreError
 from . import charts
 

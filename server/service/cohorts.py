@@ -76,12 +76,14 @@ def _resolved(config: Mapping[str, Any] | StudentConfig) -> dict[str, Any]:
 def prior_versions(store: Store, tenant_id: int, cohort_id: str) -> tuple[CohortRecord, list[PriorVersion]]:
     """The cohort and every version of its prior, oldest first, each summarised."""
     cohort = store.get_cohort(tenant_id, cohort_id)
+    return cohort, [summarised(cohort, r) for r in store.prior_history(tenant_id, cohort_id)]
+
+
+def summarised(cohort: CohortRecord, record: PriorRecord) -> PriorVersion:
+    """A version of the cohort's prior with its summary (a few milliseconds of draws)."""
+    prior = Prior.model_validate(record.prior)
     belief = fitting.belief_of(cohort.config)
-    versions = []
-    for r in store.prior_history(tenant_id, cohort_id):
-        prior = Prior.model_validate(r.prior)
-        versions.append(PriorVersion(r, fitting.summary(prior, belief.prior_bounds()) if belief else {}, prior.broad))
-    return cohort, versions
+    return PriorVersion(record, fitting.summary(prior, belief.prior_bounds()) if belief else {}, prior.broad)
 
 
 class Cohorts(ServiceCore):
@@ -159,7 +161,7 @@ class Cohorts(ServiceCore):
     async def _refit_cohort_of(self, tenant_id: int, pk: int) -> None:
         try:
             found = await self.store.read_async(self.store.cohort_of, pk)
-        except Exception:  # noqa: BLE001 - a background task: logged, never raised
+        except Exception:
             log.exception("reading a finished student's cohort failed", extra={"student_pk": pk})
             return
         if found is not None:
@@ -182,7 +184,7 @@ class Cohorts(ServiceCore):
                 self._refit_again.discard(key)
                 try:
                     await self.refit_if_due(tenant_id, cohort_id)
-                except Exception:  # noqa: BLE001 - a background task: logged, never raised
+                except Exception:
                     log.exception("the automatic refit of a cohort's prior failed; the prior stays as it was",
                                   extra={"tenant_id": tenant_id, "cohort_id": cohort_id})
                 if key not in self._refit_again:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 
 from ..store import NotFound, Store
-from ..store.roster import STUCK_DECISIONS, RosterRow, History
+from ..store.roster import STUCK_DECISIONS, History, RosterRow
 
 #: "Idle": no trial for this long.
 IDLE_AFTER = timedelta(days=1)
@@ -246,5 +246,19 @@ def compare_groups(store: Store, tenant_id: int, key: str) -> list[Compared]:
     return out
 
 
-__all__ = ["FLAGS", "SORTS", "STUCK_DECISIONS", "Cell", "RosterQuery", "RosterView", "Compared", "Entry",
-           "block_size", "cells", "roster_view", "compare", "compare_groups", "trials_to_levels"]
+__all__ = [
+    "FLAGS",
+    "SORTS",
+    "STUCK_DECISIONS",
+    "Cell",
+    "Compared",
+    "Entry",
+    "RosterQuery",
+    "RosterView",
+    "block_size",
+    "cells",
+    "compare",
+    "compare_groups",
+    "roster_view",
+    "trials_to_levels",
+]

@@ -37,10 +37,10 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 
 from __future__ import annotations
 
-from .roster import Roster
 from .cohorts import Cohorts
 from .corrections import Corrections
 from .exports import Exports
+from .roster import Roster
 from .students import Students
 from .tenants import Tenants
 from .transcript import MAX_PAGE

@@ -8,10 +8,10 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response
 from starlette.concurrency import run_in_threadpool
 
-from ...service.roster import FLAGS, SORTS, RosterQuery, roster_view, compare, compare_groups
+from ...service.roster import FLAGS, SORTS, RosterQuery, compare, compare_groups, roster_view
 from ..deps import CallerDep
 from ..responses import json_response
-from ..schemas.roster import ActivityPublic, RosterPublic, ComparedPublic, CompareList
+from ..schemas.roster import ActivityPublic, ComparedPublic, CompareList, RosterPublic
 
 router = APIRouter(prefix="/v1", tags=["roster"])
 MAX_COMPARE = 50
@@ -30,8 +30,8 @@ def get_roster(caller: CallerDep, q: Annotated[str, Query(max_length=200, descri
                limit: Annotated[int, Query(ge=1, le=500)] = 50,
                block: Annotated[int, Query(ge=0, le=100_000, description="trials per progress-grid cell; 0: no "
                                            "cells")] = 0) -> Response:
-    """The tenant's students with the flags a person needs, filtered, sorted and paged as the dashboard's students page shows
-    them; with `block`, each student's progress-grid cells."""
+    """The tenant's students (the roster) with the flags a person needs, filtered, sorted and paged as the
+    dashboard's students page shows them; with `block`, each student's progress-grid cells."""
     query = RosterQuery(q=q, teacher=teacher, tag=tag, flag=flag, sort=sort, desc=desc, offset=offset, limit=limit)
     return json_response(RosterPublic.of(roster_view(caller.store, caller.tenant_id, query, block), bool(block)))
 

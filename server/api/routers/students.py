@@ -18,9 +18,15 @@ router = APIRouter(prefix="/v1/students", tags=["students"])
             responses={201: {"model": StudentPublic, "description": "created"},
                        200: {"description": "already there with the same body: nothing changed"}})
 async def put_student(student_id: StudentId, body: StudentCreate, caller: WriterDep) -> Response:
-    """Create the student, or confirm it: the same body again is a no-op (200), another body is 409."""
-    record, created = await caller.service.create_student(caller.tenant_id, student_id, body.config(student_id),
-                                                          body.metadata)
+    """Create the student, or confirm it: the same body again is a no-op (200), another body is 409. In a `cohort`:
+    the cohort's config applies, and the student starts from the cohort's current prior (`prior_version`)."""
+    service = caller.service
+    if body.cohort is None:
+        record, created = await service.create_student(caller.tenant_id, student_id, body.config(student_id),
+                                                       body.metadata)
+    else:
+        record, created = await service.create_cohort_student(caller.tenant_id, student_id, body.cohort,
+                                                              body.given(student_id), body.metadata)
     return json_response(StudentPublic.of(record), 201 if created else 200)
 
 
@@ -35,12 +41,14 @@ def list_students(caller: CallerDep, request: Request,
                   after: Annotated[str | None, Query(pattern=ID_PATTERN, description="last student_id of the "
                                                      "previous page")] = None,
                   limit: Limit = 100,
-                  archived: Annotated[bool, Query(description="include archived students")] = False
+                  archived: Annotated[bool, Query(description="include archived students")] = False,
+                  cohort: Annotated[str | None, Query(pattern=ID_PATTERN, description="only the students of this "
+                                                      "cohort")] = None
                   ) -> Response:
     """The tenant's students, by id. A page ends at `limit` students or when it carries about the server's page
     budget (TEACHD_MAX_PAGE_BYTES), whichever comes first; `next_after` continues."""
     page = caller.store.list_students(caller.tenant_id, after=after, limit=limit, include_archived=archived,
-                                      max_bytes=request.app.state.settings.max_page_bytes)
+                                      max_bytes=request.app.state.settings.max_page_bytes, cohort_id=cohort)
     return json_response(StudentList(items=[StudentPublic.of(r) for r in page.items], count=page.count,
                                      next_after=page.next_after))
 

@@ -8,7 +8,7 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from ...service.roster import Cell, RosterView, Compared, Entry
+from ...service.roster import Cell, Compared, Entry, RosterView
 
 
 class CellPublic(BaseModel):

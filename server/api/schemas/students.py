@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
@@ -13,40 +13,33 @@ from ...teaching.config import APPLIES_DESCRIPTION, COUNT_LATE, DEFAULT_APPLIES,
 from ...teaching.curriculum import WHOLE, Curriculum
 from ...teaching.engine import MAX_DECIDE_EVERY, EstimatorSpec, StudentConfig, TeacherSpec, default_seed
 from .assignment import AssignmentPublic
-from .common import JsonObject, Shown, check_json
+from .common import ID_PATTERN, JsonObject, Shown, check_json
 
 #: The largest integer a JSON number carries exactly everywhere (a double's 53 bits).
 MAX_SEED = 2**53 - 1
 
 
-class StudentCreate(BaseModel):
-    """PUT body. Repeating the same body is a no-op; another body for an existing id is 409. Strict types (the
-    curriculum's too): a number is not taken from a string or a boolean."""
+class TaughtWith(BaseModel):
+    """What a student is taught with, as a body gives it: a student's (``StudentCreate``) or a cohort's, which its
+    students share (``schemas.cohorts.CohortCreate``). Strict types (the curriculum's too): a number is not taken
+    from a string or a boolean."""
 
-    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [
-        {"curriculum": {"kind": "discrete", "levels": 5}, "teacher": {"name": "adaptive", "params": {}},
-         "decide_every": 3, "count_omission": False, "seed": 7, "metadata": {"species": "mouse", "cohort": "c12"}},
-        {"curriculum": {"kind": "continuous", "high": 10, "resolution": 0.01, "increment": 1},
-         "teacher": {"name": "adaptive-cont", "params": {}}}]})
+    model_config = ConfigDict(extra="forbid", strict=True)
 
-    curriculum: Curriculum
-    teacher: TeacherSpec
+    curriculum: Curriculum | None = None
+    teacher: TeacherSpec | None = None
     estimator: EstimatorSpec | None = Field(None, description="for teachers that take one; null: its default")
     decide_every: Annotated[int, Field(ge=1, le=MAX_DECIDE_EVERY), WHOLE] = Field(
         3, description="counted trials per decision")
     count_omission: bool = Field(False, description="count an omission as a failure (else record it only)")
     count_abort: bool = Field(False, description="count an abort as a failure (else record it only)")
     count_late: bool = Field(False, description=COUNT_LATE)
-    seed: Annotated[int, Field(ge=0, le=MAX_SEED), WHOLE] | None = Field(
-        None, description="all teacher randomness derives from it; default: derived from the student id. At most "
-        "2^53 - 1: every JSON reader keeps it exact")
     applies: Applies = Field(DEFAULT_APPLIES, description=APPLIES_DESCRIPTION)
-    metadata: JsonObject = Field(default_factory=dict, description="free JSON object, stored verbatim")
 
     @model_validator(mode="after")
     def _params_are_json(self):
         level_params = getattr(self.curriculum, "params", None)
-        for name, params in (("teacher.params", self.teacher.params),
+        for name, params in (("teacher.params", self.teacher.params if self.teacher else None),
                              ("estimator.params", self.estimator.params if self.estimator else None),
                              ("curriculum.params", level_params)):
             if params is not None:
@@ -58,11 +51,57 @@ class StudentCreate(BaseModel):
                     raise ValueError(f"{name}: {exc}") from None
         return self
 
-    def config(self, student_id: str) -> StudentConfig:
+    def with_seed(self, seed: int) -> StudentConfig:
+        assert self.curriculum is not None and self.teacher is not None, "checked by the body's validator"
         return StudentConfig(curriculum=self.curriculum, teacher=self.teacher, estimator=self.estimator,
                              decide_every=self.decide_every, count_omission=self.count_omission,
                              count_abort=self.count_abort, count_late=self.count_late, applies=self.applies,
-                             seed=self.seed if self.seed is not None else default_seed(student_id))
+                             seed=seed)
+
+
+#: The fields of a student's body that are its config (the rest: metadata, cohort).
+CONFIG_FIELDS = frozenset({*TaughtWith.model_fields, "seed"})
+
+
+class StudentCreate(TaughtWith):
+    """PUT body. Repeating the same body is a no-op; another body for an existing id is 409. In a `cohort`, the
+    cohort's curriculum, teacher, estimator, block size and counting rules apply: leave them out (or send the
+    same); the seed and metadata are the student's own."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [
+        {"curriculum": {"kind": "discrete", "levels": 5}, "teacher": {"name": "adaptive", "params": {}},
+         "decide_every": 3, "count_omission": False, "seed": 7, "metadata": {"species": "mouse", "line": "c12"}},
+        {"curriculum": {"kind": "continuous", "high": 10, "resolution": 0.01, "increment": 1},
+         "teacher": {"name": "adaptive-cont", "params": {}}}]})
+
+    curriculum: Curriculum | None = Field(None, description="required unless the student is in a `cohort`")
+    teacher: TeacherSpec | None = Field(None, description="required unless the student is in a `cohort`")
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED), WHOLE] | None = Field(
+        None, description="all teacher randomness derives from it; default: derived from the student id. At most "
+        "2^53 - 1: every JSON reader keeps it exact")
+    metadata: JsonObject = Field(default_factory=dict, description="free JSON object, stored verbatim")
+    cohort: Annotated[str, Field(pattern=ID_PATTERN)] | None = Field(
+        None, description="the cohort it belongs to (PUT /v1/cohorts/{id} first): it takes the cohort's shared "
+        "config and starts from the cohort's current learned prior (`prior_version`)")
+
+    @model_validator(mode="after")
+    def _taught_with_something(self):
+        if self.cohort is None:
+            missing = [name for name in ("curriculum", "teacher") if getattr(self, name) is None]
+            if missing:
+                raise ValueError(f"{' and '.join(missing)}: required (or name a `cohort` whose students share "
+                                 "them)")
+        return self
+
+    def config(self, student_id: str) -> StudentConfig:
+        """The config of a student in no cohort (its seed derived from its id when the body gives none)."""
+        return self.with_seed(self.seed if self.seed is not None else default_seed(student_id))
+
+    def given(self, student_id: str) -> dict[str, Any]:
+        """The config fields this body sent, as JSON, with the seed (derived from the id when not sent): what a
+        student in a cohort adds to (and must agree with) the cohort's shared config."""
+        given = self.model_dump(mode="json", include=set(self.model_fields_set & CONFIG_FIELDS))
+        return {**given, "seed": self.seed if self.seed is not None else default_seed(student_id)}
 
 
 class StudentPublic(BaseModel):
@@ -87,6 +126,9 @@ class StudentPublic(BaseModel):
     trial_count: int
     version: int = Field(..., description="grows by one with every change to the student")
     assignment: AssignmentPublic
+    cohort: str | None = Field(None, description="the cohort it belongs to")
+    prior_version: int | None = Field(None, description="the version of its cohort's prior it started from (its "
+                                      "`teacher.params.prior`); null: the teacher's flat prior")
 
     @classmethod
     def of(cls, r: StudentRecord) -> StudentPublic:
@@ -99,7 +141,8 @@ class StudentPublic(BaseModel):
                    config_sha256=r.config_sha256, created_at=r.created_at, archived=r.archived_at is not None,
                    archived_at=r.archived_at, last_archived_at=r.last_archived_at, unarchived_at=r.unarchived_at,
                    trial_count=r.trial_count, version=r.version,
-                   assignment=AssignmentPublic.of(r.assignment, Delivery.of_config(c)))
+                   assignment=AssignmentPublic.of(r.assignment, Delivery.of_config(c)), cohort=r.cohort_id,
+                   prior_version=r.prior_version)
 
 
 class StudentList(BaseModel):
