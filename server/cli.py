@@ -1,7 +1,7 @@
 """The ``teachd`` command.
 
 Subcommands register themselves: the daemon's own (``serve``, ``migrate``,
-``keys``, ``replay``) from modules listed in ``_BUILTIN``; those of ``sim``
+``keys``, ``replay``, ``cohort``) from modules listed in ``_BUILTIN``; those of ``sim``
 and ``clients`` (``bench``, ``rig``, ``demo``...) through the
 ``teachd.commands`` entry-point group, so ``server`` never imports them.
 Each registrar is ``register(subparsers)`` and sets ``func`` on its parser.
@@ -16,7 +16,7 @@ import re
 import sys
 from importlib.metadata import entry_points
 
-_BUILTIN: list[str] = ["server.commands.serve", "server.commands.admin"]
+_BUILTIN: list[str] = ["server.commands.serve", "server.commands.admin", "server.commands.cohorts"]
 
 
 class Parser(argparse.ArgumentParser):

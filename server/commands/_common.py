@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from .. import logs
 from ..config import Settings
 from ..store import Store, StoreError, display_url, normalise_url
 
@@ -51,6 +52,20 @@ def open_store(settings: Settings, *, create: bool = False) -> Store:
                          "database you meant")
     from ..api.app import store_for
     return store_for(settings)
+
+
+def store_of(args: argparse.Namespace) -> Store:
+    """The store the command names, said on stderr (stdout stays the command's answer: a key, a table)."""
+    logs.configure("DEBUG" if getattr(args, "verbose", False) else "WARNING")
+    settings = settings_from(args)
+    path = sqlite_path(settings)
+    created = path is not None and not path.exists()
+    store = open_store(settings, create=getattr(args, "create", False))
+    if created:
+        print(f"teachd: created new database at {path}", file=sys.stderr)
+    else:
+        print(f"teachd: database {database_name(settings)}", file=sys.stderr)
+    return store
 
 
 def add_create_option(parser: argparse.ArgumentParser) -> None:

@@ -5,19 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .. import logs
 from ..service import SyncTeaching
 from ..store import SCOPES, display_url
-from ._common import (
-    add_create_option,
-    add_db_option,
-    database_name,
-    fail,
-    open_store,
-    settings_from,
-    sqlite_path,
-    store_errors,
-)
+from ._common import add_create_option, add_db_option, fail, store_errors, store_of
 
 
 def register(sub) -> None:
@@ -60,23 +50,9 @@ def register(sub) -> None:
     rp.set_defaults(func=replay)
 
 
-def _store(args):
-    """The store the command names, said on stderr (stdout stays the command's answer: a key, a table)."""
-    logs.configure("DEBUG" if getattr(args, "verbose", False) else "WARNING")
-    settings = settings_from(args)
-    path = sqlite_path(settings)
-    created = path is not None and not path.exists()
-    store = open_store(settings, create=getattr(args, "create", False))
-    if created:
-        print(f"teachd: created new database at {path}", file=sys.stderr)
-    else:
-        print(f"teachd: database {database_name(settings)}", file=sys.stderr)
-    return store
-
-
 @store_errors
 def migrate(args: argparse.Namespace) -> int:
-    store = _store(args)
+    store = store_of(args)
     try:
         before, after = store.migrate()
     finally:
@@ -88,7 +64,7 @@ def migrate(args: argparse.Namespace) -> int:
 
 @store_errors
 def keys_create(args: argparse.Namespace) -> int:
-    store = _store(args)
+    store = store_of(args)
     try:
         if store.dialect == "sqlite" and store.is_empty():  # a new (or empty) file is set up, as serve does
             store.migrate()
@@ -104,7 +80,7 @@ def keys_create(args: argparse.Namespace) -> int:
 
 @store_errors
 def keys_list(args: argparse.Namespace) -> int:
-    store = _store(args)
+    store = store_of(args)
     try:
         store.check_schema()
         infos = store.list_keys(args.tenant)
@@ -120,7 +96,7 @@ def keys_list(args: argparse.Namespace) -> int:
 
 @store_errors
 def keys_revoke(args: argparse.Namespace) -> int:
-    store = _store(args)
+    store = store_of(args)
     try:
         store.check_schema()
         info = store.revoke_key(args.key_id)
@@ -134,7 +110,7 @@ def keys_revoke(args: argparse.Namespace) -> int:
 def replay(args: argparse.Namespace) -> int:
     if bool(args.student) == bool(args.all):
         return fail("give a student id, or --all")
-    store = _store(args)
+    store = store_of(args)
     teaching = None
     try:
         store.check_schema()

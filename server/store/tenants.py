@@ -111,6 +111,11 @@ class Tenants(StoreCore):
         with self.guard(), self.db.read() as conn:
             return conn.execute(select(func.count(ApiKey.revoked_at))).scalar_one()
 
+    def find_tenant(self, name: str) -> int:
+        """The tenant's id; ``NotFound`` when there is none of that name."""
+        with self.guard(), self.db.read() as conn:
+            return tenant_id(conn, name, create=False)
+
     def tenant_name(self, tenant_id: int) -> str:
         with self.guard(), self.db.read() as conn:
             return conn.execute(select(Tenant.name).where(Tenant.id == tenant_id)).scalar_one()
