@@ -11,7 +11,9 @@ paths:
       tags:
       - students
       summary: Put Student
-      description: 'Create the student, or confirm it: the same body again is a no-op (200), another body is 409.'
+      description: 'Create the student, or confirm it: the same body again is a no-op (200), another body is 409. In a `cohort`:
+
+        the cohort''s config applies, and the student starts from the cohort''s current prior (`prior_version`).'
       operationId: put_student
       parameters:
       - name: student_id
@@ -190,6 +192,17 @@ paths:
           default: false
           title: Archived
         description: include archived students
+      - name: cohort
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          - type: 'null'
+          description: only the students of this cohort
+          title: Cohort
+        description: only the students of this cohort
       responses:
         '200':
           description: Successful Response
@@ -353,6 +366,462 @@ paths:
               schema: *id001
         '409':
           description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/cohorts/{cohort_id}:
+    put:
+      tags:
+      - cohorts
+      summary: Put Cohort
+      description: 'Create the cohort, or confirm it: the same body again is a no-op (200), another body is 409. Then create
+        its
+
+        students with `PUT /v1/students/{id}` and `"cohort": "<this id>"`.'
+      operationId: put_cohort
+      parameters:
+      - name: cohort_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Cohort Id
+        description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/CohortCreate'
+      responses:
+        '200':
+          description: 'already there with the same body: nothing changed'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CohortPublic'
+        '201':
+          description: created
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CohortPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+    get:
+      tags:
+      - cohorts
+      summary: Get Cohort
+      description: 'The cohort: its shared config (every default explicit), its students counted, its prior''s version.'
+      operationId: get_cohort
+      parameters:
+      - name: cohort_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Cohort Id
+        description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CohortPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/cohorts:
+    get:
+      tags:
+      - cohorts
+      summary: List Cohorts
+      description: 'The tenant''s cohorts, by id; `next_after` continues. Their students: `GET /v1/students?cohort=ID`.'
+      operationId: list_cohorts
+      parameters:
+      - name: after
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          - type: 'null'
+          description: last cohort_id of the previous page
+          title: After
+        description: last cohort_id of the previous page
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000
+          minimum: 1
+          description: items per page, 1 to 1000
+          default: 100
+          title: Limit
+        description: items per page, 1 to 1000
+      - name: archived
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: include archived cohorts
+          default: false
+          title: Archived
+        description: include archived cohorts
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CohortList'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/cohorts/{cohort_id}/archive:
+    post:
+      tags:
+      - cohorts
+      summary: Archive Cohort
+      description: 'Archive the cohort: it takes no new students; its students, their trials and its prior stay as they are
+
+        (its prior can still be fit). Idempotent.'
+      operationId: archive_cohort
+      parameters:
+      - name: cohort_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Cohort Id
+        description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CohortPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/cohorts/{cohort_id}/unarchive:
+    post:
+      tags:
+      - cohorts
+      summary: Unarchive Cohort
+      description: 'Undo an archive: the cohort takes new students again. Idempotent.'
+      operationId: unarchive_cohort
+      parameters:
+      - name: cohort_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Cohort Id
+        description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CohortPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '413':
+          description: the body is too large
+          content:
+            application/problem+json:
+              schema: *id001
+        '415':
+          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/cohorts/{cohort_id}/prior:
+    get:
+      tags:
+      - cohorts
+      summary: Get Cohort Prior
+      description: 'The cohort''s current prior (what new students start from), summarised per parameter in natural units,
+        the
+
+        students it was fit on, and every version before it.'
+      operationId: get_cohort_prior
+      parameters:
+      - name: cohort_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Cohort Id
+        description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PriorPublic'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
+  /v1/cohorts/{cohort_id}/prior/fit:
+    post:
+      tags:
+      - cohorts
+      summary: Fit Cohort Prior
+      description: 'Fit the prior now on the cohort''s finished students (graduated or archived) and store it as the next
+
+        version: students created from now on start from it; those created before keep theirs.'
+      operationId: fit_cohort_prior
+      parameters:
+      - name: cohort_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Cohort Id
+        description: 'the client''s id of the cohort: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '201':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PriorVersionPublic'
+        '409':
+          description: too few finished students, or a teacher with no belief to learn a prior for
+          content:
+            application/problem+json:
+              schema: *id001
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '400':
+          description: the body is not parseable
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
           content:
             application/problem+json:
               schema: *id001
@@ -1239,10 +1708,9 @@ paths:
       tags:
       - roster
       summary: Get Roster
-      description: 'The tenant''s students with the flags a person needs, filtered, sorted and paged as the dashboard''s students
-        page shows
+      description: 'The tenant''s students (the roster) with the flags a person needs, filtered, sorted and paged as the
 
-        them; with `block`, each student''s progress-grid cells.'
+        dashboard''s students page shows them; with `block`, each student''s progress-grid cells.'
       operationId: get_roster
       parameters:
       - name: q
@@ -1263,6 +1731,16 @@ paths:
           maxLength: 64
           default: ''
           title: Teacher
+      - name: cohort
+        in: query
+        required: false
+        schema:
+          type: string
+          maxLength: 128
+          description: only the students of this cohort
+          default: ''
+          title: Cohort
+        description: only the students of this cohort
       - name: tag
         in: query
         required: false
@@ -1401,7 +1879,9 @@ paths:
       tags:
       - roster
       summary: Get Compare
-      description: 'Trials to each level: of each student named, then of each group of students by `by`. Neither: no items.'
+      description: 'Trials to each level: of each student named, then of each cohort (`cohorts`), then of each group of students
+
+        by `by`. None of them: no items.'
       operationId: get_compare
       parameters:
       - name: student
@@ -1416,16 +1896,25 @@ paths:
           default: []
           title: Student
         description: student ids (at most 50); an id of no student of this tenant is 404
+      - name: cohorts
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: also a line per cohort, the median of its students
+          default: false
+          title: Cohorts
+        description: also a line per cohort, the median of its students
       - name: by
         in: query
         required: false
         schema:
           type: string
           maxLength: 64
-          description: 'a metadata key (cohort, rig): also a line per value of it, the median of its students'
+          description: 'a metadata key (a rig, a line): also a line per value of it, the median of its students'
           default: ''
           title: By
-        description: 'a metadata key (cohort, rig): also a line per value of it, the median of its students'
+        description: 'a metadata key (a rig, a line): also a line per value of it, the median of its students'
       responses:
         '200':
           description: Successful Response
@@ -1712,6 +2201,227 @@ components:
       description: 'A session of the student''s trials, or (a student whose trials carry no `session_id`) a block of `block`
 
         trials.'
+    CohortCreate:
+      properties:
+        curriculum:
+          oneOf:
+          - $ref: '#/components/schemas/DiscreteCurriculum'
+          - $ref: '#/components/schemas/ContinuousCurriculum'
+          title: Curriculum
+          discriminator:
+            propertyName: kind
+            mapping:
+              continuous: '#/components/schemas/ContinuousCurriculum'
+              discrete: '#/components/schemas/DiscreteCurriculum'
+        teacher:
+          $ref: '#/components/schemas/TeacherSpec'
+          description: 'its students'' teacher; a learned prior needs one with a belief (pomcp, pomcp-robust); leave `params.prior`
+            out: the cohort learns it'
+        estimator:
+          anyOf:
+          - $ref: '#/components/schemas/EstimatorSpec'
+          - type: 'null'
+          description: 'for teachers that take one; null: its default'
+        decide_every:
+          type: integer
+          maximum: 1000.0
+          minimum: 1.0
+          title: Decide Every
+          description: counted trials per decision
+          default: 3
+        count_omission:
+          type: boolean
+          title: Count Omission
+          description: count an omission as a failure (else record it only)
+          default: false
+        count_abort:
+          type: boolean
+          title: Count Abort
+          description: count an abort as a failure (else record it only)
+          default: false
+        count_late:
+          type: boolean
+          title: Count Late
+          description: 'keep the outcome of a trial run at the level assigned one decision earlier (an RL env or a rig that
+            had not yet switched) as evidence about that level, verdict late, instead of off_level: at most decide_every per
+            decision, taken in at the teacher''s next step. For vectorised RL and rigs that lag a trial behind; teachers with
+            an estimator or a belief only (GET /v1/teachers: takes_late)'
+          default: false
+        applies:
+          type: string
+          enum:
+          - now
+          - next_trial
+          - next_session
+          title: Applies
+          description: 'when a new assignment applies on the rig: `next_trial` (default): from the next trial the rig starts;
+            `now`: at once, the trial under way included (a rig that can change its task mid-trial); `next_session`: at the
+            start of the next session, the rest of this one stays at the level it started with (its trials are recorded off-level
+            and not counted)'
+          default: next_trial
+        refit_every:
+          type: integer
+          maximum: 100000.0
+          minimum: 0.0
+          title: Refit Every
+          description: 'refit the prior after every this many newly finished students (graduated, or archived); 0: only when
+            asked (POST .../prior/fit)'
+          default: 5
+        metadata:
+          additionalProperties: true
+          type: object
+          title: Metadata
+          description: free JSON object, stored verbatim
+      additionalProperties: false
+      type: object
+      required:
+      - curriculum
+      - teacher
+      title: CohortCreate
+      description: 'PUT body: what the cohort''s students share, and when its prior is refit. Repeating the same body is a
+        no-op;
+
+        another body for an existing id is 409.'
+      examples:
+      - curriculum:
+          kind: discrete
+          levels: 5
+        decide_every: 3
+        metadata:
+          line: c12
+          species: mouse
+        refit_every: 5
+        teacher:
+          name: pomcp
+          params: {}
+    CohortList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/CohortPublic'
+          type: array
+          title: Items
+        count:
+          type: integer
+          title: Count
+          description: cohorts matching, in all
+        next_after:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Next After
+          description: pass as ?after= for the next page; null on the last page
+      type: object
+      required:
+      - items
+      - count
+      title: CohortList
+    CohortPublic:
+      properties:
+        cohort_id:
+          type: string
+          title: Cohort Id
+        curriculum:
+          oneOf:
+          - $ref: '#/components/schemas/DiscreteCurriculum'
+          - $ref: '#/components/schemas/ContinuousCurriculum'
+          title: Curriculum
+          discriminator:
+            propertyName: kind
+            mapping:
+              continuous: '#/components/schemas/ContinuousCurriculum'
+              discrete: '#/components/schemas/DiscreteCurriculum'
+        teacher:
+          $ref: '#/components/schemas/TeacherSpec'
+          description: with every parameter explicit
+        estimator:
+          anyOf:
+          - $ref: '#/components/schemas/EstimatorSpec'
+          - type: 'null'
+        decide_every:
+          type: integer
+          title: Decide Every
+        count_omission:
+          type: boolean
+          title: Count Omission
+        count_abort:
+          type: boolean
+          title: Count Abort
+        count_late:
+          type: boolean
+          title: Count Late
+          default: false
+        applies:
+          type: string
+          enum:
+          - now
+          - next_trial
+          - next_session
+          title: Applies
+          description: 'when a new assignment applies on the rig: `next_trial` (default): from the next trial the rig starts;
+            `now`: at once, the trial under way included (a rig that can change its task mid-trial); `next_session`: at the
+            start of the next session, the rest of this one stays at the level it started with (its trials are recorded off-level
+            and not counted)'
+        refit_every:
+          type: integer
+          title: Refit Every
+        metadata:
+          additionalProperties: true
+          type: object
+          title: Metadata
+        created_at:
+          type: string
+          format: date-time
+          title: Created At
+        archived:
+          type: boolean
+          title: Archived
+        archived_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Archived At
+        unarchived_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Unarchived At
+        students:
+          type: integer
+          title: Students
+          description: its students, archived ones included
+        finished:
+          type: integer
+          title: Finished
+          description: 'of them, those graduated or archived: what a fit takes'
+        prior_version:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Prior Version
+          description: 'the current prior''s version; null: never fit (new students start from the teacher''s flat prior)'
+      type: object
+      required:
+      - cohort_id
+      - curriculum
+      - teacher
+      - estimator
+      - decide_every
+      - count_omission
+      - count_abort
+      - applies
+      - refit_every
+      - metadata
+      - created_at
+      - archived
+      - archived_at
+      - unarchived_at
+      - students
+      - finished
+      - prior_version
+      title: CohortPublic
     CompareList:
       properties:
         items:
@@ -1981,6 +2691,29 @@ components:
       required:
       - name
       title: EstimatorSpec
+    FitOnPublic:
+      properties:
+        student_id:
+          type: string
+          title: Student Id
+        mean:
+          additionalProperties:
+            type: number
+          type: object
+          title: Mean
+          description: its posterior mean per parameter, natural units
+        sd:
+          additionalProperties:
+            type: number
+          type: object
+          title: Sd
+          description: its posterior sd per parameter
+      type: object
+      required:
+      - student_id
+      - mean
+      - sd
+      title: FitOnPublic
     Health:
       properties:
         status:
@@ -2052,6 +2785,104 @@ components:
       - level: 2
         override_id: ov-2026-01-05-1
         reason: 'back one stage: a side bias since Monday'
+    ParameterSummary:
+      properties:
+        mean:
+          type: number
+          title: Mean
+        sd:
+          type: number
+          title: Sd
+        q05:
+          type: number
+          title: Q05
+          description: 5 % quantile
+        q95:
+          type: number
+          title: Q95
+          description: 95 % quantile
+      type: object
+      required:
+      - mean
+      - sd
+      - q05
+      - q95
+      title: ParameterSummary
+      description: A parameter of the student model in natural units (eps as is; lr and lapse as rates).
+    PriorPublic:
+      properties:
+        cohort_id:
+          type: string
+          title: Cohort Id
+        current:
+          anyOf:
+          - $ref: '#/components/schemas/PriorVersionPublic'
+          - type: 'null'
+          description: 'the version new students start from; null: never fit'
+        prior:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Prior
+          description: the current prior as its students' `teacher.params.prior` carries it (mixture in unconstrained coordinates)
+        fit_on:
+          items:
+            $ref: '#/components/schemas/FitOnPublic'
+          type: array
+          title: Fit On
+          description: the students the current version was fit on
+        history:
+          items:
+            $ref: '#/components/schemas/PriorVersionPublic'
+          type: array
+          title: History
+          description: every version, oldest first
+      type: object
+      required:
+      - cohort_id
+      - current
+      - prior
+      - fit_on
+      - history
+      title: PriorPublic
+    PriorVersionPublic:
+      properties:
+        version:
+          type: integer
+          title: Version
+        fitted_at:
+          type: string
+          format: date-time
+          title: Fitted At
+        trigger:
+          type: string
+          title: Trigger
+          description: '`auto` (after `refit_every` finished students), `api:<key id>`, `cli`'
+        students:
+          type: integer
+          title: Students
+          description: the finished students it was fit on
+        broad:
+          type: number
+          title: Broad
+          description: share of a new student's belief drawn from the teacher's flat prior instead (robustness to a student
+            unlike the cohort)
+        summary:
+          additionalProperties:
+            $ref: '#/components/schemas/ParameterSummary'
+          type: object
+          title: Summary
+          description: 'per parameter: the population the prior describes (its mixture, without the broad share)'
+      type: object
+      required:
+      - version
+      - fitted_at
+      - trigger
+      - students
+      - broad
+      - summary
+      title: PriorVersionPublic
     Problem:
       additionalProperties: true
       description: An error, as RFC 9457 problem details (``application/problem+json``).
@@ -2106,6 +2937,12 @@ components:
         student_id:
           type: string
           title: Student Id
+        cohort:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Cohort
+          description: the cohort it belongs to
         metadata:
           additionalProperties: true
           type: object
@@ -2341,17 +3178,23 @@ components:
     StudentCreate:
       properties:
         curriculum:
-          oneOf:
-          - $ref: '#/components/schemas/DiscreteCurriculum'
-          - $ref: '#/components/schemas/ContinuousCurriculum'
+          anyOf:
+          - oneOf:
+            - $ref: '#/components/schemas/DiscreteCurriculum'
+            - $ref: '#/components/schemas/ContinuousCurriculum'
+            discriminator:
+              propertyName: kind
+              mapping:
+                continuous: '#/components/schemas/ContinuousCurriculum'
+                discrete: '#/components/schemas/DiscreteCurriculum'
+          - type: 'null'
           title: Curriculum
-          discriminator:
-            propertyName: kind
-            mapping:
-              continuous: '#/components/schemas/ContinuousCurriculum'
-              discrete: '#/components/schemas/DiscreteCurriculum'
+          description: required unless the student is in a `cohort`
         teacher:
-          $ref: '#/components/schemas/TeacherSpec'
+          anyOf:
+          - $ref: '#/components/schemas/TeacherSpec'
+          - type: 'null'
+          description: required unless the student is in a `cohort`
         estimator:
           anyOf:
           - $ref: '#/components/schemas/EstimatorSpec'
@@ -2382,15 +3225,6 @@ components:
             decision, taken in at the teacher''s next step. For vectorised RL and rigs that lag a trial behind; teachers with
             an estimator or a belief only (GET /v1/teachers: takes_late)'
           default: false
-        seed:
-          anyOf:
-          - type: integer
-            maximum: 9007199254740991.0
-            minimum: 0.0
-          - type: 'null'
-          title: Seed
-          description: 'all teacher randomness derives from it; default: derived from the student id. At most 2^53 - 1: every
-            JSON reader keeps it exact'
         applies:
           type: string
           enum:
@@ -2403,20 +3237,36 @@ components:
             start of the next session, the rest of this one stays at the level it started with (its trials are recorded off-level
             and not counted)'
           default: next_trial
+        seed:
+          anyOf:
+          - type: integer
+            maximum: 9007199254740991.0
+            minimum: 0.0
+          - type: 'null'
+          title: Seed
+          description: 'all teacher randomness derives from it; default: derived from the student id. At most 2^53 - 1: every
+            JSON reader keeps it exact'
         metadata:
           additionalProperties: true
           type: object
           title: Metadata
           description: free JSON object, stored verbatim
+        cohort:
+          anyOf:
+          - type: string
+            pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          - type: 'null'
+          title: Cohort
+          description: 'the cohort it belongs to (PUT /v1/cohorts/{id} first): it takes the cohort''s shared config and starts
+            from the cohort''s current learned prior (`prior_version`)'
       additionalProperties: false
       type: object
-      required:
-      - curriculum
-      - teacher
       title: StudentCreate
-      description: 'PUT body. Repeating the same body is a no-op; another body for an existing id is 409. Strict types (the
+      description: 'PUT body. Repeating the same body is a no-op; another body for an existing id is 409. In a `cohort`, the
 
-        curriculum''s too): a number is not taken from a string or a boolean.'
+        cohort''s curriculum, teacher, estimator, block size and counting rules apply: leave them out (or send the
+
+        same); the seed and metadata are the student''s own.'
       examples:
       - count_omission: false
         curriculum:
@@ -2424,7 +3274,7 @@ components:
           levels: 5
         decide_every: 3
         metadata:
-          cohort: c12
+          line: c12
           species: mouse
         seed: 7
         teacher:
@@ -2554,6 +3404,19 @@ components:
           description: grows by one with every change to the student
         assignment:
           $ref: '#/components/schemas/AssignmentPublic'
+        cohort:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Cohort
+          description: the cohort it belongs to
+        prior_version:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Prior Version
+          description: 'the version of its cohort''s prior it started from (its `teacher.params.prior`); null: the teacher''s
+            flat prior'
       type: object
       required:
       - student_id

@@ -40,6 +40,7 @@ class RosterQuery:
     desc: bool = False
     offset: int = 0
     limit: int = 50
+    cohort: str = ""  # only the students of this cohort
 
 
 @dataclass
@@ -108,6 +109,8 @@ def _matches(e: Entry, query: RosterQuery) -> bool:
         if needle not in row.student_id.lower() and not any(needle in str(v).lower() for v in row.metadata.values()):
             return False
     if query.teacher and row.teacher != query.teacher:
+        return False
+    if query.cohort and row.cohort != query.cohort:
         return False
     if query.tag:
         key, _, value = query.tag.partition(":")
@@ -227,20 +230,33 @@ def compare(store: Store, tenant_id: int, student_ids: list[str]) -> list[Compar
 
 
 def compare_groups(store: Store, tenant_id: int, key: str) -> list[Compared]:
-    """Trials to each level per group of students with the same metadata ``key`` (a cohort, a rig): the median
+    """Trials to each level per group of students with the same metadata ``key`` (a rig, a line): the median
     over the group's students that reached each level; the first ``MAX_GROUPED`` students with the key."""
     groups: dict[str, list[RosterRow]] = {}
     for row in store.roster(tenant_id):
         if key in row.metadata and sum(map(len, groups.values())) < MAX_GROUPED:
-            groups.setdefault(str(row.metadata[key]), []).append(row)
+            groups.setdefault(f"{key}: {row.metadata[key]}", []).append(row)
+    return _grouped(store, tenant_id, groups)
+
+
+def compare_cohorts(store: Store, tenant_id: int) -> list[Compared]:
+    """``compare_groups`` with a group per cohort (``PUT /v1/cohorts``), named ``cohort <id>``."""
+    groups: dict[str, list[RosterRow]] = {}
+    for row in store.roster(tenant_id):
+        if row.cohort is not None and sum(map(len, groups.values())) < MAX_GROUPED:
+            groups.setdefault(f"cohort {row.cohort}", []).append(row)
+    return _grouped(store, tenant_id, groups)
+
+
+def _grouped(store: Store, tenant_id: int, groups: dict[str, list[RosterRow]]) -> list[Compared]:
     histories = store.histories(tenant_id, [r.pk for rows in groups.values() for r in rows], with_trials=False)
     out = []
-    for value, rows in sorted(groups.items()):
+    for name, rows in sorted(groups.items()):
         reached: dict[int, list[int]] = {}
         for r in rows:
             for level, trials in trials_to_levels(histories.get(r.pk, History([], []))).items():
                 reached.setdefault(level, []).append(trials)
-        out.append(Compared(f"{key}: {value}", {lv: int(statistics.median(t)) for lv, t in sorted(reached.items())},
+        out.append(Compared(name, {lv: int(statistics.median(t)) for lv, t in sorted(reached.items())},
                             max((r.levels or 0 for r in rows), default=None) or None,
                             all(r.graduated for r in rows), len(rows), group=True))
     return out
@@ -258,6 +274,7 @@ __all__ = [
     "block_size",
     "cells",
     "compare",
+    "compare_cohorts",
     "compare_groups",
     "roster_view",
     "trials_to_levels",

@@ -50,6 +50,7 @@ class RosterRow:
     last_trial_at: datetime | None
     level_before: int | None  # the level STUCK_DECISIONS decisions ago (None: fewer decisions)
     archived: bool
+    cohort: str | None = None  # the cohort it belongs to
 
     @cached_property
     def metadata(self) -> dict[str, Any]:
@@ -75,7 +76,7 @@ class Roster(StoreCore):
                     cfg[("curriculum", "high")].as_float(), D.c.level, D.c.difficulty, D.c.graduated,
                     ST.c.appended, ST.c.decision_seq, D.c.action, D.c.estimate["success"].as_float(),
                     func.coalesce(last.c.ended_at, last.c.received_at), before.c.level,
-                    S.c.archived_at.is_not(None))
+                    S.c.archived_at.is_not(None), S.c.cohort_id)
              .join(ST, ST.c.student_pk == S.c.id)
              .join(D, and_(D.c.student_pk == S.c.id, D.c.seq == ST.c.decision_seq, CURRENT))
              .outerjoin(last, and_(last.c.student_pk == S.c.id, last.c.seq == ST.c.appended))
@@ -87,7 +88,7 @@ class Roster(StoreCore):
         with self.guard(), self.db.read() as conn:
             rows = conn.execute(q).all()
         return [RosterRow(r[0], r[1], r[2] or "", r[3] or "?", r[4] or "discrete", r[5], r[6], r[7], r[8], r[9],
-                          r[10], r[11] + 1, r[12], r[13], _aware(r[14]), r[15], bool(r[16])) for r in rows]
+                          r[10], r[11] + 1, r[12], r[13], _aware(r[14]), r[15], bool(r[16]), r[17]) for r in rows]
 
     def histories(self, tenant_id: int, pks: Sequence[int], with_trials: bool = True) -> dict[int, History]:
         """The trials' levels (unless not ``with_trials``) and the decisions of these students (by primary key)

@@ -32,6 +32,7 @@ class CellPublic(BaseModel):
 
 class RosterEntryPublic(BaseModel):
     student_id: str
+    cohort: str | None = Field(None, description="the cohort it belongs to")
     metadata: dict[str, Any]
     teacher: str
     level: int
@@ -54,7 +55,8 @@ class RosterEntryPublic(BaseModel):
     @classmethod
     def of(cls, e: Entry, with_cells: bool) -> RosterEntryPublic:
         r = e.row
-        return cls(student_id=r.student_id, metadata=r.metadata, teacher=r.teacher, level=r.level, levels=r.levels,
+        return cls(student_id=r.student_id, cohort=r.cohort, metadata=r.metadata, teacher=r.teacher, level=r.level,
+                   levels=r.levels,
                    difficulty=r.difficulty, high=r.high, graduated=r.graduated, progress=e.progress,
                    trials=r.trials, decisions=r.decisions, decision=r.action, success=r.success,
                    last_trial_at=r.last_trial_at, flags=e.flags,
