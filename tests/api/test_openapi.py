@@ -22,5 +22,6 @@ def test_operation_ids_are_stable():
     assert ids == sorted(["put_student", "get_student", "list_students", "archive_student", "post_trials",
                           "list_trials", "get_assignment", "post_override", "post_block_end", "list_decisions",
                           "list_teachers", "void_trial", "unarchive_student", "list_sessions", "export_trials",
-                          "get_roster", "get_activity", "get_compare",
+                          "get_roster", "get_activity", "get_compare", "put_cohort", "get_cohort", "list_cohorts",
+                          "archive_cohort", "unarchive_cohort", "get_cohort_prior", "fit_cohort_prior",
                           "livez", "readyz", "metrics"])

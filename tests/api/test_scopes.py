@@ -14,6 +14,7 @@ from tests.store.backends import BACKENDS
 from .conftest import serve
 
 S = "/v1/students/{student_id}"
+C = "/v1/cohorts/{cohort_id}"
 #: Every /v1 route and the scope it needs. A route added without a line here fails the first test.
 ROUTES = {
     ("PUT", S): "write", ("GET", S): "read", ("GET", "/v1/students"): "read", ("POST", f"{S}/archive"): "admin",
@@ -23,6 +24,8 @@ ROUTES = {
     ("POST", f"{S}/override"): "write", ("POST", f"{S}/block-end"): "write", ("GET", f"{S}/decisions"): "read",
     ("GET", "/v1/teachers"): "read", ("GET", "/v1/roster"): "read", ("GET", "/v1/activity"): "read",
     ("GET", "/v1/compare"): "read",
+    ("PUT", C): "write", ("GET", C): "read", ("GET", "/v1/cohorts"): "read", ("POST", f"{C}/archive"): "write",
+    ("POST", f"{C}/unarchive"): "write", ("GET", f"{C}/prior"): "read", ("POST", f"{C}/prior/fit"): "write",
 }
 BODIES = {
     ("PUT", S): {"curriculum": {"kind": "discrete", "levels": 5}, "teacher": {"name": "adaptive", "params": {}}},
@@ -30,6 +33,7 @@ BODIES = {
     ("POST", f"{S}/trials/{{trial_id}}/void"): {"reason": "scope test"},
     ("POST", f"{S}/override"): {"level": 2, "reason": "scope test"},
     ("POST", f"{S}/block-end"): {},
+    ("PUT", C): {"curriculum": {"kind": "discrete", "levels": 3}, "teacher": {"name": "pomcp"}, "refit_every": 0},
 }
 QUERIES = {("GET", "/v1/compare"): {"student": "s1"}}
 
@@ -64,6 +68,12 @@ def keyed(request):
         with TeachdClient(server.url, server.key) as c:
             c.put_student("s1", 5, "adaptive")
             c.put_student("s-archive", 5, "adaptive")  # archiving s1 would stop the other routes' writes
+        cohort = {"curriculum": {"kind": "discrete", "levels": 3}, "teacher": {"name": "pomcp"}, "refit_every": 0}
+        with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}) as h:
+            assert h.put("/v1/cohorts/c1", json=cohort).status_code == 201
+            for sid in ("c1-a", "c1-b"):  # finished (archived): a fit has its two students
+                assert h.put(f"/v1/students/{sid}", json={"cohort": "c1"}).status_code == 201
+                assert h.post(f"/v1/students/{sid}/archive").status_code == 200
         yield server
 
 
@@ -73,7 +83,7 @@ def test_each_route_refuses_a_key_whose_scope_is_too_small(keyed, method, path):
     order = ["read", "write", "admin"]
     for scope in order:
         url = keyed.url + path.format(student_id="s-archive" if path.endswith("archive") else "s1",
-                                      trial_id="scoped-1")  # the trial the trial post's write key stored
+                                      trial_id="scoped-1", cohort_id="c1")  # the trial the post's write key stored
         r = httpx.request(method, url, json=BODIES.get((method, path)), params=QUERIES.get((method, path)),
                           headers={"Authorization": f"Bearer {keyed.keys[scope]}"}, timeout=30)
         if order.index(scope) < order.index(needed):
