@@ -1,12 +1,12 @@
-"""The dashboard: a demo cohort, its screenshots, and the server time of its pages at scale.
+"""The dashboard: a demo lab, its screenshots, and the server time of its pages at scale.
 
-    python -m benchmarks.dashboard seed --db sqlite:///demo.db           # a demo cohort (tenant "lab")
+    python -m benchmarks.dashboard seed --db sqlite:///demo.db           # a demo lab (tenant "lab")
     python -m benchmarks.dashboard screenshots --db sqlite:///demo.db    # docs/dashboard-*.png (headless chromium)
-    python -m benchmarks.dashboard timing --students 10000 --trials 300  # the cohort page and the grid, timed
+    python -m benchmarks.dashboard timing --students 10000 --trials 300  # the students page and the grid, timed
 
 ``seed`` runs simulated animals through the very use cases the daemon runs (``SyncTeaching``): a learner whose
 chance of success at a level grows with practice and falls on a harder level, sessions of 100 trials a day on
-a rig per cohort, a few animals that stopped days ago (idle) or make no progress (stuck), and an override.
+a rig per line, a few animals that stopped days ago (idle) or make no progress (stuck), and an override.
 ``timing`` makes a few such students and clones them by SQL (trials and decisions included) to the count asked,
 then times each page on a real ``teachd serve``: the server's mean time per request (its
 ``teachd_http_request_duration_seconds``, from request to the end of the response) over 5 requests after one
@@ -59,10 +59,10 @@ def seed(db_url: str, students: int = 24, trials: int = 300, days_ago_last: floa
         for i in range(students):
             teacher, params = TEACHERS[i % len(TEACHERS)]
             sid = f"mouse-{i + 1:02d}"
-            cohort = "AB"[i % 2]
+            line = "AB"[i % 2]
             body = StudentCreate.model_validate({"curriculum": {"kind": "discrete", "levels": 6},
                                                  "teacher": {"name": teacher, "params": params}})
-            teaching.create_student(tid, sid, body.config(sid), {"cohort": cohort, "rig": f"rig-{i % 4 + 1}",
+            teaching.create_student(tid, sid, body.config(sid), {"line": line, "rig": f"rig-{i % 4 + 1}",
                                                                  "cage": f"c{i // 6 + 1}"})
             learner = _learner(i)
             length = trials if i % 7 else trials // 3  # every 7th animal stopped early
@@ -121,7 +121,7 @@ def timing(students: int, trials: int, db_url: str | None = None, repeats: int =
             print(f"{'page':34s} {'server':>9s} {'client':>9s}")
             for name, path, route in (("students page", "/", "/"),
                                       ("students page sorted by progress", "/?sort=progress&desc=1", "/"),
-                                      ("students page, tag filter", "/?tag=cohort:A", "/"),
+                                      ("students page, tag filter", "/?tag=line:A", "/"),
                                       ("progress grid", "/grid", "/grid"),
                                       ("progress grid, page 100", "/grid?offset=5000", "/grid"),
                                       ("GET /v1/roster", "/v1/roster", "/v1/roster"),

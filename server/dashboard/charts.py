@@ -162,3 +162,32 @@ def compare_chart(series: Sequence[tuple[str, dict[int, int]]], levels: int) -> 
                    f"{escape(name)}</text>")
     out.append(f'<text class="tick" x="{W - PAD}" y="{H - 4}" text-anchor="end">level</text></svg>')
     return Markup("".join(out))
+
+
+def prior_chart(points: Sequence[tuple[int, float, float]], name: str, low: float, high: float) -> Markup:
+    """A parameter of a cohort's prior over its versions: the mean (a line) ± one sd (bars), within the teacher's
+    flat prior's range ``low``..``high``; each version's numbers on hover."""
+    versions = max(2, len(points))
+    h = 160
+
+    def x(i: int) -> float:
+        return PAD + (W - 2 * PAD) * i / (versions - 1)
+
+    def y(v: float) -> float:
+        return h - PAD / 2 - (h - PAD) * (min(high, max(low, v)) - low) / max(1e-9, high - low)
+
+    out = [f'<svg viewBox="0 0 {W} {h}" class="chart prior" role="img" aria-label="{escape(name)} over versions">',
+           f'<line class="axis" x1="{PAD}" y1="{h - PAD / 2}" x2="{W - PAD}" y2="{h - PAD / 2}"/>']
+    for v in (low, (low + high) / 2, high):
+        out.append(f'<line class="grid" x1="{PAD}" y1="{y(v):.1f}" x2="{W - PAD}" y2="{y(v):.1f}"/>'
+                   f'<text class="tick" x="{PAD - 6}" y="{y(v) + 4:.1f}" text-anchor="end">{v:.3g}</text>')
+    out.append(f'<text class="legend" x="{PAD + 8}" y="14">{escape(name)}: mean ± sd per prior version</text>')
+    out.append('<polyline class="estimate" points="' + " ".join(
+        f"{x(i):.1f},{y(m):.1f}" for i, (_, m, _) in enumerate(points)) + '"/>')
+    for i, (version, mean, sd) in enumerate(points):
+        out.append(f'<line class="level" x1="{x(i):.1f}" y1="{y(mean - sd):.1f}" x2="{x(i):.1f}" '
+                   f'y2="{y(mean + sd):.1f}"/><circle class="decision" r="4" cx="{x(i):.1f}" cy="{y(mean):.1f}">'
+                   f"<title>version {version}: {escape(name)} {mean:.3g} ± {sd:.2g}</title></circle>"
+                   f'<text class="tick" x="{x(i):.1f}" y="{h - 4}" text-anchor="middle">v{version}</text>')
+    out.append("</svg>")
+    return Markup("".join(out))

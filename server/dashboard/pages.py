@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import secrets
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlencode
@@ -26,8 +27,10 @@ from starlette.concurrency import run_in_threadpool
 
 from ..api.auth import SESSION_COOKIE, signed_in
 from ..api.schemas.assignment import OverrideCreate
-from ..service.roster import FLAGS, SORTS, RosterQuery, compare, compare_groups, roster_view
-from ..store import Principal, StoreError
+from ..service.cohorts import prior_versions
+from ..service.fitting import belief_of
+from ..service.roster import FLAGS, SORTS, RosterQuery, compare, compare_cohorts, compare_groups, roster_view
+from ..store import MAX_PAGE, Principal, StoreError
 from . import charts
 
 router = APIRouter(include_in_schema=False)
@@ -144,13 +147,15 @@ def _roster_query(request: Request) -> RosterQuery:
     return RosterQuery(q=p.get("q", "")[:200], teacher=p.get("teacher", "")[:64], tag=p.get("tag", "")[:200],
                        flag=p.get("flag", "") if p.get("flag", "") in FLAGS else "",
                        sort=sort if sort in SORTS else "id", desc=p.get("desc") in ("1", "true"),
-                       offset=number("offset", 0, 10_000_000), limit=max(1, number("limit", PAGE_SIZE, 500)))
+                       offset=number("offset", 0, 10_000_000), limit=max(1, number("limit", PAGE_SIZE, 500)),
+                       cohort=p.get("cohort", "")[:128])
 
 
 def _links(query: RosterQuery, path: str, total: int) -> dict[str, Any]:
     """URLs of this view with one thing changed: the state of a view lives in its URL."""
     base = {k: v for k, v in (("q", query.q), ("teacher", query.teacher), ("tag", query.tag), ("flag", query.flag),
-                              ("sort", query.sort), ("desc", "1" if query.desc else "")) if v}
+                              ("cohort", query.cohort), ("sort", query.sort), ("desc", "1" if query.desc else ""))
+            if v}
 
     def url(**change: Any) -> str:
         params = {**base, **change}
@@ -279,9 +284,49 @@ def compare_page(request: Request) -> Response:
         compared = compare(store, who.tenant_id, ids) if ids else []
     except StoreError as exc:
         return _render(request, "error.html", who, 404, message=str(exc))
+    cohorts = request.query_params.get("cohorts") in ("1", "true", "on")
+    if cohorts:
+        compared += compare_cohorts(store, who.tenant_id)
     if by:
         compared += compare_groups(store, who.tenant_id, by)
     levels = max([2, *(c.levels or max(c.reached, default=1) for c in compared)])
     chart = charts.compare_chart([(c.name, c.reached) for c in compared], levels) if compared else None
     return _render(request, "compare.html", who, compared=compared, chart=chart, ids=ids, tag=tag, by=by,
-                   levels=levels, activity=_token(store, who))
+                   cohorts=cohorts, levels=levels, activity=_token(store, who))
+
+
+@router.get("/cohorts")
+def cohorts_page(request: Request) -> Response:
+    who = _who(request)
+    if isinstance(who, Response):
+        return who
+    store = request.app.state.store
+    archived = request.query_params.get("archived") in ("1", "true")
+    cohorts, after = [], None
+    while True:  # every cohort: a tenant has a few (lines, agents), not thousands
+        page = store.list_cohorts(who.tenant_id, after=after, limit=MAX_PAGE, include_archived=archived)
+        cohorts += page.items
+        if (after := page.next_after) is None:
+            break
+    return _render(request, "cohorts.html", who, cohorts=cohorts, archived=archived, activity=_token(store, who))
+
+
+@router.get("/cohorts/{cohort_id}")
+def cohort_page(request: Request, cohort_id: str) -> Response:
+    """A cohort: its prior's history (a chart per parameter: mean ± sd per version) and its students."""
+    who = _who(request)
+    if isinstance(who, Response):
+        return who
+    store = request.app.state.store
+    try:
+        cohort, versions = prior_versions(store, who.tenant_id, cohort_id)
+    except StoreError as exc:
+        return _render(request, "error.html", who, 404 if exc.code == "not-found" else 503, message=str(exc))
+    belief = belief_of(cohort.config)
+    bounds = belief.prior_bounds() if belief is not None and versions else {}
+    prior_charts = [charts.prior_chart([(v.record.version, v.summary[p]["mean"], v.summary[p]["sd"])
+                                        for v in versions], p, *bounds[p]) for p in bounds]
+    query = replace(_roster_query(request), cohort=cohort_id)
+    view = roster_view(store, who.tenant_id, query)
+    return _render(request, "cohort.html", who, cohort=cohort, versions=versions, prior_charts=prior_charts, view=view,
+                   query=query, activity=_token(store, who), **_links(query, "/", view.total))

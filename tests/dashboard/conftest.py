@@ -17,10 +17,10 @@ def lab():
         read_key = server.create_key("lab", "viewer", scope="read")
         other_key = server.create_key("other", "other lab")
         with TeachdClient(server.url, server.key) as c:
-            for sid, cohort in (("m1", "A"), ("m2", "B")):
-                c.put_student(sid, 5, "incremental", decide_every=1, metadata={"cohort": cohort, "rig": "rig-1"})
+            for sid, line in (("m1", "A"), ("m2", "B")):
+                c.put_student(sid, 5, "incremental", decide_every=1, metadata={"line": line, "rig": "rig-1"})
         with TeachdClient(server.url, other_key) as c:
-            c.put_student("o1", 5, "incremental", decide_every=1, metadata={"cohort": "secret"})
+            c.put_student("o1", 5, "incremental", decide_every=1, metadata={"line": "secret"})
         server.read_key, server.other_key = read_key, other_key
         yield server
 

@@ -83,6 +83,6 @@ def test_the_roster_page_shows_a_new_student_without_a_reload(browser, lab):
     loaded_at = browser.eval("window.teachdLoadedAt")
     new = f"m-{uuid.uuid4().hex[:6]}"
     with TeachdClient(lab.url, lab.key) as c:
-        c.put_student(new, 5, "incremental", metadata={"cohort": "A"})
+        c.put_student(new, 5, "incremental", metadata={"line": "A"})
     browser.wait_for(f"!!document.querySelector('#roster tr[data-student=\"{new}\"]')")
     assert browser.eval("window.teachdLoadedAt") == loaded_at

@@ -25,11 +25,11 @@ def lab(request):
         server.other_key = server.create_key("other", "other lab")
         # m1's trials stay at level 1 whatever it is assigned: off-level ones, on purpose (max_refusals=None).
         with TeachdClient(server.url, server.key, max_refusals=None) as c:
-            c.put_student("m1", 5, "adaptive", metadata={"cohort": "A", "rig": "r1"})
-            c.put_student("m2", 5, "incremental", decide_every=1, metadata={"cohort": "B"})
+            c.put_student("m1", 5, "adaptive", metadata={"line": "A", "rig": "r1"})
+            c.put_student("m2", 5, "incremental", decide_every=1, metadata={"line": "B"})
             c.post_trials("m1", [{"trial_id": f"t{i}", "level": 1, "outcome": "success"} for i in range(30)])
         with TeachdClient(server.url, server.other_key) as c:
-            c.put_student("o1", 5, "adaptive", metadata={"cohort": "secret"})
+            c.put_student("o1", 5, "adaptive", metadata={"line": "secret"})
         yield server
 
 
@@ -124,7 +124,7 @@ def test_the_grid_has_a_cell_per_session_and_the_student_page_a_row_per_session(
 
 def test_the_roster_filters_and_sorts_as_the_url_says(lab):
     with browser_for(lab, lab.key) as b:
-        only_a = b.get("/", params={"tag": "cohort:A"}).text
+        only_a = b.get("/", params={"tag": "line:A"}).text
         assert re.findall(r'data-student="([^"]+)"', only_a) == ["m1"]
         by_trials = b.get("/v1/roster", params={"sort": "trials", "desc": "true"}).json()["items"]
         assert [e["student_id"] for e in by_trials] == ["m1", "m2"]
@@ -137,7 +137,7 @@ def test_another_tenants_student_is_not_found_on_every_page_and_endpoint(lab):
         for path in ("/students/o1", "/v1/students/o1", "/v1/students/o1/trials", "/v1/students/o1/decisions",
                      "/v1/compare?student=o1"):
             assert b.get(path).status_code == 404, path
-        assert "o1" not in b.get("/compare", params={"tag": "cohort:secret"}).text
+        assert "o1" not in b.get("/compare", params={"tag": "line:secret"}).text
         form = b.get("/students/m1")
         r = b.post("/students/o1/override", data={"csrf": csrf_of(form.text), "level": 2, "who": "x", "reason": "y"})
         assert r.status_code == 404
@@ -210,7 +210,7 @@ def test_dev_mode_needs_no_sign_in():
 def test_what_people_wrote_is_shown_as_text_never_as_markup(lab):
     key = lab.create_key("xss lab")  # a tenant of its own: the other tests' roster stays as it is
     with TeachdClient(lab.url, key) as c:
-        c.put_student("x1", 5, "adaptive", metadata={"cohort": "<script>alert(1)</script>"})
+        c.put_student("x1", 5, "adaptive", metadata={"line": "<script>alert(1)</script>"})
         c.override("x1", 2, '<img src=x onerror="alert(2)">')
     with browser_for(lab, key) as b:
         for path in ("/", "/students/x1", "/grid", "/compare?student=x1"):
@@ -219,20 +219,20 @@ def test_what_people_wrote_is_shown_as_text_never_as_markup(lab):
         assert "&lt;img src=x onerror=" in b.get("/students/x1").text  # the reason, shown as the text it is
 
 
-def test_compare_students_and_cohorts(lab):
+def test_compare_students_and_groups(lab):
     with browser_for(lab, lab.key) as b:
         one = b.get("/v1/compare", params={"student": "m1"}).json()["items"]
         decisions = TeachdClient(lab.url, lab.key).list_decisions("m1", limit=1000).items
         first_at_2 = next(d.trial_count for d in decisions if d.level >= 2)
         assert one[0]["name"] == "m1" and one[0]["trials_to_level"]["2"] == first_at_2
-        groups = b.get("/v1/compare", params={"by": "cohort"}).json()["items"]
-        assert [(g["name"], g["students"], g["group"]) for g in groups] == [("cohort: A", 1, True),
-                                                                            ("cohort: B", 1, True)]
+        groups = b.get("/v1/compare", params={"by": "line"}).json()["items"]
+        assert [(g["name"], g["students"], g["group"]) for g in groups] == [("line: A", 1, True),
+                                                                            ("line: B", 1, True)]
         assert groups[0]["trials_to_level"] == one[0]["trials_to_level"]
         assert b.get("/v1/compare").json()["items"] == []
         assert b.get("/v1/compare", params={"student": ["m1"] * 51}).status_code == 422
-        page = b.get("/compare", params={"by": "cohort", "student": "m2"}).text
-        assert 'class="series"' in page and "cohort: A" in page
+        page = b.get("/compare", params={"by": "line", "student": "m2"}).text
+        assert 'class="series"' in page and "line: A" in page
 
 
 def test_a_session_token_is_not_a_key(lab):
@@ -241,3 +241,32 @@ def test_a_session_token_is_not_a_key(lab):
         token = b.cookies["teachd_session"]
     r = httpx.get(f"{lab.url}/v1/roster", headers={"Authorization": f"Bearer {token}"})
     assert r.status_code == 401 and r.json()["code"] == "invalid-key"
+
+
+def test_the_cohort_pages_show_the_prior_history_and_its_students(lab):
+    """A cohort of its own tenant: two students stopped by the trainer (archived: finished), two fits by hand; the
+    cohorts page lists it, its page draws the prior per version and lists its students; another tenant sees
+    none of it."""
+    key = lab.create_key("cohort lab")
+    cohort = {"curriculum": {"kind": "discrete", "levels": 3}, "teacher": {"name": "pomcp", "params": {
+        "particles": 64, "simulations": 50}}, "refit_every": 0, "metadata": {"species": "mouse"}}
+    with httpx.Client(base_url=lab.url, headers={"Authorization": f"Bearer {key}"}, timeout=60) as h:
+        assert h.put("/v1/cohorts/c12", json=cohort).status_code == 201
+        for sid in ("c12-a", "c12-b"):
+            assert h.put(f"/v1/students/{sid}", json={"cohort": "c12"}).status_code == 201
+            assert h.post(f"/v1/students/{sid}/archive").status_code == 200
+        assert h.post("/v1/cohorts/c12/prior/fit").status_code == 201
+        assert h.post("/v1/cohorts/c12/prior/fit").status_code == 201
+        assert h.put("/v1/students/c12-c", json={"cohort": "c12"}).json()["prior_version"] == 2
+    with browser_for(lab, key) as b:
+        listing = b.get("/cohorts").text
+        assert 'data-cohort="c12"' in listing and "v2" in listing
+        page = b.get("/cohorts/c12").text
+        assert page.count('class="chart prior"') == 2 and "eps: mean ± sd" in page and "lr: mean ± sd" in page
+        assert set(re.findall(r'data-version="(\d+)"', page)) == {"1", "2"}
+        assert set(re.findall(r'data-student="([^"]+)"', page)) == {"c12-c"}  # the archived ones are not listed
+        roster = b.get("/", params={"cohort": "c12"}).text
+        assert set(re.findall(r'data-student="([^"]+)"', roster)) == {"c12-c"} and "cohort c12" in roster
+        assert b.get("/cohorts/none").status_code == 404
+    with browser_for(lab, lab.key) as b:
+        assert b.get("/cohorts/c12").status_code == 404 and 'data-cohort="c12"' not in b.get("/cohorts").text
