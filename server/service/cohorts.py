@@ -111,8 +111,9 @@ class Cohorts(ServiceCore):
         """A new student's resolved config in the cohort, and the version of the cohort's prior it carries.
 
         ``given``: the config fields the client sent (its JSON), the seed among them; the cohort's shared
-        part fills the others. ``Conflict`` (naming the fields) when a given one differs from the cohort's, or
-        the cohort is archived; ``NotFound`` when there is no such cohort."""
+        part fills the others. ``Conflict`` (naming the fields) when a given one differs from the cohort's;
+        ``NotFound`` when there is no such cohort. (An archived cohort is refused where a new student is stored,
+        ``Store.insert_student_tx``: a repeated PUT of one of its students still confirms it.)"""
         cohort = await self.store.read_async(self.store.get_cohort, tenant_id, cohort_id)
         cfg = _resolved({**cohort.config, **given})
         differ = [k for k in SHARED if cfg.get(k) != cohort.config.get(k)]
@@ -121,9 +122,6 @@ class Cohorts(ServiceCore):
                            "cohort's students share them: leave them out of the body (GET "
                            f"/v1/cohorts/{cohort_id} shows them), or put the student in no cohort",
                            code="cohort-config")
-        if cohort.archived_at is not None:  # checked again where the student is stored
-            raise Conflict(f"cohort {cohort_id!r} is archived: it takes no new students; unarchive it with POST "
-                           f"/v1/cohorts/{cohort_id}/unarchive", code="archived")
         current = await self.store.read_async(self.store.current_prior, tenant_id, cohort_id)
         if current is None or fitting.belief_of(cfg) is None:
             return cfg, None
