@@ -11,10 +11,11 @@
   ``teacher.params.prior`` and its version into ``prior_version``: the
   student's decisions stay a pure function of its stored config and
   transcript, whatever later refits do.
-* **fit** (``fit_cohort``): read the cohort's finished students (graduated, or
-  archived: stopped by the trainer), fit in the compute pool
-  (``fitting.fit``), store the next version in a short write. Never inside a
-  write transaction or the SQLite writer thread.
+* **fit** (``fit_cohort``): in the compute pool, read the cohort's finished
+  students (graduated, or archived: stopped by the trainer) and fit
+  (``fitting.fit``); then store the next version in a short write. The fit's
+  CPU is never spent on the event loop, inside a write transaction or in the
+  SQLite writer thread.
 * **automatic refit** (``student_finished``): after a student's graduation is
   stored or it is archived, a background task refits the cohort's prior when
   ``refit_every`` of its finished students are not in the current version
@@ -86,6 +87,10 @@ def summarised(cohort: CohortRecord, record: PriorRecord) -> PriorVersion:
     return PriorVersion(record, fitting.summary(prior, belief.prior_bounds()) if belief else {}, prior.broad)
 
 
+def _read_and_fit(store: Store, tenant_id: int, cohort_id: str) -> fitting.Fit:
+    return fitting.fit(store.finished_students(tenant_id, cohort_id))
+
+
 class Cohorts(ServiceCore):
     _refits: dict[tuple[int, str], asyncio.Task]  # the refit running per cohort
     _refit_again: set[tuple[int, str]]  # cohorts with a student finished while their refit ran
@@ -140,9 +145,8 @@ class Cohorts(ServiceCore):
             raise Conflict(f"cohort {cohort_id!r}: teacher {cohort.config['teacher']['name']!r} keeps no belief "
                            "over the student's parameters to learn a prior for; a cohort's prior needs a planner "
                            "(pomcp, pomcp-robust)", code="no-belief")
-        students = await store.read_async(store.finished_students, tenant_id, cohort_id)
-        try:
-            fit = await asyncio.wrap_future(self.pool.submit(tenant_id, fitting.fit, students))
+        try:  # the students' states (tens of kB each) are read and parsed in the pool too, off the event loop
+            fit = await asyncio.wrap_future(self.pool.submit(tenant_id, _read_and_fit, store, tenant_id, cohort_id))
         except fitting.CannotFit as exc:
             raise Conflict(f"cohort {cohort_id!r}: {exc}", code="too-few-finished") from None
         return await store.write_async(store.insert_prior_tx(
