@@ -68,7 +68,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -137,7 +137,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -283,7 +283,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -360,7 +360,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -449,6 +449,16 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '404':
+          description: no such student (or cohort) for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
         '413':
           description: the body is too large
           content:
@@ -505,6 +515,11 @@ paths:
               schema: *id001
         '403':
           description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -635,6 +650,16 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '404':
+          description: no such student (or cohort) for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
+          content:
+            application/problem+json:
+              schema: *id001
         '413':
           description: the body is too large
           content:
@@ -697,6 +722,16 @@ paths:
               schema: *id001
         '403':
           description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student (or cohort) for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
           content:
             application/problem+json:
               schema: *id001
@@ -763,6 +798,11 @@ paths:
           content:
             application/problem+json:
               schema: *id001
+        '404':
+          description: no such student (or cohort) for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
         '503':
           description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
             nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
@@ -779,7 +819,11 @@ paths:
       summary: Fit Cohort Prior
       description: 'Fit the prior now on the cohort''s finished students (graduated or archived) and store it as the next
 
-        version: students created from now on start from it; those created before keep theirs.'
+        version: students created from now on start from it; those created before keep theirs. 409 with fewer than
+
+        two finished students (`too-few-finished`), or for a teacher with no belief to learn a prior for
+
+        (`no-belief`).'
       operationId: fit_cohort_prior
       parameters:
       - name: cohort_id
@@ -800,11 +844,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/PriorVersionPublic'
-        '409':
-          description: too few finished students, or a teacher with no belief to learn a prior for
-          content:
-            application/problem+json:
-              schema: *id001
         '422':
           description: 'invalid input: the problem''s errors name each field'
           content:
@@ -822,6 +861,16 @@ paths:
               schema: *id001
         '403':
           description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student (or cohort) for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '409':
+          description: contradicts what is stored
           content:
             application/problem+json:
               schema: *id001
@@ -946,7 +995,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -1016,7 +1065,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -1106,7 +1155,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -1176,7 +1225,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -1261,7 +1310,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -1388,7 +1437,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -1471,7 +1520,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001
@@ -1563,7 +1612,7 @@ paths:
             application/problem+json:
               schema: *id001
         '404':
-          description: no such student for this key's tenant
+          description: no such student (or cohort) for this key's tenant
           content:
             application/problem+json:
               schema: *id001

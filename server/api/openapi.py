@@ -22,7 +22,7 @@ _PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
 _DESCRIPTIONS = {
     "400": "the body is not parseable", "401": "no key, or an unknown or revoked one",
     "403": "the key's scope does not allow this (code insufficient-scope): read < write < admin",
-    "404": "no such student for this key's tenant", "409": "contradicts what is stored",
+    "404": "no such student (or cohort) for this key's tenant", "409": "contradicts what is stored",
     "413": "the body is too large",
     "415": "the body is not sent as JSON: send it with Content-Type: application/json",
     "422": "invalid input: the problem's errors name each field",
@@ -36,9 +36,10 @@ def _errors_for(path: str, method: str, secured: bool) -> list[str]:
     codes = ["422", "503"] if path.startswith("/v1/") else []
     if secured:
         codes += ["401", "403"]
-    if "{student_id}" in path:
+    named = "{student_id}" in path or "{cohort_id}" in path
+    if named:
         codes.append("404")
-    if method in ("put", "post", "delete") and "{student_id}" in path:
+    if method in ("put", "post", "delete") and named:
         codes.append("409")
     if method in ("put", "post", "patch"):
         codes += ["400", "413", "415"]

@@ -67,11 +67,12 @@ def get_cohort_prior(cohort_id: CohortId, caller: CallerDep) -> Response:
 
 
 @router.post("/{cohort_id}/prior/fit", operation_id="fit_cohort_prior", response_model=PriorVersionPublic,
-             status_code=201, responses={409: {"description": "too few finished students, or a teacher with no "
-                                                              "belief to learn a prior for"}})
+             status_code=201)
 async def fit_cohort_prior(cohort_id: CohortId, caller: WriterDep) -> Response:
     """Fit the prior now on the cohort's finished students (graduated or archived) and store it as the next
-    version: students created from now on start from it; those created before keep theirs."""
+    version: students created from now on start from it; those created before keep theirs. 409 with fewer than
+    two finished students (`too-few-finished`), or for a teacher with no belief to learn a prior for
+    (`no-belief`)."""
     trigger = f"api:{caller.principal.key_id or 'dev'}"
     record = await caller.service.fit_cohort(caller.tenant_id, cohort_id, trigger)
     assert record is not None, "an unconditional fit stores its version"
