@@ -3,10 +3,11 @@
 ``Store`` reads and writes; it runs no teacher and decides nothing (the use
 cases live in ``server.service``). Its parts, one concern each:
 ``tenants`` (tenants and keys), ``students`` (create, read, list, archive,
-unarchive), ``transcript`` (the write head, appends, conditional snapshot
+unarchive), ``cohorts`` (cohorts, their finished students, the versions of
+their learned prior), ``transcript`` (the write head, appends, conditional snapshot
 writes, the transcript's pages), ``corrections`` (voiding a trial, with its
 audit trail), ``exports`` (trials with their sessions, per student or per
-tenant; per-session summaries), ``cohort`` (reads over many students: the
+tenant; per-session summaries), ``roster`` (reads over many students: the
 dashboard's).
 
 Contract (the shared suite in ``tests/store`` checks it on every backend):
@@ -36,9 +37,10 @@ Contract (the shared suite in ``tests/store`` checks it on every backend):
 
 from __future__ import annotations
 
-from .cohort import Cohort
+from .cohorts import Cohorts
 from .corrections import Corrections
 from .exports import Exports
+from .roster import Roster
 from .students import Students
 from .tenants import Tenants
 from .transcript import MAX_PAGE
@@ -46,5 +48,5 @@ from .transcript import MAX_PAGE
 __all__ = ["MAX_PAGE", "Store"]
 
 
-class Store(Tenants, Students, Corrections, Exports, Cohort):
+class Store(Tenants, Students, Cohorts, Corrections, Exports, Roster):
     """See the module docstring for the contract."""
