@@ -16,10 +16,11 @@ distribution of those parameters over the students already taught: ``Prior``.
 * ``posterior_samples``: a finished student's belief particles, the data a
   prior is fit on.
 * ``fit_prior``: empirical Bayes over the students' posteriors. Each student's
-  particles are samples from its posterior under the prior it started from,
-  so its marginal likelihood under a candidate prior ``g`` is proportional to
-  the mean over its particles of ``g(theta) / prior_i(theta)``; EM on that
-  fits the mixture's weights, means and sds (each sd at least ``min_sd``).
+  particles are samples from its posterior under the prior it started from;
+  weighted by ``1 / prior_i`` they sample its likelihood, summarised by a mean
+  and a variance per parameter; extreme deconvolution (EM with each student's
+  measurement variance added to the component's) fits the mixture's weights,
+  means and sds (each sd at least ``min_sd``).
 """
 
 from __future__ import annotations
@@ -145,48 +146,68 @@ def posterior_samples(state: Mapping[str, Any], params: Sequence[str]) -> np.nda
 
 
 def fit_prior(samples: Sequence[np.ndarray], started_from: Sequence[Prior | None], bounds: Bounds,
-              params: Sequence[str], *, components: int = 2, broad: float = 0.2, min_sd: float = 0.1,
+              params: Sequence[str], *, components: int = 1, broad: float = 0.2, min_sd: float = 0.1,
               iterations: int = 200) -> Prior:
-    """Empirical Bayes: the mixture of ``components`` Gaussians that best explains the students' posteriors.
+    """Empirical Bayes: the mixture of ``components`` Gaussians from which the students' parameters were drawn.
 
     ``samples[i]``: student i's posterior particles (``posterior_samples``), drawn under the prior
-    ``started_from[i]`` (None: the flat prior within ``bounds``). Deterministic (no random restarts)."""
+    ``started_from[i]`` (None: the flat prior within ``bounds``). Each student's likelihood is recovered from
+    its particles by importance weights ``1 / started_from[i]`` and summarised by its mean and variance per
+    parameter (``likelihood_summary``); the mixture is then fit to those noisy measurements by extreme
+    deconvolution (Bovy, Hogg & Roweis 2011: EM in which each student's measurement variance is added to the
+    component's), so the fitted sds are the spread of the students' parameters, not of their posteriors.
+
+    Why not EM on the particles themselves: a mixture of point masses makes the Monte-Carlo likelihood
+    unbounded as a component narrows onto nearby particles of several students (the NPMLE's collapse), and
+    filter particles are resampled duplicates. One component (the default) with ``min_sd`` as the floor of
+    every sd and ``broad`` of the flat prior beside it is the robust choice for one line; ``components`` = 2
+    for a cohort of two lines. Deterministic: components start at quantiles of the students' first
+    parameter, no random restarts."""
     if not samples:
         raise ValueError("fit_prior: no students to fit on")
+    if len(samples) != len(started_from):
+        raise ValueError(f"fit_prior: {len(samples)} students' samples but {len(started_from)} priors they "
+                         "started from; give one prior (or None) per student")
+    if not 1 <= components <= MAX_COMPONENTS:
+        raise ValueError(f"fit_prior: components must be 1..{MAX_COMPONENTS}, not {components}")
     params = tuple(params)
-    # importance weight of each particle: 1 / prior_i(theta), normalised per student
-    logw = [-log_density(p, bounds, params, s) for s, p in zip(samples, started_from, strict=True)]
-    x = np.concatenate(samples)
-    owner = np.concatenate([np.full(len(s), i) for i, s in enumerate(samples)])
-    lw = np.concatenate(logw)
-    k = max(1, min(components, len(samples)))
-    # start: components spread over the quantiles of the students' posterior means of the first parameter
-    means = np.array([s.mean(axis=0) for s in samples])
-    order = np.argsort(means[:, 0])
-    mu = np.array([means[order[int((i + 0.5) * len(order) / k)]] for i in range(k)])
-    sd = np.maximum(np.tile(x.std(axis=0), (k, 1)), min_sd)
+    y, v = np.array([likelihood_summary(s, p, bounds, params) for s, p in zip(samples, started_from,
+                                                                               strict=True)]).transpose(1, 0, 2)
+    n, k = len(y), max(1, min(components, len(samples)))
+    order = np.argsort(y[:, 0])
+    mu = np.array([y[order[int((c + 0.5) * n / k)]] for c in range(k)])
+    var = np.tile(np.maximum(y.var(axis=0), min_sd**2), (k, 1))
     w = np.full(k, 1.0 / k)
-    n = len(samples)
     for _ in range(iterations):
-        lg = np.stack([math.log(w[c]) + _log_normal(x, mu[c], sd[c]) for c in range(k)], axis=1) + lw[:, None]
-        # normalise over (particle, component) within each student
-        top = np.full(n, -np.inf)
-        np.maximum.at(top, owner, lg.max(axis=1))
-        r = np.exp(lg - top[owner][:, None])
-        tot = np.zeros(n)
-        np.add.at(tot, owner, r.sum(axis=1))
-        r /= tot[owner][:, None]
-        mass = r.sum(axis=0)
-        w_new = np.maximum(mass / n, 1e-9)
-        mu_new = (r.T @ x) / mass[:, None]
-        var = (r.T @ x**2) / mass[:, None] - mu_new**2
-        sd_new = np.maximum(np.sqrt(np.maximum(var, 0.0)), min_sd)
-        done = np.allclose(mu_new, mu, atol=1e-6) and np.allclose(sd_new, sd, atol=1e-6)
-        w, mu, sd = w_new / w_new.sum(), mu_new, sd_new
+        t = var[None, :, :] + v[:, None, :]  # (student, component, param): the measurement's total variance
+        log_r = np.log(w)[None, :] - 0.5 * (((y[:, None, :] - mu[None]) ** 2) / t + np.log(t)).sum(axis=2)
+        r = np.exp(log_r - log_r.max(axis=1, keepdims=True))
+        r /= r.sum(axis=1, keepdims=True)
+        gain = var[None] / t
+        b = mu[None] + gain * (y[:, None, :] - mu[None])  # each student's parameter given its component
+        cov = var[None] * (1.0 - gain)
+        mass = np.maximum(r.sum(axis=0), 1e-12)
+        mu_new = (r[:, :, None] * b).sum(axis=0) / mass[:, None]
+        var_new = np.maximum((r[:, :, None] * ((b - mu_new[None]) ** 2 + cov)).sum(axis=0) / mass[:, None],
+                             min_sd**2)
+        done = np.allclose(mu_new, mu, atol=1e-7) and np.allclose(var_new, var, atol=1e-7)
+        w, mu, var = mass / mass.sum(), mu_new, var_new
         if done:
             break
-    comps = tuple(PriorComponent(weight=float(w[c]), mean=tuple(map(float, mu[c])), sd=tuple(map(float, sd[c])))
-                  for c in range(k))
-    total = sum(c.weight for c in comps)
-    comps = tuple(c.model_copy(update={"weight": c.weight / total}) for c in comps)
+    w = np.maximum(w, 1e-9)
+    w /= w.sum()
+    comps = tuple(PriorComponent(weight=float(w[c]), mean=tuple(map(float, mu[c])),
+                                 sd=tuple(map(float, np.sqrt(var[c])))) for c in range(k))
     return Prior(params=params, components=comps, broad=broad)
+
+
+def likelihood_summary(samples: np.ndarray, started_from: Prior | None, bounds: Bounds, params: Sequence[str]
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(mean, variance) per parameter of one student's likelihood: its posterior particles importance-weighted
+    by ``1 / started_from`` (the prior divided out). The variance is floored at 1e-4 (a belief that collapsed
+    onto one particle is a measurement of finite precision, not an exact one)."""
+    lw = -log_density(started_from, bounds, params, samples)
+    wt = np.exp(lw - lw.max())
+    wt /= wt.sum()
+    mean = wt @ samples
+    return mean, np.maximum(wt @ (samples - mean) ** 2, 1e-4)

@@ -84,19 +84,40 @@ def run_one(run: Run) -> tuple[int, bool]:
     family = FAMILIES[run.family]
     seed = family.seed(run.repeat, run.base_seed)
     student = family.make(run.levels, seed, run.params)
-    engine = engine_for(run.teacher, run.levels, student, seed, run.teacher_params)
-    oracle = needs_student_state(run.teacher)
+    taught = teach(engine_for(run.teacher, run.levels, student, seed, run.teacher_params), student, run.cap,
+                   oracle=needs_student_state(run.teacher))
+    return taught.trials, taught.capped
+
+
+@dataclass
+class Taught:
+    """One student taught: trials until proficient (the cap if never), the engine's state then, and every
+    trial as reported (what a replay of the student takes)."""
+
+    trials: int
+    capped: bool
+    state: dict[str, Any]
+    observations: list[TrialObservation]
+
+
+def teach(engine: Engine, student, cap: int, oracle: bool = False) -> Taught:
+    """Teach ``student`` through ``engine`` until it is proficient on the final level or ``cap`` trials ran.
+
+    ``oracle``: the teacher reads the student's true state before each report (``needs_student_state``)."""
+    levels = engine.config.curriculum.size
     _, state = engine.start()
     level = state["level"]
-    for t in range(1, run.cap + 1):
+    observations = []
+    for t in range(1, cap + 1):
         outcome = student.trial(level)
-        if level == run.levels and student.knows(run.levels):
-            return t, False
+        if level == levels and student.knows(levels):
+            return Taught(t, False, state, observations)
         if oracle:
             state = {**state, "teacher": _observed(engine, state["teacher"], student)}
-        state = engine.observe(state, [TrialObservation(level, outcome, block_end=student.block_end())]).state
+        observations.append(TrialObservation(level, outcome, block_end=student.block_end()))
+        state = engine.observe(state, observations[-1:]).state
         level = state["level"]
-    return run.cap, True
+    return Taught(cap, True, state, observations)
 
 
 def _observed(engine: Engine, tstate: dict, student) -> dict:

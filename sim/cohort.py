@@ -1,0 +1,205 @@
+"""Cohorts taught one after another, the prior refit as they finish (issue 16): does a learned prior pay?
+
+A cohort is the first ``students`` students of a population (``sim.zoo.population``)
+taught in order by one planner (``pomcp-robust`` by default). Every
+``refit_every`` finished students the prior is refit
+(``server.teaching.priors.fit_prior``) on the posteriors of all students finished
+so far (their final teacher state's belief particles, each with the prior it
+started from), and every later student starts from the newest prior
+(``teacher.params.prior``: it is part of that student's config, so its decisions
+stay a pure function of config and transcript, and a later refit changes no
+taught student). The same students, with the same seeds, are taught again under
+the flat prior; after the cohort, outliers of the population (``sds`` sds out,
+slow and fast) are taught under the last prior and under the flat one.
+
+The student simulation and the teacher loop are apart: a ``Teach`` takes
+(student, seed, prior) and returns the ``Taught`` run; ``teach_in_process`` is
+the Engine in this process, exactly as the zoo drives it
+(``sim.zoo.run.teach``). A driver that teaches through the daemon (``clients``)
+gives ``run_cohort`` its own ``Teach``.
+
+Students between two refits share their prior, so they run in parallel
+(``workers`` processes); every number is a function of (population, index,
+teacher, parameters, fit settings), whatever the pool's size.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from server.teaching import priors
+from server.teaching.priors import Prior
+from server.teaching.teachers import make_teacher
+
+from .zoo.population import Population, population
+from .zoo.run import CAP_PER_LEVEL, LEVELS, Taught, engine_for, teach
+
+DEFAULT_TEACHER = "pomcp-robust"
+OUTLIER_DIRECTIONS = ("slow", "fast")
+
+
+@dataclass(frozen=True)
+class Fit:
+    """How the prior is fit (``priors.fit_prior``'s settings)."""
+
+    components: int = 1
+    broad: float = 0.2
+    min_sd: float = 0.1
+    iterations: int = 200
+
+
+@dataclass(frozen=True)
+class Cohort:
+    population: str = "line"
+    students: int = 40
+    refit_every: int = 5
+    teacher: str = DEFAULT_TEACHER
+    teacher_params: dict[str, Any] = field(default_factory=dict)
+    levels: int = LEVELS
+    cap: int = LEVELS * CAP_PER_LEVEL
+    fit: Fit = Fit()
+    outliers: int = 3  # seeds per outlier direction
+    outlier_sds: float = 3.0
+
+
+@dataclass(frozen=True)
+class Job:
+    """One student to teach: the ``index``-th of the population, or outlier ``repeat`` of ``direction``."""
+
+    cohort: Cohort
+    prior: dict[str, Any] | None
+    index: int | None = None
+    direction: str | None = None
+    repeat: int = 0
+
+    def student(self):
+        pop = population(self.cohort.population)
+        if self.direction is None:
+            assert self.index is not None
+            return pop.student(self.index, self.cohort.levels), pop.student_seed(self.index)
+        _, s = pop.outlier(self.repeat, self.cohort.levels, self.direction, self.cohort.outlier_sds)
+        return s, s.seed
+
+
+Teach = Callable[[Job], Taught]
+
+
+def teacher_params(cohort: Cohort, prior: dict[str, Any] | None) -> dict[str, Any]:
+    """The teacher's parameters for a student started from ``prior`` (None: the flat prior)."""
+    return {**cohort.teacher_params, **({"prior": prior} if prior is not None else {})}
+
+
+def teach_in_process(job: Job) -> Taught:
+    """``job`` taught by the Engine in this process (``sim.zoo.run.teach``)."""
+    student, seed = job.student()
+    c = job.cohort
+    return teach(engine_for(c.teacher, c.levels, student, seed, teacher_params(c, job.prior)), student, c.cap)
+
+
+def posterior(taught: Taught, params: Sequence[str]) -> np.ndarray:
+    """The student's final belief particles over ``params`` (unconstrained coordinates)."""
+    return priors.posterior_samples(taught.state["teacher"], params)
+
+
+def refit(cohort: Cohort, finished: list[tuple[np.ndarray, Prior | None]]) -> Prior:
+    """The prior fit on the finished students' (posterior particles, prior they started from)."""
+    config = make_teacher(cohort.teacher, cohort.teacher_params).config
+    f = cohort.fit
+    return priors.fit_prior([s for s, _ in finished], [p for _, p in finished], config.prior_bounds(),
+                            config.prior_params, components=f.components, broad=f.broad, min_sd=f.min_sd,
+                            iterations=f.iterations)
+
+
+def _timed(job: Job, how: Teach) -> tuple[Taught, float]:
+    c0 = time.process_time()
+    taught = how(job)
+    return taught, time.process_time() - c0
+
+
+def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, keep: Sequence[int] = (),
+               progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Teach the cohort under its learned prior and under the flat one, then the outliers.
+
+    Returns ``{"config", "wall_s", "cpu_s", "students", "outliers", "priors", "kept"}``: per student its
+    parameters, and ``flat`` / ``prior`` runs (trials, capped, which prior); ``priors``: every fitted prior;
+    ``kept``: the prior arm's ``Taught`` of the students in ``keep`` (for replay checks; not JSON)."""
+    make_teacher(cohort.teacher, cohort.teacher_params)  # refuse a bad name or parameter before any work
+    pop: Population = population(cohort.population)
+    config = make_teacher(cohort.teacher, cohort.teacher_params).config
+    params = config.prior_params
+    t0, cpu = time.perf_counter(), 0.0
+    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+
+    def run(jobs: list[Job]) -> list[Taught]:
+        nonlocal cpu
+        out = list(pool.map(_timed, jobs, [how] * len(jobs))) if pool else [_timed(j, how) for j in jobs]
+        cpu += sum(c for _, c in out)
+        return [t for t, _ in out]
+
+    try:
+        n, k = cohort.students, cohort.refit_every
+        # The flat arm: every student independent. Under the prior arm, students before the first refit are
+        # the same runs (same config), so they are taken from it.
+        flat = run([Job(cohort, None, index=i) for i in range(n)])
+        _say(progress, f"flat prior: {n} students, {time.perf_counter() - t0:.0f} s")
+        fitted: list[Prior] = []
+        taught: list[Taught] = []
+        which: list[int | None] = []
+        finished: list[tuple[np.ndarray, Prior | None]] = []
+        for start in range(0, n, k):
+            block = range(start, min(start + k, n))
+            prior = fitted[-1] if fitted else None
+            if prior is None:
+                runs = [flat[i] for i in block]
+            else:
+                runs = run([Job(cohort, prior.model_dump(mode="json"), index=i) for i in block])
+            taught += runs
+            which += [len(fitted) - 1 if fitted else None] * len(runs)
+            finished += [(posterior(t, params), prior) for t in runs]
+            if block.stop < n:
+                fitted.append(refit(cohort, finished))
+            _say(progress, f"prior: {block.stop}/{n} students, {time.perf_counter() - t0:.0f} s")
+        last = refit(cohort, finished)
+        fitted.append(last)
+        outlier_jobs = [Job(cohort, p, direction=d, repeat=r) for d in OUTLIER_DIRECTIONS
+                        for r in range(cohort.outliers) for p in (None, last.model_dump(mode="json"))]
+        outlier_runs = run(outlier_jobs)
+        _say(progress, f"outliers: {len(outlier_jobs)} runs, {time.perf_counter() - t0:.0f} s")
+    finally:
+        if pool:
+            pool.shutdown()
+    students = []
+    for i in range(n):
+        line, p = pop.draw(i)
+        students.append({"index": i, "line": line, "params": p, "seed": pop.student_seed(i),
+                         "flat": _run_record(flat[i]), "prior": {**_run_record(taught[i]), "fit": which[i]}})
+    outliers = []
+    for j in range(0, len(outlier_jobs), 2):
+        job = outlier_jobs[j]
+        p, s = pop.outlier(job.repeat, cohort.levels, job.direction or "", cohort.outlier_sds)
+        outliers.append({"direction": job.direction, "repeat": job.repeat, "params": p, "seed": s.seed,
+                         "flat": _run_record(outlier_runs[j]), "prior": _run_record(outlier_runs[j + 1])})
+    return {"config": {**asdict(cohort), "workers": workers}, "wall_s": time.perf_counter() - t0, "cpu_s": cpu,
+            "students": students, "outliers": outliers, "priors": [p.model_dump(mode="json") for p in fitted],
+            "kept": {i: (taught[i], which[i]) for i in keep}}
+
+
+def _run_record(t: Taught) -> dict[str, Any]:
+    return {"trials": t.trials, "capped": t.capped}
+
+
+def _say(progress: Callable[[str], None] | None, text: str) -> None:
+    if progress:
+        progress(text)
+
+
+def geometric_mean_ratio(doc: dict[str, Any], first: int = 11, last: int = 40) -> float:
+    """Geometric mean over students ``first``..``last`` (1-based) of trials under the prior / under the flat."""
+    rows = doc["students"][first - 1:last]
+    return float(np.exp(np.mean([np.log(r["prior"]["trials"] / r["flat"]["trials"]) for r in rows])))
