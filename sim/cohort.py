@@ -58,6 +58,7 @@ class Fit:
 class Cohort:
     population: str = "line"
     students: int = 40
+    first: int = 0  # the population's index of the cohort's first student (another cohort: other animals)
     refit_every: int = 5
     teacher: str = DEFAULT_TEACHER
     teacher_params: dict[str, Any] = field(default_factory=dict)
@@ -79,10 +80,12 @@ class Job:
     repeat: int = 0
 
     def student(self):
+        """(the zoo student, its seed: the learner's and the teacher's)."""
         pop = population(self.cohort.population)
         if self.direction is None:
             assert self.index is not None
-            return pop.student(self.index, self.cohort.levels), pop.student_seed(self.index)
+            i = self.cohort.first + self.index
+            return pop.student(i, self.cohort.levels), pop.student_seed(i)
         _, s = pop.outlier(self.repeat, self.cohort.levels, self.direction, self.cohort.outlier_sds)
         return s, s.seed
 
@@ -167,8 +170,9 @@ def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, 
             _say(progress, f"prior: {block.stop}/{n} students, {time.perf_counter() - t0:.0f} s")
         last = refit(cohort, finished)
         fitted.append(last)
+        r0 = cohort.first // max(n, 1) * cohort.outliers  # another cohort of the population: other outlier seeds
         outlier_jobs = [Job(cohort, p, direction=d, repeat=r) for d in OUTLIER_DIRECTIONS
-                        for r in range(cohort.outliers) for p in (None, last.model_dump(mode="json"))]
+                        for r in range(r0, r0 + cohort.outliers) for p in (None, last.model_dump(mode="json"))]
         outlier_runs = run(outlier_jobs)
         _say(progress, f"outliers: {len(outlier_jobs)} runs, {time.perf_counter() - t0:.0f} s")
     finally:
@@ -176,8 +180,8 @@ def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, 
             pool.shutdown()
     students = []
     for i in range(n):
-        line, p = pop.draw(i)
-        students.append({"index": i, "line": line, "params": p, "seed": pop.student_seed(i),
+        line, p = pop.draw(cohort.first + i)
+        students.append({"index": i, "line": line, "params": p, "seed": pop.student_seed(cohort.first + i),
                          "flat": _run_record(flat[i]), "prior": {**_run_record(taught[i]), "fit": which[i]}})
     outliers = []
     for j in range(0, len(outlier_jobs), 2):

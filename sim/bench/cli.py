@@ -19,6 +19,7 @@ _MODULES = [
     "sim.bench.latency",
     "sim.bench.tracking",
     "sim.zoo.cli",
+    "sim.bench.cohort",
 ]
 
 

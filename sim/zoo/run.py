@@ -32,7 +32,7 @@ from server.teaching import state as state_codec
 from server.teaching.config import StudentConfig, TeacherSpec, resolve_config
 from server.teaching.curriculum import DiscreteCurriculum
 from server.teaching.engine import Engine
-from server.teaching.records import TrialObservation
+from server.teaching.records import DecisionRecord, TrialObservation
 from server.teaching.teachers import PRESETS, TEACHERS, make_teacher
 from sim import oracle as _oracle  # noqa: F401  (registers the simulation-only "oracle" teacher)
 
@@ -91,13 +91,14 @@ def run_one(run: Run) -> tuple[int, bool]:
 
 @dataclass
 class Taught:
-    """One student taught: trials until proficient (the cap if never), the engine's state then, and every
-    trial as reported (what a replay of the student takes)."""
+    """One student taught: trials until proficient (the cap if never), the engine's state then, every trial
+    as reported (what a replay of the student takes) and every decision (0, the first assignment, first)."""
 
     trials: int
     capped: bool
     state: dict[str, Any]
     observations: list[TrialObservation]
+    decisions: list[DecisionRecord]
 
 
 def teach(engine: Engine, student, cap: int, oracle: bool = False) -> Taught:
@@ -105,19 +106,22 @@ def teach(engine: Engine, student, cap: int, oracle: bool = False) -> Taught:
 
     ``oracle``: the teacher reads the student's true state before each report (``needs_student_state``)."""
     levels = engine.config.curriculum.size
-    _, state = engine.start()
+    first, state = engine.start()
     level = state["level"]
-    observations = []
+    observations: list[TrialObservation] = []
+    decisions = [first]
     for t in range(1, cap + 1):
         outcome = student.trial(level)
         if level == levels and student.knows(levels):
-            return Taught(t, False, state, observations)
+            return Taught(t, False, state, observations, decisions)
         if oracle:
             state = {**state, "teacher": _observed(engine, state["teacher"], student)}
         observations.append(TrialObservation(level, outcome, block_end=student.block_end()))
-        state = engine.observe(state, observations[-1:]).state
+        observed = engine.observe(state, observations[-1:])
+        decisions += observed.decisions
+        state = observed.state
         level = state["level"]
-    return Taught(cap, True, state, observations)
+    return Taught(cap, True, state, observations, decisions)
 
 
 def _observed(engine: Engine, tstate: dict, student) -> dict:
