@@ -36,6 +36,7 @@ import numpy as np
 from server.teaching import priors
 from server.teaching.priors import Prior
 from server.teaching.teachers import make_teacher
+from server.teaching.teachers.pomcp import PomcpConfig
 
 from .zoo.population import Population, population
 from .zoo.run import CAP_PER_LEVEL, LEVELS, Taught, engine_for, teach
@@ -110,9 +111,18 @@ def posterior(taught: Taught, params: Sequence[str]) -> np.ndarray:
     return priors.posterior_samples(taught.state["teacher"], params)
 
 
+def planner_config(cohort: Cohort) -> PomcpConfig:
+    """The cohort's teacher config; ValueError unless the teacher takes a prior (a POMCP planner)."""
+    config = make_teacher(cohort.teacher, cohort.teacher_params).config
+    if not isinstance(config, PomcpConfig):
+        raise ValueError(f"teacher {cohort.teacher!r} has no belief to start from a prior; use pomcp-robust or "
+                         "pomcp")
+    return config
+
+
 def refit(cohort: Cohort, finished: list[tuple[np.ndarray, Prior | None]]) -> Prior:
     """The prior fit on the finished students' (posterior particles, prior they started from)."""
-    config = make_teacher(cohort.teacher, cohort.teacher_params).config
+    config = planner_config(cohort)
     f = cohort.fit
     return priors.fit_prior([s for s, _ in finished], [p for _, p in finished], config.prior_bounds(),
                             config.prior_params, components=f.components, broad=f.broad, min_sd=f.min_sd,
@@ -132,10 +142,8 @@ def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, 
     Returns ``{"config", "wall_s", "cpu_s", "students", "outliers", "priors", "kept"}``: per student its
     parameters, and ``flat`` / ``prior`` runs (trials, capped, which prior); ``priors``: every fitted prior;
     ``kept``: the prior arm's ``Taught`` of the students in ``keep`` (for replay checks; not JSON)."""
-    make_teacher(cohort.teacher, cohort.teacher_params)  # refuse a bad name or parameter before any work
+    params = planner_config(cohort).prior_params  # refuse a bad teacher or parameter before any work
     pop: Population = population(cohort.population)
-    config = make_teacher(cohort.teacher, cohort.teacher_params).config
-    params = config.prior_params
     t0, cpu = time.perf_counter(), 0.0
     pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
 

@@ -23,7 +23,7 @@ from sim.bench import report
 from sim.cohort import DEFAULT_TEACHER, Cohort, Fit, Job, geometric_mean_ratio, teacher_params
 from sim.cohort import run_cohort as _run_cohort
 from sim.zoo.population import POPULATIONS
-from sim.zoo.run import engine_for
+from sim.zoo.run import CAP_PER_LEVEL, engine_for
 
 
 def replay_check(doc: dict, cohort: Cohort) -> list[dict]:
@@ -85,7 +85,8 @@ def prior_text(prior: dict) -> str:
 def _run(args) -> int:
     cohort = Cohort(population=args.population, students=args.students, refit_every=args.refit_every,
                     teacher=args.teacher, teacher_params=json.loads(args.teacher_params or "{}"),
-                    levels=args.levels, fit=Fit(components=args.components, broad=args.broad, min_sd=args.min_sd),
+                    levels=args.levels, cap=args.levels * CAP_PER_LEVEL,
+                    fit=Fit(components=args.components, broad=args.broad, min_sd=args.min_sd),
                     outliers=args.outliers)
     docs = []
     say = None if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
