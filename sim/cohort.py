@@ -135,6 +135,29 @@ def _timed(job: Job, how: Teach) -> tuple[Taught, float]:
     return taught, time.process_time() - c0
 
 
+class _Runner:
+    """Teaches jobs on a process pool (or in this process), adding up their CPU time."""
+
+    def __init__(self, how: Teach, workers: int):
+        self.how, self.cpu = how, 0.0
+        self.pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+
+    def __call__(self, jobs: list[Job]) -> list[Taught]:
+        if self.pool:
+            out = list(self.pool.map(_timed, jobs, [self.how] * len(jobs)))
+        else:
+            out = [_timed(j, self.how) for j in jobs]
+        self.cpu += sum(c for _, c in out)
+        return [t for t, _ in out]
+
+    def __enter__(self) -> _Runner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.pool:
+            self.pool.shutdown()
+
+
 def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, keep: Sequence[int] = (),
                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Teach the cohort under its learned prior and under the flat one, then the outliers.
@@ -144,17 +167,9 @@ def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, 
     ``kept``: the prior arm's ``Taught`` of the students in ``keep`` (for replay checks; not JSON)."""
     params = planner_config(cohort).prior_params  # refuse a bad teacher or parameter before any work
     pop: Population = population(cohort.population)
-    t0, cpu = time.perf_counter(), 0.0
-    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
-
-    def run(jobs: list[Job]) -> list[Taught]:
-        nonlocal cpu
-        out = list(pool.map(_timed, jobs, [how] * len(jobs))) if pool else [_timed(j, how) for j in jobs]
-        cpu += sum(c for _, c in out)
-        return [t for t, _ in out]
-
-    try:
-        n, k = cohort.students, cohort.refit_every
+    t0 = time.perf_counter()
+    n, k = cohort.students, cohort.refit_every
+    with _Runner(how, workers) as run:
         # The flat arm: every student independent. Under the prior arm, students before the first refit are
         # the same runs (same config), so they are taken from it.
         flat = run([Job(cohort, None, index=i) for i in range(n)])
@@ -176,30 +191,44 @@ def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, 
             if block.stop < n:
                 fitted.append(refit(cohort, finished))
             _say(progress, f"prior: {block.stop}/{n} students, {time.perf_counter() - t0:.0f} s")
-        last = refit(cohort, finished)
-        fitted.append(last)
+        fitted.append(refit(cohort, finished))
         r0 = cohort.first // max(n, 1) * cohort.outliers  # another cohort of the population: other outlier seeds
-        outlier_jobs = [Job(cohort, p, direction=d, repeat=r) for d in OUTLIER_DIRECTIONS
-                        for r in range(r0, r0 + cohort.outliers) for p in (None, last.model_dump(mode="json"))]
-        outlier_runs = run(outlier_jobs)
-        _say(progress, f"outliers: {len(outlier_jobs)} runs, {time.perf_counter() - t0:.0f} s")
-    finally:
-        if pool:
-            pool.shutdown()
+        outliers = _outliers(cohort, fitted[-1], range(r0, r0 + cohort.outliers), run)
+        _say(progress, f"outliers: {2 * len(outliers)} runs, {time.perf_counter() - t0:.0f} s")
     students = []
     for i in range(n):
         line, p = pop.draw(cohort.first + i)
         students.append({"index": i, "line": line, "params": p, "seed": pop.student_seed(cohort.first + i),
                          "flat": _run_record(flat[i]), "prior": {**_run_record(taught[i]), "fit": which[i]}})
-    outliers = []
-    for j in range(0, len(outlier_jobs), 2):
-        job = outlier_jobs[j]
-        p, s = pop.outlier(job.repeat, cohort.levels, job.direction or "", cohort.outlier_sds)
-        outliers.append({"direction": job.direction, "repeat": job.repeat, "params": p, "seed": s.seed,
-                         "flat": _run_record(outlier_runs[j]), "prior": _run_record(outlier_runs[j + 1])})
-    return {"config": {**asdict(cohort), "workers": workers}, "wall_s": time.perf_counter() - t0, "cpu_s": cpu,
-            "students": students, "outliers": outliers, "priors": [p.model_dump(mode="json") for p in fitted],
-            "kept": {i: (taught[i], which[i]) for i in keep}}
+    return {"config": {**asdict(cohort), "workers": workers}, "wall_s": time.perf_counter() - t0,
+            "cpu_s": run.cpu, "students": students, "outliers": outliers,
+            "priors": [p.model_dump(mode="json") for p in fitted], "kept": {i: (taught[i], which[i]) for i in keep}}
+
+
+def run_outliers(cohort: Cohort, prior: Prior, repeats: Sequence[int], how: Teach = teach_in_process,
+                 workers: int = 2) -> dict[str, Any]:
+    """Only the outliers of ``repeats``, under ``prior`` (a cohort's last, from an earlier run) and the flat one:
+    more outlier seeds without teaching the cohort again. ``{"config", "wall_s", "cpu_s", "outliers"}``."""
+    planner_config(cohort)
+    t0 = time.perf_counter()
+    with _Runner(how, workers) as run:
+        outliers = _outliers(cohort, prior, repeats, run)
+    return {"config": {**asdict(cohort), "workers": workers, "prior": prior.model_dump(mode="json")},
+            "wall_s": time.perf_counter() - t0, "cpu_s": run.cpu, "outliers": outliers}
+
+
+def _outliers(cohort: Cohort, prior: Prior, repeats: Sequence[int], run: _Runner) -> list[dict[str, Any]]:
+    pop = population(cohort.population)
+    jobs = [Job(cohort, p, direction=d, repeat=r) for d in OUTLIER_DIRECTIONS for r in repeats
+            for p in (None, prior.model_dump(mode="json"))]
+    runs = run(jobs)
+    out = []
+    for j in range(0, len(jobs), 2):
+        d, r = jobs[j].direction or "", jobs[j].repeat
+        p, s = pop.outlier(r, cohort.levels, d, cohort.outlier_sds)
+        out.append({"direction": d, "repeat": r, "params": p, "seed": s.seed, "flat": _run_record(runs[j]),
+                    "prior": _run_record(runs[j + 1])})
+    return out
 
 
 def _run_record(t: Taught) -> dict[str, Any]:

@@ -3,12 +3,14 @@
     teachd bench cohort --out cohort.json                       # the line: 40 students, refit every 5
     teachd bench cohort --population two-lines --students 40    # two lines in one cohort
     teachd bench cohort --students 10 --teacher-params '{"simulations": 1000}'   # quickly
+    teachd bench cohort --outliers-under cohort.json --first-outlier 3 --outliers 6  # more outlier seeds
 
 Prints the issue's measures (``sim.cohort``): the geometric mean over students
 11-40 of trials under the learned prior / under the flat prior (same students,
 same seeds); each outlier's trials under the last prior and the flat one; the
 replay check of kept students after every later refit; and the fitted priors.
-``--out`` writes the whole document as JSON.
+``--out`` writes the whole document as JSON. ``--outliers-under F.json`` teaches
+only outliers, under the last prior of an earlier run's document ``F.json``.
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ import sys
 
 import numpy as np
 
+from server.teaching.priors import Prior
+from sim import cohort as cohorts
 from sim.bench import report
 from sim.cohort import DEFAULT_TEACHER, Cohort, Fit, Job, geometric_mean_ratio, teacher_params
-from sim.cohort import run_cohort as _run_cohort
 from sim.zoo.population import POPULATIONS
 from sim.zoo.run import CAP_PER_LEVEL, engine_for
 
@@ -88,13 +91,15 @@ def _run(args) -> int:
                     levels=args.levels, cap=args.levels * CAP_PER_LEVEL,
                     fit=Fit(components=args.components, broad=args.broad, min_sd=args.min_sd),
                     outliers=args.outliers)
+    if args.outliers_under:
+        return _outliers_only(args, cohort)
     docs = []
     say = None if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
     for r in range(args.repeats):
         c = dataclasses.replace(cohort, first=r * args.students)
         # kept for the replay check: the first student under a fitted prior, and the last student
         keep = sorted({i for i in (args.refit_every, args.students - 1) if 0 <= i < args.students})
-        doc = _run_cohort(c, workers=args.workers, keep=keep, progress=say)
+        doc = cohorts.run_cohort(c, workers=args.workers, keep=keep, progress=say)
         doc["replay"] = replay_check(doc, c)
         doc.pop("kept")
         docs.append(doc)
@@ -113,6 +118,22 @@ def _run(args) -> int:
     return 0 if all(rc["same_decisions"] and rc["same_snapshot"] for d in docs for rc in d["replay"]) else 1
 
 
+def _outliers_only(args, cohort: Cohort) -> int:
+    with open(args.outliers_under) as f:
+        earlier = json.load(f)
+    prior = Prior.model_validate(earlier["priors"][-1])
+    doc = cohorts.run_outliers(cohort, prior, range(args.first_outlier, args.first_outlier + args.outliers),
+                       workers=args.workers)
+    doc["prior_from"] = args.outliers_under
+    print("\n".join(summary({"students": [], **doc})))
+    for o in doc["outliers"]:
+        print(f"outlier {o['direction']} {o['repeat']}: flat {_trials(o['flat'])}, prior {_trials(o['prior'])}")
+    print(f"wall_s = {doc['wall_s']:.1f}, cpu_s = {doc['cpu_s']:.1f} ({args.workers} workers)")
+    if args.out:
+        report.write_json(args.out, doc)
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("cohort", help="a cohort taught one after another, the prior refit as students finish, "
                                       "against the flat prior (issue 16)")
@@ -128,6 +149,9 @@ def register(sub) -> None:
     p.add_argument("--outliers", type=int, default=3, help="seeds per outlier direction (slow, fast)")
     p.add_argument("--repeats", type=int, default=1,
                    help="cohorts, each of other students of the population (and other outlier seeds)")
+    p.add_argument("--outliers-under", metavar="F.json",
+                   help="teach only outliers, under the last prior of an earlier run's --out document")
+    p.add_argument("--first-outlier", type=int, default=0, help="with --outliers-under: the first outlier seed")
     p.add_argument("--workers", type=int, default=2, help="processes")
     p.add_argument("--out", help="write the results as JSON here")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

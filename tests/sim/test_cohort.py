@@ -102,3 +102,10 @@ def test_teachd_bench_cohort_prints_the_measures_and_writes_json(tmp_path, capsy
     doc = json.loads(out.read_text())
     assert len(doc["students"]) == 3 and all(r["same_decisions"] and r["same_snapshot"] for r in doc["replay"])
     assert doc["config"]["teacher"] == "pomcp-robust"
+    more = tmp_path / "outliers.json"
+    rc = main(["bench", "cohort", "--outliers-under", str(out), "--first-outlier", "1", "--outliers", "1",
+               "--levels", "3", "--teacher-params", json.dumps(TINY), "--workers", "1", "--out", str(more)])
+    assert rc == 0
+    again = json.loads(more.read_text())
+    assert again["config"]["prior"] == doc["priors"][-1]
+    assert [(o["direction"], o["repeat"]) for o in again["outliers"]] == [("slow", 1), ("fast", 1)]
