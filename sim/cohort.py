@@ -12,11 +12,13 @@ taught student). The same students, with the same seeds, are taught again under
 the flat prior; after the cohort, outliers of the population (``sds`` sds out,
 slow and fast) are taught under the last prior and under the flat one.
 
-The student simulation and the teacher loop are apart: a ``Teach`` takes
-(student, seed, prior) and returns the ``Taught`` run; ``teach_in_process`` is
-the Engine in this process, exactly as the zoo drives it
-(``sim.zoo.run.teach``). A driver that teaches through the daemon (``clients``)
-gives ``run_cohort`` its own ``Teach``.
+The student simulation and the teacher loop are apart: a ``Job`` names the
+student (it builds the zoo student and its seed) and the prior it starts
+from; a ``Teach`` takes a job and returns the ``Taught`` run (trials, final
+state, transcript, decisions). ``teach_in_process`` is the Engine in this
+process, exactly as the zoo drives it (``sim.zoo.run.teach``); a driver that
+teaches through the daemon (in ``clients``, which may import this module)
+gives ``run_cohort`` its own ``Teach`` and the same students follow.
 
 Students between two refits share their prior, so they run in parallel
 (``workers`` processes); every number is a function of (population, index,
@@ -57,6 +59,8 @@ class Fit:
 
 @dataclass(frozen=True)
 class Cohort:
+    """What is taught: which students, by which teacher, refit how often and how, and the outliers after."""
+
     population: str = "line"
     students: int = 40
     first: int = 0  # the population's index of the cohort's first student (another cohort: other animals)
