@@ -51,6 +51,11 @@ def test_an_outlier_is_three_sds_out_of_the_first_line(direction):
         population("no-such")
 
 
+def test_a_cohort_of_a_teacher_without_a_belief_is_refused_before_any_work():
+    with pytest.raises(ValueError, match="use pomcp-robust or pomcp"):
+        run_cohort(Cohort(teacher="adaptive", students=2), workers=1)
+
+
 @pytest.fixture(scope="module")
 def cohort_run():
     cohort = Cohort(students=4, refit_every=2, teacher_params=TINY, outliers=1, levels=3, cap=600)
