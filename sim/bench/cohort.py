@@ -89,7 +89,8 @@ def _run(args) -> int:
     cohort = Cohort(population=args.population, students=args.students, refit_every=args.refit_every,
                     teacher=args.teacher, teacher_params=json.loads(args.teacher_params or "{}"),
                     levels=args.levels, cap=args.levels * CAP_PER_LEVEL,
-                    fit=Fit(components=args.components, broad=args.broad, min_sd=args.min_sd),
+                    fit=Fit(components=args.components, broad=Fit.broad if args.broad is None else args.broad,
+                            min_sd=args.min_sd),
                     outliers=args.outliers)
     if args.outliers_under:
         return _outliers_only(args, cohort)
@@ -122,6 +123,8 @@ def _outliers_only(args, cohort: Cohort) -> int:
     with open(args.outliers_under) as f:
         earlier = json.load(f)
     prior = Prior.model_validate(earlier["priors"][-1])
+    if args.broad is not None:  # the same prior with another share of the flat one (what the share buys)
+        prior = prior.model_copy(update={"broad": args.broad})
     doc = cohorts.run_outliers(cohort, prior, range(args.first_outlier, args.first_outlier + args.outliers),
                        workers=args.workers)
     doc["prior_from"] = args.outliers_under
@@ -144,7 +147,9 @@ def register(sub) -> None:
     p.add_argument("--teacher-params", help='JSON, e.g. \'{"simulations": 2000}\'')
     p.add_argument("--levels", type=int, default=5, help="curriculum length N")
     p.add_argument("--components", type=int, default=Fit.components, help="Gaussians in the fitted prior")
-    p.add_argument("--broad", type=float, default=Fit.broad, help="share of the flat prior beside them")
+    p.add_argument("--broad", type=float, default=None,
+                   help=f"share of the flat prior beside them (default {Fit.broad}; with --outliers-under: "
+                        "replaces the loaded prior's)")
     p.add_argument("--min-sd", type=float, default=Fit.min_sd, help="floor of every fitted sd")
     p.add_argument("--outliers", type=int, default=3, help="seeds per outlier direction (slow, fast)")
     p.add_argument("--repeats", type=int, default=1,
