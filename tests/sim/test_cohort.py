@@ -109,7 +109,8 @@ def test_teachd_bench_cohort_prints_the_measures_and_writes_json(tmp_path, capsy
     assert doc["config"]["teacher"] == "pomcp-robust"
     more = tmp_path / "outliers.json"
     rc = main(["bench", "cohort", "--outliers-under", str(out), "--first-outlier", "1", "--outliers", "1",
-               "--broad", "0.05", "--levels", "3", "--teacher-params", json.dumps(TINY), "--workers", "1", "--out", str(more)])
+               "--broad", "0.05", "--levels", "3", "--teacher-params", json.dumps(TINY), "--workers", "1",
+               "--out", str(more)])
     assert rc == 0
     again = json.loads(more.read_text())
     assert again["config"]["prior"] == {**doc["priors"][-1], "broad": 0.05}  # the last prior, its share replaced
