@@ -307,18 +307,27 @@ class PomcpTeacher(Teacher):
         args = (level, n_goal, q, eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward,
                 math.exp(cfg.log_threshold), gamma, max_depth, cfg.explore, obs_mode, cfg.bins,
                 a_visits, a_value, h_visits, child, counters, votes, *scratch, st)
-        if cfg.time_budget_ms is None:
-            kernels.search(cfg.simulations, *args)
-        else:
-            deadline = t0 + cfg.time_budget_ms / 1000.0
-            while counters[1] < cfg.simulations:
-                kernels.search(min(_CHUNK, cfg.simulations - int(counters[1])), *args)
-                if time.perf_counter() >= deadline:
-                    break
+        self._simulate(args, counters, a_visits, a_value, t0)
         values = a_value[:3].copy()
         if values.max() > 0.0:
             return values, int(counters[1]), False, int(np.argmax(values))
         return values, int(counters[1]), True, int(np.argmax(votes))
+
+    def _simulate(self, args: tuple, counters: np.ndarray, a_visits: np.ndarray, a_value: np.ndarray,
+                  t0: float) -> None:
+        """Run the search's simulations into the tree: ``simulations``, or fewer if ``time_budget_ms`` runs out.
+
+        The kernel continues one random stream across calls, so simulations run in chunks give the same tree
+        as one call with their total."""
+        cfg = self.config
+        if cfg.time_budget_ms is None:
+            kernels.search(cfg.simulations, *args)
+            return
+        deadline = t0 + cfg.time_budget_ms / 1000.0
+        while counters[1] < cfg.simulations:
+            kernels.search(min(_CHUNK, cfg.simulations - int(counters[1])), *args)
+            if time.perf_counter() >= deadline:
+                break
 
     def describe(self, estimate):
         out = {k: v for k, v in estimate.items() if not k.startswith("value_")}

@@ -55,6 +55,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .. import rng
+from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
 from .pomcp import PomcpConfig, PomcpTeacher
 
@@ -69,10 +70,22 @@ class RobustPomcpConfig(PomcpConfig):
                                     description="least sd of the eps jitter per block of `episodes`")
     lr_jitter: float = Field(0.05, ge=0.0, le=2.0,
                              description="least sd of the log learning rate's jitter per block of `episodes`")
+    lr_prior: tuple[float, float] = Field((0.01, 1.0), description="prior on the learning rate (low, high), "
+                                          "uniform in log lr (lr_prior_scale)")
+    lr_prior_scale: Literal["uniform", "log"] = Field(
+        "log", description="the learning rate's flat prior: uniform in lr (the thesis) or in log lr (default)")
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
+
+    min_simulations: int = Field(500, ge=1, le=1_000_000,
+                                 description="simulations before the search may stop early (`stop_confidence`)")
+    stop_confidence: float | None = Field(
+        0.05, gt=0.0, lt=1.0, description="stop the search, after min_simulations and every check_every, once "
+        "the best root action's Hoeffding interval at this level clears every other's, or no simulation has "
+        "reached the reward; null: always run `simulations`")
+    check_every: int = Field(250, ge=1, le=1_000_000, description="simulations between early-stop checks")
 
     prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
 
@@ -81,6 +94,9 @@ class RobustPomcpConfig(PomcpConfig):
         lo, hi = self.lapse_prior
         if not 0.0 <= lo <= hi < 1.0:
             raise ValueError(f"lapse_prior: need 0 <= low <= high < 1, got ({lo}, {hi})")
+        if self.lr_prior_scale == "log" and self.lr_prior[0] <= 0.0:
+            raise ValueError(f"lr_prior: a log-uniform prior needs a low above 0, got {self.lr_prior[0]}; "
+                             "set a low such as 0.01 or lr_prior_scale='uniform'")
         return self
 
     def prior_bounds(self) -> dict[str, tuple[float, float]]:
@@ -97,10 +113,16 @@ class RobustPomcpTeacher(PomcpTeacher):
 
     def _init(self, n_levels, seeds):
         state = super()._init(n_levels, seeds)
-        b, m = len(n_levels), self.config.particles
-        lo, hi = self.config.lapse_prior
+        cfg = self.config
+        b, m = len(n_levels), cfg.particles
+        lo, hi = cfg.lapse_prior
         lapse = lo + (hi - lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -3), (m,))
-        lapse = self._from_prior(seeds).get("lapse", lapse)
+        drawn = self._from_prior(seeds)
+        lapse = drawn.get("lapse", lapse)
+        if cfg.lr_prior_scale == "log" and "lr" not in drawn:
+            l_lo, l_hi = math.log(cfg.lr_prior[0]), math.log(cfg.lr_prior[1])
+            lr = np.exp(l_lo + (l_hi - l_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -2), (m,)))
+            state["lr"] = lr.astype(np.float32).reshape(b, m)
         state["lapse"] = lapse.astype(np.float32).reshape(b, m)
         state["block"] = np.full(b, float(self.config.episodes))
         return state
@@ -138,6 +160,20 @@ class RobustPomcpTeacher(PomcpTeacher):
         estimate["lapse_mean"] = lapse.mean(axis=1)
         return next_level, estimate, fields
 
+    def _simulate(self, args, counters, a_visits, a_value, t0):
+        cfg = self.config
+        if cfg.stop_confidence is None or cfg.time_budget_ms is not None:
+            super()._simulate(args, counters, a_visits, a_value, t0)
+            return
+        budget = cfg.simulations
+        chunk = min(cfg.min_simulations, budget)
+        while True:
+            kernels.search(chunk, *args)
+            done = int(counters[1])
+            if done >= budget or _settled(a_visits[:3], a_value[:3], cfg.reward, cfg.stop_confidence):
+                return
+            chunk = min(cfg.check_every, budget - done)
+
     def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
         return estimate["success"] > self.config.graduate_tau
 
@@ -150,3 +186,21 @@ def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
     a = math.sqrt(1.0 - h * h)
     mean, sd = float(x.mean()), float(x.std())
     return a * x + (1.0 - a) * mean, max(h * sd, floor)
+
+
+def _settled(visits: np.ndarray, values: np.ndarray, reward: float, delta: float) -> bool:
+    """Whether more simulations would hardly change the root decision: no simulation has reached the reward
+    (the decision is the rollout policy's vote, which more simulations only refine), or the best action's
+    Hoeffding interval ``value +- reward sqrt(ln(2 / delta) / 2n)`` lies above every other action's.
+
+    Returns lie in ``[0, reward]``, so the bound needs no variance; it is loose for UCB's correlated
+    samples, which errs on the side of simulating more. A function of the tree alone, never of the clock, so
+    a decision stays a pure function of (config, seed, transcript)."""
+    if values.max() <= 0.0:
+        return True
+    if visits.min() == 0:
+        return False
+    half = reward * np.sqrt(math.log(2.0 / delta) / (2.0 * visits))
+    best = int(np.argmax(values))
+    others = np.delete(values + half, best)
+    return bool(values[best] - half[best] > others.max())
