@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from pydantic import ValidationError
 
 from server.teaching import learner_model as lm
 from server.teaching.state import from_json
@@ -73,3 +75,48 @@ def test_the_thesis_pomcp_is_unchanged_by_the_model_extensions():
         d, state = teacher.step(state, outcomes)
         levels.append(d.level)
     assert levels == RECORDED
+
+
+def _run(teacher, n_levels: int, blocks, seed: int):
+    state = teacher.init(n_levels, seed)
+    decisions = []
+    for outcomes in blocks:
+        d, state = teacher.step(state, outcomes)
+        decisions.append(d)
+    return decisions, state
+
+
+BLOCKS = [[1, 1, 1], [1, 0, 1], [1, 1, 1], [0, 0, 1], [1, 1, 1], [1, 1, 1], [1, 1, 1], [1, 1, 1]]
+
+
+def test_the_early_stop_is_a_function_of_the_tree_alone():
+    """Stopped early, a decision is the one a search of exactly that many simulations makes (the kernel
+    continues one stream across chunks), and a replay of the transcript stops at the same count."""
+    params = {"simulations": 4000, "particles": 300, "min_simulations": 250, "check_every": 250}
+    early = make_teacher("pomcp-robust", params)
+    first, state = _run(early, 3, BLOCKS, seed=7)
+    again, state_again = _run(early, 3, BLOCKS, seed=7)
+    assert [d.level for d in first] == [d.level for d in again] and state == state_again
+    sims = [d.estimate["simulations"] for d in first]
+    assert min(sims) < 4000, sims  # the rule fired: the last blocks of an easy student are clear decisions
+    k = sims.index(min(sims))
+    fixed = make_teacher("pomcp-robust", {**params, "simulations": sims[k], "stop_early": False})
+    ref, _ = _run(fixed, 3, BLOCKS[: k + 1], seed=7)
+    assert ref[k].estimate["values"] == first[k].estimate["values"]
+    assert ref[k].level == first[k].level
+
+
+def test_without_the_early_stop_the_search_runs_its_budget():
+    teacher = make_teacher("pomcp-robust", {**SMALL, "stop_early": False})
+    decisions, _ = _run(teacher, 3, BLOCKS[:3], seed=7)
+    assert all(d.estimate["simulations"] == SMALL["simulations"] for d in decisions)
+
+
+def test_the_learning_rate_prior_is_log_uniform():
+    """Half the prior's mass below sqrt(0.01 * 1) = 0.1, where U(0, 1) puts a tenth (2000 particles: the
+    median's sd is about 0.03 in log10 units, so 0.08-0.125 is over 3 sd wide)."""
+    state = from_json(make_teacher("pomcp-robust", {"particles": 2000}).init(3, 0))
+    assert 0.08 < float(np.median(state["lr"])) < 0.125
+    assert state["lr"].min() >= 0.01 and state["lr"].max() <= 1.0
+    with pytest.raises(ValidationError, match="lr_prior_scale"):
+        make_teacher("pomcp-robust", {"lr_prior": [0.0, 1.0]})

@@ -41,6 +41,26 @@ the thesis figures are too):
   the ``2^T`` transcripts), which merges search nodes the order of outcomes
   barely distinguishes and so spends the simulations on fewer, better
   estimated nodes.
+* **A log-uniform prior on the learning rate**, ``lr_prior`` = (0.01, 1) in
+  log lr (``lr_prior_scale="log"``), where the thesis draws lr ~ U(0, 1). A
+  rate is a scale parameter: U(0, 1) puts nine tenths of the belief above
+  0.1, so a slow learner (the thesis's own student has lr = 0.1; the zoo's
+  rates run 0.02-0.5) is taken for a fast one for its first blocks, and the
+  search moves it up too early and then waits for it. Half the log-uniform
+  prior lies below 0.1.
+* **A search that stops when its decision is settled** (``stop_early``).
+  After ``min_simulations`` and every ``check_every`` simulations the search
+  stops if no simulation has reached the reward yet (the decision is then the
+  rollout policy's vote) or if the most visited root action leads every
+  other by more than the simulations left, so that no other could overtake
+  it. The rule reads the tree only, never the clock, so a decision stays a
+  pure function of (config, seed, transcript), and a search stopped at ``k``
+  simulations is exactly the search with ``simulations = k`` (the kernel
+  continues one random stream across the chunks).
+* **A budget of 2000 simulations** (``simulations``; POMCP's is 5000, thesis
+  B.3). With the count observation the tree has fewer nodes to estimate, and
+  on the Figure 3.7 cells measured (docs/benchmarks.md) 2000 simulations
+  trained in as few interactions as 5000, at 0.3-0.4 of the CPU time.
 * **Graduation by the belief**: the final level is mastered when the belief's
   mean success probability there (what the learner knows) exceeds
   ``graduate_tau``, not by an EMA of outcomes.
@@ -64,6 +84,9 @@ _MAX_BLOCK = 8
 
 
 class RobustPomcpConfig(PomcpConfig):
+    simulations: int = Field(2000, ge=1, le=1_000_000,
+                             description="simulations per decision at most (the search may stop earlier: "
+                             "stop_early); POMCP's 5000 buy no fewer trials with the count observation")
     shrink_h: float = Field(0.15, ge=0.0, le=0.9, description="Liu-West kernel width h per block of `episodes`: "
                             "particles shrink toward the mean by sqrt(1 - h^2) and are jittered by h sd")
     eps_jitter_floor: float = Field(0.05, ge=0.0, le=2.0,
@@ -81,10 +104,9 @@ class RobustPomcpConfig(PomcpConfig):
 
     min_simulations: int = Field(500, ge=1, le=1_000_000,
                                  description="simulations before the search may stop early (`stop_confidence`)")
-    stop_confidence: float | None = Field(
-        0.05, gt=0.0, lt=1.0, description="stop the search, after min_simulations and every check_every, once "
-        "the best root action's Hoeffding interval at this level clears every other's, or no simulation has "
-        "reached the reward; null: always run `simulations`")
+    stop_early: bool = Field(True, description="stop the search, after min_simulations and every check_every, "
+                             "once no simulation has reached the reward or the most visited root action cannot be "
+                             "overtaken in visits within the budget left; false: always run `simulations`")
     check_every: int = Field(250, ge=1, le=1_000_000, description="simulations between early-stop checks")
 
     prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
@@ -162,7 +184,7 @@ class RobustPomcpTeacher(PomcpTeacher):
 
     def _simulate(self, args, counters, a_visits, a_value, t0):
         cfg = self.config
-        if cfg.stop_confidence is None or cfg.time_budget_ms is not None:
+        if not cfg.stop_early or cfg.time_budget_ms is not None:
             super()._simulate(args, counters, a_visits, a_value, t0)
             return
         budget = cfg.simulations
@@ -170,7 +192,7 @@ class RobustPomcpTeacher(PomcpTeacher):
         while True:
             kernels.search(chunk, *args)
             done = int(counters[1])
-            if done >= budget or _settled(a_visits[:3], a_value[:3], cfg.reward, cfg.stop_confidence):
+            if done >= budget or _settled(a_visits[:3], a_value[:3], budget - done):
                 return
             chunk = min(cfg.check_every, budget - done)
 
@@ -188,19 +210,16 @@ def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
     return a * x + (1.0 - a) * mean, max(h * sd, floor)
 
 
-def _settled(visits: np.ndarray, values: np.ndarray, reward: float, delta: float) -> bool:
-    """Whether more simulations would hardly change the root decision: no simulation has reached the reward
-    (the decision is the rollout policy's vote, which more simulations only refine), or the best action's
-    Hoeffding interval ``value +- reward sqrt(ln(2 / delta) / 2n)`` lies above every other action's.
+def _settled(visits: np.ndarray, values: np.ndarray, left: int) -> bool:
+    """Whether the rest of the budget can hardly change the root decision: no simulation has reached the
+    reward (the decision is the rollout policy's vote, which more simulations only refine), or the most
+    visited action leads every other by more than the ``left`` simulations still to run, so that no other
+    could become the most visited (the stopping rule of Leela Zero's and KataGo's searches). UCB1 visits
+    the best-valued action most, so the action taken, the best-valued one, is then all but settled too.
 
-    Returns lie in ``[0, reward]``, so the bound needs no variance; it is loose for UCB's correlated
-    samples, which errs on the side of simulating more. A function of the tree alone, never of the clock, so
-    a decision stays a pure function of (config, seed, transcript)."""
+    A function of the tree alone, never of the clock, so a decision stays a pure function of
+    (config, seed, transcript)."""
     if values.max() <= 0.0:
         return True
-    if visits.min() == 0:
-        return False
-    half = reward * np.sqrt(math.log(2.0 / delta) / (2.0 * visits))
-    best = int(np.argmax(values))
-    others = np.delete(values + half, best)
-    return bool(values[best] - half[best] > others.max())
+    order = np.sort(visits)
+    return bool(order[-1] - order[-2] > left)
