@@ -44,8 +44,9 @@ USE_WHEN: dict[str, str] = {
     "pomcp": "discrete curricula up to about 10 levels where ~50 ms of CPU per decision is affordable (a rig, an "
              "RL run deciding every few seconds): 0.89x Adaptive's trials over the student zoo, never worse by "
              "2 standard errors",
-    "pomcp-robust": "as pomcp, for students decided on after every trial or after blocks of varying length, or "
-                    "that lapse; experimental (level with pomcp elsewhere so far)",
+    "pomcp-robust": "as pomcp at about a third of its CPU, and for students decided on after every trial or "
+                    "after blocks of varying length, or that lapse: 0.83x Adaptive's trials over the zoo's "
+                    "default points (pomcp 0.91x), as pomcp on Figure 3.7",
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
     "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",
