@@ -46,7 +46,7 @@ USE_WHEN: dict[str, str] = {
              "2 standard errors",
     "pomcp-robust": "as pomcp at about a third of its CPU, and for students decided on after every trial or "
                     "after blocks of varying length, or that lapse: 0.83x Adaptive's trials over the zoo's "
-                    "default points (pomcp 0.91x), as pomcp on Figure 3.7",
+                    "default points (pomcp 0.91x); 1.26x the oracle on Figure 3.7 (pomcp 1.23x on the same cells)",
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
     "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",
