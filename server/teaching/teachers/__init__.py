@@ -44,7 +44,7 @@ USE_WHEN: dict[str, str] = {
     "pomcp": "discrete curricula up to about 10 levels where ~50 ms of CPU per decision is affordable (a rig, an "
              "RL run deciding every few seconds): 0.89x Adaptive's trials over the student zoo, never worse by "
              "2 standard errors",
-    "pomcp-robust": "as pomcp at about a third of its CPU, and for students decided on after every trial or "
+    "pomcp-robust": "as pomcp at about half its CPU, and for students decided on after every trial or "
                     "after blocks of varying length, or that lapse: 0.84x Adaptive's trials over the student zoo "
                     "(pomcp 0.89x), never worse by 2 standard errors; 1.26x the oracle on Figure 3.7 (pomcp 1.23x "
                     "on the same cells)",

@@ -60,8 +60,8 @@ the thesis figures are too):
 * **A budget of 2000 simulations** (``simulations``; POMCP's is 5000, thesis
   B.3). With the count observation the tree has fewer nodes to estimate; on
   the Figure 3.7 cells at N = 3 and 5 (docs/benchmarks.md) 2000 simulations
-  trained in as few interactions as 5000, at about 0.3 of POMCP's CPU time
-  per decision.
+  trained in as few interactions as 5000, at about half of POMCP's CPU time
+  per decision at N = 10.
 * **Graduation by the belief**: the final level is mastered when the belief's
   mean success probability there (what the learner knows) exceeds
   ``graduate_tau``, not by an EMA of outcomes.
