@@ -41,6 +41,27 @@ the thesis figures are too):
   the ``2^T`` transcripts), which merges search nodes the order of outcomes
   barely distinguishes and so spends the simulations on fewer, better
   estimated nodes.
+* **A log-uniform prior on the learning rate**, ``lr_prior`` = (0.01, 1) in
+  log lr (``lr_prior_scale="log"``), where the thesis draws lr ~ U(0, 1). A
+  rate is a scale parameter: U(0, 1) puts nine tenths of the belief above
+  0.1, so a slow learner (the thesis's own student has lr = 0.1; the zoo's
+  rates run 0.02-0.5) is taken for a fast one for its first blocks, and the
+  search moves it up too early and then waits for it. Half the log-uniform
+  prior lies below 0.1.
+* **A search that stops when its decision is settled** (``stop_early``).
+  After ``min_simulations`` and every ``check_every`` simulations the search
+  stops if no simulation has reached the reward yet (the decision is then the
+  rollout policy's vote) or if the most visited root action leads every
+  other by more than the simulations left, so that no other could overtake
+  it. The rule reads the tree only, never the clock, so a decision stays a
+  pure function of (config, seed, transcript), and a search stopped at ``k``
+  simulations is exactly the search with ``simulations = k`` (the kernel
+  continues one random stream across the chunks).
+* **A budget of 2000 simulations** (``simulations``; POMCP's is 5000, thesis
+  B.3). With the count observation the tree has fewer nodes to estimate; on
+  the Figure 3.7 cells at N = 3 and 5 (docs/benchmarks.md) 2000 simulations
+  trained in as few interactions as 5000, at about half of POMCP's CPU time
+  per decision at N = 10.
 * **Graduation by the belief**: the final level is mastered when the belief's
   mean success probability there (what the learner knows) exceeds
   ``graduate_tau``, not by an EMA of outcomes.
@@ -55,6 +76,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .. import rng
+from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
 from .pomcp import PomcpConfig, PomcpTeacher
 
@@ -63,16 +85,30 @@ _MAX_BLOCK = 8
 
 
 class RobustPomcpConfig(PomcpConfig):
+    simulations: int = Field(2000, ge=1, le=1_000_000,
+                             description="simulations per decision at most (the search may stop earlier: "
+                             "stop_early); POMCP's 5000 buy no fewer trials with the count observation")
     shrink_h: float = Field(0.15, ge=0.0, le=0.9, description="Liu-West kernel width h per block of `episodes`: "
                             "particles shrink toward the mean by sqrt(1 - h^2) and are jittered by h sd")
     eps_jitter_floor: float = Field(0.05, ge=0.0, le=2.0,
                                     description="least sd of the eps jitter per block of `episodes`")
     lr_jitter: float = Field(0.05, ge=0.0, le=2.0,
                              description="least sd of the log learning rate's jitter per block of `episodes`")
+    lr_prior: tuple[float, float] = Field((0.01, 1.0), description="prior on the learning rate (low, high), "
+                                          "uniform in log lr (lr_prior_scale)")
+    lr_prior_scale: Literal["uniform", "log"] = Field(
+        "log", description="the learning rate's flat prior: uniform in lr (the thesis) or in log lr (default)")
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
+
+    min_simulations: int = Field(500, ge=1, le=1_000_000,
+                                 description="simulations before the search may stop early (`stop_confidence`)")
+    stop_early: bool = Field(True, description="stop the search, after min_simulations and every check_every, "
+                             "once no simulation has reached the reward or the most visited root action cannot be "
+                             "overtaken in visits within the budget left; false: always run `simulations`")
+    check_every: int = Field(250, ge=1, le=1_000_000, description="simulations between early-stop checks")
 
     prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
 
@@ -81,6 +117,9 @@ class RobustPomcpConfig(PomcpConfig):
         lo, hi = self.lapse_prior
         if not 0.0 <= lo <= hi < 1.0:
             raise ValueError(f"lapse_prior: need 0 <= low <= high < 1, got ({lo}, {hi})")
+        if self.lr_prior_scale == "log" and self.lr_prior[0] <= 0.0:
+            raise ValueError(f"lr_prior: a log-uniform prior needs a low above 0, got {self.lr_prior[0]}; "
+                             "set a low such as 0.01 or lr_prior_scale='uniform'")
         return self
 
     def prior_bounds(self) -> dict[str, tuple[float, float]]:
@@ -97,10 +136,16 @@ class RobustPomcpTeacher(PomcpTeacher):
 
     def _init(self, n_levels, seeds):
         state = super()._init(n_levels, seeds)
-        b, m = len(n_levels), self.config.particles
-        lo, hi = self.config.lapse_prior
+        cfg = self.config
+        b, m = len(n_levels), cfg.particles
+        lo, hi = cfg.lapse_prior
         lapse = lo + (hi - lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -3), (m,))
-        lapse = self._from_prior(seeds).get("lapse", lapse)
+        drawn = self._from_prior(seeds)
+        lapse = drawn.get("lapse", lapse)
+        if cfg.lr_prior_scale == "log" and "lr" not in drawn:
+            l_lo, l_hi = math.log(cfg.lr_prior[0]), math.log(cfg.lr_prior[1])
+            lr = np.exp(l_lo + (l_hi - l_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -2), (m,)))
+            state["lr"] = lr.astype(np.float32).reshape(b, m)
         state["lapse"] = lapse.astype(np.float32).reshape(b, m)
         state["block"] = np.full(b, float(self.config.episodes))
         return state
@@ -138,6 +183,20 @@ class RobustPomcpTeacher(PomcpTeacher):
         estimate["lapse_mean"] = lapse.mean(axis=1)
         return next_level, estimate, fields
 
+    def _simulate(self, args, counters, a_visits, a_value, t0):
+        cfg = self.config
+        if not cfg.stop_early or cfg.time_budget_ms is not None:
+            super()._simulate(args, counters, a_visits, a_value, t0)
+            return
+        budget = cfg.simulations
+        chunk = min(cfg.min_simulations, budget)
+        while True:
+            kernels.search(chunk, *args)
+            done = int(counters[1])
+            if done >= budget or _settled(a_visits[:3], a_value[:3], budget - done):
+                return
+            chunk = min(cfg.check_every, budget - done)
+
     def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
         return estimate["success"] > self.config.graduate_tau
 
@@ -150,3 +209,18 @@ def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
     a = math.sqrt(1.0 - h * h)
     mean, sd = float(x.mean()), float(x.std())
     return a * x + (1.0 - a) * mean, max(h * sd, floor)
+
+
+def _settled(visits: np.ndarray, values: np.ndarray, left: int) -> bool:
+    """Whether the rest of the budget can hardly change the root decision: no simulation has reached the
+    reward (the decision is the rollout policy's vote, which more simulations only refine), or the most
+    visited action leads every other by more than the ``left`` simulations still to run, so that no other
+    could become the most visited (the stopping rule of Leela Zero's and KataGo's searches). UCB1 visits
+    the best-valued action most, so the action taken, the best-valued one, is then all but settled too.
+
+    A function of the tree alone, never of the clock, so a decision stays a pure function of
+    (config, seed, transcript)."""
+    if values.max() <= 0.0:
+        return True
+    order = np.sort(visits)
+    return bool(order[-1] - order[-2] > left)
