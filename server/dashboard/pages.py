@@ -31,6 +31,7 @@ from ..service.cohorts import prior_versions
 from ..service.fitting import belief_of
 from ..service.roster import FLAGS, SORTS, RosterQuery, compare, compare_cohorts, compare_groups, roster_view
 from ..store import MAX_PAGE, Principal, StoreError
+from ..teaching.priors import flat_range
 from . import charts
 
 router = APIRouter(include_in_schema=False)
@@ -325,7 +326,7 @@ def cohort_page(request: Request, cohort_id: str) -> Response:
     belief = belief_of(cohort.config)
     bounds = belief.prior_bounds() if belief is not None and versions else {}
     prior_charts = [charts.prior_chart([(v.record.version, v.summary[p]["mean"], v.summary[p]["sd"])
-                                        for v in versions], p, *bounds[p]) for p in bounds]
+                                        for v in versions], p, *flat_range(bounds, p)[:2]) for p in bounds]
     query = replace(_roster_query(request), cohort=cohort_id)
     view = roster_view(store, who.tenant_id, query)
     return _render(request, "cohort.html", who, cohort=cohort, versions=versions, prior_charts=prior_charts, view=view,

@@ -28,7 +28,8 @@ from typing import Any, TypeVar
 
 from .. import metrics
 from ..store import Conflict, Store
-from ..teaching.engine import Engine, StudentConfig
+from ..teaching.config import stored_config
+from ..teaching.engine import Engine
 from .compute import ComputePool
 from .processes import ChildProcess
 
@@ -66,7 +67,7 @@ class Engines:
 
     def build(self, sha: str, config: dict[str, Any]) -> Engine:
         try:
-            engine = Engine(StudentConfig.model_validate(config))
+            engine = Engine(stored_config(config))
         except ValueError as exc:  # a stored config this version cannot run (a teacher removed, say)
             raise Conflict(f"this version of teachd cannot run the student's stored config: {exc}",
                            code="config-unsupported") from None

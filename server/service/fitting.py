@@ -22,7 +22,8 @@ import numpy as np
 
 from ..store import FinishedStudent
 from ..teaching import priors, rng
-from ..teaching.engine import StudentConfig, build_teacher
+from ..teaching.config import stored_config
+from ..teaching.engine import build_teacher
 
 #: Fewer finished students than this and no prior is fit (one student's posterior is not a population).
 MIN_STUDENTS = 2
@@ -44,7 +45,7 @@ class Fit:
 def belief_of(config: dict[str, Any]) -> Any:
     """The teacher config of a stored student or cohort config when its teacher has a belief a prior covers
     (``prior_params``); None otherwise."""
-    teacher = build_teacher(StudentConfig.model_validate({"seed": 0, **config}))
+    teacher = build_teacher(stored_config({"seed": 0, **config}))
     return teacher.config if getattr(teacher.config, "prior_params", None) else None
 
 
@@ -73,7 +74,7 @@ def fit(students: Sequence[FinishedStudent]) -> Fit:
     return Fit(priors.fit_prior(samples, started, bounds, params), fit_on)
 
 
-def summary(prior: priors.Prior, bounds: dict[str, tuple[float, float]]) -> dict[str, dict[str, float]]:
+def summary(prior: priors.Prior, bounds: priors.Bounds) -> dict[str, dict[str, float]]:
     """Per parameter, in natural units: mean, sd, q05 and q95 of the population the prior describes (its mixture,
     without the ``broad`` share that only guards a new student's belief against outliers)."""
     population = prior.model_copy(update={"broad": 0.0})

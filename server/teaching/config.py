@@ -6,6 +6,9 @@
 * ``resolve_config`` makes every default explicit (teacher and estimator
   parameters in full), so a stored config never depends on this version's
   defaults. Resolving twice gives the same config.
+* ``stored_config``: a stored student's config read back; a teacher parameter
+  added since it was stored takes the value in effect before it existed
+  (``TeacherConfig.ADDED_LATER``), so the student decides and replays as it did.
 * ``build_teacher``: the teacher a config describes. Both refuse a config that
   cannot run with ``ConfigError``, whose message names the field and what to do.
 * ``Delivery``: what a rig is told to run with each assignment: the level's task
@@ -165,6 +168,21 @@ def build_teacher(config: StudentConfig) -> Teacher:
     return teacher
 
 
+def stored_config(doc: Mapping[str, Any]) -> StudentConfig:
+    """A stored student's config (its resolved JSON) as the model that decided for it: a teacher parameter added
+    since it was stored takes the value in effect before it existed (``TeacherConfig.ADDED_LATER``), never
+    today's default, so the student keeps deciding, and replays, as it did. A new config is resolved with
+    today's defaults instead (``resolve_config``)."""
+    teacher = doc.get("teacher")
+    if isinstance(teacher, Mapping):
+        name = teacher.get("name")
+        cls = TEACHERS.get(PRESETS.get(name, {}).get("teacher", name)) if isinstance(name, str) else None
+        legacy = cls.Config.ADDED_LATER if cls is not None else {}
+        if legacy:
+            doc = {**doc, "teacher": {**teacher, "params": {**legacy, **(teacher.get("params") or {})}}}
+    return StudentConfig.model_validate(doc)
+
+
 def _strict(config: type[M], params: dict[str, Any]) -> M:
     """Parameters validated as the JSON they came as, strictly: a number is never taken from a string or a
     boolean (``"simulations": "1000"`` is refused, as on the wire), an array is a tuple, and a number with no
@@ -222,4 +240,5 @@ __all__ = [
     "build_teacher",
     "default_seed",
     "resolve_config",
+    "stored_config",
 ]

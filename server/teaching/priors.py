@@ -41,7 +41,25 @@ _LOGIT = {"lr", "lapse"}
 _EDGE = 1e-4  # logits are taken of values clipped to [_EDGE, 1 - _EDGE]
 MAX_COMPONENTS = 8
 
-Bounds = Mapping[str, tuple[float, float]]
+#: The teacher's flat prior per parameter: ``(low, high)``, uniform, or ``(low, high, "log")``, uniform in the
+#: parameter's log (``pomcp-robust``'s learning rate).
+Bounds = Mapping[str, tuple[float, float] | tuple[float, float, str]]
+
+
+def flat_range(bounds: Bounds, name: str) -> tuple[float, float, bool]:
+    """(low, high, uniform in log) of parameter ``name``'s flat prior (in log: a rate, ``lr`` or ``lapse``)."""
+    b = bounds[name]
+    log = len(b) > 2 and b[2] == "log"
+    if log and (name not in _LOGIT or b[0] <= 0.0):
+        raise ValueError(f"{name}: a log-uniform flat prior is for a rate with a low above 0, got {tuple(b)}")
+    return float(b[0]), float(b[1]), log
+
+
+def _flat_draw(bounds: Bounds, name: str, u: np.ndarray) -> np.ndarray:
+    lo, hi, log = flat_range(bounds, name)
+    if log:
+        return np.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * u)
+    return lo + (hi - lo) * u
 
 
 class PriorComponent(BaseModel):
@@ -93,7 +111,7 @@ def from_free(name: str, z: np.ndarray) -> np.ndarray:
 
 def draw(prior: Prior, bounds: Bounds, keys: np.ndarray, m: int) -> dict[str, np.ndarray]:
     """``m`` particles per key (shape ``keys.shape + (m,)``) of each parameter of ``prior``: a ``broad`` share
-    uniform within ``bounds`` (the teacher's flat prior), the rest from the mixture, clipped into ``bounds``."""
+    from the teacher's flat prior (``bounds``), the rest from the mixture, clipped into ``bounds``."""
     d = len(prior.params)
     pick = rng.uniform(rng.key(keys, 0), (m,))
     z = rng.normal(rng.key(keys, 1), (m, d))
@@ -105,9 +123,9 @@ def draw(prior: Prior, bounds: Bounds, keys: np.ndarray, m: int) -> dict[str, np
     sd = np.array([c.sd for c in prior.components])[comp]
     out = {}
     for j, name in enumerate(prior.params):
-        lo, hi = bounds[name]
+        lo, hi, _ = flat_range(bounds, name)
         x = np.clip(from_free(name, mean[..., j] + sd[..., j] * z[..., j]), lo, hi)
-        out[name] = np.where(pick < prior.broad, lo + (hi - lo) * flat[..., j], x)
+        out[name] = np.where(pick < prior.broad, _flat_draw(bounds, name, flat[..., j]), x)
     return out
 
 
@@ -116,11 +134,14 @@ def log_density(prior: Prior | None, bounds: Bounds, params: Sequence[str], free
     (None: the flat prior within ``bounds``); ``params`` names the columns."""
     log_flat = np.zeros(len(free))
     for j, name in enumerate(params):
-        lo, hi = bounds[name]
-        log_flat -= math.log(hi - lo)
-        if name in _LOGIT:  # the Jacobian of the logit: dp/dz = p (1 - p)
+        lo, hi, log = flat_range(bounds, name)
+        if log:  # density 1 / (x (ln hi - ln lo)) in x
+            log_flat -= math.log(math.log(hi) - math.log(lo))
+        else:
+            log_flat -= math.log(hi - lo)
+        if name in _LOGIT:  # the Jacobian of the logit: dp/dz = p (1 - p); with the log density's 1 / p
             p = from_free(name, free[:, j])
-            log_flat += np.log(p) + np.log1p(-p)
+            log_flat += np.log1p(-p) + (0.0 if log else np.log(p))
     if prior is None:
         return log_flat
     cols = [list(params).index(p) for p in prior.params]

@@ -160,3 +160,19 @@ def test_a_teacher_with_a_prior_starts_from_it_and_without_one_from_the_flat_pri
     e_flat, e_learned = (priors.posterior_samples(s, ("eps",))[:, 0] for s in (flat, learned))
     assert e_flat.std() > 2.5  # U(-5, 5): sd 2.89
     assert e_learned.mean() == pytest.approx(-1.5, abs=0.02) and e_learned.std() == pytest.approx(0.1, abs=0.01)
+
+
+@pytest.mark.parametrize("bounds", [{"lr": (0.0, 1.0)}, {"lr": (0.01, 1.0, "log")}, {"lr": (0.05, 0.5)}])
+def test_the_flat_prior_is_a_density_in_free_coordinates_and_draws_as_it_says(bounds):
+    """The flat prior (uniform, or uniform in log: pomcp-robust's learning rate) integrates to 1 over the logit
+    (so the fit divides it out correctly), and a prior's broad share is drawn from it."""
+    z = np.linspace(-12, 12, 200_001)
+    density = np.exp(priors.log_density(None, bounds, ["lr"], z[:, None]))
+    lo, hi, log = priors.flat_range(bounds, "lr")
+    inside = (priors.from_free("lr", z) >= lo) & (priors.from_free("lr", z) <= hi)
+    assert abs(float(np.sum(density * inside) * (z[1] - z[0])) - 1.0) < 2e-3
+    prior = priors.Prior(params=("lr",), components=(priors.PriorComponent(weight=1.0, mean=(-2.0,), sd=(0.3,)),),
+                         broad=0.99)
+    lr = priors.draw(prior, bounds, rng.key(np.array([5], dtype=np.uint64)), 20_000)["lr"][0]
+    median = np.sqrt(lo * hi) if log else (lo + hi) / 2
+    assert abs(float(np.median(lr)) - median) < 0.03 * (hi - lo) + 0.01

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
 from server.teaching import learner_model as lm
+from server.teaching.config import ConfigError, StudentConfig, build_teacher, stored_config
 from server.teaching.state import from_json
 from server.teaching.teachers import make_teacher
 
@@ -120,3 +124,37 @@ def test_the_learning_rate_prior_is_log_uniform():
     assert state["lr"].min() >= 0.01 and state["lr"].max() <= 1.0
     with pytest.raises(ValidationError, match="lr_prior_scale"):
         make_teacher("pomcp-robust", {"lr_prior": [0.0, 1.0]})
+
+
+# A pomcp-robust student's config as teachd stored it before the early stop and the log-uniform rate prior
+# existed (resolved at commit e7719d4), and what that version decided for it over these blocks: (level,
+# simulations run, value of staying) per decision, and the sha256 of the final state's JSON.
+_STORED_BEFORE = {
+    "curriculum": {"kind": "discrete", "levels": 4}, "seed": 11, "decide_every": 3, "count_omission": False,
+    "count_abort": False, "estimator": None,
+    "teacher": {"name": "pomcp-robust", "params": {
+        "graduate_tau": 0.95, "simulations": 1500, "time_budget_ms": None, "gamma": 0.95, "explore": 1.0,
+        "horizon_threshold": 0.01, "particles": 200, "eps_jitter": 0.5, "observation": "count", "bins": 10,
+        "eps_prior": [-5.0, 5.0], "lr_prior": [0.0, 1.0], "episodes": 3, "reward": 10.0, "log_threshold": -0.05,
+        "shrink_h": 0.15, "eps_jitter_floor": 0.05, "lr_jitter": 0.05, "lapse_prior": [0.0, 0.3]}}}
+_BLOCKS = [[1, 0, 1], [1, 1, 1], [0, 1, 1], [1, 1, 1], [1, 1, 0], [1, 1, 1], [0, 0, 1], [1, 1, 1]]
+_DECIDED_BEFORE = [(2, 1500, 6.688109449), (3, 1500, 8.267748401), (4, 1500, 9.069481312), (4, 1500, 9.795786473),
+                   (4, 1500, 9.711516164), (4, 1500, 9.850982335), (4, 1500, 9.723395366), (4, 1500, 9.783388765)]
+_STATE_BEFORE = "7d06e9786335791904ffed49bbc45201adfdc5d5be61e2231c8967ee17c84c10"
+
+
+def test_a_student_stored_before_the_new_defaults_decides_as_it_did():
+    """Stored configs lack the parameters added since; they take the values in effect before (ADDED_LATER),
+    not today's defaults (the early stop on, a log-uniform prior that a low of 0 would fail), so the student's
+    decisions and replay are unchanged."""
+    teacher = build_teacher(stored_config(_STORED_BEFORE))
+    assert teacher.config.stop_early is False and teacher.config.lr_prior_scale == "uniform"
+    state, decided = teacher.init(4, 11), []
+    for block in _BLOCKS:
+        d, state = teacher.step(state, block)
+        decided.append((d.level, d.estimate["simulations"], round(d.estimate["values"]["stay"], 9)))
+    assert decided == _DECIDED_BEFORE
+    assert hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest() == _STATE_BEFORE
+    # Read with today's defaults instead, the stored lr_prior (0, 1) is not a log-uniform prior at all.
+    with pytest.raises(ConfigError, match="log-uniform"):
+        build_teacher(StudentConfig.model_validate(_STORED_BEFORE))

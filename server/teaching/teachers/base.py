@@ -65,6 +65,11 @@ class TeacherConfig(BaseModel):
     graduate_tau: float = Field(0.95, gt=0.0, lt=1.0,
                                 description="success estimate on the final level at which the student graduates")
 
+    #: Parameters added after students were stored, with the value in effect before they existed: a stored
+    #: config that lacks one takes that value, not today's default (``config.stored_config``), so a student
+    #: keeps deciding as it did.
+    ADDED_LATER: ClassVar[dict[str, Any]] = {}
+
 
 @dataclass(frozen=True)
 class Decision:

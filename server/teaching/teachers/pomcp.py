@@ -139,7 +139,7 @@ class PomcpConfig(TeacherConfig):
                              f"not {list(self.prior.params)}")
         return self
 
-    def prior_bounds(self) -> dict[str, tuple[float, float]]:
+    def prior_bounds(self) -> dict[str, tuple[float, float] | tuple[float, float, str]]:
         """The flat prior's range of each parameter a ``prior`` may cover."""
         return {"eps": self.eps_prior, "lr": self.lr_prior}
 

@@ -70,7 +70,7 @@ the thesis figures are too):
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -111,6 +111,9 @@ class RobustPomcpConfig(PomcpConfig):
     check_every: int = Field(250, ge=1, le=1_000_000, description="simulations between early-stop checks")
 
     prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
+    # A pomcp-robust student stored before the early stop and the log-uniform rate prior ran every simulation
+    # and drew its rates uniformly (its stored lr_prior is (0, 1)).
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform"}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -122,8 +125,9 @@ class RobustPomcpConfig(PomcpConfig):
                              "set a low such as 0.01 or lr_prior_scale='uniform'")
         return self
 
-    def prior_bounds(self) -> dict[str, tuple[float, float]]:
-        return {**super().prior_bounds(), "lapse": self.lapse_prior}
+    def prior_bounds(self) -> dict[str, tuple[float, float] | tuple[float, float, str]]:
+        lr = (*self.lr_prior, "log") if self.lr_prior_scale == "log" else self.lr_prior
+        return {**super().prior_bounds(), "lr": lr, "lapse": self.lapse_prior}
 
 
 class RobustPomcpTeacher(PomcpTeacher):
