@@ -55,10 +55,19 @@ async def create(conn: wire.Conn, sid: str, decide_every: int, seed: int, trials
     return client
 
 
-async def ingest(conn: wire.Conn, client: Client, total: int, batch: int, segment: int, label: str) -> dict:
-    """Post ``total`` trials to ``client``'s student ``batch`` at a time; trials/s per ``segment`` trials."""
+def _cpu(target: Target) -> tuple[float, float | None]:
+    """CPU seconds so far of the server (all its processes) and of its database backends (None: SQLite)."""
+    return target.tree_cpu_s(), target.database_cpu_s()
+
+
+async def ingest(conn: wire.Conn, target: Target, client: Client, total: int, batch: int, segment: int,
+                 label: str) -> dict:
+    """Post ``total`` trials to ``client``'s student ``batch`` at a time; trials/s per ``segment`` trials, with the
+    CPU per trial of the server and of its PostgreSQL backends (the machine is shared: CPU time says what a
+    trial costs whatever else runs)."""
     segments, counted, sent = [], 0, 0
     t_all = t_seg = time.perf_counter()
+    cpu_all = cpu_seg = _cpu(target)
     seg_start = 0
     while sent < total:
         n = min(batch, total - sent)
@@ -68,16 +77,25 @@ async def ingest(conn: wire.Conn, client: Client, total: int, batch: int, segmen
         sent += n
         counted += answer["counted"]
         if sent - seg_start >= segment or sent == total:
-            now = time.perf_counter()
+            now, cpu = time.perf_counter(), _cpu(target)
             segments.append({"from": seg_start, "to": sent, "seconds": round(now - t_seg, 3),
-                             "trials_per_s": round((sent - seg_start) / (now - t_seg))})
-            rate = segments[-1]["trials_per_s"]
-            print(f"  {label}: trials {seg_start:>9,}-{sent:>9,}: {rate:>7,} trials/s", file=sys.stderr,
-                  flush=True)
-            t_seg, seg_start = now, sent
+                             "trials_per_s": round((sent - seg_start) / (now - t_seg)),
+                             **_cpu_per_trial(cpu_seg, cpu, sent - seg_start), "load": os.getloadavg()[0]})
+            s = segments[-1]
+            print(f"  {label}: trials {seg_start:>9,}-{sent:>9,}: {s['trials_per_s']:>7,} trials/s; CPU per "
+                  f"trial: server {s['server_cpu_us']} us, database {s['database_cpu_us']} us; load "
+                  f"{s['load']:.1f}", file=sys.stderr, flush=True)
+            t_seg, cpu_seg, seg_start = now, cpu, sent
     elapsed = time.perf_counter() - t_all
     return {"trials": sent, "counted": counted, "seconds": round(elapsed, 2),
-            "trials_per_s": round(sent / elapsed), "segments": segments}
+            "trials_per_s": round(sent / elapsed), **_cpu_per_trial(cpu_all, _cpu(target), sent),
+            "segments": segments}
+
+
+def _cpu_per_trial(before: tuple[float, float | None], after: tuple[float, float | None], trials: int) -> dict:
+    server = (after[0] - before[0]) / trials * 1e6
+    database = None if after[1] is None or before[1] is None else round((after[1] - before[1]) / trials * 1e6, 1)
+    return {"server_cpu_us": round(server, 1), "database_cpu_us": database}
 
 
 async def latencies(conn: wire.Conn, clients: list[Client], posts: int, warmup: int, block: int = 50
@@ -110,7 +128,7 @@ async def bench_backend(target: Target, args) -> dict:
     try:
         small = await create(conn, f"small-{tag}", args.decide_every, args.seed + 1, trials=args.small)
         big = await create(conn, f"big-{tag}", args.decide_every, args.seed + 2)
-        out["ingest"] = await ingest(conn, big, args.big, args.batch, args.segment, f"{target.name} ingest")
+        out["ingest"] = await ingest(conn, target, big, args.big, args.batch, args.segment, f"{target.name} ingest")
         print(f"  {target.name}: latency, {args.small} vs {args.big:,} stored trials", file=sys.stderr,
               flush=True)
         few = await latencies(conn, [small, big], args.posts, args.warmup_posts)
@@ -190,16 +208,26 @@ def tables(results: dict, args) -> str:
                   + "; ".join(puts) + "."]
     names = list(results)
     lines += ["", f"**Batched ingest** ({args.batch}-trial posts, one student; target on PostgreSQL ≥ 10,000 "
-              "trials/s in every segment)", "",
-              "| trials | " + " | ".join(f"{n} trials/s" for n in names) + " |",
-              "|---|" + "---:|" * len(names)]
+              "trials/s in every segment). CPU µs per trial: the server's processes, and (PostgreSQL) its "
+              "database backends; load: the 1-minute load average at the segment's end", "",
+              "| trials | " + " | ".join(f"{n} trials/s | {n} CPU µs/trial" for n in names) + " | load |",
+              "|---|" + "---:|---:|" * len(names) + "---:|"]
+
+    def cells(s: dict | None) -> str:
+        if s is None:
+            return "- | -"
+        cpu = f"{s['server_cpu_us']:.0f}" + ("" if s["database_cpu_us"] is None else f" + {s['database_cpu_us']:.0f}")
+        return f"{s['trials_per_s']:,} | {cpu}"
     segs = {n: results[n]["ingest"]["segments"] for n in names}
     for i in range(max(len(s) for s in segs.values())):
         first = next(s[i] for s in segs.values() if i < len(s))
-        cells = [f"{segs[n][i]['trials_per_s']:,}" if i < len(segs[n]) else "-" for n in names]
-        lines.append(f"| {first['from']:,}-{first['to']:,} | " + " | ".join(cells) + " |")
-    lines.append("| all | " + " | ".join(f"{results[n]['ingest']['trials_per_s']:,} "
-                                        f"({results[n]['ingest']['seconds']:.0f} s)" for n in names) + " |")
+        row = [cells(segs[n][i] if i < len(segs[n]) else None) for n in names]
+        loads = "/".join(f"{segs[n][i]['load']:.1f}" for n in names if i < len(segs[n]))
+        lines.append(f"| {first['from']:,}-{first['to']:,} | " + " | ".join(row) + f" | {loads} |")
+    lines.append("| all | " + " | ".join(cells(results[n]["ingest"]).replace(
+        f"{results[n]['ingest']['trials_per_s']:,}",
+        f"{results[n]['ingest']['trials_per_s']:,} ({results[n]['ingest']['seconds']:.0f} s)", 1) for n in names)
+        + " | |")
     return "\n".join(lines)
 
 

@@ -53,6 +53,26 @@ class Target:
                 continue
         return total
 
+    def database_cpu_s(self) -> float | None:
+        """CPU seconds of the PostgreSQL backends serving this target now (by the ``application_name`` that
+        ``postgres_schema`` gives its URL; read from ``/proc``, so only for a PostgreSQL on this machine);
+        None for SQLite or a PostgreSQL elsewhere."""
+        if self.db_url is None or not self.db_url.startswith("postgresql"):
+            return None
+        import psycopg
+        from sqlalchemy.engine import make_url
+
+        u = make_url(self.db_url)
+        name = u.query.get("application_name")
+        with psycopg.connect(host=u.host or "localhost", port=u.port or 5432, user=u.username,
+                             password=u.password, dbname=u.database, autocommit=True) as conn:
+            pids = [pid for (pid,) in conn.execute("SELECT pid FROM pg_stat_activity WHERE application_name = %s",
+                                                   (name,))]
+        try:
+            return sum(_proc_cpu_s(pid) for pid in pids)
+        except OSError:
+            return None
+
     def stop(self) -> None:
         if self.process.poll() is None:
             self.process.terminate()
@@ -159,7 +179,8 @@ def start_teachd(name: str, db_url: str, workdir: Path, env: dict, cleanup=(), c
 
 
 def postgres_schema(admin_url: str) -> tuple[str, callable]:
-    """A fresh schema of the database at ``admin_url``: (a URL that uses it, a function that drops it)."""
+    """A fresh schema of the database at ``admin_url``: (a URL that uses it, a function that drops it). The URL
+    names the schema as its connections' ``application_name`` too (``Target.database_cpu_s``)."""
     import psycopg
     from sqlalchemy.engine import make_url
 
@@ -174,7 +195,7 @@ def postgres_schema(admin_url: str) -> tuple[str, callable]:
         with psycopg.connect(**conninfo) as conn:
             conn.execute(f'DROP SCHEMA IF EXISTS "{schema}" CASCADE')
     sep = "&" if "?" in admin_url else "?"
-    return f"{admin_url}{sep}options={quote(f'-csearch_path={schema}')}", drop
+    return f"{admin_url}{sep}options={quote(f'-csearch_path={schema}')}&application_name={schema}", drop
 
 
 def machine() -> dict:

@@ -11,8 +11,9 @@ statement is its own transaction) and prepared by psycopg:
 * ``APPEND_COMMIT``: a data-modifying CTE. The snapshot UPDATE is conditional
   on the version and transcript length read; the trial and decision INSERTs
   select from its RETURNING, so they insert nothing when it matched no row.
-  The rows travel as arrays (``unnest``), so the text is one for any batch
-  size and a 1000-trial post is still one statement.
+  The rows travel as two JSON documents (``jsonb_array_elements``), so the
+  text is one for any batch size and a 1000-trial post is still one
+  statement.
 
 SQLite reads the head with ``SQLITE_HEAD`` on the group-committing writer's
 connection (whose page cache stays warm) and writes with its ``Prepared``
@@ -49,7 +50,26 @@ SELECT s.id, s.config_sha256, s.archived_at, st.version, st.state, st.trial_coun
  WHERE s.tenant_id = %(tenant_id)s AND s.student_id = %(student_id)s
 """
 
-APPEND_COMMIT = """
+#: The columns of a trial row and of a decision row in ``APPEND_COMMIT``'s documents, in order, with their types.
+TRIAL_FIELDS = (("seq", "int"), ("trial_id", "text"), ("body_sha256", "text"), ("level", "int"),
+                ("difficulty", "float8"), ("outcome", "text"), ("verdict", "text"), ("assigned_level", "int"),
+                ("block_end", "bool"), ("started_at", "timestamptz"), ("ended_at", "timestamptz"),
+                ("response_time_s", "float8"), ("rig_id", "text"), ("params", "json"), ("session_id", "text"))
+DECISION_FIELDS = (("seq", "int"), ("action", "text"), ("level", "int"), ("previous_level", "int"),
+                   ("estimate", "json"), ("graduated", "bool"), ("trial_count", "int"), ("reason", "text"),
+                   ("difficulty", "float8"), ("increment", "float8"))
+
+
+def _columns(fields: Sequence[tuple[str, str]]) -> tuple[str, str]:
+    """The column list, and the expressions that take each column from a row ``u`` of the document."""
+    return (", ".join(name for name, _ in fields),
+            ", ".join(f"(u->>{i})::{sql}" for i, (_, sql) in enumerate(fields)))
+
+
+_T_COLUMNS, _T_VALUES = _columns(TRIAL_FIELDS)
+_D_COLUMNS, _D_VALUES = _columns(DECISION_FIELDS)
+
+APPEND_COMMIT = f"""
 WITH s AS (
   UPDATE student_states
      SET version = %(version)s, state = %(state)s, level = %(level)s, decision_seq = %(decision_seq)s,
@@ -57,27 +77,11 @@ WITH s AS (
    WHERE student_pk = %(pk)s AND version = %(expected)s AND appended = %(expected_appended)s
   RETURNING student_pk
 ), t AS (
-  INSERT INTO trials (student_pk, seq, trial_id, body_sha256, level, difficulty, outcome, verdict, assigned_level,
-                      block_end, started_at, ended_at, response_time_s, rig_id, params, received_at, session_id)
-  SELECT s.student_pk, u.seq, u.trial_id, u.body_sha256, u.level, u.difficulty, u.outcome, u.verdict,
-         u.assigned_level, u.block_end, u.started_at, u.ended_at, u.response_time_s, u.rig_id, u.params::json, %(at)s,
-         u.session_id
-    FROM s, unnest(%(t_seq)s::int[], %(t_trial_id)s::text[], %(t_body)s::text[], %(t_level)s::int[],
-                   %(t_difficulty)s::float8[], %(t_outcome)s::text[], %(t_verdict)s::text[], %(t_assigned)s::int[],
-                   %(t_block_end)s::bool[], %(t_started)s::timestamptz[], %(t_ended)s::timestamptz[],
-                   %(t_response)s::float8[], %(t_rig)s::text[], %(t_params)s::text[],
-                   %(t_session)s::text[])
-      AS u(seq, trial_id, body_sha256, level, difficulty, outcome, verdict, assigned_level, block_end, started_at,
-           ended_at, response_time_s, rig_id, params, session_id)
+  INSERT INTO trials (student_pk, {_T_COLUMNS}, received_at)
+  SELECT s.student_pk, {_T_VALUES}, %(at)s FROM s, jsonb_array_elements(%(trials)s::jsonb) AS u
 ), d AS (
-  INSERT INTO decisions (student_pk, seq, action, level, previous_level, estimate, graduated, trial_count, reason,
-                         difficulty, increment, request_id, created_at)
-  SELECT s.student_pk, u.seq, u.action, u.level, u.previous_level, u.estimate::json, u.graduated, u.trial_count,
-         u.reason, u.difficulty, u.increment, NULL, %(at)s
-    FROM s, unnest(%(d_seq)s::int[], %(d_action)s::text[], %(d_level)s::int[], %(d_previous)s::int[],
-                   %(d_estimate)s::text[], %(d_graduated)s::bool[], %(d_trial_count)s::int[], %(d_reason)s::text[],
-                   %(d_difficulty)s::float8[], %(d_increment)s::float8[])
-      AS u(seq, action, level, previous_level, estimate, graduated, trial_count, reason, difficulty, increment)
+  INSERT INTO decisions (student_pk, {_D_COLUMNS}, request_id, created_at)
+  SELECT s.student_pk, {_D_VALUES}, NULL, %(at)s FROM s, jsonb_array_elements(%(decisions)s::jsonb) AS u
 )
 SELECT count(*) FROM s
 """
@@ -86,25 +90,29 @@ SELECT count(*) FROM s
 def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[tuple[NewTrial, str]],
                          block_end: bool, verdicts: Sequence[tuple[str, int]], decisions: Sequence[DecisionRecord],
                          state: dict[str, Any], state_text: str, at: datetime) -> dict[str, Any]:
+    """``APPEND_COMMIT``'s parameters. The rows travel as one JSON document each (arrays in ``TRIAL_FIELDS`` /
+    ``DECISION_FIELDS`` order), made by the C encoder in one call: psycopg adapts a list parameter element by
+    element in Python, which cost more than the rest of a 1000-trial post. Free-form JSON values (a trial's
+    params, a decision's estimate) travel as their stored text, a JSON string inside the document, so they are
+    stored byte for byte as ``json.dumps`` wrote them; times as ISO 8601 with their offset."""
     last = len(trials) - 1
+    rows = [(appended + i + 1, t.trial_id, digest, t.level, t.difficulty, t.outcome, verdict, assigned,
+             block_end and i == last, _iso(t.started_at), _iso(t.ended_at), t.response_time_s, t.rig_id,
+             None if t.params is None else json.dumps(t.params), t.session_id)
+            for i, ((t, digest), (verdict, assigned)) in enumerate(zip(trials, verdicts, strict=True))]
+    made = [(d.seq, d.action, d.level, d.previous_level, json.dumps(d.estimate), d.graduated, d.trial_count,
+             d.reason, d.difficulty, d.increment) for d in decisions]
     return {
         "pk": pk, "expected": version, "expected_appended": appended, "version": version + 1,
         "state": state_text, "level": state["level"], "decision_seq": state["seq"],
         "trial_count": state["trial_count"], "appended": appended + len(trials), "graduated": state["graduated"],
-        "at": at,
-        "t_seq": [appended + i + 1 for i in range(len(trials))],
-        "t_trial_id": [t.trial_id for t, _ in trials], "t_body": [digest for _, digest in trials],
-        "t_level": [t.level for t, _ in trials], "t_difficulty": [t.difficulty for t, _ in trials],
-        "t_outcome": [t.outcome for t, _ in trials], "t_verdict": [v for v, _ in verdicts],
-        "t_assigned": [level for _, level in verdicts],
-        "t_block_end": [block_end and i == last for i in range(len(trials))],
-        "t_started": [t.started_at for t, _ in trials], "t_ended": [t.ended_at for t, _ in trials],
-        "t_response": [t.response_time_s for t, _ in trials], "t_rig": [t.rig_id for t, _ in trials],
-        "t_session": [t.session_id for t, _ in trials],
-        "t_params": [None if t.params is None else json.dumps(t.params) for t, _ in trials],
-        "d_seq": [d.seq for d in decisions], "d_action": [d.action for d in decisions],
-        "d_level": [d.level for d in decisions], "d_previous": [d.previous_level for d in decisions],
-        "d_estimate": [json.dumps(d.estimate) for d in decisions], "d_graduated": [d.graduated for d in decisions],
-        "d_trial_count": [d.trial_count for d in decisions], "d_reason": [d.reason for d in decisions],
-        "d_difficulty": [d.difficulty for d in decisions], "d_increment": [d.increment for d in decisions],
+        "at": at, "trials": _ENCODE(rows), "decisions": _ENCODE(made),
     }
+
+
+#: JSON for the row documents: no NaN (a store of it would fail later, in the database, less clearly).
+_ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
+
+
+def _iso(value: datetime | None) -> str | None:
+    return None if value is None else value.isoformat()

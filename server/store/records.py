@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from datetime import datetime
 from functools import cached_property
@@ -85,19 +86,49 @@ class NewTrial:
     difficulty: float | None = None
     session_id: str | None = None
 
+    @classmethod
+    def of_fields(cls, values: dict[str, Any]) -> NewTrial:
+        """A trial of ``values``, one per field by name, taken as they are (the API's validated model): without
+        ``__init__``, whose ``object.__setattr__`` per field of a frozen dataclass cost more than validating the
+        trial did (a post makes one per trial)."""
+        trial = object.__new__(cls)
+        trial.__dict__.update(values)
+        return trial
+
     def body_sha256(self) -> str:
         """Hash of everything the client sent: the same id with another body is a conflict.
 
-        ``difficulty`` and ``session_id`` enter only when given, so a body without them hashes as it always has.
+        It is ``sha256_of`` the body ``{"trial_id", "level", "outcome", "started_at", "ended_at" (ISO 8601),
+        "response_time_s", "rig_id", "params"}``, plus ``difficulty`` and ``session_id`` only when given (so a
+        body without them hashes as it always has). The canonical text is written here field by field, in
+        sorted key order, instead of by ``canonical_json`` on that dict: every trial of a post is hashed, and
+        ``json.dumps`` with its options cost twice the rest of the hash (``tests/store/test_contract.py`` checks
+        the two texts agree).
         """
-        body = {"trial_id": self.trial_id, "level": self.level, "outcome": self.outcome,
-                "started_at": _iso(self.started_at), "ended_at": _iso(self.ended_at),
-                "response_time_s": self.response_time_s, "rig_id": self.rig_id, "params": self.params}
-        if self.difficulty is not None:
-            body["difficulty"] = self.difficulty
-        if self.session_id is not None:
-            body["session_id"] = self.session_id
-        return sha256_of(body)
+        head = "{" if self.difficulty is None else '{"difficulty":' + _canonical(self.difficulty) + ","
+        tail = "" if self.session_id is None else ',"session_id":' + _canonical(self.session_id)
+        text = (f'{head}"ended_at":{_canonical(_iso(self.ended_at))},"level":{_canonical(self.level)},'
+                f'"outcome":{_canonical(self.outcome)},"params":{_canonical(self.params)},'
+                f'"response_time_s":{_canonical(self.response_time_s)},"rig_id":{_canonical(self.rig_id)}{tail},'
+                f'"started_at":{_canonical(_iso(self.started_at))},"trial_id":{_canonical(self.trial_id)}}}')
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+_STRING = json.encoder.encode_basestring  # how canonical_json writes a string (ensure_ascii=False)
+
+
+def _canonical(value: Any) -> str:
+    """``canonical_json(value)``, written directly for the scalars a trial's fields hold."""
+    kind = type(value)
+    if kind is str:
+        return _STRING(value)
+    if value is None:
+        return "null"
+    if kind is int:
+        return int.__repr__(value)
+    if kind is float and math.isfinite(value):
+        return float.__repr__(value)
+    return canonical_json(value)
 
 
 def _iso(value: datetime | None) -> str | None:

@@ -50,6 +50,8 @@ class Purpose(Enum):
 
 
 def _whole(value: Any) -> Any:
+    if type(value) is int:  # nearly always: at once (the ABC check below costs a microsecond, per trial posted)
+        return value
     if isinstance(value, float) and value.is_integer():
         return int(value)
     if isinstance(value, numbers.Integral) and not isinstance(value, (int, bool)):  # numpy's, from Python callers

@@ -53,6 +53,8 @@ _SEPARATORS = re.compile(r"[ _-]+")
 def outcome_word(value: Any) -> str | None:
     """The outcome ``value`` names (``OUTCOME_ALIASES``; ``True`` / ``1``: success, ``False`` / ``0``: failure), or
     None when it names none."""
+    if type(value) is str and value in OUTCOME_ALIASES:  # a word as stored or listed: nearly every trial
+        return OUTCOME_ALIASES[value]
     if isinstance(value, bool):
         return "success" if value else "failure"
     if isinstance(value, (int, float)):

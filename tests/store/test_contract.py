@@ -209,6 +209,39 @@ def test_a_level_only_body_hashes_as_before_difficulty_existed():
     assert trial("t1", level=2, difficulty=0.02).body_sha256() != trial("t1", level=2).body_sha256()
 
 
+def test_a_body_hashes_as_its_canonical_json_whatever_its_values():
+    """``body_sha256`` writes the canonical text itself: it must equal ``canonical_json`` of the body dict, for
+    every kind of value a field may hold (500 bodies from a fixed seed)."""
+    from datetime import UTC, datetime, timedelta, timezone
+
+    from server.store.records import _iso, sha256_of
+
+    rng = random.Random(11)
+    texts = ["a", "", 'q"uote\\back', "tab\tnew\nline\x01", "é ü 中文 🐭", "\u2028", "x" * 300]
+    numbers = [0.1, 1e-7, 1.5e300, -0.0, 2.0, 3, 0, 123456789.125]
+    zones = [UTC, timezone(timedelta(hours=5, minutes=30)), timezone(timedelta(hours=-8))]
+
+    def maybe(values):
+        return rng.choice([None, *values])
+
+    for _ in range(500):
+        when = datetime(2026, 1, 5, 9, rng.randrange(60), rng.randrange(60), rng.choice([0, 250_000, 7]),
+                        tzinfo=rng.choice(zones))
+        params = maybe([{"k": rng.choice(numbers), "é": [rng.choice(texts), None, True],
+                         "nested": {"b": 1, "a": rng.choice(texts)}}, {}])
+        t = NewTrial(trial_id=rng.choice(texts) or "t", level=rng.choice([1, 7, True]),
+                     outcome=rng.choice(["success", "failure"]), started_at=maybe([when]), ended_at=maybe([when]),
+                     response_time_s=maybe(numbers), rig_id=maybe(texts), params=params,
+                     difficulty=maybe(numbers), session_id=maybe(texts))
+        body = {"trial_id": t.trial_id, "level": t.level, "outcome": t.outcome, "started_at": _iso(t.started_at),
+                "ended_at": _iso(t.ended_at), "response_time_s": t.response_time_s, "rig_id": t.rig_id,
+                "params": t.params}
+        body.update({k: v for k, v in (("difficulty", t.difficulty), ("session_id", t.session_id)) if v is not None})
+        assert t.body_sha256() == sha256_of(body), body
+    with pytest.raises(ValueError):  # as canonical_json: no NaN
+        trial("t", response_time_s=float("nan")).body_sha256()
+
+
 def test_a_trials_session_is_stored_on_both_write_paths_and_exported_with_its_place_in_it(store, teaching, tenant):
     teaching.create_student(tenant, "m1", config(), {})
     teaching.post_trials(tenant, "m1", [trial("a", session_id="d1"), trial("b", session_id="d2"), trial("c")])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from dataclasses import fields
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
@@ -86,9 +87,10 @@ class TrialCreate(BaseModel):
         return self
 
     def record(self) -> NewTrial:
-        return NewTrial(trial_id=self.trial_id, level=self.level, outcome=self.outcome, started_at=self.started_at,
-                        ended_at=self.ended_at, response_time_s=self.response_time_s, rig_id=self.rig_id,
-                        params=self.params, difficulty=self.difficulty, session_id=self.session_id)
+        return NewTrial.of_fields(self.__dict__)  # the same fields (asserted below)
+
+
+assert TrialCreate.model_fields.keys() == {f.name for f in fields(NewTrial)}, "TrialCreate.record copies each field"
 
 
 _EXAMPLE_TRIAL: dict[str, Any] = {
