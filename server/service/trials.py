@@ -27,7 +27,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime
-from typing import Any
+from typing import Any, NamedTuple
 
 from .. import metrics
 from ..store import AlreadyStored, Conflict, Head, InvalidInput, NewTrial, Step, Unavailable, new_trials
@@ -38,9 +38,9 @@ from .settle import Hint, count_decisions, judge
 ATTEMPTS = 8  # reads of a head that keeps moving before a decision at the transcript's end is answered 503
 
 
-@dataclass(frozen=True, slots=True)
-class PostedTrial:
-    """What became of one trial of a post: its place, verdict and the assignment it met."""
+class PostedTrial(NamedTuple):
+    """What became of one trial of a post: its place, verdict and the assignment it met (a tuple: a post makes
+    one per trial, at a fifth of a frozen dataclass's cost)."""
 
     trial_id: str
     seq: int | None  # None: a duplicate
@@ -185,10 +185,10 @@ def posted(sent: Sequence[NewTrial], resolved: list[tuple[NewTrial, str]], fresh
            first_seq: int, verdicts: Sequence[tuple[str | None, int | None]] | None) -> list[PostedTrial]:
     """Each trial sent, in order, with what became of it: ``fresh`` (stored from ``first_seq`` on) with its
     ``verdicts`` (None: they await the teacher); any other, and a repeat within the batch, a duplicate."""
-    if len(sent) == 1 and len(fresh) == 1:  # the common post: one new trial
-        t = fresh[0][0]
-        verdict, assigned = verdicts[0] if verdicts else (None, None)
-        return [PostedTrial(t.trial_id, first_seq, t.level or 0, t.outcome, verdict, assigned)]
+    if len(fresh) == len(sent):  # the common post: every trial new, in the order sent
+        judged = verdicts or [(None, None)] * len(fresh)
+        return [PostedTrial(t.trial_id, first_seq + i, t.level or 0, t.outcome, verdict, assigned)
+                for i, ((t, _), (verdict, assigned)) in enumerate(zip(fresh, judged, strict=True))]
     new = {t.trial_id: i for i, (t, _) in enumerate(fresh)}
     level = {t.trial_id: t.level for t, _ in resolved}
     out = []

@@ -94,11 +94,12 @@ def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[
     ``DECISION_FIELDS`` order), made by the C encoder in one call: psycopg adapts a list parameter element by
     element in Python, which cost more than the rest of a 1000-trial post. Free-form JSON values (a trial's
     params, a decision's estimate) travel as their stored text, a JSON string inside the document, so they are
-    stored byte for byte as ``json.dumps`` wrote them; times as ISO 8601 with their offset."""
+    stored byte for byte as ``json.dumps`` writes them (a missing one as ``null``, as SQLAlchemy stores it); times as
+    ISO 8601 with their offset."""
     last = len(trials) - 1
     rows = [(appended + i + 1, t.trial_id, digest, t.level, t.difficulty, t.outcome, verdict, assigned,
              block_end and i == last, _iso(t.started_at), _iso(t.ended_at), t.response_time_s, t.rig_id,
-             None if t.params is None else json.dumps(t.params), t.session_id)
+             json.dumps(t.params), t.session_id)
             for i, ((t, digest), (verdict, assigned)) in enumerate(zip(trials, verdicts, strict=True))]
     made = [(d.seq, d.action, d.level, d.previous_level, json.dumps(d.estimate), d.graduated, d.trial_count,
              d.reason, d.difficulty, d.increment) for d in decisions]
