@@ -98,8 +98,9 @@ def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[
     ISO 8601 with their offset."""
     last = len(trials) - 1
     rows = [(appended + i + 1, t.trial_id, digest, t.level, t.difficulty, t.outcome, verdict, assigned,
-             block_end and i == last, _iso(t.started_at), _iso(t.ended_at), t.response_time_s, t.rig_id,
-             json.dumps(t.params), t.session_id)
+             block_end and i == last, t.started_at and t.started_at.isoformat(),
+             t.ended_at and t.ended_at.isoformat(), t.response_time_s, t.rig_id,
+             "null" if t.params is None else json.dumps(t.params), t.session_id)
             for i, ((t, digest), (verdict, assigned)) in enumerate(zip(trials, verdicts, strict=True))]
     made = [(d.seq, d.action, d.level, d.previous_level, json.dumps(d.estimate), d.graduated, d.trial_count,
              d.reason, d.difficulty, d.increment) for d in decisions]
@@ -113,7 +114,3 @@ def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[
 
 #: JSON for the row documents: no NaN (a store of it would fail later, in the database, less clearly).
 _ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
-
-
-def _iso(value: datetime | None) -> str | None:
-    return None if value is None else value.isoformat()
