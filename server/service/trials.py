@@ -241,11 +241,9 @@ def resolve_levels(engine: Engine, batch: list[tuple[NewTrial, str]]) -> list[tu
 
 
 def observations_of(trials: Sequence[tuple[NewTrial, str]], block_end: bool) -> list[TrialObservation]:
-    last = len(trials) - 1
-    out = []
-    for i, (t, _) in enumerate(trials):
-        assert t.level is not None, "levels are resolved before the engine sees a trial"
-        out.append(TrialObservation(t.level, t.outcome, block_end=block_end and i == last))
+    out = [TrialObservation(t.level, t.outcome) for t, _ in trials]  # type: ignore[arg-type]  # levels resolved
+    if block_end and out:
+        out[-1] = out[-1]._replace(block_end=True)
     return out
 
 

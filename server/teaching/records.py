@@ -22,7 +22,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 #: The ``reason`` of a decision taken at a block end that the client marked (rule 5 of ``engine``).
 BLOCK_END = "block end"
@@ -97,9 +97,9 @@ def verdict_reason(verdict: str | None, level: int | None, assigned: int | None,
                                                          verdict=verdict)
 
 
-@dataclass(frozen=True)
-class TrialObservation:
-    """What the engine needs of a trial: the level it ran at and its outcome.
+class TrialObservation(NamedTuple):
+    """What the engine needs of a trial: the level it ran at and its outcome. A tuple: the daemon makes one per
+    trial posted, and a frozen dataclass cost five times as much to make.
 
     ``block_end``: a block ended after this trial (rule 5 of ``engine``): the
     teacher steps at once over the counted outcomes pending, if any, and later
