@@ -7,13 +7,20 @@ CPU on both sides. Here each half is one statement, run in autocommit (one
 statement is its own transaction) and prepared by psycopg:
 
 * ``HEAD``: the student's head and, in a sub-select, which of the batch's
-  trial ids are stored (with their bodies' hashes).
+  trial ids are stored (with their bodies' hashes); the ids travel as one
+  JSON array, unpacked into the array an index scan takes.
 * ``APPEND_COMMIT``: a data-modifying CTE. The snapshot UPDATE is conditional
   on the version and transcript length read; the trial and decision INSERTs
   select from its RETURNING, so they insert nothing when it matched no row.
   The rows travel as two JSON documents (``jsonb_array_elements``), so the
   text is one for any batch size and a 1000-trial post is still one
   statement.
+
+Parameters are scalars and JSON text, never Python lists: psycopg adapts a
+list element by element in Python, and works out the array's type anew for
+every statement. On this project's 2-core machine that cost 1.7 ms of CPU
+for the 25 one-element arrays of a one-trial post (0.2 ms as JSON), and half
+the CPU of a 1000-trial post.
 
 SQLite reads the head with ``SQLITE_HEAD`` on the group-committing writer's
 connection (whose page cache stays warm) and writes with its ``Prepared``
@@ -45,7 +52,8 @@ SELECT s.id, s.config_sha256, s.archived_at, st.version, st.state, st.trial_coun
 HEAD = """
 SELECT s.id, s.config_sha256, s.archived_at, st.version, st.state, st.trial_count, st.appended,
        (SELECT coalesce(json_agg(json_build_array(t.trial_id, t.body_sha256)), '[]'::json)
-          FROM trials t WHERE t.student_pk = s.id AND t.trial_id = ANY(%(ids)s::text[]))
+          FROM trials t WHERE t.student_pk = s.id
+           AND t.trial_id = ANY(ARRAY(SELECT jsonb_array_elements_text(%(ids)s::jsonb))))
   FROM students s JOIN student_states st ON st.student_pk = s.id
  WHERE s.tenant_id = %(tenant_id)s AND s.student_id = %(student_id)s
 """

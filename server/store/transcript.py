@@ -58,7 +58,7 @@ class Transcript(StoreCore):
         if self.pg is not None:
             with self.guard():
                 found = await self.pg.fetchone(direct.HEAD, {"tenant_id": tenant_id, "student_id": student_id,
-                                                             "ids": list(trial_ids)})
+                                                             "ids": json.dumps(list(trial_ids))})
             known = found[7] if found is not None else None
         else:
             found = await self.write_async(lambda conn: driver(conn).execute(
