@@ -59,8 +59,26 @@ class Prepared:
 
     def executemany(self, conn: Connection, rows: Sequence[dict[str, Any]]) -> None:
         cursor = driver(conn).cursor()
-        cursor.executemany(self.sql, [self._params(r) for r in rows])
+        cursor.executemany(self.sql, self._many(rows))
         cursor.close()
+
+    def _many(self, rows: Sequence[dict[str, Any]]) -> list:
+        """``_params`` of each row, a processor run once for a value that is the very object of the row before
+        (the batch's one time, a NULL, ``False``): a 1000-trial insert ran the time's processor 1000 times, a
+        third of its CPU. Processors are functions of the value alone."""
+        last: dict[int, tuple[Any, Any]] = {i: (_UNSEEN, None) for i, _ in self._processed}
+        out = []
+        for values in rows:
+            row = list(self._get(values))
+            for i, process in self._processed:
+                value = row[i]
+                seen, done = last[i]
+                if value is not seen:
+                    done = process(value)
+                    last[i] = (value, done)
+                row[i] = done
+            out.append(row if self.positional else dict(zip(self.names, row, strict=True)))
+        return out
 
     def first(self, conn: Connection, values: dict[str, Any]) -> tuple | None:
         cursor = self.execute(conn, values)
@@ -73,6 +91,9 @@ class Prepared:
         rows = cursor.fetchall()
         cursor.close()
         return rows
+
+
+_UNSEEN = object()
 
 
 def driver(conn: Connection) -> Any:
