@@ -73,7 +73,7 @@ def measure(targets: list[Target], clients: int, seconds: float, rounds: int) ->
         for target in order:
             students = make_students(target, f"r{clients}-{r}-{uuid.uuid4().hex[:4]}", clients)
             result = loadgen.run_sync(target.url, target.key, students, seconds, content_type=target.content_type,
-                                      probe=target.cpu_s)
+                                      probe=target.tree_cpu_s)
             cpu = result.probe_delta
             row = result.summary()
             row["server_cpu_us_per_request"] = round(cpu / max(result.requests, 1) * 1e6)

@@ -46,16 +46,18 @@ def clone_students(db_url: str, template: str, prefix: str, count: int) -> None:
                     f"INSERT INTO students (student_id, {cols}) SELECT :prefix || {concat}, "
                     f"{', '.join('t.' + c for c in student)} FROM ({series}) AS g, students t "
                     "WHERE t.id = :pk"), names)
-                new = ("SELECT id FROM students WHERE student_id LIKE :like "
-                       "AND id NOT IN (SELECT student_pk FROM student_states)")
+                # The clones still without a row: NOT EXISTS (an anti-join), where NOT IN over a subquery was
+                # rechecked row by row on PostgreSQL once the subquery outgrew work_mem (at 10^5 clones, minutes).
+                def without(table: str) -> str:
+                    return (f"s.student_id LIKE :like AND NOT EXISTS (SELECT 1 FROM {table} x "
+                            "WHERE x.student_pk = s.id)")
                 conn.execute(text(
                     f"INSERT INTO student_states (student_pk, {', '.join(state)}) SELECT s.id, "
                     f"{', '.join('t.' + c for c in state)} FROM students s, student_states t "
-                    f"WHERE t.student_pk = :pk AND s.id IN ({new})"), names)
+                    f"WHERE t.student_pk = :pk AND {without('student_states')}"), names)
                 conn.execute(text(
                     f"INSERT INTO decisions (student_pk, {', '.join(decision)}) SELECT s.id, "
                     f"{', '.join('t.' + c for c in decision)} FROM students s, decisions t "
-                    f"WHERE t.student_pk = :pk AND t.seq = 0 AND s.student_id LIKE :like "
-                    f"AND s.id NOT IN (SELECT student_pk FROM decisions)"), names)
+                    f"WHERE t.student_pk = :pk AND t.seq = 0 AND {without('decisions')}"), names)
     finally:
         engine.dispose()

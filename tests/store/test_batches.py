@@ -101,3 +101,24 @@ def test_every_value_of_a_trial_is_stored_as_the_sqlalchemy_write_stores_it(stor
             "JOIN students s ON s.id = t.student_pk ORDER BY t.seq, s.student_id")).all()
     by_student = {who: [r[1:] for r in rows if r[0] == who] for who in ("fast", "durable")}
     assert by_student["fast"] == by_student["durable"] and by_student["fast"][-1][-1]  # the block end is the last
+
+
+def test_a_many_row_insert_processes_each_value_as_a_single_row_would():
+    """``Prepared.executemany`` runs a bind processor once for a value repeated from the row before: the rows it
+    sends are those row-by-row processing gives, repeated values or not."""
+    from sqlalchemy.dialects import postgresql, sqlite
+
+    from server.store.records import Head
+    from server.store.statements import Statements
+    from server.store.transcript import _trial_rows
+
+    at = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
+    head = Head(pk=1, config_sha256="x", archived=False, version=1, state="{}", judged=0, appended=0, known={})
+    sent = [(NewTrial(trial_id=f"t{i}", level=1, outcome="success", params={"i": i % 2} if i % 3 else None,
+                      started_at=at + timedelta(seconds=i // 2), response_time_s=0.5 if i % 4 else None), "h")
+            for i in range(12)]
+    rows = _trial_rows(head, sent, True, [("counted", 1)] * len(sent), at)
+    for dialect in (sqlite.dialect(), postgresql.dialect()):
+        insert = Statements(dialect, locks_rows=False).insert_trial
+        # (by repr: psycopg's Json wrapper, what PostgreSQL's JSON processor makes, compares by identity)
+        assert repr(insert._many(rows)) == repr([insert._params(r) for r in rows])
