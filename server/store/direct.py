@@ -18,9 +18,8 @@ statement is its own transaction) and prepared by psycopg:
 
 Parameters are scalars and JSON text, never Python lists: psycopg adapts a
 list element by element in Python, and works out the array's type anew for
-every statement. On this project's 2-core machine that cost 1.7 ms of CPU
-for the 25 one-element arrays of a one-trial post (0.2 ms as JSON), and half
-the CPU of a 1000-trial post.
+every statement: half the server's CPU of a 1000-trial post
+(docs/benchmarks.md, "B, again").
 
 SQLite reads the head with ``SQLITE_HEAD`` on the group-committing writer's
 connection (whose page cache stays warm) and writes with its ``Prepared``
