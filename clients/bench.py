@@ -8,6 +8,9 @@ never imports clients, the arrows point one way. Each registrar is
 * ``teachd bench sequence --via-http URL``: the Figure 3.7 grid with every run
   a student of the daemon at URL (``clients.sequence_student``; the same seeds
   and decisions as in-process).
+* ``teachd bench cohort --daemon [URL]``: a cohort taught one after another
+  through the daemon, its prior refit by the daemon, cross-checked with the
+  in-process run (``clients.cohort_bench``).
 * ``teachd bench tracking``: the Figure 4.2 / 4.4 experiment, one PPO tracker
   taught by a daemon teacher (``clients.ppo_tracker.experiment``; the ``rl``
   extra).
@@ -61,6 +64,39 @@ def _grid_via_http(args, teachers) -> dict | None:
     print(f"via {args.via_http}: {h['interactions']:.0f} interactions ({h['trials_per_s']:.0f} trials/s), "
           f"{h['interactions_per_s']:.0f} interactions/s at concurrency {args.concurrency}", file=sys.stderr)
     return doc
+
+
+#: ``teachd bench cohort --daemon`` without a URL: a daemon of its own (``clients.testing.local_server``).
+LOCAL_DAEMON = "local"
+
+
+def register_cohort_via_daemon(sub) -> None:
+    """``--daemon [URL]`` and its options on ``teachd bench cohort``."""
+    p = sub.choices["cohort"]
+    p.add_argument("--daemon", metavar="URL", nargs="?", const=LOCAL_DAEMON, default=None,
+                   help="teach the cohort through the daemon at URL (without URL: a daemon of its own on a temporary "
+                   "SQLite file), its prior refit by the daemon; cross-checked with the in-process run")
+    p.add_argument("--key", default=None, help="--daemon URL: API key (default $TEACHD_KEY)")
+    p.add_argument("--db", default=None, help="--daemon URL: its database, for the replay check (teachd replay)")
+    p.add_argument("--tenant", default=None, help="--daemon URL: the key's tenant, for teachd replay")
+    p.add_argument("--refit", choices=["auto", "driver"], default="auto",
+                   help="--daemon: the daemon refits after every --refit-every finished students (auto), or the "
+                   "driver asks for each fit once a group is archived (driver)")
+    p.add_argument("--concurrency", type=int, default=None,
+                   help="--daemon: students taught at once (default --refit-every)")
+    p.add_argument("--flat-via-daemon", action="store_true",
+                   help="--daemon: teach the flat arm through the daemon too (default: the in-process run's)")
+    p.add_argument("--compare", metavar="F.json", default=None,
+                   help="--daemon: the in-process run to compare with (an earlier --out of the same options); "
+                   "without it the in-process run is made first")
+    in_process = p.get_default("func")
+    p.set_defaults(func=lambda a: _cohort(a, in_process))
+
+
+def _cohort(args, in_process) -> int:
+    from clients.cohort_bench import command
+
+    return command(args, in_process)
 
 
 def register_tracking(sub) -> None:

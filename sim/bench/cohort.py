@@ -85,12 +85,16 @@ def prior_text(prior: dict) -> str:
     return f"{'/'.join(prior['params'])} (free coordinates): {comps}; broad {prior['broad']}"
 
 
+def cohort_of(args) -> Cohort:
+    """The cohort the command's arguments describe (its first cohort, with ``--repeats``)."""
+    return Cohort(population=args.population, students=args.students, refit_every=args.refit_every,
+                  teacher=args.teacher, teacher_params=json.loads(args.teacher_params or "{}"),
+                  levels=args.levels, cap=args.levels * CAP_PER_LEVEL,
+                  fit=Fit(components=args.components, broad=args.broad, min_sd=args.min_sd), outliers=args.outliers)
+
+
 def _run(args) -> int:
-    cohort = Cohort(population=args.population, students=args.students, refit_every=args.refit_every,
-                    teacher=args.teacher, teacher_params=json.loads(args.teacher_params or "{}"),
-                    levels=args.levels, cap=args.levels * CAP_PER_LEVEL,
-                    fit=Fit(components=args.components, broad=args.broad, min_sd=args.min_sd),
-                    outliers=args.outliers)
+    cohort = cohort_of(args)
     if args.outliers_under:
         return _outliers_only(args, cohort)
     docs = []

@@ -111,17 +111,27 @@ def teach(engine: Engine, student, cap: int, oracle: bool = False) -> Taught:
     observations: list[TrialObservation] = []
     decisions = [first]
     for t in range(1, cap + 1):
-        outcome = student.trial(level)
-        if level == levels and student.knows(levels):
+        trial = step(student, level, levels)
+        if trial is None:
             return Taught(t, False, state, observations, decisions)
         if oracle:
             state = {**state, "teacher": _observed(engine, state["teacher"], student)}
-        observations.append(TrialObservation(level, outcome, block_end=student.block_end()))
+        observations.append(trial)
         observed = engine.observe(state, observations[-1:])
         decisions += observed.decisions
         state = observed.state
         level = state["level"]
     return Taught(cap, True, state, observations, decisions)
+
+
+def step(student, level: int, levels: int) -> TrialObservation | None:
+    """One trial of ``student`` at the ``level`` it was assigned: the trial as its client reports it, or None when
+    the trial found it proficient (the run ends there; that trial counts, and is not reported). ``teach`` and
+    drivers that teach through the daemon (``clients.cohort_bench``) step students with it."""
+    outcome = student.trial(level)
+    if level == levels and student.knows(levels):
+        return None
+    return TrialObservation(level, outcome, block_end=student.block_end())
 
 
 def _observed(engine: Engine, tstate: dict, student) -> dict:
