@@ -83,7 +83,7 @@ class Taught:
     config: dict[str, Any]  # its stored config, as GET /v1/students/{id} shows it
     graduated_at: int | None  # the trial after which the daemon's teacher graduated it (None: never)
     archived_at: str | None  # when the archive was stored (None: not archived)
-    cpu_s: float  # this client's CPU time (the simulated student, HTTP)
+    cpu_s: float  # the CPU time of its client thread (the simulated student, HTTP)
 
 
 def cohort_body(cohort: Cohort, refit_every: int) -> dict[str, Any]:
@@ -105,7 +105,7 @@ def _send(api: TeachdClient, method: str, path: str, body: dict[str, Any] | None
 def teach_one(url: str, key: str | None, student_id: str, cohort_id: str, job: Job, archive: bool = True) -> Taught:
     """Create ``job``'s student in the cohort, post its trials and follow the daemon until it is proficient (or
     the cap), then archive it."""
-    c0 = time.process_time()
+    c0 = time.thread_time()  # its own thread's: the students of a group run at once
     student, seed = job.student()
     c = job.cohort
     with TeachdClient(url, key, timeout_s=120.0) as api:
@@ -130,7 +130,7 @@ def teach_one(url: str, key: str | None, student_id: str, cohort_id: str, job: J
         archived_at = _send(api, "POST", f"/v1/students/{student_id}/archive")["archived_at"] if archive else None
         config = _send(api, "GET", f"/v1/students/{student_id}")
     return Taught(student_id, trials, capped, made["prior_version"], config, graduated_at, archived_at,
-                  time.process_time() - c0)
+                  time.thread_time() - c0)
 
 
 def _prior(api: TeachdClient, cohort_id: str) -> dict[str, Any]:
@@ -246,7 +246,8 @@ def cross_check(doc: dict[str, Any], reference: dict[str, Any], cohort: Cohort) 
              for i, (row, rec) in enumerate(zip(doc["students"], d["students"], strict=True))]
     pairs += [(f"outlier {row['direction']} {row['repeat']}", row["prior"], rec, reference["outliers"][j]["prior"])
               for j, (row, rec) in enumerate(zip(doc["outliers"], d["outliers"], strict=True))]
-    for name, got, rec, want in pairs:
+    other_prior: list[int] = []  # students (0-based) who started from a prior other than the in-process one
+    for n, (name, got, rec, want) in enumerate(pairs):
         if (got["trials"], got["capped"]) != (want["trials"], want["capped"]):
             diffs.append(f"{name}: {got['trials']} trials through the daemon, {want['trials']} in-process")
         fit = want.get("fit", len(reference["priors"]) - 1)  # an outlier: under the last prior
@@ -254,6 +255,7 @@ def cross_check(doc: dict[str, Any], reference: dict[str, Any], cohort: Cohort) 
         if rec["teacher"]["params"].get("prior") != want_prior:
             diffs.append(f"{name}: started from prior version {rec['prior_version']}, which differs from the "
                          f"in-process run's fit {fit}")
+            other_prior.append(n)
         elif rec["teacher"] != _teacher(cohort, want_prior):
             diffs.append(f"{name}: its stored teacher config differs from the in-process run's")
     if d["flat_students"]:
@@ -264,7 +266,8 @@ def cross_check(doc: dict[str, Any], reference: dict[str, Any], cohort: Cohort) 
                              f"{want['trials']} in-process")
     for v, (got, want) in enumerate(zip(doc["priors"], reference["priors"], strict=False)):
         if got != want:
-            diffs.append(f"prior version {v + 1} differs from the in-process fit {v}" + _early(doc, v))
+            diffs.append(f"prior version {d['fits'][v]['version']} differs from the in-process fit {v}"
+                         + _why(doc, v, other_prior))
     if len(doc["priors"]) != len(reference["priors"]):
         diffs.append(f"{len(doc['priors'])} priors fit by the daemon, {len(reference['priors'])} in-process")
     return {"differences": diffs, "compared": len(pairs)}
@@ -276,17 +279,33 @@ def _teacher(cohort: Cohort, prior: dict[str, Any] | None) -> dict[str, Any]:
     return config.model_dump(mode="json")["teacher"]
 
 
-def _early(doc: dict[str, Any], v: int) -> str:
-    """Why version ``v + 1`` may differ: it was fit before a student it was fit on was archived, i.e. on a
-    graduated student's snapshot while that student was still being taught."""
+def _why(doc: dict[str, Any], v: int, other_prior: list[int]) -> str:
+    """Why the ``v``-th fit may differ: it was fit before a student it was fit on was archived, i.e. on a graduated
+    student's snapshot while that student was still being taught; or on students taught under an earlier version
+    that differed already."""
     fit = doc["daemon"]["fits"][v]
     late = [s for s in doc["daemon"]["students"][:fit["after"]]
             if s["archived_at"] is not None and s["archived_at"] > fit["fitted_at"]]
-    if not late:
-        return ""
-    return (f": fit at {fit['fitted_at']}, before " + ", ".join(
-        f"{s['student_id']} (graduated after trial {s['graduated_at']}, proficient at {s['trials']}) was archived "
-        f"at {s['archived_at']}" for s in late) + ": the fit read its snapshot mid-run")
+    why = []
+    if late:
+        why.append(f"fit at {fit['fitted_at']}, before " + ", ".join(
+            f"{s['student_id']} (graduated after trial {s['graduated_at']}, proficient at {s['trials']}) was "
+            f"archived at {s['archived_at']}" for s in late) + ": the fit read its snapshot mid-run")
+    earlier = [i + 1 for i in other_prior if i < fit["after"]]
+    if earlier:
+        why.append(f"fit on students {_spans(earlier)}, taught under a version that differed already")
+    return "".join(f"; {w}" for w in why).replace(";", ":", 1)
+
+
+def _spans(xs: list[int]) -> str:
+    """1, 2, 3, 5 -> '1-3, 5'."""
+    out: list[str] = []
+    for x in xs:
+        if out and x == int(out[-1].split("-")[-1]) + 1:
+            out[-1] = f"{out[-1].split('-')[0]}-{x}"
+        else:
+            out.append(str(x))
+    return ", ".join(out)
 
 
 def replay(students: list[str], db_url: str, tenant: str | None = None) -> list[dict[str, Any]]:
@@ -324,6 +343,9 @@ def command(args, in_process: Callable[[Any], int]) -> int:
     else:
         reference = cohorts.run_cohort(cohort, workers=args.workers, progress=say)
         reference.pop("kept")
+    key: str | None
+    db: str | None
+    pid: int | None
     with ExitStack() as stack:
         if args.daemon == LOCAL_DAEMON:
             server = stack.enter_context(local_server())

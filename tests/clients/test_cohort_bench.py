@@ -57,7 +57,10 @@ def test_the_daemons_automatic_refit_differs_only_where_it_read_a_graduated_stud
     assert [s["prior_version"] for s in doc["daemon"]["students"]] == [None, None, 1, 1]
     assert len(doc["priors"]) == 2
     diffs = cohort_bench.cross_check(doc, reference, COHORT)["differences"]
-    assert all("the fit read its snapshot mid-run" in d for d in diffs if d.startswith("prior version")), diffs
+    fits = [d for d in diffs if d.startswith("prior version")]
+    # the first fit that differs read a student mid-run; a later one may differ because its students did
+    assert not fits or "the fit read its snapshot mid-run" in fits[0], diffs
+    assert all("mid-run" in d or "taught under a version that differed already" in d for d in fits), diffs
     other_prior = {d.split(":")[0] for d in diffs if "started from prior version" in d}
     assert {d.split(":")[0] for d in diffs if " trials through the daemon" in d} <= other_prior, diffs
 
