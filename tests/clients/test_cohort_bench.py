@@ -68,8 +68,8 @@ def test_the_daemons_automatic_refit_differs_only_where_it_read_a_graduated_stud
 def test_a_fit_that_differs_is_reported_with_the_student_it_read_mid_run(reference):
     doc = {"students": reference["students"], "outliers": reference["outliers"],
            "priors": [reference["priors"][0], {**reference["priors"][1], "broad": 0.3}],
-           "daemon": {"flat_students": [], "fits": [{"after": 2, "fitted_at": "2026-01-01T00:00:02"},
-                                                    {"after": 4, "fitted_at": "2026-01-01T00:00:05"}],
+           "daemon": {"flat_students": [], "fits": [{"version": 1, "after": 2, "fitted_at": "2026-01-01T00:00:02"},
+                                                    {"version": 2, "after": 4, "fitted_at": "2026-01-01T00:00:05"}],
                       "students": [], "outliers": []}}
     teacher = {0: cohort_bench._teacher(COHORT, None), 1: cohort_bench._teacher(COHORT, reference["priors"][0])}
     last = cohort_bench._teacher(COHORT, reference["priors"][1])
