@@ -280,17 +280,21 @@ def _teacher(cohort: Cohort, prior: dict[str, Any] | None) -> dict[str, Any]:
 
 
 def _why(doc: dict[str, Any], v: int, other_prior: list[int]) -> str:
-    """Why the ``v``-th fit may differ: it was fit before a student it was fit on was archived, i.e. on a graduated
-    student's snapshot while that student was still being taught; or on students taught under an earlier version
-    that differed already."""
-    fit = doc["daemon"]["fits"][v]
-    late = [s for s in doc["daemon"]["students"][:fit["after"]]
-            if s["archived_at"] is not None and s["archived_at"] > fit["fitted_at"]]
+    """Why the ``v``-th fit may differ: a student of its group graduated before its last posted trial (the daemon
+    counts it finished from then, the benchmark teaches it on to proficiency, and a refit meanwhile reads its
+    snapshot mid-run: it did when the fit was stored before the student was archived); or it was fit on students
+    taught under an earlier version that differed already."""
+    fits = doc["daemon"]["fits"]
+    fit = fits[v]
+    group = doc["daemon"]["students"][fits[v - 1]["after"] if v else 0:fit["after"]]  # the earlier ones were done
+    early = [s for s in group if s["graduated_at"] is not None and s["graduated_at"] < s["trials"] - 1]
     why = []
-    if late:
-        why.append(f"fit at {fit['fitted_at']}, before " + ", ".join(
-            f"{s['student_id']} (graduated after trial {s['graduated_at']}, proficient at {s['trials']}) was "
-            f"archived at {s['archived_at']}" for s in late) + ": the fit read its snapshot mid-run")
+    if early:
+        why.append("fit on " + ", ".join(
+            f"{s['student_id']} (graduated after trial {s['graduated_at']}, taught on to trial {s['trials']}"
+            + (f"; archived after the fit was stored, {fit['fitted_at']})" if s["archived_at"] > fit["fitted_at"]
+               else ")") for s in early)
+            + ": counted as finished from its graduation, a refit before its last trial reads it mid-run")
     earlier = [i + 1 for i in other_prior if i < fit["after"]]
     if earlier:
         why.append(f"fit on students {_spans(earlier)}, taught under a version that differed already")

@@ -59,7 +59,7 @@ def test_the_daemons_automatic_refit_differs_only_where_it_read_a_graduated_stud
     diffs = cohort_bench.cross_check(doc, reference, COHORT)["differences"]
     fits = [d for d in diffs if d.startswith("prior version")]
     # the first fit that differs read a student mid-run; a later one may differ because its students did
-    assert not fits or "the fit read its snapshot mid-run" in fits[0], diffs
+    assert not fits or "counted as finished from its graduation" in fits[0], diffs
     assert all("mid-run" in d or "taught under a version that differed already" in d for d in fits), diffs
     other_prior = {d.split(":")[0] for d in diffs if "started from prior version" in d}
     assert {d.split(":")[0] for d in diffs if " trials through the daemon" in d} <= other_prior, diffs
@@ -81,7 +81,8 @@ def test_a_fit_that_differs_is_reported_with_the_student_it_read_mid_run(referen
     doc["daemon"]["outliers"] = [{"prior_version": 2, "teacher": last} for _ in reference["outliers"]]
     diffs = cohort_bench.cross_check(doc, reference, COHORT)["differences"]
     assert len(diffs) == 1 and diffs[0].startswith("prior version 2 differs"), diffs
-    assert "before s4 (graduated after trial 7" in diffs[0]  # archived at :07, after the fit at :05
+    assert "fit on s3 (graduated after trial 7, taught on to trial" in diffs[0]
+    assert "; archived after the fit was stored" in diffs[0].split("s4")[1]  # archived at :07, the fit at :05
 
 
 def test_daemon_mode_is_registered_on_teachd_bench_cohort():
