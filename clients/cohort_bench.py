@@ -33,6 +33,14 @@ zero-padded (``-s007``) because the daemon reads finished students in id order,
 the in-process run in index order, and the fit's sums in another order would
 round differently.
 
+They are, with ``refit="driver"``. With ``refit="auto"`` they need not be: the
+daemon counts a student as finished when its teacher graduates it, which
+``pomcp-robust`` mostly does a few trials before the true state is proficient,
+and the driver teaches on to proficiency (the in-process rule); a refit that
+starts meanwhile reads that student's snapshot mid-run, so the prior depends on
+timing. ``cross_check`` names, for each fit that differs, the students of its
+group that graduated before their last trial (docs/benchmarks.md, issue 16).
+
 Every trial is posted alone, as ``sim.zoo.run.teach`` reports it: the student's
 level can change after any trial (a block end, or the ``decide_every``-th).
 """
