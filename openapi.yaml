@@ -2745,6 +2745,13 @@ components:
         student_id:
           type: string
           title: Student Id
+        trials:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Trials
+          description: the trials of its transcript the fit read its belief after (a graduated student still being taught
+            has more by now)
         mean:
           additionalProperties:
             type: number

@@ -39,7 +39,7 @@ class CannotFit(ValueError):
 @dataclass(frozen=True)
 class Fit:
     prior: priors.Prior
-    fit_on: list[dict[str, Any]]  # per student: {"student_id", "mean": {param: x}, "sd": {param: x}}
+    fit_on: list[dict[str, Any]]  # per student: {"student_id", "trials", "mean": {param: x}, "sd": {param: x}}
 
 
 def belief_of(config: dict[str, Any]) -> Any:
@@ -64,7 +64,7 @@ def fit(students: Sequence[FinishedStudent]) -> Fit:
         samples.append(x)
         started.append(cfg.prior)
         natural = _natural(params, x)
-        fit_on.append({"student_id": s.student_id,
+        fit_on.append({"student_id": s.student_id, "trials": s.trials,
                        "mean": {p: float(natural[:, j].mean()) for j, p in enumerate(params)},
                        "sd": {p: float(natural[:, j].std()) for j, p in enumerate(params)}})
     if len(samples) < MIN_STUDENTS:

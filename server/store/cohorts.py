@@ -128,12 +128,12 @@ class Cohorts(StoreCore):
     def finished_students(self, tenant_id: int, cohort_id: str, with_state: bool = True) -> list[FinishedStudent]:
         """The cohort's students that graduated or were archived, by id; without ``with_state``, their ids and
         configs only (the refit check's read: a planner's state is tens of kB)."""
-        cols = [S.c.student_id, S.c.config, ST.c.state if with_state else literal("")]
+        cols = [S.c.student_id, S.c.config, ST.c.state if with_state else literal(""), ST.c.trial_count]
         q = (select(*cols).join(ST, ST.c.student_pk == S.c.id)
              .where(S.c.tenant_id == tenant_id, S.c.cohort_id == cohort_id, FINISHED).order_by(S.c.student_id))
         with self.guard(), self.db.read() as conn:
             self.cohort_row(conn, tenant_id, cohort_id)
-            return [FinishedStudent(r[0], r[1], r[2] or "") for r in conn.execute(q)]
+            return [FinishedStudent(r[0], r[1], r[2] or "", r[3]) for r in conn.execute(q)]
 
     def cohort_of(self, pk: int) -> tuple[int, str] | None:
         """(tenant id, cohort id) of student ``pk``; None outside a cohort."""

@@ -187,6 +187,7 @@ class FinishedStudent:
     student_id: str
     config: dict[str, Any]
     state: str  # its snapshot's engine state, as stored
+    trials: int = 0  # the trials that state is after (its snapshot's trial_count)
 
 
 @dataclass(frozen=True)

@@ -88,6 +88,8 @@ class ParameterSummary(BaseModel):
 
 class FitOnPublic(BaseModel):
     student_id: str
+    trials: int | None = Field(None, description="the trials of its transcript the fit read its belief after (a "
+                               "graduated student still being taught has more by now)")
     mean: dict[str, float] = Field(..., description="its posterior mean per parameter, natural units")
     sd: dict[str, float] = Field(..., description="its posterior sd per parameter")
 
