@@ -56,7 +56,9 @@ the thesis figures are too):
   it. The rule reads the tree only, never the clock, so a decision stays a
   pure function of (config, seed, transcript), and a search stopped at ``k``
   simulations is exactly the search with ``simulations = k`` (the kernel
-  continues one random stream across the chunks).
+  continues one random stream across the chunks). A config stored before
+  these two existed is read back without them (``ADDED_LATER``: no early
+  stop, a uniform rate prior), so its student decides as it did.
 * **A budget of 2000 simulations** (``simulations``; POMCP's is 5000, thesis
   B.3). With the count observation the tree has fewer nodes to estimate; on
   the Figure 3.7 cells at N = 3 and 5 (docs/benchmarks.md) 2000 simulations
