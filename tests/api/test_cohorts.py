@@ -156,13 +156,15 @@ def test_the_fit_is_refused_with_too_few_finished_students_or_no_belief(http):
 def test_a_refit_after_every_k_finished_and_students_keep_the_prior_they_started_from(http, server):
     cid = put_cohort(http, refit_every=2)
     first = [put_student(http, cid)["student_id"] for _ in range(3)]
-    graduate(http, first[0])
+    graduated_after = graduate(http, first[0])
     http.post(f"/v1/students/{first[1]}/trials", json={"trials": [{"trial_id": "t1", "level": 1,
                                                                     "outcome": "failure"}]})
     assert http.post(f"/v1/students/{first[1]}/archive").status_code == 200  # stopped by the trainer: finished
     v1 = wait_for_version(http, cid, 1)
     assert v1["current"]["trigger"] == "auto" and v1["current"]["students"] == 2
     assert sorted(f["student_id"] for f in v1["fit_on"]) == sorted(first[:2])
+    # Each belief was read after every trial its student had: all of the graduate's, the archived one's one.
+    assert {f["student_id"]: f["trials"] for f in v1["fit_on"]} == {first[0]: graduated_after, first[1]: 1}
     summary = v1["current"]["summary"]
     assert set(summary) == {"eps", "lr"} and 0.0 <= summary["lr"]["q05"] <= summary["lr"]["q95"] <= 1.0
     assert -5.0 <= summary["eps"]["q05"] <= summary["eps"]["mean"] <= summary["eps"]["q95"] <= 5.0
