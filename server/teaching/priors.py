@@ -55,7 +55,8 @@ def flat_range(bounds: Bounds, name: str) -> tuple[float, float, bool]:
     return float(b[0]), float(b[1]), log
 
 
-def _flat_draw(bounds: Bounds, name: str, u: np.ndarray) -> np.ndarray:
+def flat_draw(bounds: Bounds, name: str, u: np.ndarray) -> np.ndarray:
+    """Parameter ``name`` drawn from its flat prior, given uniform numbers ``u`` in [0, 1)."""
     lo, hi, log = flat_range(bounds, name)
     if log:
         return np.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * u)
@@ -125,7 +126,7 @@ def draw(prior: Prior, bounds: Bounds, keys: np.ndarray, m: int) -> dict[str, np
     for j, name in enumerate(prior.params):
         lo, hi, _ = flat_range(bounds, name)
         x = np.clip(from_free(name, mean[..., j] + sd[..., j] * z[..., j]), lo, hi)
-        out[name] = np.where(pick < prior.broad, _flat_draw(bounds, name, flat[..., j]), x)
+        out[name] = np.where(pick < prior.broad, flat_draw(bounds, name, flat[..., j]), x)
     return out
 
 

@@ -169,21 +169,19 @@ class PomcpTeacher(Teacher):
     def _init(self, n_levels, seeds):
         cfg = self.config
         b, m, n_max = len(n_levels), cfg.particles, int(np.max(n_levels))
-        (e_lo, e_hi), (l_lo, l_hi) = cfg.eps_prior, cfg.lr_prior
-        eps = e_lo + (e_hi - e_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -1), (m,))
-        lr = l_lo + (l_hi - l_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -2), (m,))
-        drawn = self._from_prior(seeds)
-        eps, lr = drawn.get("eps", eps), drawn.get("lr", lr)
+        belief = {k: v.astype(np.float32) for k, v in self._initial_belief(seeds).items()}
         return {"level": np.ones(b, dtype=np.int64), "belief_format": np.full(b, BELIEF_FORMAT, dtype=np.int64),
-                "q": np.zeros((b, m, n_max), dtype=np.float32), "eps": eps.astype(np.float32),
-                "lr": lr.astype(np.float32), "degenerate": np.zeros(b, dtype=np.int64)}
+                "q": np.zeros((b, m, n_max), dtype=np.float32), **belief, "degenerate": np.zeros(b, dtype=np.int64)}
 
-    def _from_prior(self, seeds: np.ndarray) -> dict[str, np.ndarray]:
-        """The initial particles of each parameter the config's learned ``prior`` covers (none without one)."""
+    def _initial_belief(self, seeds: np.ndarray) -> dict[str, np.ndarray]:
+        """The first particles of each static parameter of the belief (``prior_params``): from the config's
+        learned ``prior`` where it covers the parameter, else from the teacher's flat prior (``prior_bounds``)."""
         cfg = self.config
-        if cfg.prior is None:
-            return {}
-        return priors.draw(cfg.prior, cfg.prior_bounds(), rng.key(seeds, rng.STREAM_PLANNER, -4), cfg.particles)
+        bounds, m = cfg.prior_bounds(), cfg.particles
+        drawn = {} if cfg.prior is None else priors.draw(cfg.prior, bounds, rng.key(seeds, rng.STREAM_PLANNER, -4), m)
+        return {name: drawn[name] if name in drawn else
+                priors.flat_draw(bounds, name, rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -1 - j), (m,)))
+                for j, name in enumerate(cfg.prior_params)}
 
     def _eps_offset(self, state: BatchState, i: int) -> np.ndarray:
         """Per-level eps added to every particle's eps; zero for POMCP (the oracle sets it)."""

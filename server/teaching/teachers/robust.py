@@ -77,7 +77,6 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from .. import rng
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
 from .pomcp import PomcpConfig, PomcpTeacher
@@ -141,19 +140,8 @@ class RobustPomcpTeacher(PomcpTeacher):
     belief_fields: ClassVar[tuple[str, ...]] = ("q", "eps", "lr", "lapse")
 
     def _init(self, n_levels, seeds):
-        state = super()._init(n_levels, seeds)
-        cfg = self.config
-        b, m = len(n_levels), cfg.particles
-        lo, hi = cfg.lapse_prior
-        lapse = lo + (hi - lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -3), (m,))
-        drawn = self._from_prior(seeds)
-        lapse = drawn.get("lapse", lapse)
-        if cfg.lr_prior_scale == "log" and "lr" not in drawn:
-            l_lo, l_hi = math.log(cfg.lr_prior[0]), math.log(cfg.lr_prior[1])
-            lr = np.exp(l_lo + (l_hi - l_lo) * rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -2), (m,)))
-            state["lr"] = lr.astype(np.float32).reshape(b, m)
-        state["lapse"] = lapse.astype(np.float32).reshape(b, m)
-        state["block"] = np.full(b, float(self.config.episodes))
+        state = super()._init(n_levels, seeds)  # eps, lr and lapse: prior_params
+        state["block"] = np.full(len(n_levels), float(self.config.episodes))
         return state
 
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
