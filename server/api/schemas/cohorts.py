@@ -9,11 +9,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ...service.cohorts import PriorVersion
 from ...store import CohortRecord
-from ...teaching.config import APPLIES_DESCRIPTION, DEFAULT_APPLIES, Applies
+from ...teaching.config import APPLIES_DESCRIPTION, Applies
 from ...teaching.curriculum import WHOLE, Curriculum
 from ...teaching.engine import EstimatorSpec, StudentConfig, TeacherSpec
 from .common import JsonObject, Shown
-from .students import TaughtWith
+from .students import TaughtWith, taught_with
 
 DEFAULT_REFIT_EVERY = 5
 
@@ -62,11 +62,8 @@ class CohortPublic(BaseModel):
 
     @classmethod
     def of(cls, r: CohortRecord) -> CohortPublic:
-        c = r.config
-        return cls(cohort_id=r.cohort_id, curriculum=c["curriculum"], teacher=c["teacher"], estimator=c["estimator"],
-                   decide_every=c["decide_every"], count_omission=c["count_omission"], count_abort=c["count_abort"],
-                   count_late=c.get("count_late", False), applies=c.get("applies", DEFAULT_APPLIES),
-                   refit_every=r.refit_every, metadata=r.metadata, created_at=r.created_at,
+        return cls(cohort_id=r.cohort_id, **taught_with(r.config), refit_every=r.refit_every, metadata=r.metadata,
+                   created_at=r.created_at,
                    archived=r.archived_at is not None, archived_at=r.archived_at, unarchived_at=r.unarchived_at,
                    students=r.students, finished=r.finished, prior_version=r.prior_version)
 

@@ -104,6 +104,15 @@ class StudentCreate(TaughtWith):
         return {**given, "seed": self.seed if self.seed is not None else default_seed(student_id)}
 
 
+def taught_with(config: dict[str, Any]) -> dict[str, Any]:
+    """The fields of a stored config (a student's or a cohort's resolved JSON) that its public record shows;
+    a setting the config predates at its default."""
+    c = config
+    return {"curriculum": c["curriculum"], "teacher": c["teacher"], "estimator": c["estimator"],
+            "decide_every": c["decide_every"], "count_omission": c["count_omission"], "count_abort": c["count_abort"],
+            "count_late": c.get("count_late", False), "applies": c.get("applies", DEFAULT_APPLIES)}
+
+
 class StudentPublic(BaseModel):
     student_id: str
     curriculum: Curriculum
@@ -133,11 +142,7 @@ class StudentPublic(BaseModel):
     @classmethod
     def of(cls, r: StudentRecord) -> StudentPublic:
         c = r.config
-        return cls(student_id=r.student_id, curriculum=c["curriculum"], teacher=c["teacher"],
-                   estimator=c["estimator"], decide_every=c["decide_every"], count_omission=c["count_omission"],
-                   count_abort=c["count_abort"], count_late=c.get("count_late", False), seed=c["seed"],
-                   applies=c.get("applies", DEFAULT_APPLIES),
-                   metadata=r.metadata,
+        return cls(student_id=r.student_id, **taught_with(c), seed=c["seed"], metadata=r.metadata,
                    config_sha256=r.config_sha256, created_at=r.created_at, archived=r.archived_at is not None,
                    archived_at=r.archived_at, last_archived_at=r.last_archived_at, unarchived_at=r.unarchived_at,
                    trial_count=r.trial_count, version=r.version,
