@@ -44,6 +44,7 @@ from .zoo.population import Population, population
 from .zoo.run import CAP_PER_LEVEL, LEVELS, Taught, engine_for, teach
 
 DEFAULT_TEACHER = "pomcp-robust"
+ORACLE = "oracle"
 OUTLIER_DIRECTIONS = ("slow", "fast")
 
 
@@ -83,6 +84,7 @@ class Job:
     index: int | None = None
     direction: str | None = None
     repeat: int = 0
+    oracle: bool = False  # taught by the oracle (``sim.oracle``: it reads the student's true state) instead
 
     def student(self):
         """(the zoo student, its seed: the learner's and the teacher's)."""
@@ -107,6 +109,8 @@ def teach_in_process(job: Job) -> Taught:
     """``job`` taught by the Engine in this process (``sim.zoo.run.teach``)."""
     student, seed = job.student()
     c = job.cohort
+    if job.oracle:
+        return teach(engine_for(ORACLE, c.levels, student, seed, {}), student, c.cap, oracle=True)
     return teach(engine_for(c.teacher, c.levels, student, seed, teacher_params(c, job.prior)), student, c.cap)
 
 
@@ -146,11 +150,12 @@ class _Runner:
         self.how, self.cpu = how, 0.0
         self.pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
 
-    def __call__(self, jobs: list[Job]) -> list[Taught]:
+    def __call__(self, jobs: list[Job], how: Teach | None = None) -> list[Taught]:
+        how = how or self.how
         if self.pool:
-            out = list(self.pool.map(_timed, jobs, [self.how] * len(jobs)))
+            out = list(self.pool.map(_timed, jobs, [how] * len(jobs)))
         else:
-            out = [_timed(j, self.how) for j in jobs]
+            out = [_timed(j, how) for j in jobs]
         self.cpu += sum(c for _, c in out)
         return [t for t, _ in out]
 
@@ -163,12 +168,17 @@ class _Runner:
 
 
 def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, keep: Sequence[int] = (),
-               progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+               progress: Callable[[str], None] | None = None, oracle: bool = False) -> dict[str, Any]:
     """Teach the cohort under its learned prior and under the flat one, then the outliers.
 
     Returns ``{"config", "wall_s", "cpu_s", "students", "outliers", "priors", "kept"}``: per student its
     parameters, and ``flat`` / ``prior`` runs (trials, capped, which prior); ``priors``: every fitted prior;
-    ``kept``: the prior arm's ``Taught`` of the students in ``keep`` (for replay checks; not JSON)."""
+    ``kept``: the prior arm's ``Taught`` of the students in ``keep`` (for replay checks; not JSON).
+
+    ``oracle``: each student is also taught by the oracle (in this process's engine whatever ``how`` is: the
+    daemon never sees a student's true state), its ``oracle`` run: what no prior can beat, since a prior
+    tells the teacher at most the student's parameters and the oracle knows them and its learned state too
+    (it knows nothing of lapses: on a lapsing student it is no longer exact)."""
     params = planner_config(cohort).prior_params  # refuse a bad teacher or parameter before any work
     pop: Population = population(cohort.population)
     t0 = time.perf_counter()
@@ -178,6 +188,9 @@ def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, 
         # the same runs (same config), so they are taken from it.
         flat = run([Job(cohort, None, index=i) for i in range(n)])
         _say(progress, f"flat prior: {n} students, {time.perf_counter() - t0:.0f} s")
+        known = run([Job(cohort, None, index=i, oracle=True) for i in range(n)], teach_in_process) if oracle else []
+        if oracle:
+            _say(progress, f"oracle: {n} students, {time.perf_counter() - t0:.0f} s")
         fitted: list[Prior] = []
         taught: list[Taught] = []
         which: list[int | None] = []
@@ -203,7 +216,8 @@ def run_cohort(cohort: Cohort, how: Teach = teach_in_process, workers: int = 2, 
     for i in range(n):
         line, p = pop.draw(cohort.first + i)
         students.append({"index": i, "line": line, "params": p, "seed": pop.student_seed(cohort.first + i),
-                         "flat": _run_record(flat[i]), "prior": {**_run_record(taught[i]), "fit": which[i]}})
+                         "flat": _run_record(flat[i]), "prior": {**_run_record(taught[i]), "fit": which[i]},
+                         **({"oracle": _run_record(known[i])} if oracle else {})})
     return {"config": {**asdict(cohort), "workers": workers}, "wall_s": time.perf_counter() - t0,
             "cpu_s": run.cpu, "students": students, "outliers": outliers,
             "priors": [p.model_dump(mode="json") for p in fitted], "kept": {i: (taught[i], which[i]) for i in keep}}
@@ -244,7 +258,8 @@ def _say(progress: Callable[[str], None] | None, text: str) -> None:
         progress(text)
 
 
-def geometric_mean_ratio(doc: dict[str, Any], first: int = 11, last: int = 40) -> float:
-    """Geometric mean over students ``first``..``last`` (1-based) of trials under the prior / under the flat."""
+def geometric_mean_ratio(doc: dict[str, Any], first: int = 11, last: int = 40, arm: str = "prior") -> float:
+    """Geometric mean over students ``first``..``last`` (1-based) of trials under ``arm`` (the learned prior, or
+    the oracle) / under the flat prior."""
     rows = doc["students"][first - 1:last]
-    return float(np.exp(np.mean([np.log(r["prior"]["trials"] / r["flat"]["trials"]) for r in rows])))
+    return float(np.exp(np.mean([np.log(r[arm]["trials"] / r["flat"]["trials"]) for r in rows])))

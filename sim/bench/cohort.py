@@ -4,6 +4,7 @@
     teachd bench cohort --population two-lines --students 40    # two lines in one cohort
     teachd bench cohort --students 10 --teacher-params '{"simulations": 1000}'   # quickly
     teachd bench cohort --outliers-under cohort.json --first-outlier 3 --outliers 6  # more outlier seeds
+    teachd bench cohort --oracle                                # and the oracle on the same students
 
 Prints the issue's measures (``sim.cohort``): the geometric mean over students
 11-40 of trials under the learned prior / under the flat prior (same students,
@@ -53,6 +54,10 @@ def summary(doc: dict) -> list[str]:
         last = min(n, 40)
         lines.append(f"students 11-{last}: geometric mean of trials, learned prior / flat prior = "
                      f"{geometric_mean_ratio(doc, 11, last):.3f} (target <= 0.75)")
+        if "oracle" in doc["students"][0]:
+            bound = geometric_mean_ratio(doc, 11, last, "oracle")
+            lines.append(f"students 11-{last}: oracle / flat prior = {bound:.3f} (no prior can beat the oracle, "
+                         "which knows each student's parameters and state)")
     for direction in dict.fromkeys(o["direction"] for o in doc["outliers"]):
         r = np.array([o["prior"]["trials"] / o["flat"]["trials"] for o in doc["outliers"]
                       if o["direction"] == direction])
@@ -62,16 +67,21 @@ def summary(doc: dict) -> list[str]:
 
 
 def table(doc: dict) -> str:
-    out = ["| student | line | eps | lr | lapse | flat | prior | fit |", "|---|---|---|---|---|---|---|---|"]
+    known = bool(doc["students"]) and "oracle" in doc["students"][0]
+    extra = (" oracle |", "---|") if known else ("", "")
+    out = [f"| student | line | eps | lr | lapse | flat | prior | fit |{extra[0]}",
+           f"|---|---|---|---|---|---|---|---|{extra[1]}"]
     for s in doc["students"]:
         p = s["params"]
         fit = "-" if s["prior"]["fit"] is None else s["prior"]["fit"]
         out.append(f"| {s['index'] + 1} | {s['line']} | {p['eps']:.2f} | {p['lr']:.3f} | {p['lapse']:.3f} | "
-                   f"{_trials(s['flat'])} | {_trials(s['prior'])} | {fit} |")
+                   f"{_trials(s['flat'])} | {_trials(s['prior'])} | {fit} |"
+                   + (f" {_trials(s['oracle'])} |" if known else ""))
     for o in doc["outliers"]:
         p = o["params"]
         out.append(f"| outlier {o['direction']} {o['repeat']} | 0 | {p['eps']:.2f} | {p['lr']:.3f} | "
-                   f"{p['lapse']:.3f} | {o['flat']['trials']} | {o['prior']['trials']} | last |")
+                   f"{p['lapse']:.3f} | {o['flat']['trials']} | {o['prior']['trials']} | last |"
+                   + (" |" if known else ""))
     return "\n".join(out)
 
 
@@ -105,7 +115,7 @@ def _run(args) -> int:
         c = dataclasses.replace(cohort, first=r * args.students)
         # kept for the replay check: the first student under a fitted prior, and the last student
         keep = sorted({i for i in (args.refit_every, args.students - 1) if 0 <= i < args.students})
-        doc = cohorts.run_cohort(c, workers=args.workers, keep=keep, progress=say)
+        doc = cohorts.run_cohort(c, workers=args.workers, keep=keep, progress=say, oracle=args.oracle)
         doc["replay"] = replay_check(doc, c)
         doc.pop("kept")
         docs.append(doc)
@@ -162,6 +172,9 @@ def register(sub) -> None:
     p.add_argument("--outliers-under", metavar="F.json",
                    help="teach only outliers, under the last prior of an earlier run's --out document")
     p.add_argument("--first-outlier", type=int, default=0, help="with --outliers-under: the first outlier seed")
+    p.add_argument("--oracle", action="store_true",
+                   help="also teach every student with the oracle (it reads the student's true state): the bound "
+                        "no prior can beat")
     p.add_argument("--workers", type=int, default=2, help="processes")
     p.add_argument("--out", help="write the results as JSON here")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -104,8 +104,14 @@ LINE_A = Line(eps=(-1.5, 0.4), lr=(_logit(0.08), 0.3), lapse=(_logit(0.05), 0.4)
 #: A second line, easier and faster: eps ~ N(-0.5, 0.5), lr around 0.15.
 LINE_B = Line(eps=(-0.5, 0.5), lr=(_logit(0.15), 0.3), lapse=(_logit(0.05), 0.4))
 
+#: The issue's line without lapses (a lapse rate of 1e-9): the student the oracle models exactly.
+LINE_A_STEADY = Line(eps=LINE_A.eps, lr=LINE_A.lr, lapse=(_logit(1e-9), 0.0))
+
 POPULATIONS: dict[str, Population] = {p.name: p for p in (
     Population("line", "one line: eps N(-1.5, 0.4), lr ~0.08 (log sd 0.3), lapse ~5%", (LINE_A,), seed=1601),
+    # the same seed: student i has line's eps and lr and its trials' random numbers, and never lapses
+    Population("line-steady", "the line's students without their lapses (same eps, lr and seeds)", (LINE_A_STEADY,),
+               seed=1601),
     Population("line-b", "an easier, faster line: eps N(-0.5, 0.5), lr ~0.15, lapse ~5%", (LINE_B,), seed=1602),
     Population("two-lines", "half from each line", (LINE_A, LINE_B), (0.5, 0.5), seed=1603),
 )}

@@ -14,7 +14,7 @@ import pytest
 from server.cli import main
 from sim.cohort import Cohort, Job, run_cohort, teach_in_process, teacher_params
 from sim.zoo.population import LINE_A, PARAMS, POPULATIONS, population
-from sim.zoo.run import engine_for
+from sim.zoo.run import engine_for, teach
 
 TINY = {"simulations": 50, "particles": 64}
 
@@ -115,3 +115,28 @@ def test_teachd_bench_cohort_prints_the_measures_and_writes_json(tmp_path, capsy
     again = json.loads(more.read_text())
     assert again["config"]["prior"] == {**doc["priors"][-1], "broad": 0.05}  # the last prior, its share replaced
     assert [(o["direction"], o["repeat"]) for o in again["outliers"]] == [("slow", 1), ("fast", 1)]
+
+
+def test_the_oracle_arm_teaches_the_same_students_reading_their_true_state():
+    cohort = Cohort(students=3, refit_every=2, teacher_params=TINY, outliers=1, levels=3, cap=600)
+    doc = run_cohort(cohort, workers=1, oracle=True)
+    rows = doc["students"]
+    assert all(set(r) >= {"flat", "prior", "oracle"} for r in rows)
+    # the oracle's run is the engine's "oracle" teacher fed the student's true state, whatever `how` is
+    student, seed = Job(cohort, None, index=1).student()
+    direct = teach(engine_for("oracle", cohort.levels, student, seed, {}), student, cohort.cap, oracle=True)
+    assert rows[1]["oracle"]["trials"] == direct.trials
+    # without the true state the same teacher is another run: the oracle arm did read it
+    student, seed = Job(cohort, None, index=1).student()
+    blind = teach(engine_for("oracle", cohort.levels, student, seed, {}), student, cohort.cap)
+    assert blind.decisions != direct.decisions
+    assert "oracle" not in run_cohort(Cohort(students=1, teacher_params=TINY, outliers=0, levels=3, cap=600),
+                                      workers=1)["students"][0]
+
+
+def test_the_steady_line_is_the_line_without_its_lapses():
+    line, steady = POPULATIONS["line"], POPULATIONS["line-steady"]
+    for i in (0, 7, 33):
+        (_, a), (_, b) = line.draw(i), steady.draw(i)
+        assert (a["eps"], a["lr"]) == (b["eps"], b["lr"]) and a["lapse"] > 0.01 and b["lapse"] < 1e-8
+        assert line.student_seed(i) == steady.student_seed(i)
