@@ -61,7 +61,7 @@ from pathlib import Path
 from typing import Any
 
 from clients.bench import LOCAL_DAEMON
-from clients.http import TeachdClient
+from clients.http import ApiError, CohortPrior, TeachdClient
 from clients.http.models import Trial
 from clients.testing import local_server, teachd_command
 from sim import cohort as cohorts
@@ -88,7 +88,7 @@ class Taught:
     trials: int
     capped: bool
     prior_version: int | None  # the version of the cohort's prior it started from (None: the flat prior)
-    config: dict[str, Any]  # its stored config, as GET /v1/students/{id} shows it
+    config: dict[str, Any]  # its stored record (``clients.http.Student`` as a dict), as GET /v1/students/{id} shows it
     graduated_at: int | None  # the trial after which the daemon's teacher graduated it (None: never)
     archived_at: str | None  # when the archive was stored (None: not archived)
     cpu_s: float  # the CPU time of its client thread (the simulated student, HTTP)
@@ -102,12 +102,12 @@ def cohort_body(cohort: Cohort, refit_every: int) -> dict[str, Any]:
             "metadata": {"source": "clients.cohort_bench", "population": cohort.population, "first": cohort.first}}
 
 
-def _send(api: TeachdClient, method: str, path: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
-    """A cohort request (``TeachdClient`` has no cohort methods yet); ``DaemonError`` with the daemon's answer."""
-    r = api.http.request(method, path, json=body)
-    if r.status_code >= 400:
-        raise DaemonError(f"{method} {path}: {r.status_code} {r.text}")
-    return r.json()
+def _daemon(what: str, call: Callable[[], Any]) -> Any:
+    """``call()`` (a ``TeachdClient`` method); ``DaemonError`` saying what the benchmark asked when refused."""
+    try:
+        return call()
+    except ApiError as exc:
+        raise DaemonError(f"{what}: {exc}") from exc
 
 
 def teach_one(url: str, key: str | None, student_id: str, cohort_id: str, job: Job, archive: bool = True) -> Taught:
@@ -117,10 +117,10 @@ def teach_one(url: str, key: str | None, student_id: str, cohort_id: str, job: J
     student, seed = job.student()
     c = job.cohort
     with TeachdClient(url, key, timeout_s=120.0) as api:
-        made = _send(api, "PUT", f"/v1/students/{student_id}",
-                     {"cohort": cohort_id, "seed": seed, "metadata": {"index": job.index, "direction": job.direction,
-                                                                      "repeat": job.repeat}})
-        level, graduated_at = made["assignment"]["level"], None
+        made = _daemon(f"PUT /v1/students/{student_id}", lambda: api.put_student(
+            student_id, cohort=cohort_id, seed=seed,
+            metadata={"index": job.index, "direction": job.direction, "repeat": job.repeat}))
+        level, graduated_at = made.assignment.level, None
         trials, capped = c.cap, True
         for t in range(1, c.cap + 1):
             trial = step(student, level, c.levels)
@@ -135,27 +135,30 @@ def teach_one(url: str, key: str | None, student_id: str, cohort_id: str, job: J
             if graduated_at is None and assignment.graduated:
                 graduated_at = t
             level = assignment.level
-        archived_at = _send(api, "POST", f"/v1/students/{student_id}/archive")["archived_at"] if archive else None
-        config = _send(api, "GET", f"/v1/students/{student_id}")
-    return Taught(student_id, trials, capped, made["prior_version"], config, graduated_at, archived_at,
+        archived = _daemon(f"POST /v1/students/{student_id}/archive",
+                           lambda: api.archive_student(student_id)) if archive else None
+        stored = _daemon(f"GET /v1/students/{student_id}", lambda: api.get_student(student_id))
+    archived_at = archived.archived_at.isoformat() if archived is not None and archived.archived_at else None
+    return Taught(student_id, trials, capped, made.prior_version, asdict(stored), graduated_at, archived_at,
                   time.thread_time() - c0)
 
 
-def _prior(api: TeachdClient, cohort_id: str) -> dict[str, Any]:
-    return _send(api, "GET", f"/v1/cohorts/{cohort_id}/prior")
+def _prior(api: TeachdClient, cohort_id: str) -> CohortPrior:
+    return _daemon(f"GET /v1/cohorts/{cohort_id}/prior", lambda: api.get_prior(cohort_id))
 
 
 def wait_for_fit(api: TeachdClient, cohort_id: str, finished: set[str], timeout_s: float = FIT_WAIT_S
-                 ) -> dict[str, Any]:
+                 ) -> CohortPrior:
     """The cohort's prior (``GET .../prior``) once its current version was fit on every student of ``finished``."""
     deadline = time.monotonic() + timeout_s
     while True:
         prior = _prior(api, cohort_id)
-        if finished <= {f["student_id"] for f in prior["fit_on"]}:
+        if prior.current is not None and finished <= {f.student_id for f in prior.fit_on}:
             return prior
         if time.monotonic() > deadline:
+            version = prior.current.version if prior.current else None
             raise DaemonError(f"cohort {cohort_id!r}: no prior fit on its {len(finished)} finished students after "
-                              f"{timeout_s:.0f} s (current version: {(prior['current'] or {}).get('version')}); is "
+                              f"{timeout_s:.0f} s (current version: {version}); is "
                               "its refit_every the driver's group size?")
         time.sleep(0.2)
 
@@ -184,17 +187,18 @@ def run_cohort_via_daemon(url: str, key: str | None, cohort: Cohort, reference: 
     priors: list[dict[str, Any]] = []
     fits: list[dict[str, Any]] = []
     with TeachdClient(url, key, timeout_s=120.0) as api, ThreadPoolExecutor(workers) as pool:
-        _send(api, "PUT", f"/v1/cohorts/{cid}", cohort_body(cohort, k if refit == "auto" else 0))
+        _put_cohort(api, cid, cohort_body(cohort, k if refit == "auto" else 0))
         for start in range(0, n, k):
             block = range(start, min(start + k, n))
             taught += pool.map(lambda i: teach_one(url, key, sid(i), cid, Job(cohort, None, index=i)), block)
             if refit == "driver" or block.stop - start < k:  # a short last group triggers no automatic refit
-                _send(api, "POST", f"/v1/cohorts/{cid}/prior/fit")
+                _daemon(f"POST /v1/cohorts/{cid}/prior/fit", lambda: api.fit_prior(cid))
             prior = wait_for_fit(api, cid, {t.student_id for t in taught})
-            priors.append(prior["prior"])
-            fits.append({"version": prior["current"]["version"], "fitted_at": prior["current"]["fitted_at"],
+            assert prior.current is not None and prior.current.fitted_at is not None  # wait_for_fit: a version
+            priors.append(prior.prior)
+            fits.append({"version": prior.current.version, "fitted_at": prior.current.fitted_at.isoformat(),
                          "after": block.stop})
-            _say(progress, f"daemon: {block.stop}/{n} students, prior version {prior['current']['version']}, "
+            _say(progress, f"daemon: {block.stop}/{n} students, prior version {prior.current.version}, "
                            f"{time.perf_counter() - t0:.0f} s")
         r0 = cohort.first // max(n, 1) * cohort.outliers
         outlier_jobs = [Job(cohort, None, direction=d, repeat=r) for d in OUTLIER_DIRECTIONS
@@ -205,7 +209,7 @@ def run_cohort_via_daemon(url: str, key: str | None, cohort: Cohort, reference: 
         flat = flat_outliers = None
         if flat_via_daemon:
             fid = f"{cid}-flat"
-            _send(api, "PUT", f"/v1/cohorts/{fid}", cohort_body(cohort, 0))
+            _put_cohort(api, fid, cohort_body(cohort, 0))
             flat = list(pool.map(lambda i: teach_one(url, key, f"{fid}-s{i + 1:0{width}d}", fid,
                                                      Job(cohort, None, index=i)), range(n)))
             flat_outliers = list(pool.map(lambda j: teach_one(url, key, f"{fid}-outlier-{j.direction}-{j.repeat}",
@@ -233,6 +237,13 @@ def run_cohort_via_daemon(url: str, key: str | None, cohort: Cohort, reference: 
                        "students": [_daemon_record(t) for t in taught],
                        "outliers": [_daemon_record(t) for t in outliers],
                        "flat_students": [_daemon_record(t) for t in flat or []]}}
+
+
+def _put_cohort(api: TeachdClient, cohort_id: str, body: dict[str, Any]) -> None:
+    """``PUT /v1/cohorts/{id}`` of a ``cohort_body``."""
+    config = {k: v for k, v in body.items() if k not in ("curriculum", "teacher")}
+    _daemon(f"PUT /v1/cohorts/{cohort_id}",
+            lambda: api.put_cohort(cohort_id, body["curriculum"], body["teacher"], **config))
 
 
 def _record(t: Taught) -> dict[str, Any]:

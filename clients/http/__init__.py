@@ -14,7 +14,21 @@ and so is a void with the same reason.
 
 from .client import AsyncTeachdClient, TeachdClient
 from .errors import ApiError, Conflict, NotFound, RefusedInARow, TeachdError, Unavailable
-from .models import Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted, TrialVerdict, Voided
+from .models import (
+    Assignment,
+    Cohort,
+    CohortPrior,
+    Decision,
+    FitOn,
+    Page,
+    PriorVersion,
+    Student,
+    Trial,
+    TrialRecord,
+    TrialsPosted,
+    TrialVerdict,
+    Voided,
+)
 from .retry import NO_RETRY, RetryPolicy
 
 __all__ = [
@@ -22,10 +36,14 @@ __all__ = [
            "ApiError",
            "Assignment",
            "AsyncTeachdClient",
+           "Cohort",
+           "CohortPrior",
            "Conflict",
            "Decision",
+           "FitOn",
            "NotFound",
            "Page",
+           "PriorVersion",
            "RefusedInARow",
            "RetryPolicy",
            "Student",

@@ -32,7 +32,20 @@ from typing import Any, Self
 import httpx
 
 from .errors import ApiError, Conflict, NotFound, RefusedInARow, Unavailable
-from .models import REFUSED_VERDICTS, Assignment, Decision, Page, Student, Trial, TrialRecord, TrialsPosted, Voided
+from .models import (
+    REFUSED_VERDICTS,
+    Assignment,
+    Cohort,
+    CohortPrior,
+    Decision,
+    Page,
+    PriorVersion,
+    Student,
+    Trial,
+    TrialRecord,
+    TrialsPosted,
+    Voided,
+)
 from .retry import DEFAULT_RETRY, RetryPolicy, retryable_error, retryable_status
 
 #: How long ``post_trials`` waits, by default, for a decision the server had not made when it answered.
@@ -64,6 +77,10 @@ def _json(r: httpx.Response) -> Any:
     return r.json()
 
 
+def _cohort(r: httpx.Response) -> Cohort:
+    return Cohort.from_json(r.json())
+
+
 def _text(r: httpx.Response) -> str:
     return r.text
 
@@ -88,25 +105,49 @@ class _Requests:
     """Every call of the API as a request description (one place for paths and bodies)."""
 
     @staticmethod
-    def put_student(student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any], *,
-                    teacher_params: dict[str, Any] | None = None,
-                    estimator: str | dict[str, Any] | None = None, decide_every: int = 3,
-                    count_omission: bool = False, count_abort: bool = False, seed: int | None = None,
-                    metadata: dict[str, Any] | None = None, count_late: bool = False,
-                    applies: str | None = None) -> _Call:
+    def _taught_with(curriculum: dict[str, Any] | int | None, teacher: str | dict[str, Any] | None,
+                     teacher_params: dict[str, Any] | None, estimator: str | dict[str, Any] | None,
+                     optional: dict[str, Any]) -> dict[str, Any]:
+        """The part of a body that says how a student is taught (a student's or a cohort's), shorthands expanded;
+        ``optional``: the other fields, sent only when not None."""
         if isinstance(curriculum, int):
             curriculum = {"kind": "discrete", "levels": curriculum}
         if isinstance(teacher, str):
             teacher = {"name": teacher, "params": teacher_params or {}}
         if isinstance(estimator, str):
             estimator = {"name": estimator, "params": {}}
-        body = {"curriculum": curriculum, "teacher": teacher, "estimator": estimator,
+        body = {"curriculum": curriculum, "teacher": teacher, "estimator": estimator}
+        return {k: v for k, v in {**body, **optional}.items() if v is not None}
+
+    @staticmethod
+    def put_student(student_id: str, curriculum: dict[str, Any] | int | None = None,
+                    teacher: str | dict[str, Any] | None = None, *, cohort: str | None = None,
+                    teacher_params: dict[str, Any] | None = None,
+                    estimator: str | dict[str, Any] | None = None, decide_every: int | None = None,
+                    count_omission: bool | None = None, count_abort: bool | None = None, seed: int | None = None,
+                    metadata: dict[str, Any] | None = None, count_late: bool | None = None,
+                    applies: str | None = None) -> _Call:
+        if cohort is None:
+            if curriculum is None or teacher is None:
+                raise ValueError("put_student: curriculum and teacher, or a cohort whose students share them")
+            # Outside a cohort every field goes as it always did (a daemon from before count_late and applies
+            # takes the body: those two only when set).
+            body = _Requests._taught_with(curriculum, teacher, teacher_params, estimator, {
+                "decide_every": 3 if decide_every is None else decide_every,
+                "count_omission": bool(count_omission), "count_abort": bool(count_abort)})
+            body["estimator"] = body.get("estimator")
+            body.update(seed=seed, metadata=metadata or {})
+            if count_late:
+                body["count_late"] = True
+            if applies is not None:
+                body["applies"] = applies
+        else:
+            # In a cohort only what is given goes: the cohort's shared config fills the rest, and a field sent at
+            # its default where the cohort says otherwise would be a 409 cohort-config.
+            body = _Requests._taught_with(curriculum, teacher, teacher_params, estimator, {
                 "decide_every": decide_every, "count_omission": count_omission, "count_abort": count_abort,
-                "seed": seed, "metadata": metadata or {}}
-        if count_late:  # sent only when set: a daemon from before count_late takes the body as it did
-            body["count_late"] = True
-        if applies is not None:  # left out, the daemon's default (and an older daemon's body stays valid)
-            body["applies"] = applies
+                "count_late": count_late, "applies": applies, "seed": seed})
+            body.update(cohort=cohort, metadata=metadata or {})
         return _Call("PUT", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()), json=body)
 
     @staticmethod
@@ -186,6 +227,41 @@ class _Requests:
         if what not in ("trials", "decisions") or format not in ("jsonl", "csv"):
             raise ValueError("export what='trials'|'decisions', format='jsonl'|'csv'")
         return _Call("GET", f"/v1/students/{student_id}/{what}", _text, params={"format": format})
+
+    @staticmethod
+    def put_cohort(cohort_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any], *,
+                   teacher_params: dict[str, Any] | None = None, estimator: str | dict[str, Any] | None = None,
+                   decide_every: int | None = None, count_omission: bool | None = None,
+                   count_abort: bool | None = None, count_late: bool | None = None, applies: str | None = None,
+                   refit_every: int | None = None, metadata: dict[str, Any] | None = None) -> _Call:
+        body = _Requests._taught_with(curriculum, teacher, teacher_params, estimator, {
+            "decide_every": decide_every, "count_omission": count_omission, "count_abort": count_abort,
+            "count_late": count_late, "applies": applies, "refit_every": refit_every})
+        body["metadata"] = metadata or {}
+        return _Call("PUT", f"/v1/cohorts/{cohort_id}", _cohort, json=body)
+
+    @staticmethod
+    def get_cohort(cohort_id: str) -> _Call:
+        return _Call("GET", f"/v1/cohorts/{cohort_id}", _cohort)
+
+    @staticmethod
+    def list_cohorts(after: str | None = None, limit: int = 100, archived: bool = False) -> _Call:
+        params: dict[str, Any] = {"limit": limit, "archived": str(archived).lower()}
+        if after is not None:
+            params["after"] = after
+        return _Call("GET", "/v1/cohorts", _page(Cohort.from_json), params=params)
+
+    @staticmethod
+    def archive_cohort(cohort_id: str, archived: bool = True) -> _Call:
+        return _Call("POST", f"/v1/cohorts/{cohort_id}/{'archive' if archived else 'unarchive'}", _cohort)
+
+    @staticmethod
+    def get_prior(cohort_id: str) -> _Call:
+        return _Call("GET", f"/v1/cohorts/{cohort_id}/prior", lambda r: CohortPrior.from_json(r.json()))
+
+    @staticmethod
+    def fit_prior(cohort_id: str) -> _Call:
+        return _Call("POST", f"/v1/cohorts/{cohort_id}/prior/fit", lambda r: PriorVersion.from_json(r.json()))
 
     @staticmethod
     def teachers() -> _Call:
@@ -332,11 +408,14 @@ class TeachdClient(_Base):
         raise self._give_up(call, last)
 
     # -- the API ---------------------------------------------------------------------
-    def put_student(self, student_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any],
-                    **config: Any) -> Student:
+    def put_student(self, student_id: str, curriculum: dict[str, Any] | int | None = None,
+                    teacher: str | dict[str, Any] | None = None, **config: Any) -> Student:
         """Create or confirm a student. ``curriculum``: a dict, or N for discrete levels 1..N. ``config``:
         teacher_params, estimator, decide_every, count_omission, count_abort, seed, metadata, applies. A discrete
-        curriculum dict may carry ``params``: the task parameters of each level, returned with its assignment."""
+        curriculum dict may carry ``params``: the task parameters of each level, returned with its assignment.
+        ``cohort=ID``: a student of that cohort (``put_cohort``), which gives the curriculum, teacher and the rest:
+        leave them out (only what is given is sent, and must agree with the cohort); the answer's
+        ``prior_version`` says which version of the cohort's prior it starts from."""
         return self._run(_Requests.put_student(student_id, curriculum, teacher, **config))
 
     def get_student(self, student_id: str) -> Student:
@@ -437,6 +516,48 @@ class TeachdClient(_Base):
     def export(self, student_id: str, what: str = "trials", format: str = "jsonl") -> str:
         return self._run(_Requests.export(student_id, what, format))
 
+    # -- cohorts ----------------------------------------------------------------------
+    def put_cohort(self, cohort_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any],
+                   **config: Any) -> Cohort:
+        """Create or confirm a cohort (the same body again is a no-op, another ``Conflict`` cohort-exists).
+        ``config``: teacher_params, estimator, decide_every, count_omission, count_abort, count_late, applies,
+        refit_every (the daemon's default 5; 0: refit only when asked), metadata; those not given are left to the
+        daemon's defaults. Its students: ``put_student(id, cohort=cohort_id)``."""
+        return self._run(_Requests.put_cohort(cohort_id, curriculum, teacher, **config))
+
+    def get_cohort(self, cohort_id: str) -> Cohort:
+        return self._run(_Requests.get_cohort(cohort_id))
+
+    def list_cohorts(self, after: str | None = None, limit: int = 100, archived: bool = False) -> Page[Cohort]:
+        """One page of the tenant's cohorts by id (``archived``: the archived ones too); ``iter_cohorts``: all."""
+        return self._run(_Requests.list_cohorts(after, limit, archived))
+
+    def iter_cohorts(self, archived: bool = False, page_size: int = 1000) -> Iterator[Cohort]:
+        """Every cohort, by id, following the pages (``page_size`` each)."""
+        after = None
+        while True:
+            page = self.list_cohorts(after, page_size, archived)
+            yield from page.items
+            if page.next_after is None:
+                return
+            after = page.next_after
+
+    def archive_cohort(self, cohort_id: str) -> Cohort:
+        """Archive (idempotent): the cohort takes no new students; everything else stays."""
+        return self._run(_Requests.archive_cohort(cohort_id))
+
+    def unarchive_cohort(self, cohort_id: str) -> Cohort:
+        return self._run(_Requests.archive_cohort(cohort_id, False))
+
+    def get_prior(self, cohort_id: str) -> CohortPrior:
+        """The cohort's learned prior: the current version, the students it was fit on, every version."""
+        return self._run(_Requests.get_prior(cohort_id))
+
+    def fit_prior(self, cohort_id: str) -> PriorVersion:
+        """Fit the cohort's prior now on its finished students; the new version. ``Conflict`` too-few-finished
+        (under 2) or no-belief (a teacher without one)."""
+        return self._run(_Requests.fit_prior(cohort_id))
+
     def teachers(self) -> dict[str, Any]:
         return self._run(_Requests.teachers())
 
@@ -481,8 +602,8 @@ class AsyncTeachdClient(_Base):
                 await asyncio.sleep(self.retry.delay(attempt, retry_after))
         raise self._give_up(call, last)
 
-    async def put_student(self, student_id: str, curriculum: dict[str, Any] | int,
-                          teacher: str | dict[str, Any], **config: Any) -> Student:
+    async def put_student(self, student_id: str, curriculum: dict[str, Any] | int | None = None,
+                          teacher: str | dict[str, Any] | None = None, **config: Any) -> Student:
         return await self._run(_Requests.put_student(student_id, curriculum, teacher, **config))
 
     async def get_student(self, student_id: str) -> Student:
@@ -552,6 +673,39 @@ class AsyncTeachdClient(_Base):
 
     async def export(self, student_id: str, what: str = "trials", format: str = "jsonl") -> str:
         return await self._run(_Requests.export(student_id, what, format))
+
+    async def put_cohort(self, cohort_id: str, curriculum: dict[str, Any] | int, teacher: str | dict[str, Any],
+                         **config: Any) -> Cohort:
+        return await self._run(_Requests.put_cohort(cohort_id, curriculum, teacher, **config))
+
+    async def get_cohort(self, cohort_id: str) -> Cohort:
+        return await self._run(_Requests.get_cohort(cohort_id))
+
+    async def list_cohorts(self, after: str | None = None, limit: int = 100, archived: bool = False
+                           ) -> Page[Cohort]:
+        return await self._run(_Requests.list_cohorts(after, limit, archived))
+
+    async def iter_cohorts(self, archived: bool = False, page_size: int = 1000) -> AsyncIterator[Cohort]:
+        after = None
+        while True:
+            page = await self.list_cohorts(after, page_size, archived)
+            for item in page.items:
+                yield item
+            if page.next_after is None:
+                return
+            after = page.next_after
+
+    async def archive_cohort(self, cohort_id: str) -> Cohort:
+        return await self._run(_Requests.archive_cohort(cohort_id))
+
+    async def unarchive_cohort(self, cohort_id: str) -> Cohort:
+        return await self._run(_Requests.archive_cohort(cohort_id, False))
+
+    async def get_prior(self, cohort_id: str) -> CohortPrior:
+        return await self._run(_Requests.get_prior(cohort_id))
+
+    async def fit_prior(self, cohort_id: str) -> PriorVersion:
+        return await self._run(_Requests.fit_prior(cohort_id))
 
     async def teachers(self) -> dict[str, Any]:
         return await self._run(_Requests.teachers())

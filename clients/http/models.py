@@ -177,6 +177,10 @@ class Student:
     archived_at: datetime | None = None
     last_archived_at: datetime | None = None
     unarchived_at: datetime | None = None
+    #: The cohort it belongs to (None: none), and the version of the cohort's prior it started from (None: the
+    #: teacher's flat prior).
+    cohort: str | None = None
+    prior_version: int | None = None
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> Student:
@@ -236,6 +240,94 @@ class Voided:
                    superseded=[Decision.from_json(d) for d in doc.get("superseded", [])],
                    decisions=[Decision.from_json(d) for d in doc.get("decisions", [])],
                    assignment=Assignment.from_json(doc["assignment"]))
+
+
+@dataclass(frozen=True)
+class Cohort:
+    """A cohort: the config its students share, when its prior is refit, its students counted (``finished``:
+    graduated or archived, what a fit reads) and its current prior's version (None: never fit)."""
+
+    cohort_id: str
+    curriculum: dict[str, Any]
+    teacher: dict[str, Any]
+    estimator: dict[str, Any] | None
+    decide_every: int
+    refit_every: int
+    metadata: dict[str, Any]
+    archived: bool
+    students: int
+    finished: int
+    prior_version: int | None
+    count_omission: bool = False
+    count_abort: bool = False
+    count_late: bool = False
+    applies: str = "next_trial"
+    created_at: datetime | None = None
+    archived_at: datetime | None = None
+    unarchived_at: datetime | None = None
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> Cohort:
+        values = _take(cls, doc)
+        for name in ("created_at", "archived_at", "unarchived_at"):
+            values[name] = _time(doc.get(name))
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class PriorVersion:
+    """One version of a cohort's prior: when and what fit it (``trigger``: auto, api:<key id>, cli), on how many
+    students, and per parameter (natural units) the population's mean, sd, q05 and q95."""
+
+    version: int
+    fitted_at: datetime | None
+    trigger: str
+    students: int
+    broad: float
+    summary: dict[str, dict[str, float]]
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> PriorVersion:
+        values = _take(cls, doc)
+        values["fitted_at"] = _time(doc.get("fitted_at"))
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class FitOn:
+    """A student a prior was fit on: its posterior mean and sd per parameter, read after ``trials`` trials of its
+    transcript; ``finished``: the moment that was (``graduated``: its first graduation, ``archived``: its archive;
+    None from a daemon that does not say), and ``decision_seq`` the decision in force then."""
+
+    student_id: str
+    mean: dict[str, float]
+    sd: dict[str, float]
+    trials: int | None = None
+    finished: str | None = None
+    decision_seq: int | None = None
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> FitOn:
+        return cls(**_take(cls, doc))
+
+
+@dataclass(frozen=True)
+class CohortPrior:
+    """A cohort's learned prior: the ``current`` version (None: never fit), the ``prior`` itself as a student's
+    ``teacher.params.prior`` carries it, the students it was fit on, and every version (``history``)."""
+
+    cohort_id: str
+    current: PriorVersion | None
+    prior: dict[str, Any] | None
+    fit_on: list[FitOn]
+    history: list[PriorVersion]
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> CohortPrior:
+        current = doc.get("current")
+        return cls(cohort_id=doc["cohort_id"], current=PriorVersion.from_json(current) if current else None,
+                   prior=doc.get("prior"), fit_on=[FitOn.from_json(f) for f in doc.get("fit_on", [])],
+                   history=[PriorVersion.from_json(v) for v in doc.get("history", [])])
 
 
 @dataclass(frozen=True)
