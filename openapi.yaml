@@ -2750,8 +2750,25 @@ components:
           - type: integer
           - type: 'null'
           title: Trials
-          description: the trials of its transcript the fit read its belief after (a graduated student still being taught
-            has more by now)
+          description: 'the trials of its transcript the fit read its belief after: those up to its finish (`finished`), whatever
+            it was taught since'
+        finished:
+          anyOf:
+          - type: string
+            enum:
+            - graduated
+            - archived
+          - type: 'null'
+          title: Finished
+          description: 'the moment its belief was read at: `graduated`, its first graduation (the decision `decision_seq`);
+            `archived`, its archive by the trainer (it never graduated before). Null: a version fit before teachd recorded
+            it, which read the belief as it stood when the fit ran'
+        decision_seq:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Decision Seq
+          description: the decision in force at that moment (its graduation)
         mean:
           additionalProperties:
             type: number

@@ -63,8 +63,15 @@ def cohort_show(args: argparse.Namespace) -> int:
     for v in versions:
         _print_version(v)
     if versions:
-        print("  fit on: " + ", ".join(s["student_id"] for s in versions[-1].record.fit_on))
+        print("  fit on (each belief read at its finish): "
+              + ", ".join(f"{s['student_id']} ({_finish(s)})" for s in versions[-1].record.fit_on))
     return 0
+
+
+def _finish(fit_on: dict) -> str:
+    """Where a fit read a student's belief: ``graduated after trial 41``, ``archived after trial 12``; a version
+    fit before fits said so, ``read after trial 41``."""
+    return f"{fit_on.get('finished') or 'read'} after trial {fit_on.get('trials')}"
 
 
 def _print_version(v: PriorVersion) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from ..store import Store
 from .compute import ComputePool
@@ -38,5 +39,6 @@ class ServiceCore:
     heads: HeadCache
     wait_s: float
 
-    def student_finished(self, tenant_id: int, pk: int) -> None:
-        """A student graduated or was archived (``cohorts``: its cohort's prior may be due a refit)."""
+    def student_finished(self, tenant_id: int, pk: int, step: Any = None) -> None:
+        """A student graduated (``step``: the stored step that graduated it) or was archived (``cohorts``: its
+        belief at the graduation is kept, and its cohort's prior may be due a refit)."""

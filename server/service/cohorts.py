@@ -12,12 +12,17 @@
   student's decisions stay a pure function of its stored config and
   transcript, whatever later refits do.
 * **fit** (``fit_cohort``): in the compute pool, read the cohort's finished
-  students (graduated, or archived: stopped by the trainer) and fit
-  (``fitting.fit``); then store the next version in a short write. The fit's
-  CPU is never spent on the event loop, inside a write transaction or in the
-  SQLite writer thread.
+  students (graduated, or archived: stopped by the trainer), each one's belief
+  at its finish (its first graduation, else its archive: kept by the store, or
+  replayed from its transcript, ``fitting.state_at_finish``, and then kept),
+  and fit (``fitting.fit``); then store the next version in a short write. The
+  fit's CPU is never spent on the event loop, inside a write transaction or in
+  the SQLite writer thread. What a fit reads depends on the transcripts alone,
+  never on when it runs: a graduate taught on meanwhile is read at its
+  graduation.
 * **automatic refit** (``student_finished``): after a student's graduation is
-  stored or it is archived, a background task refits the cohort's prior when
+  stored (its belief there is kept first, when the graduation was the stored
+  step's last decision) or it is archived, a background task refits the cohort's prior when
   ``refit_every`` of its finished students are not in the current version
   yet. It runs after the answer's write and apart from it: a failed fit is
   logged and changes nothing else. Counting against the current version's
@@ -32,16 +37,18 @@ from __future__ import annotations
 import asyncio
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from pydantic import ValidationError
 
-from ..store import CohortRecord, Conflict, InvalidInput, PriorRecord, Store
+from ..store import CohortRecord, Conflict, FinishedStudent, InvalidInput, PriorRecord, Step, Store
+from ..store.records import dump_state
 from ..teaching.engine import ConfigError, StudentConfig, resolve_config
 from ..teaching.priors import Prior
 from . import fitting
 from .base import ServiceCore
+from .engines import Engines
 
 log = logging.getLogger(__name__)
 #: The part of a student's config its cohort fixes (every field but the seed).
@@ -87,8 +94,20 @@ def summarised(cohort: CohortRecord, record: PriorRecord) -> PriorVersion:
     return PriorVersion(record, fitting.summary(prior, belief.prior_bounds()) if belief else {}, prior.broad)
 
 
-def _read_and_fit(store: Store, tenant_id: int, cohort_id: str) -> fitting.Fit:
-    return fitting.fit(store.finished_students(tenant_id, cohort_id))
+def _read_and_fit(store: Store, engines: Engines, tenant_id: int, cohort_id: str
+                  ) -> tuple[fitting.Fit, list[FinishedStudent]]:
+    """The fit on the cohort's finished students at their finishes, and those whose state there had to be
+    replayed (for the store to keep)."""
+    students, replayed = [], []
+    for s in store.finished_students(tenant_id, cohort_id):
+        if not s.state and fitting.belief_of(s.config) is not None:
+            trials, stored = store.transcript(s.pk, s.trials)
+            engine = engines.cached(s.config_sha256) or engines.build(s.config_sha256, s.config)
+            state = fitting.state_at_finish(engine, trials, stored, s)
+            s = replace(s, state=dump_state(state), decision_seq=state["seq"])
+            replayed.append(s)
+        students.append(s)
+    return fitting.fit(students), replayed
 
 
 class Cohorts(ServiceCore):
@@ -145,26 +164,40 @@ class Cohorts(ServiceCore):
             raise Conflict(f"cohort {cohort_id!r}: teacher {cohort.config['teacher']['name']!r} keeps no belief "
                            "over the student's parameters to learn a prior for; a cohort's prior needs a planner "
                            "(pomcp, pomcp-robust)", code="no-belief")
-        try:  # the students' states (tens of kB each) are read and parsed in the pool too, off the event loop
-            fit = await asyncio.wrap_future(self.pool.submit(tenant_id, _read_and_fit, store, tenant_id, cohort_id))
+        try:  # the students' states (tens of kB each) are read, replayed and parsed in the pool, off the event loop
+            fit, replayed = await asyncio.wrap_future(self.pool.submit(tenant_id, _read_and_fit, store, self.engines,
+                                                                       tenant_id, cohort_id))
         except fitting.CannotFit as exc:
             raise Conflict(f"cohort {cohort_id!r}: {exc}", code="too-few-finished") from None
+        if replayed:  # kept, so the next fit reads them at once (a cache: a failure costs that fit a replay only)
+            try:
+                await store.write_async(store.store_finished_beliefs_tx(replayed))
+            except Exception:
+                log.exception("keeping the replayed beliefs of finished students failed",
+                              extra={"tenant_id": tenant_id, "cohort_id": cohort_id})
         return await store.write_async(store.insert_prior_tx(
             tenant_id, cohort_id, fit.prior.model_dump(mode="json"), fit.fit_on, trigger, after, conditional))
 
-    def student_finished(self, tenant_id: int, pk: int) -> None:
-        """Student ``pk`` graduated or was archived (stored already): refit its cohort's prior in the background
-        if that is due. Returns at once; one refit runs per cohort in a process (a later call while it runs has
-        it check again once done)."""
-        task = asyncio.ensure_future(self._refit_cohort_of(tenant_id, pk))
+    def student_finished(self, tenant_id: int, pk: int, step: Step | None = None) -> None:
+        """Student ``pk`` graduated (by ``step``, stored already) or was archived: in the background, keep its
+        belief at the graduation when ``step`` ends with it (``Store.note_graduation_tx``; a fit replays to it
+        otherwise), then refit its cohort's prior if that is due. Returns at once; one refit runs per cohort in a
+        process (a later call while it runs has it check again once done)."""
+        task = asyncio.ensure_future(self._refit_cohort_of(tenant_id, pk, step))
         self._finishing.add(task)  # the loop keeps only a weak reference to a task
         task.add_done_callback(self._finishing.discard)
 
-    async def _refit_cohort_of(self, tenant_id: int, pk: int) -> None:
+    async def _refit_cohort_of(self, tenant_id: int, pk: int, step: Step | None = None) -> None:
+        store = self.store
         try:
-            found = await self.store.read_async(self.store.cohort_of, pk)
+            found = await store.read_async(store.cohort_of, pk)
+            last = step.decisions[-1] if step is not None and step.decisions else None
+            if found is not None and last is not None and last.action == "graduate":
+                # The step's teacher state is the belief at the graduation only when no decision followed it.
+                await store.write_async(store.note_graduation_tx(pk, last.seq, step.state_text))
         except Exception:
-            log.exception("reading a finished student's cohort failed", extra={"student_pk": pk})
+            log.exception("reading a finished student's cohort, or keeping its belief, failed",
+                          extra={"student_pk": pk})
             return
         if found is not None:
             self.refit_soon(tenant_id, found[1])

@@ -2,10 +2,14 @@
 
 Pure CPU work on data already read (the use case, ``cohorts``, runs it in the
 compute pool and stores the result in a short write of its own). Each
-student's data is its planner's belief particles as they stand now
-(``priors.posterior_samples`` of its snapshot), drawn under the prior its
-config started from (``teacher.params.prior``; None: the flat one), so that
-``priors.fit_prior`` can divide that prior out.
+student's data is its planner's belief particles at its *finish*
+(``priors.posterior_samples``): its first graduation, or its archive when it
+never graduated (``store.models``), never as they stand when the fit runs, so
+a prior is a pure function of the cohort's transcripts. The store keeps that
+belief when it can (``finished_beliefs``); ``state_at_finish`` replays the
+transcript to the finish otherwise. The particles were drawn under the prior
+the student's config started from (``teacher.params.prior``; None: the flat
+one), so that ``priors.fit_prior`` can divide that prior out.
 
 ``summary`` describes a distribution in natural units (eps as is, lr and lapse
 as rates): the mean, sd and 5 % / 95 % quantiles per parameter.
@@ -23,7 +27,7 @@ import numpy as np
 from ..store import FinishedStudent
 from ..teaching import priors, rng
 from ..teaching.config import stored_config
-from ..teaching.engine import build_teacher
+from ..teaching.engine import BLOCK_END, DecisionRecord, Engine, Override, TrialObservation, build_teacher
 
 #: Fewer finished students than this and no prior is fit (one student's posterior is not a population).
 MIN_STUDENTS = 2
@@ -39,7 +43,8 @@ class CannotFit(ValueError):
 @dataclass(frozen=True)
 class Fit:
     prior: priors.Prior
-    fit_on: list[dict[str, Any]]  # per student: {"student_id", "trials", "mean": {param: x}, "sd": {param: x}}
+    #: per student: {"student_id", "trials", "finished", "decision_seq", "mean": {param: x}, "sd": {param: x}}
+    fit_on: list[dict[str, Any]]
 
 
 def belief_of(config: dict[str, Any]) -> Any:
@@ -64,7 +69,8 @@ def fit(students: Sequence[FinishedStudent]) -> Fit:
         samples.append(x)
         started.append(cfg.prior)
         natural = _natural(params, x)
-        fit_on.append({"student_id": s.student_id, "trials": s.trials,
+        fit_on.append({"student_id": s.student_id, "trials": s.trials, "finished": s.how,
+                       "decision_seq": s.decision_seq,
                        "mean": {p: float(natural[:, j].mean()) for j, p in enumerate(params)},
                        "sd": {p: float(natural[:, j].std()) for j, p in enumerate(params)}})
     if len(samples) < MIN_STUDENTS:
@@ -72,6 +78,28 @@ def fit(students: Sequence[FinishedStudent]) -> Fit:
                         f"{MIN_STUDENTS}: let more of the cohort's students graduate (or archive those the trainer "
                         "stopped), then fit again")
     return Fit(priors.fit_prior(samples, started, bounds, params), fit_on)
+
+
+def state_at_finish(engine: Engine, trials: Sequence[Any], stored: Sequence[DecisionRecord],
+                    student: FinishedStudent) -> dict[str, Any]:
+    """The engine state at the student's finish, replayed from its transcript (``Store.transcript`` of its first
+    ``student.trials`` trials, every decision): those trials in order (voided ones in place), the overrides in
+    force and the block ends up to there (at a graduation: those before the graduate decision only). Exact, as
+    every replay: the state the live teacher had there."""
+    at, seq = student.trials, student.decision_seq
+    before = (lambda d: d.seq < seq) if student.how == "graduated" and seq is not None else (lambda d: True)
+    observations = [TrialObservation(t.level, t.outcome, voided=t.voided_at is not None) for t in trials[:at]]
+    overrides = [Override(d.trial_count, d.level, d.reason) for d in stored
+                 if d.action == "override" and d.superseded_at is None and d.trial_count <= at and before(d)]
+    ends = {d.trial_count for d in stored if d.action != "override" and d.reason == BLOCK_END and d.trial_count <= at}
+    ends.update(t.seq for t in trials[:at] if t.block_end)
+    decisions, _, state = engine.replay(observations, overrides, sorted(ends))
+    if student.how == "graduated" and seq is not None and (decisions[-1].seq, decisions[-1].action) != (
+            seq, "graduate"):
+        raise RuntimeError(f"student {student.student_id!r}: its transcript to trial {at} replays to decision "
+                           f"{decisions[-1].seq} ({decisions[-1].action}), not its graduation, decision {seq}; check "
+                           "it with `teachd replay`")
+    return state
 
 
 def summary(prior: priors.Prior, bounds: priors.Bounds) -> dict[str, dict[str, float]]:

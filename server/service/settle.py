@@ -64,10 +64,10 @@ def judge(engine: Engine, state: dict[str, Any] | str, observations: list[TrialO
 
 class Settler:
     def __init__(self, store: Store, engines: Engines,
-                 on_graduated: Callable[[int, int], None] | None = None):
+                 on_graduated: Callable[[int, int, Step], None] | None = None):
         self.store = store
         self.engines = engines
-        #: Told (tenant id, student pk) once a stored step graduated the student (``graduates``).
+        #: Told (tenant id, student pk, the step) once a stored step graduated the student (``graduates``).
         self.on_graduated = on_graduated
         self._tasks: dict[int, asyncio.Task] = {}
         self._changed: dict[int, asyncio.Event] = {}
@@ -129,7 +129,7 @@ class Settler:
                 count_decisions(step)
                 self.changed(pk)
                 if self.on_graduated is not None and graduates(step):
-                    self.on_graduated(tenant_id, pk)
+                    self.on_graduated(tenant_id, pk, step)
             else:
                 metrics.child(metrics.SNAPSHOT_CONFLICTS, "settle").inc()
 

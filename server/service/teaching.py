@@ -191,7 +191,7 @@ class TeachingService(PostTrials, Corrections, Cohorts):
                 count_decisions(step)
                 self.settler.changed(head.pk)
                 if graduates(step):
-                    self.student_finished(tenant_id, head.pk)
+                    self.student_finished(tenant_id, head.pk, step)
                 return replace(decision, created_at=at)
         raise Unavailable("the student changed on every attempt; nothing was written: retry")
 

@@ -111,7 +111,7 @@ class PostTrials(ServiceCore):
                 self.heads.stored(tenant_id, student_id, head, step, head.appended + len(fresh))
                 self.settler.changed(head.pk)
                 if graduates(step):
-                    self.student_finished(tenant_id, head.pk)
+                    self.student_finished(tenant_id, head.pk, step)
                 return self._applied(step, at, trials, resolved, fresh, head.appended + 1)
             self.heads.drop(tenant_id, student_id)  # stale: the posts that read it would fail their write too
             work = None

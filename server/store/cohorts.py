@@ -6,6 +6,13 @@ prior is append-only: a fit stores version ``n + 1`` under the cohort's row
 lock, and ``insert_prior_tx`` can make that conditional on ``n`` still being
 the latest, so that workers noticing the same finished student do not both
 refit.
+
+A fit reads each finished student's belief at its *finish* (``models``: its
+first graduation, else its archive), never as it stands now, so a prior is a
+pure function of the transcripts whenever the fit runs. ``finished_students``
+says where each finish is and gives the belief there when ``finished_beliefs``
+holds it for that finish (``note_archive``, ``note_graduation_tx``,
+``store_finished_beliefs_tx`` write it); the use case replays the others.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from sqlalchemy import Connection, Row, func, insert, literal, or_, select, upda
 from .core import StoreCore
 from .errors import Conflict, InvalidInput
 from .records import CohortRecord, FinishedStudent, Page, PriorRecord, canonical_json
-from .statements import COHORTS, PRIORS, ST, S, insert_ignore
+from .statements import COHORTS, CURRENT, FINISHES, PRIORS, ST, D, S, insert_ignore
 from .tenants import now
 from .transcript import check_limit
 
@@ -126,14 +133,74 @@ class Cohorts(StoreCore):
         return [prior_record(r) for r in rows]
 
     def finished_students(self, tenant_id: int, cohort_id: str, with_state: bool = True) -> list[FinishedStudent]:
-        """The cohort's students that graduated or were archived, by id; without ``with_state``, their ids and
-        configs only (the refit check's read: a planner's state is tens of kB)."""
-        cols = [S.c.student_id, S.c.config, ST.c.state if with_state else literal(""), ST.c.trial_count]
+        """The cohort's students that graduated or were archived, by id, each with its finish (``models``: where
+        its belief is read) and, when ``finished_beliefs`` holds it for that finish, the state there (else
+        ``state`` is "": replay the transcript to ``trials``). Without ``with_state``, their ids and configs only
+        (the refit check's read: a planner's state is tens of kB)."""
+        cols = [S.c.id, S.c.student_id, S.c.config, S.c.config_sha256, S.c.last_archived_at, S.c.archived_trials,
+                ST.c.graduated, ST.c.trial_count, ST.c.appended]
         q = (select(*cols).join(ST, ST.c.student_pk == S.c.id)
              .where(S.c.tenant_id == tenant_id, S.c.cohort_id == cohort_id, FINISHED).order_by(S.c.student_id))
         with self.guard(), self.db.read() as conn:
             self.cohort_row(conn, tenant_id, cohort_id)
-            return [FinishedStudent(r[0], r[1], r[2] or "", r[3]) for r in conn.execute(q)]
+            rows = conn.execute(q).all()
+            if not with_state:
+                return [FinishedStudent(r.student_id, r.config, "", r.trial_count) for r in rows]
+            pks = [r.id for r in rows]
+            graduations: dict[int, Row] = {}
+            for g in conn.execute(select(D.c.student_pk, D.c.seq, D.c.trial_count, D.c.created_at)
+                                  .where(D.c.student_pk.in_(pks), D.c.action == "graduate", CURRENT)
+                                  .order_by(D.c.student_pk, D.c.seq)):
+                graduations.setdefault(g.student_pk, g)
+            cached = {c.student_pk: c for c in conn.execute(select(FINISHES).where(FINISHES.c.student_pk.in_(pks)))}
+        out = []
+        for r in rows:
+            g = graduations.get(r.id)
+            if g is not None:
+                how, trials, seq, at = "graduated", g.trial_count, g.seq, g.created_at
+            elif r.graduated:  # graduated by no current decision (cannot be stored today): read it where it stands
+                how, trials, seq, at = "graduated", r.trial_count, None, None
+            else:  # archived before any graduation; before migration 0007 its whole transcript (none since)
+                how, seq, at = "archived", None, r.last_archived_at
+                trials = r.archived_trials if r.archived_trials is not None else r.appended
+            c = cached.get(r.id)
+            hit = c is not None and at is not None and (c.how, c.trial_count, c.finished_at) == (how, trials, at)
+            out.append(FinishedStudent(r.student_id, r.config, c.state if hit else "", trials, pk=r.id,
+                                       config_sha256=r.config_sha256, how=how,
+                                       decision_seq=c.decision_seq if hit else seq, finished_at=at))
+        return out
+
+    def store_finished_beliefs_tx(self, students: list[FinishedStudent]) -> Tx[None]:
+        """Cache each student's state at its finish (a fit replayed its transcript there): ``finished_beliefs``."""
+        def tx(conn: Connection) -> None:
+            for s in students:
+                if s.finished_at is None or s.decision_seq is None or not s.state:
+                    continue
+                conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == s.pk))
+                conn.execute(insert(FINISHES).values(student_pk=s.pk, how=s.how, trial_count=s.trials,
+                                                     decision_seq=s.decision_seq, finished_at=s.finished_at,
+                                                     state=s.state))
+        return tx
+
+    def note_graduation_tx(self, pk: int, seq: int, state: str) -> Tx[bool]:
+        """Cache ``state`` as student ``pk``'s belief at its graduation, decision ``seq``, if that is its first
+        current graduation as the teacher made it (not one a void recomputed: the state is the live step's), and
+        the cache does not hold it already. Whether it wrote."""
+        def tx(conn: Connection) -> bool:
+            first = conn.execute(select(D.c.seq, D.c.trial_count, D.c.created_at, D.c.recomputed_by)
+                                 .where(D.c.student_pk == pk, D.c.action == "graduate", CURRENT)
+                                 .order_by(D.c.seq).limit(1)).first()
+            if first is None or first.seq != seq or first.recomputed_by is not None:
+                return False
+            held = conn.execute(select(FINISHES.c.how, FINISHES.c.finished_at).where(FINISHES.c.student_pk == pk)
+                                ).first()
+            if held is not None and (held.how, held.finished_at) == ("graduated", first.created_at):
+                return False
+            conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == pk))
+            conn.execute(insert(FINISHES).values(student_pk=pk, how="graduated", trial_count=first.trial_count,
+                                                 decision_seq=seq, finished_at=first.created_at, state=state))
+            return True
+        return tx
 
     def cohort_of(self, pk: int) -> tuple[int, str] | None:
         """(tenant id, cohort id) of student ``pk``; None outside a cohort."""
@@ -159,6 +226,19 @@ class Cohorts(StoreCore):
                                                 "students": len(fit_on), "trigger": trigger})
             return prior_record(row)
         return tx
+
+
+def note_archive(conn: Connection, row: Row, at: Any) -> None:
+    """In the archive's transaction (student ``row``, ``student_query``'s, read before it): a student archived
+    before any graduation finishes here, at the transcript's length; its snapshot is the belief there when no trial
+    awaits the teacher (else a fit replays to it). A graduate's finish stays its graduation."""
+    if row.a_graduated:
+        return
+    conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == row.id))
+    if row.trial_count == row.appended:
+        state = conn.execute(select(ST.c.state).where(ST.c.student_pk == row.id)).scalar_one()
+        conn.execute(insert(FINISHES).values(student_pk=row.id, how="archived", trial_count=row.appended,
+                                             decision_seq=row.decision_seq, finished_at=at, state=state))
 
 
 def cohort_record(row: Row) -> CohortRecord:

@@ -33,6 +33,13 @@ Invariants the store keeps:
   carries (null: it started from the flat prior). Both are fixed at creation.
 * ``cohort_priors`` is append-only; ``version`` runs 1, 2, 3... per cohort, and
   the highest is the cohort's current prior.
+* A student's *finish* is the moment a fit of its cohort reads its belief at: its
+  first graduation (the first current decision ``graduate``) when it graduated,
+  else its archive, at ``archived_trials`` trials (the transcript's length when
+  it was last archived). ``finished_beliefs`` caches the belief there, one row
+  per student, valid only for the finish it names by time (``finished_at``: the
+  graduate decision's ``created_at`` or ``last_archived_at``); like the
+  snapshot, a replay to the finish rebuilds it.
 
 Integer keys are 64-bit on PostgreSQL and SQLite's rowid alias there.
 Timestamps are UTC; JSON columns hold strict JSON (no NaN).
@@ -114,6 +121,9 @@ class Student(Base):
     #: config carries; both null outside a cohort, ``prior_version`` null before the cohort's first fit.
     cohort_id: Mapped[str | None] = mapped_column(String(128))
     prior_version: Mapped[int | None] = mapped_column(Integer)
+    #: The trials in its transcript when it was last archived (kept after an unarchive, as ``last_archived_at``):
+    #: where an archived student's finish is (``FinishedBelief``). Null: never archived since migration 0007.
+    archived_trials: Mapped[int | None] = mapped_column(Integer)
 
 
 class Cohort(Base):
@@ -171,6 +181,26 @@ class StudentState(Base):
     appended: Mapped[int] = mapped_column(Integer)
     graduated: Mapped[bool] = mapped_column(Boolean)
     updated_at: Mapped[datetime]
+
+
+class FinishedBelief(Base):
+    """A cohort student's engine state at its finish, whose ``teacher`` part is the belief a fit reads: a cache,
+    written when the finish is stored (the graduating step's state when the graduation was its last decision; the
+    snapshot at an archive with no trial awaiting the teacher) or by the first fit that replays the transcript to
+    the finish. Valid only while ``finished_at`` names the student's current finish."""
+
+    __tablename__ = "finished_beliefs"
+
+    student_pk: Mapped[int] = mapped_column(ForeignKey("students.id"), primary_key=True)
+    #: ``graduated`` (its first graduation) or ``archived`` (stopped by its trainer before any graduation).
+    how: Mapped[str] = mapped_column(String(16))
+    #: The trials of its transcript the belief is after, and the decision in force then.
+    trial_count: Mapped[int] = mapped_column(Integer)
+    decision_seq: Mapped[int] = mapped_column(Integer)
+    #: The finish it is for: the graduate decision's ``created_at``, or the archive's ``last_archived_at``.
+    finished_at: Mapped[datetime]
+    #: An engine state as JSON text (``teacher`` is the belief at the finish; its other fields may be later).
+    state: Mapped[str] = mapped_column(Text)
 
 
 class Trial(Base):

@@ -175,7 +175,8 @@ class PriorRecord:
 
     version: int
     prior: dict[str, Any]
-    fit_on: list[dict[str, Any]]  # per student: {"student_id", "mean": {param: x}, "sd": {param: x}}
+    #: per student: {"student_id", "trials", "finished", "decision_seq", "mean": {param: x}, "sd": {param: x}}
+    fit_on: list[dict[str, Any]]
     fitted_at: datetime
     trigger: str
 
@@ -186,8 +187,15 @@ class FinishedStudent:
 
     student_id: str
     config: dict[str, Any]
-    state: str  # its snapshot's engine state, as stored
-    trials: int = 0  # the trials that state is after (its snapshot's trial_count)
+    #: An engine state as stored whose ``teacher`` part is its belief at its finish; "" when not known yet (replay
+    #: the transcript's first ``trials`` to it).
+    state: str
+    trials: int = 0  # where the finish is: the trials of its transcript the belief is after
+    pk: int = 0
+    config_sha256: str = ""
+    how: str = "graduated"  # its first graduation; "archived": stopped by its trainer before any graduation
+    decision_seq: int | None = None  # the decision in force at the finish (the graduation itself); None: not known
+    finished_at: datetime | None = None  # the finish's time: the graduate decision's, or the archive's
 
 
 @dataclass(frozen=True)

@@ -11,11 +11,11 @@ from sqlalchemy import String, Table, and_, any_, bindparam, column, func, inser
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.sql import Select
 
-from .models import Cohort, CohortPrior, Decision, Student, StudentState, Tenant, Trial
+from .models import Cohort, CohortPrior, Decision, FinishedBelief, Student, StudentState, Tenant, Trial
 from .prepared import Prepared
 
 S, ST, T, D, TENANTS = (cast(Table, m.__table__) for m in (Student, StudentState, Trial, Decision, Tenant))
-COHORTS, PRIORS = (cast(Table, m.__table__) for m in (Cohort, CohortPrior))
+COHORTS, PRIORS, FINISHES = (cast(Table, m.__table__) for m in (Cohort, CohortPrior, FinishedBelief))
 
 #: A decision as stored, in ``DecisionRecord``'s field order.
 DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.estimate, D.c.graduated,

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from sqlalchemy import Connection, Row, func, insert, select, update
 
 from ..teaching.engine import DecisionRecord
+from .cohorts import note_archive
 from .core import StoreCore
 from .errors import Conflict, InvalidInput
 from .records import Page, StudentRecord, canonical_json, dump_state
@@ -111,8 +112,11 @@ class Students(StoreCore):
             row = self.require(conn, tenant_id, student_id, lock=True)
             if row.archived_at is None:
                 at = now()
-                conn.execute(update(S).where(S.c.id == row.id).values(archived_at=at, last_archived_at=at))
+                conn.execute(update(S).where(S.c.id == row.id).values(archived_at=at, last_archived_at=at,
+                                                                      archived_trials=row.appended))
                 conn.execute(update(ST).where(ST.c.student_pk == row.id).values(version=ST.c.version + 1))
+                if row.cohort_id is not None:
+                    note_archive(conn, row, at)
                 row = self.require(conn, tenant_id, student_id)
                 log.info("student archived", extra={"tenant_id": tenant_id, "student_id": student_id})
             return record(row)

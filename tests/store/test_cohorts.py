@@ -10,6 +10,7 @@ import pytest
 
 from server.service import fitting
 from server.store import Conflict, NewTrial, NotFound, Store
+from server.store import migrate as migrations
 from server.store.migrate import upgrade
 from server.teaching.engine import StudentConfig
 
@@ -45,7 +46,7 @@ def test_migration_0006_keeps_every_student_outside_any_cohort(db_url):
             conn.execute(text("INSERT INTO decisions (student_pk, seq, action, level, previous_level, estimate, "
                               "graduated, trial_count, created_at) VALUES (1, 0, 'init', 1, 1, '{}', false, 0, "
                               "'2026-01-01 00:00:00')"))
-        assert store.migrate() == ("0005", "0006")
+        assert store.migrate() == ("0005", migrations.head_revision())
         record = store.get_student(1, "old")
         assert (record.cohort_id, record.prior_version, record.assignment.seq) == (None, None, 0)
         assert [r.student_id for r in store.list_students(1).items] == ["old"]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -85,8 +85,13 @@ class ParameterSummary(BaseModel):
 
 class FitOnPublic(BaseModel):
     student_id: str
-    trials: int | None = Field(None, description="the trials of its transcript the fit read its belief after (a "
-                               "graduated student still being taught has more by now)")
+    trials: int | None = Field(None, description="the trials of its transcript the fit read its belief after: "
+                               "those up to its finish (`finished`), whatever it was taught since")
+    finished: Literal["graduated", "archived"] | None = Field(
+        None, description="the moment its belief was read at: `graduated`, its first graduation (the decision "
+        "`decision_seq`); `archived`, its archive by the trainer (it never graduated before). Null: a version fit "
+        "before teachd recorded it, which read the belief as it stood when the fit ran")
+    decision_seq: int | None = Field(None, description="the decision in force at that moment (its graduation)")
     mean: dict[str, float] = Field(..., description="its posterior mean per parameter, natural units")
     sd: dict[str, float] = Field(..., description="its posterior sd per parameter")
 
