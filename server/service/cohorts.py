@@ -192,7 +192,7 @@ class Cohorts(ServiceCore):
         try:
             found = await store.read_async(store.cohort_of, pk)
             last = step.decisions[-1] if step is not None and step.decisions else None
-            if found is not None and last is not None and last.action == "graduate":
+            if found is not None and step is not None and last is not None and last.action == "graduate":
                 # The step's teacher state is the belief at the graduation only when no decision followed it.
                 await store.write_async(store.note_graduation_tx(pk, last.seq, step.state_text))
         except Exception:

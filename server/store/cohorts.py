@@ -21,7 +21,7 @@ import json
 import logging
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Connection, Row, func, insert, literal, or_, select, update
+from sqlalchemy import Connection, Row, func, insert, or_, select, update
 
 from .core import StoreCore
 from .errors import Conflict, InvalidInput
@@ -155,19 +155,21 @@ class Cohorts(StoreCore):
             cached = {c.student_pk: c for c in conn.execute(select(FINISHES).where(FINISHES.c.student_pk.in_(pks)))}
         out = []
         for r in rows:
-            g = graduations.get(r.id)
-            if g is not None:
-                how, trials, seq, at = "graduated", g.trial_count, g.seq, g.created_at
+            grad = graduations.get(r.id)
+            if grad is not None:
+                how, trials, seq, at = "graduated", grad.trial_count, grad.seq, grad.created_at
             elif r.graduated:  # graduated by no current decision (cannot be stored today): read it where it stands
                 how, trials, seq, at = "graduated", r.trial_count, None, None
             else:  # archived before any graduation; before migration 0007 its whole transcript (none since)
                 how, seq, at = "archived", None, r.last_archived_at
                 trials = r.archived_trials if r.archived_trials is not None else r.appended
             c = cached.get(r.id)
-            hit = c is not None and at is not None and (c.how, c.trial_count, c.finished_at) == (how, trials, at)
-            out.append(FinishedStudent(r.student_id, r.config, c.state if hit else "", trials, pk=r.id,
-                                       config_sha256=r.config_sha256, how=how,
-                                       decision_seq=c.decision_seq if hit else seq, finished_at=at))
+            if c is not None and at is not None and (c.how, c.trial_count, c.finished_at) == (how, trials, at):
+                state, seq = c.state, c.decision_seq
+            else:
+                state = ""
+            out.append(FinishedStudent(r.student_id, r.config, state, trials, pk=r.id, config_sha256=r.config_sha256,
+                                       how=how, decision_seq=seq, finished_at=at))
         return out
 
     def store_finished_beliefs_tx(self, students: list[FinishedStudent]) -> Tx[None]:

@@ -228,3 +228,57 @@ def test_compare_groups_by_cohort(http):
     groups = http.get("/v1/compare", params={"cohorts": "true"}).json()["items"]
     mine = [g for g in groups if g["name"] == f"cohort {cid}"]
     assert mine and mine[0]["students"] == 2 and mine[0]["graduated"] and mine[0]["group"]
+
+
+def teach(http, sid: str, extra: int) -> list[dict]:
+    """Successes at the level assigned, one post each, until the student graduates, then ``extra`` more at the final
+    level (a rig keeping a graduated animal on): the trials posted, in order."""
+    posted, assignment = [], http.get(f"/v1/students/{sid}/assignment").json()
+    while not assignment["graduated"] or extra:
+        if assignment["graduated"]:
+            extra -= 1
+        trial = {"trial_id": f"t{len(posted)}", "level": assignment["level"], "outcome": "success"}
+        r = http.post(f"/v1/students/{sid}/trials", json={"trials": [trial]})
+        assert r.status_code == 200, r.text
+        assignment = r.json()["assignment"]
+        posted.append(trial)
+        assert len(posted) < 300, f"{sid} did not graduate in 300 trials"
+    return posted
+
+
+def test_a_prior_is_a_function_of_the_transcripts_whenever_the_fit_runs(http):
+    """Two cohorts, the same students (seeds) and transcripts, taught with other timings: in one the automatic refit
+    races trials posted to its graduates after their graduation; in the other one student's whole transcript goes
+    in one post (its graduation mid-batch, decisions after it: its belief there is replayed, not kept from the
+    live step), the other is taught on and archived, and the fit comes by hand at the end. Each belief is read at
+    the student's graduation, so the priors are equal, float for float."""
+    raced, later = new_id("raced"), new_id("later")
+    assert http.put(f"/v1/cohorts/{raced}", json={**COHORT, "refit_every": 2}).status_code == 201
+    assert http.put(f"/v1/cohorts/{later}", json={**COHORT, "refit_every": 0}).status_code == 201
+    transcripts = {}
+    for name, seed in (("a", 21), ("b", 22)):
+        sid = put_student(http, raced, sid=f"{raced}-{name}", seed=seed)["student_id"]
+        transcripts[name] = teach(http, sid, extra=6)  # the refit fires at b's graduation, while b goes on
+    a = put_student(http, later, sid=f"{later}-a", seed=21)["student_id"]
+    r = http.post(f"/v1/students/{a}/trials", json={"trials": transcripts["a"]})
+    assert r.status_code == 200, r.text
+    assert http.get(f"/v1/students/{a}/assignment", params={"wait": 30}).json()["graduated"]
+    b = put_student(http, later, sid=f"{later}-b", seed=22)["student_id"]
+    assert teach(http, b, extra=6) == transcripts["b"]
+    assert http.post(f"/v1/students/{b}/archive").status_code == 200  # graduated, taught on, archived: its graduation
+    fitted = http.post(f"/v1/cohorts/{later}/prior/fit")
+    assert fitted.status_code == 201, fitted.text
+
+    auto, by_hand = wait_for_version(http, raced, 1), http.get(f"/v1/cohorts/{later}/prior").json()
+    assert auto["current"]["trigger"] == "auto" and auto["prior"] == by_hand["prior"]
+    assert auto["current"]["summary"] == by_hand["current"]["summary"]
+    strip = lambda fit_on: [{k: v for k, v in f.items() if k != "student_id"} for f in fit_on]  # noqa: E731
+    assert strip(auto["fit_on"]) == strip(by_hand["fit_on"])
+    for f, name in zip(auto["fit_on"], "ab", strict=True):
+        assert f["finished"] == "graduated" and f["trials"] == len(transcripts[name]) - 6  # not its last trial
+        decisions = http.get(f"/v1/students/{f['student_id']}/decisions", params={"limit": 500}).json()["items"]
+        graduation = next(d for d in decisions if d["action"] == "graduate")
+        assert (f["decision_seq"], f["trials"]) == (graduation["seq"], graduation["trial_count"])
+    # Fit again by hand later: the same prior (now from the kept beliefs), another version.
+    again = http.post(f"/v1/cohorts/{later}/prior/fit")
+    assert again.status_code == 201 and http.get(f"/v1/cohorts/{later}/prior").json()["prior"] == by_hand["prior"]

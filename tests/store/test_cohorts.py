@@ -111,3 +111,83 @@ def test_an_archived_cohort_refuses_new_students_but_confirms_its_existing_ones(
         teaching.create_cohort_student(tenant, "m2", "line", {"seed": 1}, {})
     with pytest.raises(Conflict, match="cohort"):
         teaching.create_student(tenant, "m1", StudentConfig.model_validate({**SHARED, "seed": 1}), {})
+
+
+def _teach_to_graduation(teaching, tenant, sid: str, extra: int = 0) -> int:
+    """Successes at the level assigned, one post each, until graduated, then ``extra`` more: the trials posted."""
+    level, graduated, n = teaching.store.get_student(tenant, sid).assignment.level, False, 0
+    while not graduated or extra:
+        if graduated:
+            extra -= 1
+        n += 1
+        posted = teaching.post_trials(tenant, sid, [NewTrial(trial_id=f"{sid}-{n}", level=level, outcome="success")])
+        level, graduated = posted.assignment.level, posted.assignment.graduated
+        assert n < 300
+    return n
+
+
+def _replayed(store, s) -> dict:
+    from server.teaching.config import stored_config
+    from server.teaching.engine import Engine
+
+    trials, stored = store.transcript(s.pk, s.trials)
+    return fitting.state_at_finish(Engine(stored_config(s.config)), trials, stored, s)
+
+
+def test_a_finished_students_belief_is_kept_at_its_finish_and_equals_the_replay_to_it(store, teaching, tenant):
+    """The belief a fit reads: at the first graduation (kept from the live step), or at the archive (kept from the
+    snapshot); either equals the replay of the transcript to that point. A void before a graduation recomputes it:
+    the kept belief no longer names the finish, and the next fit replays and keeps the new one."""
+    import json
+
+    cohort(teaching, tenant, refit_every=0)
+    teaching.create_cohort_student(tenant, "g", "line", {"seed": 3}, {})
+    total = _teach_to_graduation(teaching, tenant, "g", extra=4)  # two decisions after its graduation
+    teaching.create_cohort_student(tenant, "r", "line", {"seed": 4}, {})
+    teaching.post_trials(tenant, "r", [NewTrial(trial_id="r-1", level=1, outcome="failure")])
+    teaching.archive_student(tenant, "r")
+    teaching._call(teaching.service.wait_refits)
+    finished = {s.student_id: s for s in store.finished_students(tenant, "line")}
+    g, r = finished["g"], finished["r"]
+    assert (g.how, g.trials < total, r.how, r.trials) == ("graduated", True, "archived", 1)
+    assert g.state and r.state  # both kept when they finished
+    for s in (g, r):
+        assert json.loads(s.state)["teacher"] == _replayed(store, s)["teacher"]
+
+    # Unarchived, taught one more trial, archived again: the finish moves to the second archive.
+    teaching.unarchive_student(tenant, "r")
+    teaching.post_trials(tenant, "r", [NewTrial(trial_id="r-2", level=1, outcome="success")])
+    teaching.archive_student(tenant, "r")
+    r2 = next(s for s in store.finished_students(tenant, "line") if s.student_id == "r")
+    assert r2.trials == 2 and r2.finished_at > r.finished_at and r2.state
+    assert json.loads(r2.state)["teacher"] == _replayed(store, r2)["teacher"]
+
+    # A void after g's graduation leaves its finish be; a void of its first trial recomputes its decisions (it no
+    # longer graduates where it did): taught on to a graduation again, that is its finish, kept from the live step.
+    teaching.void_trial(tenant, "g", f"g-{total}", "entered twice", None)
+    assert next(s for s in store.finished_students(tenant, "line") if s.student_id == "g") == g
+    teaching.void_trial(tenant, "g", "g-1", "entered twice", None)
+    assert "g" not in {s.student_id for s in store.finished_students(tenant, "line")}
+    level = store.get_student(tenant, "g").assignment.level
+    for n in range(300):
+        posted = teaching.post_trials(tenant, "g", [NewTrial(trial_id=f"g-again-{n}", level=level,
+                                                             outcome="success")])
+        level = posted.assignment.level
+        if posted.assignment.graduated:
+            break
+    teaching._call(teaching.service.wait_refits)
+    g2 = next(s for s in store.finished_students(tenant, "line") if s.student_id == "g")
+    assert g2.trials > total and g2.finished_at > g.finished_at and g2.state
+    assert json.loads(g2.state)["teacher"] == _replayed(store, g2)["teacher"]
+
+    # The fit on the kept beliefs equals the fit on beliefs replayed from the transcripts (the cache emptied).
+    kept = teaching.fit_cohort(tenant, "line", "cli")
+    assert {f["student_id"]: (f["finished"], f["trials"]) for f in kept.fit_on} == {
+        "g": ("graduated", g2.trials), "r": ("archived", 2)}
+    from server.store.statements import FINISHES
+    with store.db.write() as conn:
+        conn.execute(FINISHES.delete())
+    assert {s.state for s in store.finished_students(tenant, "line")} == {""}
+    replayed = teaching.fit_cohort(tenant, "line", "cli")
+    assert (replayed.prior, replayed.fit_on) == (kept.prior, kept.fit_on)
+    assert all(s.state for s in store.finished_students(tenant, "line"))  # kept by that fit
