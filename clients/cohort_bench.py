@@ -33,13 +33,15 @@ zero-padded (``-s007``) because the daemon reads finished students in id order,
 the in-process run in index order, and the fit's sums in another order would
 round differently.
 
-They are, with ``refit="driver"``. With ``refit="auto"`` they need not be: the
-daemon counts a student as finished when its teacher graduates it, which
-``pomcp-robust`` mostly does a few trials before the true state is proficient,
-and the driver teaches on to proficiency (the in-process rule); a refit that
-starts meanwhile reads that student's snapshot mid-run, so the prior depends on
-timing. ``cross_check`` names, for each fit that differs, the students of its
-group that graduated before their last trial (docs/benchmarks.md, issue 16).
+They are, with either ``refit``. The daemon counts a student as finished when
+its teacher graduates it, which ``pomcp-robust`` mostly does a few trials
+before the true state is proficient, and the driver teaches on to proficiency
+(the in-process rule); a refit that starts meanwhile still reads that
+student's belief at its graduation (the daemon reads every finished student at
+its finish, docs/cohorts.md), as the in-process run does
+(``sim.cohort.posterior``), so no prior depends on when a refit ran.
+``cross_check`` names, for each fit that differs, whether it was fit on
+students taught under a version that differed already.
 
 Every trial is posted alone, as ``sim.zoo.run.teach`` reports it: the student's
 level can change after any trial (a block end, or the ``decide_every``-th).
@@ -299,25 +301,12 @@ def _teacher(cohort: Cohort, prior: dict[str, Any] | None) -> dict[str, Any]:
 
 
 def _why(doc: dict[str, Any], v: int, other_prior: list[int]) -> str:
-    """Why the ``v``-th fit may differ: a student of its group graduated before its last posted trial (the daemon
-    counts it finished from then, the benchmark teaches it on to proficiency, and a refit meanwhile reads its
-    snapshot mid-run: it did when the fit was stored before the student was archived); or it was fit on students
-    taught under an earlier version that differed already."""
-    fits = doc["daemon"]["fits"]
-    fit = fits[v]
-    group = doc["daemon"]["students"][fits[v - 1]["after"] if v else 0:fit["after"]]  # the earlier ones were done
-    early = [s for s in group if s["graduated_at"] is not None and s["graduated_at"] < s["trials"] - 1]
-    why = []
-    if early:
-        why.append("fit on " + ", ".join(
-            f"{s['student_id']} (graduated after trial {s['graduated_at']}, taught on to trial {s['trials']}"
-            + (f"; archived after the fit was stored, {fit['fitted_at']})" if s["archived_at"] > fit["fitted_at"]
-               else ")") for s in early)
-            + ": counted as finished from its graduation, a refit before its last trial reads it mid-run")
+    """Why the ``v``-th fit may differ: it was fit on students taught under an earlier version that differed
+    already (nothing else explains a difference: each belief is read at its student's finish, a function of the
+    transcript)."""
+    fit = doc["daemon"]["fits"][v]
     earlier = [i + 1 for i in other_prior if i < fit["after"]]
-    if earlier:
-        why.append(f"fit on students {_spans(earlier)}, taught under a version that differed already")
-    return "".join(f"; {w}" for w in why).replace(";", ":", 1)
+    return f": fit on students {_spans(earlier)}, taught under a version that differed already" if earlier else ""
 
 
 def _spans(xs: list[int]) -> str:

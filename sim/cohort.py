@@ -4,7 +4,8 @@ A cohort is the first ``students`` students of a population (``sim.zoo.populatio
 taught in order by one planner (``pomcp-robust`` by default). Every
 ``refit_every`` finished students the prior is refit
 (``server.teaching.priors.fit_prior``) on the posteriors of all students finished
-so far (their final teacher state's belief particles, each with the prior it
+so far (each one's belief particles at its finish, as the daemon reads them: at
+its first graduation, else at the end of its teaching, with the prior it
 started from), and every later student starts from the newest prior
 (``teacher.params.prior``: it is part of that student's config, so its decisions
 stay a pure function of config and transcript, and a later refit changes no
@@ -111,8 +112,11 @@ def teach_in_process(job: Job) -> Taught:
 
 
 def posterior(taught: Taught, params: Sequence[str]) -> np.ndarray:
-    """The student's final belief particles over ``params`` (unconstrained coordinates)."""
-    return priors.posterior_samples(taught.state["teacher"], params)
+    """The student's belief particles over ``params`` (unconstrained coordinates) at its finish: its first
+    graduation, however long it was taught after (a rig keeping a graduated animal on); else where its teaching
+    ended (the trainer stops it: the daemon's archive)."""
+    state = taught.graduated_state if taught.graduated_state is not None else taught.state
+    return priors.posterior_samples(state["teacher"], params)
 
 
 def planner_config(cohort: Cohort) -> PomcpConfig:

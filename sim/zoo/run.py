@@ -99,6 +99,9 @@ class Taught:
     state: dict[str, Any]
     observations: list[TrialObservation]
     decisions: list[DecisionRecord]
+    #: The engine's state right after its first graduation (None: never graduated): where the daemon reads the
+    #: belief of a cohort's student that graduated (``server.service.fitting``), however long it is taught after.
+    graduated_state: dict[str, Any] | None = None
 
 
 def teach(engine: Engine, student, cap: int, oracle: bool = False) -> Taught:
@@ -110,18 +113,21 @@ def teach(engine: Engine, student, cap: int, oracle: bool = False) -> Taught:
     level = state["level"]
     observations: list[TrialObservation] = []
     decisions = [first]
+    graduated: dict[str, Any] | None = None
     for t in range(1, cap + 1):
         trial = step(student, level, levels)
         if trial is None:
-            return Taught(t, False, state, observations, decisions)
+            return Taught(t, False, state, observations, decisions, graduated)
         if oracle:
             state = {**state, "teacher": _observed(engine, state["teacher"], student)}
         observations.append(trial)
         observed = engine.observe(state, observations[-1:])
         decisions += observed.decisions
         state = observed.state
+        if graduated is None and any(d.action == "graduate" for d in observed.decisions):
+            graduated = state  # one trial observed: the graduation is its last decision
         level = state["level"]
-    return Taught(cap, True, state, observations, decisions)
+    return Taught(cap, True, state, observations, decisions, graduated)
 
 
 def step(student, level: int, levels: int) -> TrialObservation | None:

@@ -215,6 +215,7 @@ def test_teachd_cohort_fit_and_show(http, server):
     show = subprocess.run([*teachd_command(), "cohort", "show", cid, "--tenant", tenant, "--db", server.db_url],
                           capture_output=True, text=True, timeout=120, check=False)
     assert show.returncode == 0 and "v1" in show.stdout and "cli" in show.stdout, show.stdout + show.stderr
+    assert show.stdout.count("(archived after trial 0)") == 2, show.stdout  # where each belief was read
     assert http.get(f"/v1/cohorts/{cid}/prior").json()["current"]["trigger"] == "cli"
     missing = subprocess.run([*teachd_command(), "cohort", "show", new_id("none"), "--tenant", tenant, "--db",
                               server.db_url], capture_output=True, text=True, timeout=120, check=False)

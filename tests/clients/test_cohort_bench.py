@@ -49,29 +49,26 @@ def test_a_cohort_fit_by_the_driver_through_the_daemon_equals_the_in_process_run
     assert [r["ok"] for r in replayed] == [True, True], replayed
 
 
-def test_the_daemons_automatic_refit_differs_only_where_it_read_a_graduated_student_mid_run(reference, server):
+def test_the_daemons_automatic_refit_equals_the_in_process_run_too(reference, server):
     """The daemon counts a student as finished when its teacher graduates it, and the benchmark teaches on until
-    the true state is proficient: a refit that fires meanwhile reads that student's snapshot mid-run. Whether one
-    does is a race, so only the explanation is asserted."""
+    the true state is proficient: a refit that fires meanwhile still reads each student at its graduation, as the
+    in-process run does, so the automatic refit's priors equal the in-process ones whenever it ran."""
     doc = cohort_bench.run_cohort_via_daemon(server.url, server.key, COHORT, reference, refit="auto")
     assert [s["prior_version"] for s in doc["daemon"]["students"]] == [None, None, 1, 1]
-    assert len(doc["priors"]) == 2
-    diffs = cohort_bench.cross_check(doc, reference, COHORT)["differences"]
-    fits = [d for d in diffs if d.startswith("prior version")]
-    # the first fit that differs read a student mid-run; a later one may differ because its students did
-    assert not fits or "counted as finished from its graduation" in fits[0], diffs
-    assert all("mid-run" in d or "taught under a version that differed already" in d for d in fits), diffs
-    other_prior = {d.split(":")[0] for d in diffs if "started from prior version" in d}
-    assert {d.split(":")[0] for d in diffs if " trials through the daemon" in d} <= other_prior, diffs
+    check = cohort_bench.cross_check(doc, reference, COHORT)
+    assert check["differences"] == [] and doc["priors"] == reference["priors"] and len(doc["priors"]) == 2
+    assert any(s["graduated_at"] is not None and s["graduated_at"] < s["trials"] - 1
+               for s in doc["daemon"]["students"]), "no student was taught on after its graduation: a weak check"
 
 
-def test_a_fit_that_differs_is_reported_with_the_student_it_read_mid_run(reference):
+def test_a_fit_that_differs_is_reported_with_the_students_taught_under_a_version_that_differed(reference):
     doc = {"students": reference["students"], "outliers": reference["outliers"],
-           "priors": [reference["priors"][0], {**reference["priors"][1], "broad": 0.3}],
+           "priors": [{**reference["priors"][0], "broad": 0.3}, {**reference["priors"][1], "broad": 0.3}],
            "daemon": {"flat_students": [], "fits": [{"version": 1, "after": 2, "fitted_at": "2026-01-01T00:00:02"},
                                                     {"version": 2, "after": 4, "fitted_at": "2026-01-01T00:00:05"}],
                       "students": [], "outliers": []}}
-    teacher = {0: cohort_bench._teacher(COHORT, None), 1: cohort_bench._teacher(COHORT, reference["priors"][0])}
+    other = {**reference["priors"][0], "broad": 0.3}
+    teacher = {0: cohort_bench._teacher(COHORT, None), 1: cohort_bench._teacher(COHORT, other)}
     last = cohort_bench._teacher(COHORT, reference["priors"][1])
     for i, s in enumerate(reference["students"]):
         doc["daemon"]["students"].append({"student_id": f"s{i + 1}", "prior_version": None if i < 2 else 1,
@@ -80,9 +77,10 @@ def test_a_fit_that_differs_is_reported_with_the_student_it_read_mid_run(referen
                                           "archived_at": f"2026-01-01T00:00:0{2 * i + 1}"})
     doc["daemon"]["outliers"] = [{"prior_version": 2, "teacher": last} for _ in reference["outliers"]]
     diffs = cohort_bench.cross_check(doc, reference, COHORT)["differences"]
-    assert len(diffs) == 1 and diffs[0].startswith("prior version 2 differs"), diffs
-    assert "fit on s3 (graduated after trial 7, taught on to trial" in diffs[0]
-    assert "; archived after the fit was stored" in diffs[0].split("s4")[1]  # archived at :07, the fit at :05
+    fits = [d for d in diffs if d.startswith("prior version")]
+    assert fits[0] == "prior version 1 differs from the in-process fit 0", diffs
+    assert fits[1] == ("prior version 2 differs from the in-process fit 1: fit on students 3-4, taught under a "
+                       "version that differed already"), diffs
 
 
 def test_daemon_mode_is_registered_on_teachd_bench_cohort():
