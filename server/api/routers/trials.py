@@ -27,7 +27,7 @@ from ...store import ExportedTrial
 from ..deps import CallerDep, Limit, StudentId, caller_of, check_student_id, reject_unknown_query
 from ..responses import json_response
 from ..schemas.common import ID_DESCRIPTION, ID_PATTERN, json_limits, json_path_at
-from ..schemas.trials import TrialBatch, TrialCreate, TrialList, TrialPublic, TrialsPostedPublic
+from ..schemas.trials import TrialBatch, TrialCreate, TrialList, TrialPublic, posted_json
 from .exports import export_content, stream
 from .parquet import require_pyarrow
 
@@ -55,7 +55,8 @@ async def post_trials(request: Request) -> Response:
         raise RequestValidationError(_misshapen(errors) or [_located(e, body) for e in errors]) from None
     posted = await caller.service.post_trials(caller.tenant_id, student_id, [t.record() for t in batch.trials],
                                               batch.block_end)
-    return json_response(TrialsPostedPublic.of(posted, await caller.service.delivery(caller.tenant_id, student_id)))
+    answer = posted_json(posted, await caller.service.delivery(caller.tenant_id, student_id))
+    return Response(answer, media_type="application/json")
 
 
 _TRIAL_FIELDS = frozenset(TrialCreate.model_fields)

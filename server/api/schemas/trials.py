@@ -8,7 +8,7 @@ from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
-from pydantic_core import PydanticCustomError
+from pydantic_core import PydanticCustomError, to_json
 from typing_extensions import TypedDict
 
 from ...service import TrialsPosted
@@ -153,6 +153,44 @@ class TrialsPostedPublic(BaseModel):
                                                                      t.outcome)} for t in r.trials],
                                    assignment=AssignmentPublic.of(r.assignment, delivery, r.decision_pending),
                                    decision_pending=r.decision_pending)
+
+
+def posted_json(r: TrialsPosted, delivery: Delivery) -> bytes:
+    """``TrialsPostedPublic.of(r, delivery).model_dump_json()``, byte for byte, at a third of its cost: the same
+    fields in the same order as plain dicts, serialised by pydantic's own encoder in one call (no models to
+    construct: three per post cost more than the serialisation). ``tests/api/test_answers.py`` checks the two
+    agree."""
+    a = r.assignment
+    return to_json({
+        "accepted": r.accepted, "duplicates": r.duplicates, "counted": r.counted,
+        "decisions": [{"seq": d.seq, "action": d.action, "level": d.level, "previous_level": d.previous_level,
+                       "estimate": d.estimate, "graduated": d.graduated, "trial_count": d.trial_count,
+                       "reason": d.reason, "difficulty": d.difficulty, "increment": d.increment,
+                       "created_at": d.created_at, "superseded_at": d.superseded_at,
+                       "superseded_by": d.superseded_by, "recomputed_by": d.recomputed_by} for d in r.decisions],
+        "trials": [{"trial_id": t.trial_id, "seq": t.seq, "verdict": t.verdict, "level": t.level,
+                    "assigned_level": t.assigned_level,
+                    "reason": verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome)} for t in r.trials],
+        "assignment": {"level": a.level, "decision": a.action, "previous_level": a.previous_level,
+                       "estimate": a.estimate, "seq": a.seq, "graduated": a.graduated,
+                       "trial_count": a.trial_count, "reason": a.reason, "difficulty": a.difficulty,
+                       "increment": a.increment, "decision_pending": r.decision_pending,
+                       "params": delivery.params_of(a.level), "applies": delivery.applies},
+        "decision_pending": r.decision_pending,
+    })
+
+
+#: The answer's fields as ``posted_json`` writes them, in order (checked against the models at import: a field
+#: added to a model and not here fails loudly, not silently).
+_POSTED_FIELDS = ("accepted", "duplicates", "counted", "decisions", "trials", "assignment", "decision_pending")
+_DECISION_FIELDS = ("seq", "action", "level", "previous_level", "estimate", "graduated", "trial_count", "reason",
+                    "difficulty", "increment", "created_at", "superseded_at", "superseded_by", "recomputed_by")
+_ASSIGNMENT_FIELDS = ("level", "decision", "previous_level", "estimate", "seq", "graduated", "trial_count",
+                      "reason", "difficulty", "increment", "decision_pending", "params", "applies")
+assert tuple(TrialsPostedPublic.model_fields) == _POSTED_FIELDS
+assert tuple(DecisionPublic.model_fields) == _DECISION_FIELDS
+assert tuple(AssignmentPublic.model_fields) == _ASSIGNMENT_FIELDS
+assert tuple(TrialAnswer.__annotations__) == ("trial_id", "seq", "verdict", "level", "assigned_level", "reason")
 
 
 class TrialPublic(BaseModel):
