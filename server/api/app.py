@@ -100,6 +100,9 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
         logs.configure(settings.log_level)
     app = FastAPI(title="teachd", version=_package_version("teachd"), lifespan=lifespan, redirect_slashes=False,
                 docs_url=None, redoc_url=None,  # docs.install_docs: the pages with their assets served here
+                # FastAPI's own OpenTelemetry hooks, off: teachd's metrics are its own (server.metrics), and the
+                # check for a configured provider cost every request ~5 us of CPU (older FastAPI: ignored).
+                telemetry={"tracing": False, "metrics": False, "logs": False},
                 summary="Teacher-as-a-service: report trial outcomes, get the next level.",
                 description="Errors are RFC 9457 problem details (application/problem+json). "
                 "Every /v1 call needs `Authorization: Bearer <key>`.")

@@ -86,11 +86,12 @@ def _left(timeout_s: float | None, started: float) -> float | None:
 
 
 class _Pool:
-    """Connections of one event loop: at most ``size``, reused last in, first out."""
+    """Connections of one event loop: at most ``size``, reused last in, first out, each with its one cursor (a
+    cursor made per statement cost ~20 us of CPU: its adapters' map is copied from the connection's)."""
 
     def __init__(self, args: dict[str, Any], size: int):
         self.args = args
-        self.idle: list[Any] = []
+        self.idle: list[tuple[Any, Any]] = []  # (connection, its cursor)
         self.slots = asyncio.Semaphore(size)
 
     async def fetchone(self, sql: str, params: Mapping[str, Any], writes: bool, sent: list[bool],
@@ -106,19 +107,21 @@ class _Pool:
             await self.slots.acquire()  # at once
         try:
             for attempt in (1, 2):
-                conn = self._idle_usable()
-                reused = conn is not None
-                if conn is None:
+                idle = self._idle_usable()
+                reused = idle is not None
+                if idle is None:
                     async with asyncio.timeout(_left(timeout_s, started)):
                         conn = await psycopg.AsyncConnection.connect(autocommit=True, **self.args)
+                    idle = (conn, conn.cursor())
+                conn, cursor = idle
                 try:
                     sent[0] = True
                     with WATCHDOG.deadline(conn.pgconn.socket, _left(timeout_s, started)) as armed:
-                        cursor = await conn.execute(sql, params, prepare=True)
+                        await cursor.execute(sql, params, prepare=True)
                         row = await cursor.fetchone()
                 except psycopg.Error as exc:
                     if not (conn.broken or conn.closed):  # the server refused the statement and rolled it back
-                        self.idle.append(conn)
+                        self.idle.append(idle)
                         raise
                     conn.pgconn.finish()
                     # The connections idle beside it most likely lost the server too (a restart, a failover):
@@ -137,25 +140,26 @@ class _Pool:
                 except BaseException:  # cancelled mid-statement (a client gone, a shutdown): its state is unknown
                     conn.pgconn.finish()
                     raise
-                self.idle.append(conn)
+                self.idle.append(idle)
                 return row
             raise AssertionError("unreachable: the second attempt returns or raises")
         finally:
             self.slots.release()
 
-    def _idle_usable(self) -> Any:
+    def _idle_usable(self) -> tuple[Any, Any] | None:
         """An idle connection that has not heard from the server since its last answer, or None. An idle
         connection has nothing to read: a readable socket means the server closed it or reset it (a restart),
         or sent it a FATAL (an administrator, a timeout). The check is one zero-timeout poll, no round trip, so
         a write never goes out on a connection that was already dead (which would leave its outcome unknown)."""
         while self.idle:
-            conn = self.idle.pop()
+            idle = self.idle.pop()
+            conn = idle[0]
             if not (conn.closed or conn.broken) and not select.select([conn.pgconn.socket], [], [], 0)[0]:
-                return conn
+                return idle
             conn.pgconn.finish()
         return None
 
     def close(self) -> None:
-        for conn in self.idle:
+        for conn, _ in self.idle:
             conn.pgconn.finish()
         self.idle.clear()

@@ -26,7 +26,11 @@ def canonical_json(value: Any) -> str:
 
 def dump_state(state: dict[str, Any]) -> str:
     """An engine state as stored: JSON text, byte for byte what replay compares."""
-    return json.dumps(state, separators=(",", ":"))
+    return _DUMP_STATE(state)
+
+
+#: ``json.dumps(state, separators=(",", ":"))`` without building an encoder per call.
+_DUMP_STATE = json.JSONEncoder(separators=(",", ":")).encode
 
 
 def sha256_of(value: Any) -> str:

@@ -75,11 +75,20 @@ def _utc(value: datetime) -> datetime:
 
 def strict_json(value: Any) -> Any:
     """Refuse what JSON cannot carry faithfully: NaN and infinities, lone surrogates."""
+    if type(value) is str:  # the common case, a text field: only a lone surrogate can fail (said as below)
+        try:
+            value.encode("utf-8")
+            return value
+        except UnicodeEncodeError:
+            pass
     try:
-        json.dumps(value, allow_nan=False, ensure_ascii=False).encode("utf-8")
+        _STRICT(value).encode("utf-8")
     except ValueError as exc:
         raise ValueError(f"not strict JSON: {exc}") from None
     return value
+
+
+_STRICT = json.JSONEncoder(allow_nan=False, ensure_ascii=False).encode  # json.dumps's, built once
 
 
 @dataclass(frozen=True)
