@@ -10,7 +10,8 @@ import pytest
 from server.teaching.teachers.adaptive import AdaptiveTeacher
 from server.teaching.teachers.base import Teacher
 
-CONFIGS = [{}, {"graduate_tau": 0.7}, {"splits": [0.6, 0.05], "leaves": ["stay", "increment", "decrement", "increment"]},
+CONFIGS = [{}, {"graduate_tau": 0.7},
+           {"splits": [0.6, 0.05], "leaves": ["stay", "increment", "decrement", "increment"]},
            {"splits": [0.675, 0.0], "leaves": ["decrement", "stay", "stay", "increment"], "band": [0.65, 0.70]}]
 
 

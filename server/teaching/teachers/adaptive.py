@@ -118,8 +118,10 @@ class AdaptiveTeacher(Teacher):
         state's round trip through numpy arrays, which cost ~100 us of a trial post's CPU every
         ``decide_every`` trials. Anything else (another estimator, a state or outcomes of other types) takes
         the batched path. ``tests/teaching/test_adaptive_scalar.py`` checks the two agree."""
-        fast = (_scalar_step(self, state, outcomes, late)
-                if type(self) is AdaptiveTeacher and type(self.estimator) is EMAEstimator else None)
+        est = self.estimator
+        fast = (_scalar_step(self, est.config.discount, state, outcomes, late)
+                if type(self) is AdaptiveTeacher and isinstance(est, EMAEstimator) and type(est) is EMAEstimator
+                else None)
         return fast if fast is not None else super().step(state, outcomes, late)
 
 
@@ -136,7 +138,7 @@ def _bits(outcomes) -> list[int] | None:
     return out
 
 
-def _scalar_step(teacher: AdaptiveTeacher, state, outcomes, late):
+def _scalar_step(teacher: AdaptiveTeacher, d: float, state, outcomes, late):
     """``Teacher.step`` of ``teacher`` (EMA estimator) as scalars, or None where it does not apply."""
     if not isinstance(state, dict) or state.get("format") != state_codec.STATE_FORMAT or len(state) != 2:
         return None
@@ -152,8 +154,7 @@ def _scalar_step(teacher: AdaptiveTeacher, state, outcomes, late):
             return None
     if row is None:
         return None
-    d = teacher.estimator.config.discount
-    keep = 1 - d
+    keep = 1 - d  # d: the EMA's discount
     avg = fields["est.avg"]
     for x in late_row or ():  # _take_late: the estimator's update (EMA ignores the level and the step)
         avg = keep * float(x) + d * avg
