@@ -34,9 +34,8 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from .. import state as state_codec
-from ..estimators import EMAEstimator, Estimator
-from .base import ACTIONS, DECREMENT, GRADUATE, INCREMENT, STAY, Decision, Teacher, TeacherConfig
+from ..estimators import Estimator
+from .base import DECREMENT, INCREMENT, STAY, Teacher, TeacherConfig
 
 Leaf = Literal["decrement", "stay", "increment"]
 #: A leaf's move, in levels (discrete) or increments (continuous).
@@ -110,75 +109,3 @@ class AdaptiveTeacher(Teacher):
 
     def describe(self, estimate):
         return describe_branch(estimate, self.config.splits, self.config.band)
-
-    def step(self, state, outcomes, late=None):
-        """``Teacher.step``; with the EMA estimator (the default) on a stored state of the usual fields, in
-        scalar Python over the JSON state itself: the same operations in the same order on the same doubles as
-        ``step_batch`` on a batch of one (so the same decision and the same state, to the bit), without the
-        state's round trip through numpy arrays, which cost ~100 us of a trial post's CPU every
-        ``decide_every`` trials. Anything else (another estimator, a state or outcomes of other types) takes
-        the batched path. ``tests/teaching/test_adaptive_scalar.py`` checks the two agree."""
-        est = self.estimator
-        fast = (_scalar_step(self, est.config.discount, state, outcomes, late)
-                if type(self) is AdaptiveTeacher and isinstance(est, EMAEstimator) and type(est) is EMAEstimator
-                else None)
-        return fast if fast is not None else super().step(state, outcomes, late)
-
-
-#: The fields of an Adaptive teacher's stored state with the EMA estimator, and their JSON types.
-_SCALAR_FIELDS = {"levels": int, "seed": int, "step": int, "graduated": bool, "final_avg": float, "level": int,
-                  "last_s": float, "est.avg": float}
-
-
-def _bits(outcomes) -> list[int] | None:
-    """The outcomes as a list of 0 and 1 (ints), or None when they are anything else (the batched path judges)."""
-    out = list(outcomes)
-    if not out or any(type(x) is not int or (x != 0 and x != 1) for x in out):
-        return None
-    return out
-
-
-def _scalar_step(teacher: AdaptiveTeacher, d: float, state, outcomes, late):
-    """``Teacher.step`` of ``teacher`` (EMA estimator) as scalars, or None where it does not apply."""
-    if not isinstance(state, dict) or state.get("format") != state_codec.STATE_FORMAT or len(state) != 2:
-        return None
-    fields = state.get("fields")
-    if not isinstance(fields, dict) or fields.keys() != _SCALAR_FIELDS.keys() or any(
-            type(fields[k]) is not kind for k, kind in _SCALAR_FIELDS.items()):
-        return None
-    row = _bits(outcomes)
-    late_row = None
-    if late is not None and len(late[1]):
-        late_row = _bits(late[1])
-        if late_row is None:
-            return None
-    if row is None:
-        return None
-    keep = 1 - d  # d: the EMA's discount
-    avg = fields["est.avg"]
-    for x in late_row or ():  # _take_late: the estimator's update (EMA ignores the level and the step)
-        avg = keep * float(x) + d * avg
-    for x in row:  # EMAEstimator.update_batch
-        avg = keep * float(x) + d * avg
-    level, n, graduated = fields["level"], fields["levels"], fields["graduated"]
-    # AdaptiveTeacher._step
-    config = teacher.config
-    s = avg
-    ds = s - fields["last_s"]
-    leaf = 2 * (s > config.splits[0]) + (ds > config.splits[1])
-    move = MOVES[config.leaves[leaf]]
-    if config.band is not None and config.band[0] <= s <= config.band[1]:
-        move, leaf = MOVES["stay"], IN_BAND
-    # Teacher.step_batch
-    next_level = min(max(level + move, 1), n)
-    graduate_now = level == n and s > config.graduate_tau and not graduated
-    if graduate_now or graduated:
-        next_level = n
-    action = GRADUATE if graduate_now else (next_level > level) - (next_level < level) + 1
-    new_fields = dict(fields)
-    new_fields.update({"last_s": s, "est.avg": avg, "level": next_level, "step": fields["step"] + 1,
-                       "graduated": graduated or graduate_now})
-    estimate = teacher.describe({"success": s, "delta": ds, "leaf": float(leaf)})
-    return (Decision(action=ACTIONS[action], level=next_level, estimate=estimate,
-                     graduated=new_fields["graduated"]),
-            {"format": state_codec.STATE_FORMAT, "fields": new_fields})

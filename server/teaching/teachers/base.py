@@ -24,8 +24,7 @@ transcript replayed gives the same decisions. State round-trips through JSON
 
 The logic is written once, over a batch of students (``init_batch`` /
 ``step_batch`` on ``BatchState`` arrays); the single-student methods are that
-code on a batch of one (except ``AdaptiveTeacher.step`` with the EMA estimator: the same
-operations in scalar Python, checked against this code). The daemon uses the latter, the benchmarks the former.
+code on a batch of one. The daemon uses the latter, the benchmarks the former.
 
 Graduation: a student graduates the first time the teacher judges the final
 level mastered. A teacher with a model of the learner may judge it by that
