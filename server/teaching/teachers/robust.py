@@ -77,6 +77,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from .. import rng
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
 from .pomcp import PomcpConfig, PomcpTeacher
@@ -100,10 +101,14 @@ class RobustPomcpConfig(PomcpConfig):
     lr_prior_scale: Literal["uniform", "log"] = Field(
         "log", description="the learning rate's flat prior: uniform in lr (the thesis) or in log lr (default)")
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
+    lapse_zero: float = Field(0.5, ge=0.0, lt=1.0, description="prior probability that the student never lapses "
+                              "(lapse = 0); the rest of the flat lapse prior is U(lapse_prior)")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
 
+    choose: Literal["value", "visits"] = Field(
+        "value", description="the root action taken: the highest mean return (POMCP) or the most visited")
     min_simulations: int = Field(500, ge=1, le=1_000_000,
                                  description="simulations before the search may stop early (`stop_confidence`)")
     stop_early: bool = Field(True, description="stop the search, after min_simulations and every check_every, "
@@ -114,7 +119,8 @@ class RobustPomcpConfig(PomcpConfig):
     prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
     # A pomcp-robust student stored before the early stop and the log-uniform rate prior ran every simulation
     # and drew its rates uniformly (its stored lr_prior is (0, 1)).
-    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform"}
+    # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -143,6 +149,17 @@ class RobustPomcpTeacher(PomcpTeacher):
         state = super()._init(n_levels, seeds)  # eps, lr and lapse: prior_params
         state["block"] = np.full(len(n_levels), float(self.config.episodes))
         return state
+
+    def _initial_belief(self, seeds: np.ndarray) -> dict[str, np.ndarray]:
+        """The flat lapse prior with mass ``lapse_zero`` at 0: that share of the particles (drawn by a key of
+        its own, so the other draws are unchanged) never lapses. A learned prior that covers the lapse rate is
+        left as it is."""
+        belief = super()._initial_belief(seeds)
+        cfg = self.config
+        if cfg.lapse_zero > 0.0 and (cfg.prior is None or "lapse" not in cfg.prior.params):
+            u = rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -5), (cfg.particles,))
+            belief["lapse"] = np.where(u < cfg.lapse_zero, 0.0, belief["lapse"])
+        return belief
 
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
         return state["lapse"][i]
@@ -190,6 +207,11 @@ class RobustPomcpTeacher(PomcpTeacher):
             if done >= budget or _settled(a_visits[:3], a_value[:3], budget - done):
                 return
             chunk = min(cfg.check_every, budget - done)
+
+    def _choose(self, values: np.ndarray, visits: np.ndarray) -> int:
+        if self.config.choose == "visits":
+            return int(np.argmax(visits))
+        return super()._choose(values, visits)
 
     def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
         return estimate["success"] > self.config.graduate_tau
