@@ -103,6 +103,8 @@ class RobustPomcpConfig(PomcpConfig):
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
     lapse_zero: float = Field(0.5, ge=0.0, lt=1.0, description="prior probability that the student never lapses "
                               "(lapse = 0); the rest of the flat lapse prior is U(lapse_prior)")
+    lapse_renew: float = Field(0.02, ge=0.0, le=1.0, description="probability, per filter step, that a "
+                               "particle's lapse rate is drawn afresh from the flat lapse prior")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
@@ -120,7 +122,8 @@ class RobustPomcpConfig(PomcpConfig):
     # A pomcp-robust student stored before the early stop and the log-uniform rate prior ran every simulation
     # and drew its rates uniformly (its stored lr_prior is (0, 1)).
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
-    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0}
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
+                                             "lapse_renew": 0.0, "choose": "value"}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -162,7 +165,17 @@ class RobustPomcpTeacher(PomcpTeacher):
         return belief
 
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
-        return state["lapse"][i]
+        """The lapse rates the filter step starts from: each particle's, or, with probability
+        ``lapse_renew``, one drawn afresh from the flat lapse prior (with its mass at zero), so that neither
+        the lapsing nor the lapse-free particles can die out for good."""
+        lapse = state["lapse"][i]
+        cfg = self.config
+        if cfg.lapse_renew <= 0.0:
+            return lapse
+        lo, hi = cfg.lapse_prior
+        u = rng.uniform(rng.key(state["seed"][i], rng.STREAM_PLANNER, state["step"][i], 3), (3, len(lapse)))
+        fresh = np.where(u[1] < cfg.lapse_zero, 0.0, lo + (hi - lo) * u[2])
+        return np.where(u[0] < cfg.lapse_renew, fresh, lapse).astype(lapse.dtype)
 
     def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, float, float]:
