@@ -161,7 +161,7 @@ def test_a_student_stored_before_the_new_defaults_decides_as_it_did():
 
 
 # A pomcp-robust student's config as teachd resolved and stored it at commit dc4fcc6 (the early stop and the
-# log-uniform rate prior on; no lapse_zero, no choose), and what that version decided for it over _BLOCKS.
+# log-uniform rate prior on; no lapse_zero), and what that version decided for it over _BLOCKS.
 _STORED_DC4FCC6 = {
     "curriculum": {"kind": "discrete", "levels": 4}, "seed": 11, "decide_every": 3, "count_omission": False,
     "count_abort": False, "estimator": None,
@@ -177,10 +177,10 @@ _STATE_DC4FCC6 = "ceb5b24ec908cfd4399a3a615ff167b10153910ecacce63591d14af539a0da
 
 
 def test_a_student_stored_before_the_lapse_prior_mass_at_zero_decides_as_it_did():
-    """A config stored before ``lapse_zero`` and ``choose`` reads them back as they were in effect (no mass at
-    zero, the action by value): same decisions, same state."""
+    """A config stored before ``lapse_zero`` reads it back as it was in effect (no mass at zero, whatever
+    today's default): same decisions, same state."""
     teacher = build_teacher(stored_config(_STORED_DC4FCC6))
-    assert teacher.config.lapse_zero == 0.0 and teacher.config.choose == "value"
+    assert teacher.config.lapse_zero == 0.0
     state, decided = teacher.init(4, 11), []
     for block in _BLOCKS:
         d, state = teacher.step(state, block)
@@ -200,24 +200,3 @@ def test_the_lapse_prior_puts_lapse_zero_of_its_mass_at_no_lapse():
     assert np.array_equal(with_zero["eps"], without["eps"]) and np.array_equal(with_zero["lr"], without["lr"])
     assert (without["lapse"] > 0.0).all() and without["lapse"].max() <= 0.3
 
-
-def test_choose_visits_takes_the_most_visited_root_action():
-    by_value = make_teacher("pomcp-robust", {"choose": "value"})
-    by_visits = make_teacher("pomcp-robust", {"choose": "visits"})
-    values, visits = np.array([1.0, 3.0, 2.0]), np.array([10, 5, 40])
-    assert by_value._choose(values, visits) == 1 and by_visits._choose(values, visits) == 2
-
-
-def test_the_filter_renews_a_share_lapse_renew_of_the_lapse_rates_from_the_prior():
-    """With ``lapse_renew`` the lapse rates a filter step starts from are the particles' own but for about that
-    share, redrawn from the flat prior; a function of (seed, step), so replay holds; at 0 they are untouched."""
-    teacher = make_teacher("pomcp-robust", {"particles": 2000, "lapse_zero": 0.5, "lapse_renew": 0.1})
-    state = from_json(teacher.init(3, 0))
-    state["lapse"] = np.full_like(state["lapse"], 0.29)
-    renewed = teacher._lapse(state, 0)
-    assert np.array_equal(renewed, teacher._lapse(state, 0))
-    changed = renewed != state["lapse"][0]
-    assert 0.08 < changed.mean() < 0.12
-    assert 0.35 < (renewed[changed] == 0.0).mean() < 0.65 and renewed.max() <= 0.3
-    still = make_teacher("pomcp-robust", {"particles": 2000, "lapse_renew": 0.0})
-    assert np.array_equal(still._lapse(state, 0), state["lapse"][0])

@@ -308,12 +308,8 @@ class PomcpTeacher(Teacher):
         self._simulate(args, counters, a_visits, a_value, t0)
         values = a_value[:3].copy()
         if values.max() > 0.0:
-            return values, int(counters[1]), False, self._choose(values, a_visits[:3])
+            return values, int(counters[1]), False, int(np.argmax(values))
         return values, int(counters[1]), True, int(np.argmax(votes))
-
-    def _choose(self, values: np.ndarray, visits: np.ndarray) -> int:
-        """The root action taken when some simulation reached the reward: POMCP's, the highest mean return."""
-        return int(np.argmax(values))
 
     def _simulate(self, args: tuple, counters: np.ndarray, a_visits: np.ndarray, a_value: np.ndarray,
                   t0: float) -> None:

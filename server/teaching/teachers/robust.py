@@ -16,6 +16,15 @@ the thesis figures are too):
   halt; the search simulates lapses too. The goal (``log_threshold`` on level
   N) and graduation are judged on what the learner knows, never on the raw
   success rate, so a lapsing student graduates when it knows the task.
+  Optionally (``lapse_zero``, default 0: off) the flat lapse prior puts that
+  mass at no lapse at all and the rest on ``U(lapse_prior)`` (the lapse rate
+  is never rejuvenated, so each particle keeps its prior draw, resampled). On
+  the thesis student, who never lapses, a mass of 0.5-0.8 at zero keeps the
+  belief from reading its failures as the lapses of a stronger learner
+  (Figure 3.7 grid: 1.28x the oracle -> 1.24x at 0.5, 1.18x at 0.8), but the
+  zoo's lapsing students then train slower (about 10-25% more trials), so it
+  is off by default; a config stored before it existed reads back 0
+  (``ADDED_LATER``).
 * **Rejuvenation that keeps the spread (Liu & West 2001), of eps and of the
   learning rate.** POMCP adds N(0, 0.5) to every particle's eps at every
   decision and never touches the learning rate. The first inflates the
@@ -101,16 +110,12 @@ class RobustPomcpConfig(PomcpConfig):
     lr_prior_scale: Literal["uniform", "log"] = Field(
         "log", description="the learning rate's flat prior: uniform in lr (the thesis) or in log lr (default)")
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
-    lapse_zero: float = Field(0.5, ge=0.0, lt=1.0, description="prior probability that the student never lapses "
+    lapse_zero: float = Field(0.0, ge=0.0, lt=1.0, description="prior probability that the student never lapses "
                               "(lapse = 0); the rest of the flat lapse prior is U(lapse_prior)")
-    lapse_renew: float = Field(0.02, ge=0.0, le=1.0, description="probability, per filter step, that a "
-                               "particle's lapse rate is drawn afresh from the flat lapse prior")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
 
-    choose: Literal["value", "visits"] = Field(
-        "value", description="the root action taken: the highest mean return (POMCP) or the most visited")
     min_simulations: int = Field(500, ge=1, le=1_000_000,
                                  description="simulations before the search may stop early (`stop_confidence`)")
     stop_early: bool = Field(True, description="stop the search, after min_simulations and every check_every, "
@@ -122,8 +127,7 @@ class RobustPomcpConfig(PomcpConfig):
     # A pomcp-robust student stored before the early stop and the log-uniform rate prior ran every simulation
     # and drew its rates uniformly (its stored lr_prior is (0, 1)).
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
-    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
-                                             "lapse_renew": 0.0, "choose": "value"}
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -165,17 +169,7 @@ class RobustPomcpTeacher(PomcpTeacher):
         return belief
 
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
-        """The lapse rates the filter step starts from: each particle's, or, with probability
-        ``lapse_renew``, one drawn afresh from the flat lapse prior (with its mass at zero), so that neither
-        the lapsing nor the lapse-free particles can die out for good."""
-        lapse = state["lapse"][i]
-        cfg = self.config
-        if cfg.lapse_renew <= 0.0:
-            return lapse
-        lo, hi = cfg.lapse_prior
-        u = rng.uniform(rng.key(state["seed"][i], rng.STREAM_PLANNER, state["step"][i], 3), (3, len(lapse)))
-        fresh = np.where(u[1] < cfg.lapse_zero, 0.0, lo + (hi - lo) * u[2])
-        return np.where(u[0] < cfg.lapse_renew, fresh, lapse).astype(lapse.dtype)
+        return state["lapse"][i]
 
     def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -220,11 +214,6 @@ class RobustPomcpTeacher(PomcpTeacher):
             if done >= budget or _settled(a_visits[:3], a_value[:3], budget - done):
                 return
             chunk = min(cfg.check_every, budget - done)
-
-    def _choose(self, values: np.ndarray, visits: np.ndarray) -> int:
-        if self.config.choose == "visits":
-            return int(np.argmax(visits))
-        return super()._choose(values, visits)
 
     def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
         return estimate["success"] > self.config.graduate_tau
