@@ -22,8 +22,8 @@ the thesis figures are too):
   the thesis student, who never lapses, a mass of 0.5-0.8 at zero keeps the
   belief from reading its failures as the lapses of a stronger learner
   (Figure 3.7 grid: 1.28x the oracle -> 1.24x at 0.5, 1.18x at 0.8), but the
-  zoo's lapsing students then train slower (about 10-25% more trials), so it
-  is off by default; a config stored before it existed reads back 0
+  zoo's lapsing students then train slower (up to 40% more trials at 0.8), so
+  it is off by default; a config stored before it existed reads back 0
   (``ADDED_LATER``).
 * **Rejuvenation that keeps the spread (Liu & West 2001), of eps and of the
   learning rate.** POMCP adds N(0, 0.5) to every particle's eps at every
