@@ -16,6 +16,15 @@ the thesis figures are too):
   halt; the search simulates lapses too. The goal (``log_threshold`` on level
   N) and graduation are judged on what the learner knows, never on the raw
   success rate, so a lapsing student graduates when it knows the task.
+  Optionally (``lapse_zero``, default 0: off) the flat lapse prior puts that
+  mass at no lapse at all and the rest on ``U(lapse_prior)`` (the lapse rate
+  is never rejuvenated, so each particle keeps its prior draw, resampled). On
+  the thesis student, who never lapses, a mass of 0.5-0.8 at zero keeps the
+  belief from reading its failures as the lapses of a stronger learner
+  (Figure 3.7 grid: 1.28x the oracle -> 1.24x at 0.5, 1.18x at 0.8), but the
+  zoo's lapsing students then train slower (up to 40% more trials at 0.8), so
+  it is off by default; a config stored before it existed reads back 0
+  (``ADDED_LATER``).
 * **Rejuvenation that keeps the spread (Liu & West 2001), of eps and of the
   learning rate.** POMCP adds N(0, 0.5) to every particle's eps at every
   decision and never touches the learning rate. The first inflates the
@@ -77,6 +86,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from .. import rng
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
 from .pomcp import PomcpConfig, PomcpTeacher
@@ -100,6 +110,8 @@ class RobustPomcpConfig(PomcpConfig):
     lr_prior_scale: Literal["uniform", "log"] = Field(
         "log", description="the learning rate's flat prior: uniform in lr (the thesis) or in log lr (default)")
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
+    lapse_zero: float = Field(0.0, ge=0.0, lt=1.0, description="prior probability that the student never lapses "
+                              "(lapse = 0); the rest of the flat lapse prior is U(lapse_prior)")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
@@ -114,7 +126,8 @@ class RobustPomcpConfig(PomcpConfig):
     prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
     # A pomcp-robust student stored before the early stop and the log-uniform rate prior ran every simulation
     # and drew its rates uniformly (its stored lr_prior is (0, 1)).
-    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform"}
+    # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -143,6 +156,17 @@ class RobustPomcpTeacher(PomcpTeacher):
         state = super()._init(n_levels, seeds)  # eps, lr and lapse: prior_params
         state["block"] = np.full(len(n_levels), float(self.config.episodes))
         return state
+
+    def _initial_belief(self, seeds: np.ndarray) -> dict[str, np.ndarray]:
+        """The flat lapse prior with mass ``lapse_zero`` at 0: that share of the particles (drawn by a key of
+        its own, so the other draws are unchanged) never lapses. A learned prior that covers the lapse rate is
+        left as it is."""
+        belief = super()._initial_belief(seeds)
+        cfg = self.config
+        if cfg.lapse_zero > 0.0 and (cfg.prior is None or "lapse" not in cfg.prior.params):
+            u = rng.uniform(rng.key(seeds, rng.STREAM_PLANNER, -5), (cfg.particles,))
+            belief["lapse"] = np.where(u < cfg.lapse_zero, 0.0, belief["lapse"])
+        return belief
 
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
         return state["lapse"][i]
