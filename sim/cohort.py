@@ -129,6 +129,8 @@ def planner_config(cohort: Cohort) -> PomcpConfig:
     if not isinstance(config, PomcpConfig):
         raise ValueError(f"teacher {cohort.teacher!r} has no belief to start from a prior; use pomcp-robust or "
                          "pomcp")
+    if why := config.fit_refusal():
+        raise ValueError(why)
     return config
 
 

@@ -123,7 +123,11 @@ class Cohorts(ServiceCore):
                                f"/v1/cohorts/{cohort_id}/prior/fit), not given: leave it out")
         if refit_every < 0:
             raise InvalidInput("refit_every: 0 (refit only when asked) or more")
-        shared = shared_part(_resolved(config))
+        resolved = _resolved(config)
+        planner = fitting.belief_of(resolved)
+        if planner is not None and (why := planner.fit_refusal()):
+            raise InvalidInput(why)
+        shared = shared_part(resolved)
         return await self.store.write_async(self.store.put_cohort_tx(tenant_id, cohort_id, shared, refit_every,
                                                                      metadata))
 

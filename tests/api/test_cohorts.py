@@ -93,6 +93,18 @@ def test_a_cohort_is_created_then_confirmed_and_another_body_is_409(http):
     assert http.get(f"/v1/cohorts/{new_id('none')}").status_code == 404
 
 
+def test_a_cohort_whose_flat_prior_the_fit_cannot_divide_out_is_refused(http):
+    # pomcp-robust's lapse_zero puts a point mass at no lapse in the flat prior: the fit's importance weights
+    # (1 / the flat density) would be wrong, so such a cohort is refused before any student learns from it
+    body = {**COHORT, "teacher": {"name": "pomcp-robust", "params": {"particles": 64, "lapse_zero": 0.5}}}
+    cid = new_id("zero")
+    refused = http.put(f"/v1/cohorts/{cid}", json=body)
+    assert refused.status_code == 422 and "lapse_zero" in refused.json()["detail"], refused.text
+    assert http.get(f"/v1/cohorts/{cid}").status_code == 404  # nothing was stored
+    body["teacher"]["params"]["lapse_zero"] = 0.0
+    assert http.put(f"/v1/cohorts/{cid}", json=body).status_code == 201
+
+
 def test_cohorts_are_listed_by_page_and_an_archived_one_takes_no_new_student(http):
     prefix = new_id("page")
     ids = [f"{prefix}-{i}" for i in range(3)]

@@ -54,6 +54,8 @@ def test_an_outlier_is_three_sds_out_of_the_first_line(direction):
 def test_a_cohort_of_a_teacher_without_a_belief_is_refused_before_any_work():
     with pytest.raises(ValueError, match="use pomcp-robust or pomcp"):
         run_cohort(Cohort(teacher="adaptive", students=2), workers=1)
+    with pytest.raises(ValueError, match="lapse_zero"):  # a flat prior the fit cannot divide out
+        run_cohort(Cohort(students=2, teacher_params={"lapse_zero": 0.5}), workers=1)
 
 
 @pytest.fixture(scope="module")

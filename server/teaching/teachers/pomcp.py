@@ -143,6 +143,11 @@ class PomcpConfig(TeacherConfig):
         """The flat prior's range of each parameter a ``prior`` may cover."""
         return {"eps": self.eps_prior, "lr": self.lr_prior}
 
+    def fit_refusal(self) -> str | None:
+        """Why no prior can be fit on students taught with this config (a cohort's), or None: the fit divides
+        each student's belief by the flat prior of ``prior_bounds``, so a flat prior that is not that refuses."""
+        return None
+
     @property
     def max_depth(self) -> int:
         return _depth(self.gamma, self.horizon_threshold)

@@ -24,7 +24,8 @@ the thesis figures are too):
   (Figure 3.7 grid: 1.28x the oracle -> 1.24x at 0.5, 1.18x at 0.8), but the
   zoo's lapsing students then train slower (up to 40% more trials at 0.8), so
   it is off by default; a config stored before it existed reads back 0
-  (``ADDED_LATER``).
+  (``ADDED_LATER``). A cohort refuses it (``fit_refusal``): its fit divides
+  each belief by the flat prior's density, which has no point mass.
 * **Rejuvenation that keeps the spread (Liu & West 2001), of eps and of the
   learning rate.** POMCP adds N(0, 0.5) to every particle's eps at every
   decision and never touches the learning rate. The first inflates the
@@ -138,6 +139,12 @@ class RobustPomcpConfig(PomcpConfig):
             raise ValueError(f"lr_prior: a log-uniform prior needs a low above 0, got {self.lr_prior[0]}; "
                              "set a low such as 0.01 or lr_prior_scale='uniform'")
         return self
+
+    def fit_refusal(self) -> str | None:
+        if self.lapse_zero > 0.0:
+            return ("teacher.params.lapse_zero: a flat prior with a mass at no lapse cannot be divided out of a "
+                    "student's belief by a cohort's fit; leave it 0 in a cohort (the learned prior takes its place)")
+        return None
 
     def prior_bounds(self) -> dict[str, tuple[float, float] | tuple[float, float, str]]:
         lr = (*self.lr_prior, "log") if self.lr_prior_scale == "log" else self.lr_prior
