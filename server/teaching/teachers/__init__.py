@@ -45,9 +45,9 @@ USE_WHEN: dict[str, str] = {
              "RL run deciding every few seconds): 0.89x Adaptive's trials over the student zoo, never worse by "
              "2 standard errors",
     "pomcp-robust": "as pomcp at about half its CPU, and for students decided on after every trial or "
-                    "after blocks of varying length, or that lapse: 0.84x Adaptive's trials over the student zoo "
-                    "(pomcp 0.89x), never worse by 2 standard errors; 1.26x the oracle on Figure 3.7 (pomcp 1.23x "
-                    "on the same cells)",
+                    "after blocks of varying length, or that lapse: 0.87x Adaptive's trials over the student zoo "
+                    "(35 points, 6 repeats), never worse by 2 standard errors, least ahead with forgetting and "
+                    "long breaks; 1.28x the oracle on Figure 3.7 (pomcp 1.23x)",
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
     "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",
