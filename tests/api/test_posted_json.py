@@ -6,10 +6,11 @@ from datetime import UTC, datetime
 
 import pytest
 
+from server.api.schemas.assignment import AssignmentPublic, DecisionPublic
 from server.api.schemas.trials import TrialsPostedPublic, posted_json
 from server.service.trials import PostedTrial, TrialsPosted
 from server.teaching.config import Delivery
-from server.teaching.records import DecisionRecord
+from server.teaching.records import DecisionRecord, verdict_reason
 
 AT = datetime(2026, 12, 16, 20, 1, 2, 345678, tzinfo=UTC)
 INIT = DecisionRecord(seq=0, action="init", level=1, previous_level=1, estimate={}, graduated=False, trial_count=0)
@@ -35,4 +36,15 @@ DELIVERIES = [Delivery(), Delivery(params=[{"odor": "A", "gain": 0.5}] * 5, appl
                  trials=TRIALS[4:]),
 ])
 def test_posted_json_is_the_models(posted, delivery):
-    assert posted_json(posted, delivery) == TrialsPostedPublic.of(posted, delivery).model_dump_json().encode()
+    model = TrialsPostedPublic.model_construct(
+        accepted=posted.accepted, duplicates=posted.duplicates, counted=posted.counted,
+        decisions=[DecisionPublic.of(d) for d in posted.decisions],
+        trials=[{"trial_id": t.trial_id, "seq": t.seq, "verdict": t.verdict, "level": t.level,
+                 "assigned_level": t.assigned_level,
+                 "reason": verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome)} for t in posted.trials],
+        assignment=AssignmentPublic.of(posted.assignment, delivery, posted.decision_pending),
+        decision_pending=posted.decision_pending)
+    assert posted_json(posted, delivery) == model.model_dump_json().encode()
+    # and the model validates what posted_json wrote, to the same bytes
+    assert TrialsPostedPublic.model_validate_json(posted_json(posted, delivery)).model_dump_json().encode() == \
+        posted_json(posted, delivery)

@@ -36,14 +36,19 @@ class AssignmentPublic(BaseModel):
                                           "curriculum's params (the student's config); null when it gives none")
     applies: Applies = Field(..., description=APPLIES_DESCRIPTION + " (the student's config)")
 
+    @staticmethod
+    def fields(d: DecisionRecord, delivery: Delivery, pending: bool = False) -> dict[str, Any]:
+        """Its fields from the engine's own record, in the model's order (``of`` builds the model of them; the
+        trial post's ``posted_json`` serialises them as they are)."""
+        return {"level": d.level, "decision": d.action, "previous_level": d.previous_level, "estimate": d.estimate,
+                "seq": d.seq, "graduated": d.graduated, "trial_count": d.trial_count, "reason": d.reason,
+                "difficulty": d.difficulty, "increment": d.increment, "decision_pending": pending,
+                "params": delivery.params_of(d.level), "applies": delivery.applies}
+
     @classmethod
     def of(cls, d: DecisionRecord, delivery: Delivery, pending: bool = False) -> AssignmentPublic:
         # Built from the engine's own record: nothing to validate (model_construct), only to serialise.
-        return cls.model_construct(level=d.level, decision=d.action, previous_level=d.previous_level,
-                                   estimate=d.estimate, seq=d.seq, graduated=d.graduated, trial_count=d.trial_count,
-                                   reason=d.reason, difficulty=d.difficulty, increment=d.increment,
-                                   decision_pending=pending, params=delivery.params_of(d.level),
-                                   applies=delivery.applies)
+        return cls.model_construct(**cls.fields(d, delivery, pending))
 
 
 class DecisionPublic(BaseModel):
@@ -65,14 +70,18 @@ class DecisionPublic(BaseModel):
     recomputed_by: str | None = Field(None, description="the trial_id of the voided trial whose correction made "
                                       "it (null: made as the trials came)")
 
+    @staticmethod
+    def fields(d: DecisionRecord) -> dict[str, Any]:
+        """Its fields from the stored record, in the model's order (as ``AssignmentPublic.fields``)."""
+        assert d.created_at is not None, "a decision served is a stored one"
+        return {"seq": d.seq, "action": d.action, "level": d.level, "previous_level": d.previous_level,
+                "estimate": d.estimate, "graduated": d.graduated, "trial_count": d.trial_count, "reason": d.reason,
+                "difficulty": d.difficulty, "increment": d.increment, "created_at": d.created_at,
+                "superseded_at": d.superseded_at, "superseded_by": d.superseded_by, "recomputed_by": d.recomputed_by}
+
     @classmethod
     def of(cls, d: DecisionRecord) -> DecisionPublic:
-        assert d.created_at is not None, "a decision served is a stored one"
-        return cls.model_construct(seq=d.seq, action=d.action, level=d.level, previous_level=d.previous_level,
-                                   estimate=d.estimate, graduated=d.graduated, trial_count=d.trial_count,
-                                   reason=d.reason, difficulty=d.difficulty, increment=d.increment,
-                                   created_at=d.created_at, superseded_at=d.superseded_at,
-                                   superseded_by=d.superseded_by, recomputed_by=d.recomputed_by)
+        return cls.model_construct(**cls.fields(d))
 
 
 class DecisionList(BaseModel):

@@ -143,45 +143,25 @@ class TrialsPostedPublic(BaseModel):
                                    "say nothing yet and assignment is the one that stood; GET .../assignment?wait=S "
                                    "picks up the new one")
 
-    @classmethod
-    def of(cls, r: TrialsPosted, delivery: Delivery) -> TrialsPostedPublic:
-        return cls.model_construct(accepted=r.accepted, duplicates=r.duplicates, counted=r.counted,
-                                   decisions=[DecisionPublic.of(d) for d in r.decisions],
-                                   trials=[{"trial_id": t.trial_id, "seq": t.seq, "verdict": t.verdict,
-                                            "level": t.level, "assigned_level": t.assigned_level,
-                                            "reason": verdict_reason(t.verdict, t.level, t.assigned_level,
-                                                                     t.outcome)} for t in r.trials],
-                                   assignment=AssignmentPublic.of(r.assignment, delivery, r.decision_pending),
-                                   decision_pending=r.decision_pending)
-
 
 def posted_json(r: TrialsPosted, delivery: Delivery) -> bytes:
-    """``TrialsPostedPublic.of(r, delivery).model_dump_json()``, byte for byte, at a third of its cost: the same
-    fields in the same order as plain dicts, serialised by pydantic's own encoder in one call (no models to
-    construct: three per post cost more than the serialisation). ``tests/api/test_answers.py`` checks the two
-    agree."""
-    a = r.assignment
+    """The answer to a trial post, ``TrialsPostedPublic``'s JSON, byte for byte, at a third of its cost: its
+    fields as plain dicts in the models' order (``DecisionPublic.fields``, ``AssignmentPublic.fields``),
+    serialised by pydantic's own encoder in one call (no models to construct: three per post cost more than the
+    serialisation). ``tests/api/test_posted_json.py`` checks it against the model."""
     return to_json({
         "accepted": r.accepted, "duplicates": r.duplicates, "counted": r.counted,
-        "decisions": [{"seq": d.seq, "action": d.action, "level": d.level, "previous_level": d.previous_level,
-                       "estimate": d.estimate, "graduated": d.graduated, "trial_count": d.trial_count,
-                       "reason": d.reason, "difficulty": d.difficulty, "increment": d.increment,
-                       "created_at": d.created_at, "superseded_at": d.superseded_at,
-                       "superseded_by": d.superseded_by, "recomputed_by": d.recomputed_by} for d in r.decisions],
+        "decisions": [DecisionPublic.fields(d) for d in r.decisions],
         "trials": [{"trial_id": t.trial_id, "seq": t.seq, "verdict": t.verdict, "level": t.level,
                     "assigned_level": t.assigned_level,
                     "reason": verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome)} for t in r.trials],
-        "assignment": {"level": a.level, "decision": a.action, "previous_level": a.previous_level,
-                       "estimate": a.estimate, "seq": a.seq, "graduated": a.graduated,
-                       "trial_count": a.trial_count, "reason": a.reason, "difficulty": a.difficulty,
-                       "increment": a.increment, "decision_pending": r.decision_pending,
-                       "params": delivery.params_of(a.level), "applies": delivery.applies},
+        "assignment": AssignmentPublic.fields(r.assignment, delivery, r.decision_pending),
         "decision_pending": r.decision_pending,
     })
 
 
-#: The answer's fields as ``posted_json`` writes them, in order (checked against the models at import: a field
-#: added to a model and not here fails loudly, not silently).
+#: The answer's fields as ``posted_json`` and the ``fields`` it calls write them, in order (checked against the
+#: models at import: a field added to a model and not there fails loudly, not silently).
 _POSTED_FIELDS = ("accepted", "duplicates", "counted", "decisions", "trials", "assignment", "decision_pending")
 _DECISION_FIELDS = ("seq", "action", "level", "previous_level", "estimate", "graduated", "trial_count", "reason",
                     "difficulty", "increment", "created_at", "superseded_at", "superseded_by", "recomputed_by")
