@@ -178,10 +178,7 @@ class Cohorts(StoreCore):
             for s in students:
                 if s.finished_at is None or s.decision_seq is None or not s.state:
                     continue
-                conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == s.pk))
-                conn.execute(insert(FINISHES).values(student_pk=s.pk, how=s.how, trial_count=s.trials,
-                                                     decision_seq=s.decision_seq, finished_at=s.finished_at,
-                                                     state=s.state))
+                _keep_finish(conn, s.pk, s.how, s.trials, s.decision_seq, s.finished_at, s.state)
         return tx
 
     def note_graduation_tx(self, pk: int, seq: int, state: str) -> Tx[bool]:
@@ -198,9 +195,7 @@ class Cohorts(StoreCore):
                                 ).first()
             if held is not None and (held.how, held.finished_at) == ("graduated", first.created_at):
                 return False
-            conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == pk))
-            conn.execute(insert(FINISHES).values(student_pk=pk, how="graduated", trial_count=first.trial_count,
-                                                 decision_seq=seq, finished_at=first.created_at, state=state))
+            _keep_finish(conn, pk, "graduated", first.trial_count, seq, first.created_at, state)
             return True
         return tx
 
@@ -236,11 +231,19 @@ def note_archive(conn: Connection, row: Row, at: Any) -> None:
     awaits the teacher (else a fit replays to it). A graduate's finish stays its graduation."""
     if row.a_graduated:
         return
-    conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == row.id))
     if row.trial_count == row.appended:
         state = conn.execute(select(ST.c.state).where(ST.c.student_pk == row.id)).scalar_one()
-        conn.execute(insert(FINISHES).values(student_pk=row.id, how="archived", trial_count=row.appended,
-                                             decision_seq=row.decision_seq, finished_at=at, state=state))
+        _keep_finish(conn, row.id, "archived", row.appended, row.decision_seq, at, state)
+    else:
+        conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == row.id))
+
+
+def _keep_finish(conn: Connection, pk: int, how: str, trial_count: int, decision_seq: int, finished_at: Any,
+                 state: str) -> None:
+    """``finished_beliefs``' one row for student ``pk``: its state at this finish, in place of any earlier."""
+    conn.execute(FINISHES.delete().where(FINISHES.c.student_pk == pk))
+    conn.execute(insert(FINISHES).values(student_pk=pk, how=how, trial_count=trial_count, decision_seq=decision_seq,
+                                         finished_at=finished_at, state=state))
 
 
 def cohort_record(row: Row) -> CohortRecord:
