@@ -9,7 +9,8 @@ Targets, pinned to CPU 0:
   (one uvicorn worker);
 * ``sqlite``: teachd on a fresh SQLite file (the default settings, one worker);
 * ``postgres``: teachd on a fresh schema of the given PostgreSQL database (when ``--postgres`` is given),
-  with ``--postgres-workers`` worker processes (default 2; the PostgreSQL server itself is not pinned).
+  with ``--postgres-workers`` worker processes (default 2), pinned to the server's CPU with the others, or,
+  with ``--postgres-cpus all``, free to run on every CPU (the PostgreSQL server itself is never pinned).
 
 The load generator (``benchmarks.loadgen``: closed loop, one keep-alive connection and one student per
 client, one trial per request, Adaptive teacher) runs in this process, pinned to CPU 1. For each number
@@ -37,7 +38,7 @@ import httpx
 from clients.testing import free_port
 
 from . import loadgen
-from .servers import CLIENT_CPU, SERVER_CPU, Target, bench_env, machine, postgres_schema, start_teachd
+from .servers import CLIENT_CPU, EVERY_CPU, SERVER_CPU, Target, bench_env, machine, postgres_schema, start_teachd
 from .servers import pin as _pin
 from .servers import wait_ready as _wait_ready
 
@@ -110,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="a PostgreSQL database to benchmark on (a fresh schema is made and dropped)")
     p.add_argument("--postgres-workers", type=int, default=2,
                    help="worker processes of the PostgreSQL target (teachd serve --workers)")
+    p.add_argument("--postgres-cpus", choices=["server", "all"], default="server",
+                   help="where the PostgreSQL target's workers run: pinned to the server CPU beside the bare "
+                   "endpoint (default), or on every CPU (not pinned: what more than one worker is for)")
     p.add_argument("--out", default="results/daemon_load.json")
     args = p.parse_args(argv)
     if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > CLIENT_CPU:
@@ -124,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.postgres:
             url, drop = postgres_schema(args.postgres)
             targets.append(start_teachd("postgres", url, workdir, env, cleanup=[drop],
+                                        cpu=SERVER_CPU if args.postgres_cpus == "server" else EVERY_CPU,
                                         extra_args=["--workers", str(args.postgres_workers)]))
         results = {c: measure(targets, c, args.seconds, args.rounds) for c in args.clients}
     finally:
@@ -132,10 +137,14 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(workdir, ignore_errors=True)
     doc = {"machine_before": before, "machine_after": machine(), "seconds": args.seconds, "rounds": args.rounds,
            "generator": "benchmarks.loadgen (asyncio streams + uvloop, closed loop, pinned to CPU 1)",
+           "postgres_workers": args.postgres_workers, "postgres_cpus": args.postgres_cpus,
            "results": {str(k): v for k, v in results.items()}}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=2))
     print(table(results))
+    if args.postgres:
+        where = "pinned to the server CPU" if args.postgres_cpus == "server" else "on every CPU"
+        print(f"\npostgres: {args.postgres_workers} workers, {where}")
     print(f"\nmachine: {before['cpus']} CPUs ({before['cpu_model']}); load average before "
           f"{before['loadavg'][0]:.2f}, after {doc['machine_after']['loadavg'][0]:.2f}; raw: {args.out}")
     return 0

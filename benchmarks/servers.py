@@ -90,9 +90,19 @@ def _proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+#: ``pin``'s value for a process free to run on every CPU (a child otherwise inherits its parent's mask).
+EVERY_CPU = -1
+
+
 def pin(pid: int, cpu: int | None) -> None:
-    """Pin a process that has just started (one thread yet: the ones it starts inherit the mask)."""
-    if cpu is not None and hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > cpu:
+    """Pin a process that has just started (one thread yet: the ones it starts inherit the mask) to ``cpu``, or
+    free it to run on every CPU (``EVERY_CPU``); None: leave the mask it inherited."""
+    if cpu is None or not hasattr(os, "sched_setaffinity"):
+        return
+    count = os.cpu_count() or 1
+    if cpu == EVERY_CPU:
+        os.sched_setaffinity(pid, range(count))
+    elif count > cpu:
         os.sched_setaffinity(pid, {cpu})
 
 
@@ -159,7 +169,7 @@ def bench_env() -> dict:
 
 def start_teachd(name: str, db_url: str, workdir: Path, env: dict, cleanup=(), cpu: int | None = SERVER_CPU,
                  extra_args: tuple[str, ...] | list[str] = ()) -> Target:
-    """Migrate ``db_url``, make a key, start ``teachd serve`` on it (pinned to ``cpu``; None: not pinned)."""
+    """Migrate ``db_url``, make a key, start ``teachd serve`` on it (pinned to ``cpu``, see ``pin``)."""
     teachd_run(["migrate", "--create", "--db", db_url], env)
     key = teachd_run(["keys", "create", "--tenant", "bench", "--db", db_url], env)
     port = free_port()
