@@ -9,8 +9,10 @@ Targets, pinned to CPU 0:
   (one uvicorn worker);
 * ``sqlite``: teachd on a fresh SQLite file (the default settings, one worker);
 * ``postgres``: teachd on a fresh schema of the given PostgreSQL database (when ``--postgres`` is given),
-  with ``--postgres-workers`` worker processes (default 2), pinned to the server's CPU with the others, or,
-  with ``--postgres-cpus all``, free to run on every CPU (the PostgreSQL server itself is never pinned).
+  with ``--postgres-workers`` worker processes (default 2; the PostgreSQL server itself is not pinned).
+
+``--server-cpus all`` leaves every target free to run on every CPU instead (the generator stays on CPU 1):
+a server's other threads (teachd's SQLite writer) and processes (workers) then need not share one core.
 
 The load generator (``benchmarks.loadgen``: closed loop, one keep-alive connection and one student per
 client, one trial per request, Adaptive teacher) runs in this process, pinned to CPU 1. For each number
@@ -43,13 +45,13 @@ from .servers import pin as _pin
 from .servers import wait_ready as _wait_ready
 
 
-def start_bare(workdir: Path) -> Target:
+def start_bare(workdir: Path, cpu: int = SERVER_CPU) -> Target:
     port = free_port()
     log = open(workdir / "bare.log", "wb")  # noqa: SIM115 - the child holds it for its lifetime
     proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "benchmarks.bare_app:app", "--host", "127.0.0.1",
                              "--port", str(port), "--no-access-log", "--log-level", "warning"],
                             stdout=log, stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[1])
-    _pin(proc.pid, SERVER_CPU)
+    _pin(proc.pid, cpu)
     url = f"http://127.0.0.1:{port}"
     _wait_ready(url, proc, "/docs")
     return Target("bare", url, None, proc)
@@ -111,9 +113,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="a PostgreSQL database to benchmark on (a fresh schema is made and dropped)")
     p.add_argument("--postgres-workers", type=int, default=2,
                    help="worker processes of the PostgreSQL target (teachd serve --workers)")
-    p.add_argument("--postgres-cpus", choices=["server", "all"], default="server",
-                   help="where the PostgreSQL target's workers run: pinned to the server CPU beside the bare "
-                   "endpoint (default), or on every CPU (not pinned: what more than one worker is for)")
+    p.add_argument("--server-cpus", choices=["one", "all"], default="one",
+                   help="where every target's server runs: pinned to CPU 0 (default), or free on every CPU, beside "
+                   "the generator (pinned to CPU 1 either way)")
     p.add_argument("--out", default="results/daemon_load.json")
     args = p.parse_args(argv)
     if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > CLIENT_CPU:
@@ -123,12 +125,13 @@ def main(argv: list[str] | None = None) -> int:
     targets: list[Target] = []
     before = machine()
     try:
-        targets.append(start_bare(workdir))
-        targets.append(start_teachd("sqlite", f"sqlite:///{workdir / 'bench.db'}", workdir, env))
+        cpu = SERVER_CPU if args.server_cpus == "one" else EVERY_CPU
+        targets.append(start_bare(workdir, cpu))
+        targets.append(start_teachd("sqlite", f"sqlite:///{workdir / 'bench.db'}", workdir, env, cpu=cpu))
         if args.postgres:
             url, drop = postgres_schema(args.postgres)
             targets.append(start_teachd("postgres", url, workdir, env, cleanup=[drop],
-                                        cpu=SERVER_CPU if args.postgres_cpus == "server" else EVERY_CPU,
+                                        cpu=cpu,
                                         extra_args=["--workers", str(args.postgres_workers)]))
         results = {c: measure(targets, c, args.seconds, args.rounds) for c in args.clients}
     finally:
@@ -137,14 +140,13 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(workdir, ignore_errors=True)
     doc = {"machine_before": before, "machine_after": machine(), "seconds": args.seconds, "rounds": args.rounds,
            "generator": "benchmarks.loadgen (asyncio streams + uvloop, closed loop, pinned to CPU 1)",
-           "postgres_workers": args.postgres_workers, "postgres_cpus": args.postgres_cpus,
+           "postgres_workers": args.postgres_workers, "server_cpus": args.server_cpus,
            "results": {str(k): v for k, v in results.items()}}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=2))
     print(table(results))
-    if args.postgres:
-        where = "pinned to the server CPU" if args.postgres_cpus == "server" else "on every CPU"
-        print(f"\npostgres: {args.postgres_workers} workers, {where}")
+    where = "each pinned to CPU 0" if args.server_cpus == "one" else "free on every CPU"
+    print(f"\nservers: {where}; postgres: {args.postgres_workers} workers")
     print(f"\nmachine: {before['cpus']} CPUs ({before['cpu_model']}); load average before "
           f"{before['loadavg'][0]:.2f}, after {doc['machine_after']['loadavg'][0]:.2f}; raw: {args.out}")
     return 0
