@@ -1,6 +1,7 @@
 """POMCP over the thesis learner, compiled with numba (thesis 3.4 and B.3; reference 3.5).
 
-Two kernels, both pure functions of their arrays and a seed:
+Two kernels, both pure functions of their arrays and a seed (and ``search_settled``, ``search`` run until its
+root decision is settled):
 
 ``search``
     Monte-Carlo tree search from a particle belief (Silver & Veness 2010, the
@@ -286,6 +287,42 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episo
             a_value[node] += (g - a_value[node]) / a_visits[node]
             h_visits[node // 3] += 1
         counters[1] += 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def search_settled(budget, min_sims, every, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episodes, reward,
+                   threshold, gamma, max_depth, explore, obs_mode, bins, a_visits, a_value, h_visits, child, counters,
+                   votes, q, p, path_a, path_r, st):
+    """``search`` until the root decision is settled (``settled``), checked after ``min_sims`` simulations and
+    then every ``every``, or until ``budget`` simulations have run. The same tree, stream and result as calling
+    ``search`` in those chunks from Python (the chunks continue one stream), without a dispatch per chunk."""
+    chunk = min(min_sims, budget)
+    while True:
+        search(chunk, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episodes, reward, threshold, gamma,
+               max_depth, explore, obs_mode, bins, a_visits, a_value, h_visits, child, counters, votes, q, p, path_a,
+               path_r, st)
+        done = counters[1]
+        if done >= budget or settled(a_visits, a_value, budget - done):
+            return
+        chunk = min(every, budget - done)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def settled(a_visits, a_value, left):
+    """Whether the rest of the budget can hardly change the root decision: no simulation has reached the
+    reward (the decision is the rollout policy's vote, which more simulations only refine), or the most
+    visited root action leads every other by more than the ``left`` simulations still to run, so that no other
+    could become the most visited (the stopping rule of Leela Zero's and KataGo's searches). UCB1 visits the
+    best-valued action most, so the action taken, the best-valued one, is then all but settled too.
+
+    A function of the tree alone, never of the clock, so a decision stays a pure function of
+    (config, seed, transcript)."""
+    if max(a_value[0], a_value[1], a_value[2]) <= 0.0:
+        return True
+    v0, v1, v2 = a_visits[0], a_visits[1], a_visits[2]
+    top = max(v0, v1, v2)
+    second = v0 + v1 + v2 - top - min(v0, v1, v2)
+    return top - second > left
 
 
 # -- belief update ----------------------------------------------------------------

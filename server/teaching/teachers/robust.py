@@ -213,14 +213,7 @@ class RobustPomcpTeacher(PomcpTeacher):
         if not cfg.stop_early or cfg.time_budget_ms is not None:
             super()._simulate(args, counters, a_visits, a_value, t0)
             return
-        budget = cfg.simulations
-        chunk = min(cfg.min_simulations, budget)
-        while True:
-            kernels.search(chunk, *args)
-            done = int(counters[1])
-            if done >= budget or _settled(a_visits[:3], a_value[:3], budget - done):
-                return
-            chunk = min(cfg.check_every, budget - done)
+        kernels.search_settled(cfg.simulations, cfg.min_simulations, cfg.check_every, *args)
 
     def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
         return estimate["success"] > self.config.graduate_tau
@@ -234,18 +227,3 @@ def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
     a = math.sqrt(1.0 - h * h)
     mean, sd = float(x.mean()), float(x.std())
     return a * x + (1.0 - a) * mean, max(h * sd, floor)
-
-
-def _settled(visits: np.ndarray, values: np.ndarray, left: int) -> bool:
-    """Whether the rest of the budget can hardly change the root decision: no simulation has reached the
-    reward (the decision is the rollout policy's vote, which more simulations only refine), or the most
-    visited action leads every other by more than the ``left`` simulations still to run, so that no other
-    could become the most visited (the stopping rule of Leela Zero's and KataGo's searches). UCB1 visits
-    the best-valued action most, so the action taken, the best-valued one, is then all but settled too.
-
-    A function of the tree alone, never of the clock, so a decision stays a pure function of
-    (config, seed, transcript)."""
-    if values.max() <= 0.0:
-        return True
-    order = np.sort(visits)
-    return bool(order[-1] - order[-2] > left)
