@@ -26,9 +26,10 @@ from sim import oracle as _oracle  # noqa: F401  (registers "oracle")
 from sim.sequence import SequenceStudents
 
 
-def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulations: int | None = 5000,
+def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulations: int | None = None,
             decisions: int = 200, seed: int = 0, params: dict | None = None) -> dict:
-    """Train one student and time each decision; returns the summary (and ``times_ms``, every decision)."""
+    """Train one student and time each decision; returns the summary (and ``times_ms``, every decision).
+    ``simulations``: a planning teacher's budget (None: the teacher's default), unless ``params`` sets it."""
     params = dict(params or {})
     t = make_teacher(teacher, None)
     if simulations is not None and "simulations" in type(t.config).model_fields:
@@ -63,7 +64,7 @@ def measure(teacher: str = "pomcp", levels: int = 10, eps: float = -2.0, simulat
         cpu_ms.append((time.thread_time() - c0) * 1000.0)
     a = np.array(times_ms) if times_ms else np.zeros(1)
     c = np.array(cpu_ms) if cpu_ms else np.zeros(1)
-    return {"teacher": teacher, "N": levels, "simulations": params.get("simulations"),
+    return {"teacher": teacher, "N": levels, "simulations": getattr(t.config, "simulations", None),
             "decisions": len(times_ms),
             "p50_ms": round(float(np.percentile(a, 50)), 3), "p99_ms": round(float(np.percentile(a, 99)), 3),
             "max_ms": round(float(a.max()), 3), "mean_ms": round(float(a.mean()), 3),
@@ -103,8 +104,8 @@ def register(sub) -> None:
     p.add_argument("--teacher", default="pomcp")
     p.add_argument("--levels", type=int, default=10, help="task length N")
     p.add_argument("--eps", type=float, default=-2.0, help="student bias")
-    p.add_argument("--simulations", type=int, default=5000,
-                   help="simulations per decision (planning teachers)")
+    p.add_argument("--simulations", type=int, default=None,
+                   help="simulations per decision (planning teachers; default: the teacher's own)")
     p.add_argument("--decisions", type=int, default=200, help="decisions to time at most")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--params", help="further teacher parameters as JSON")

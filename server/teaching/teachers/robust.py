@@ -65,15 +65,19 @@ the thesis figures are too):
   other by more than the simulations left, so that no other could overtake
   it. The rule reads the tree only, never the clock, so a decision stays a
   pure function of (config, seed, transcript), and a search stopped at ``k``
-  simulations is exactly the search with ``simulations = k`` (the kernel
-  continues one random stream across the chunks). A config stored before
-  these two existed is read back without them (``ADDED_LATER``: no early
-  stop, a uniform rate prior), so its student decides as it did.
-* **A budget of 2000 simulations** (``simulations``; POMCP's is 5000, thesis
-  B.3). With the count observation the tree has fewer nodes to estimate; on
-  the Figure 3.7 cells at N = 3 and 5 (docs/benchmarks.md) 2000 simulations
-  trained in as few interactions as 5000, at about half of POMCP's CPU time
-  per decision at N = 10.
+  simulations is exactly the search with ``simulations = k`` (the kernel,
+  ``search_settled``, continues one random stream across the chunks). A
+  config stored before these two existed is read back without them
+  (``ADDED_LATER``: no early stop, a uniform rate prior), so its student
+  decides as it did.
+* **A budget of 1500 simulations** (``simulations``; POMCP's is 5000, thesis
+  B.3), checked for a settled decision every 50 (``check_every``). With the
+  count observation the tree has fewer nodes to estimate: on the Figure 3.7
+  cells at N = 3 and 5, 2000 simulations trained in as few interactions as
+  5000, and 1500 checked every 50 train the Figure 3.7 grid and the zoo in
+  as many as 2000 checked every 250 (the earlier defaults, which a config
+  stored with them keeps), at 0.8 of their CPU time per decision at N = 10
+  (docs/benchmarks.md, "eighth session").
 * **Graduation by the belief**: the final level is mastered when the belief's
   mean success probability there (what the learner knows) exceeds
   ``graduate_tau``, not by an EMA of outcomes.
@@ -97,7 +101,7 @@ _MAX_BLOCK = 8
 
 
 class RobustPomcpConfig(PomcpConfig):
-    simulations: int = Field(2000, ge=1, le=1_000_000,
+    simulations: int = Field(1500, ge=1, le=1_000_000,
                              description="simulations per decision at most (the search may stop earlier: "
                              "stop_early); POMCP's 5000 buy no fewer trials with the count observation")
     shrink_h: float = Field(0.15, ge=0.0, le=0.9, description="Liu-West kernel width h per block of `episodes`: "
@@ -122,7 +126,7 @@ class RobustPomcpConfig(PomcpConfig):
     stop_early: bool = Field(True, description="stop the search, after min_simulations and every check_every, "
                              "once no simulation has reached the reward or the most visited root action cannot be "
                              "overtaken in visits within the budget left; false: always run `simulations`")
-    check_every: int = Field(250, ge=1, le=1_000_000, description="simulations between early-stop checks")
+    check_every: int = Field(50, ge=1, le=1_000_000, description="simulations between early-stop checks")
 
     prior_params: ClassVar[tuple[str, ...]] = ("eps", "lr", "lapse")
     # A pomcp-robust student stored before the early stop and the log-uniform rate prior ran every simulation
