@@ -110,6 +110,24 @@ def test_the_early_stop_is_a_function_of_the_tree_alone():
     assert ref[k].level == first[k].level
 
 
+def test_the_settled_rule_and_where_a_stopped_search_ends():
+    """``settled``: no reward found yet, or a lead in visits that the simulations left cannot close; the search
+    (``search_settled``) then stops only at ``min_simulations`` plus a whole number of ``check_every``."""
+    from server.teaching.planning import pomcp_kernels as kernels
+
+    values = np.array([1.0, 2.0, 0.5])
+    assert kernels.settled(np.array([5, 1, 0], dtype=np.int32), np.zeros(3), 1000)  # the rollout policy's vote
+    assert kernels.settled(np.array([100, 50, 10], dtype=np.int32), values, 49)
+    assert not kernels.settled(np.array([100, 50, 10], dtype=np.int32), values, 50)
+    assert not kernels.settled(np.array([10, 100, 100], dtype=np.int32), values, 0)  # a tie is never settled
+    teacher = make_teacher("pomcp-robust", {"simulations": 4000, "particles": 300, "min_simulations": 250,
+                                            "check_every": 50})
+    decisions, _ = _run(teacher, 3, BLOCKS, seed=7)
+    sims = [int(d.estimate["simulations"]) for d in decisions]
+    assert min(sims) < 4000, sims
+    assert all(s == 4000 or (s >= 250 and (s - 250) % 50 == 0) for s in sims), sims
+
+
 def test_without_the_early_stop_the_search_runs_its_budget():
     teacher = make_teacher("pomcp-robust", {**SMALL, "stop_early": False})
     decisions, _ = _run(teacher, 3, BLOCKS[:3], seed=7)
