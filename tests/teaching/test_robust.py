@@ -161,18 +161,23 @@ _DECIDED_BEFORE = [(2, 1500, 6.688109449), (3, 1500, 8.267748401), (4, 1500, 9.0
 _STATE_BEFORE = "7d06e9786335791904ffed49bbc45201adfdc5d5be61e2231c8967ee17c84c10"
 
 
+def _decided_over_blocks(teacher) -> tuple[list[tuple[int, int, float]], str]:
+    """The stored student (curriculum of 4, seed 11) taught over ``_BLOCKS``: (level, simulations run, value of
+    staying) per decision, and the sha256 of the final state's JSON."""
+    state, decided = teacher.init(4, 11), []
+    for block in _BLOCKS:
+        d, state = teacher.step(state, block)
+        decided.append((d.level, d.estimate["simulations"], round(d.estimate["values"]["stay"], 9)))
+    return decided, hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()
+
+
 def test_a_student_stored_before_the_new_defaults_decides_as_it_did():
     """Stored configs lack the parameters added since; they take the values in effect before (ADDED_LATER),
     not today's defaults (the early stop on, a log-uniform prior that a low of 0 would fail), so the student's
     decisions and replay are unchanged."""
     teacher = build_teacher(stored_config(_STORED_BEFORE))
     assert teacher.config.stop_early is False and teacher.config.lr_prior_scale == "uniform"
-    state, decided = teacher.init(4, 11), []
-    for block in _BLOCKS:
-        d, state = teacher.step(state, block)
-        decided.append((d.level, d.estimate["simulations"], round(d.estimate["values"]["stay"], 9)))
-    assert decided == _DECIDED_BEFORE
-    assert hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest() == _STATE_BEFORE
+    assert _decided_over_blocks(teacher) == (_DECIDED_BEFORE, _STATE_BEFORE)
     # Read with today's defaults instead, the stored lr_prior (0, 1) is not a log-uniform prior at all.
     with pytest.raises(ConfigError, match="log-uniform"):
         build_teacher(StudentConfig.model_validate(_STORED_BEFORE))
@@ -199,12 +204,7 @@ def test_a_student_stored_before_the_lapse_prior_mass_at_zero_decides_as_it_did(
     today's default): same decisions, same state."""
     teacher = build_teacher(stored_config(_STORED_DC4FCC6))
     assert teacher.config.lapse_zero == 0.0
-    state, decided = teacher.init(4, 11), []
-    for block in _BLOCKS:
-        d, state = teacher.step(state, block)
-        decided.append((d.level, d.estimate["simulations"], round(d.estimate["values"]["stay"], 9)))
-    assert decided == _DECIDED_DC4FCC6
-    assert hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest() == _STATE_DC4FCC6
+    assert _decided_over_blocks(teacher) == (_DECIDED_DC4FCC6, _STATE_DC4FCC6)
 
 
 def test_the_lapse_prior_puts_lapse_zero_of_its_mass_at_no_lapse():
