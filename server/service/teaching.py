@@ -119,12 +119,15 @@ class TeachingService(PostTrials, Corrections, Cohorts):
             tenant_id, student_id, cfg, sha, metadata, first, state, cohort_id, prior_version))
 
     def _check_budget(self, engine: Engine) -> None:
-        simulations = getattr(engine.teacher.config, "simulations", None)
+        budget = getattr(engine.teacher.config, "simulation_budget", None)
+        if budget is None:
+            return
+        name, simulations = budget()
         limit = self.options.max_simulations
-        if simulations is not None and simulations > limit:
-            raise InvalidInput(f"teacher.params.simulations: {simulations} simulations per decision is over this "
-                               f"server's compute budget of {limit} (TEACHD_MAX_SIMULATIONS); ask for fewer, or "
-                               "bound the search by time_budget_ms as well", code="over-budget")
+        if simulations > limit:
+            raise InvalidInput(f"teacher.params.{name}: {simulations} simulations per decision is over this "
+                               f"server's compute budget of {limit} (TEACHD_MAX_SIMULATIONS); ask for fewer",
+                               code="over-budget")
 
     async def archive_student(self, tenant_id: int, student_id: str) -> StudentRecord:
         """Archive (idempotent); a student of a cohort has finished (stopped by its trainer): its cohort's prior

@@ -384,6 +384,13 @@ def test_a_configuration_over_the_compute_budget_is_refused(daemon):
     assert problem["code"] == "over-budget" and "teacher.params.simulations" in problem["detail"]
     assert "200000" in problem["detail"] and "TEACHD_MAX_SIMULATIONS" in problem["detail"]
     assert daemon.client.get("/v1/students/big", headers=daemon.headers()).status_code == 404
+    # The lookahead planner runs three rollouts a belief sample: 100,000 samples are 300,000 simulations.
+    body["teacher"] = {"name": "pomcp-robust", "params": {"lookahead_samples": 100_000}}
+    r = daemon.client.put("/v1/students/big", json=body, headers=daemon.headers())
+    assert r.status_code == 422 and r.json()["code"] == "over-budget", r.text
+    assert "teacher.params.lookahead_samples: 300000 simulations" in r.json()["detail"]
+    body["teacher"]["params"] = {"lookahead_samples": 60_000}
+    assert daemon.client.put("/v1/students/big", json=body, headers=daemon.headers()).status_code == 201
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

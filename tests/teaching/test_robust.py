@@ -96,7 +96,7 @@ BLOCKS = [[1, 1, 1], [1, 0, 1], [1, 1, 1], [0, 0, 1], [1, 1, 1], [1, 1, 1], [1, 
 def test_the_early_stop_is_a_function_of_the_tree_alone():
     """Stopped early, a decision is the one a search of exactly that many simulations makes (the kernel
     continues one stream across chunks), and a replay of the transcript stops at the same count."""
-    params = {"simulations": 4000, "particles": 300, "min_simulations": 250, "check_every": 250}
+    params = {"planner": "tree", "simulations": 4000, "particles": 300, "min_simulations": 250, "check_every": 250}
     early = make_teacher("pomcp-robust", params)
     first, state = _run(early, 3, BLOCKS, seed=7)
     again, state_again = _run(early, 3, BLOCKS, seed=7)
@@ -120,8 +120,8 @@ def test_the_settled_rule_and_where_a_stopped_search_ends():
     assert kernels.settled(np.array([100, 50, 10], dtype=np.int32), values, 49)
     assert not kernels.settled(np.array([100, 50, 10], dtype=np.int32), values, 50)
     assert not kernels.settled(np.array([10, 100, 100], dtype=np.int32), values, 0)  # a tie is never settled
-    teacher = make_teacher("pomcp-robust", {"simulations": 4000, "particles": 300, "min_simulations": 250,
-                                            "check_every": 50})
+    teacher = make_teacher("pomcp-robust", {"planner": "tree", "simulations": 4000, "particles": 300,
+                                            "min_simulations": 250, "check_every": 50})
     decisions, _ = _run(teacher, 3, BLOCKS, seed=7)
     sims = [int(d.estimate["simulations"]) for d in decisions]
     assert min(sims) < 4000, sims
@@ -129,7 +129,7 @@ def test_the_settled_rule_and_where_a_stopped_search_ends():
 
 
 def test_without_the_early_stop_the_search_runs_its_budget():
-    teacher = make_teacher("pomcp-robust", {**SMALL, "stop_early": False})
+    teacher = make_teacher("pomcp-robust", {**SMALL, "planner": "tree", "stop_early": False})
     decisions, _ = _run(teacher, 3, BLOCKS[:3], seed=7)
     assert all(d.estimate["simulations"] == SMALL["simulations"] for d in decisions)
 
@@ -218,3 +218,55 @@ def test_the_lapse_prior_puts_lapse_zero_of_its_mass_at_no_lapse():
     assert np.array_equal(with_zero["eps"], without["eps"]) and np.array_equal(with_zero["lr"], without["lr"])
     assert (without["lapse"] > 0.0).all() and without["lapse"].max() <= 0.3
 
+
+
+def test_the_filter_forgets_when_the_outcomes_say_the_student_has():
+    """A student that knew the task (every q 5, eps -1.5) fails five blocks in a row at level 3, as after a long
+    break: without forgetting the failures teach the belief nothing about q (a halt updates nothing); with a
+    forgetting rate the particles that forgot carry the weight, and the belief's q falls to what the outcomes
+    allow."""
+    from server.teaching.planning import belief_kernels
+
+    m, n = 400, 3
+    means = {}
+    for forget in (0.0, 0.05):
+        q = np.full((m, n), 5.0, dtype=np.float32)
+        eps, lr, lapse = (np.full(m, v, dtype=np.float32) for v in (-1.5, 0.1, 0.0))
+        for k in range(5):
+            out = (np.empty_like(q), np.empty_like(eps), np.empty_like(lr), np.empty_like(lapse))
+            belief_kernels.belief_update(q, eps, lr, lapse, np.zeros(n), 3, np.zeros(3, dtype=np.int8), 0.0, 0.0,
+                                         0.01, 1.0, forget, 10.0, np.array([k + 1], dtype=np.uint64), *out)
+            q, eps, lr, lapse = out
+        means[forget] = q.mean(axis=0)
+    assert np.all(means[0.0] > 4.8), means  # still "knows": only the steps passed before each halt moved
+    assert np.all(means[0.05] < 1.5), means  # seeded; 0.4-0.55 at this seed
+
+
+def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
+    """One exact particle that has mastered every level, at level 2 of 3: increment reaches the goal in one
+    block, stay and decrement need two and three (the rollout policy climbs one level a block); the values are
+    minus the mean blocks to the goal, and common random numbers make them exact here."""
+    from server.teaching.planning import lookahead_kernels
+
+    n = 3
+    q = np.full((1, n), 9.0)
+    totals, votes = np.zeros(3), np.zeros(3, dtype=np.int64)
+    lookahead_kernels.lookahead(50, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1), np.zeros(n), 0.0, 3,
+                                10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 90, totals, votes, np.empty(n), np.empty(n),
+                                np.array([3], dtype=np.uint64))
+    assert list(totals / 50) == [-3.0, -2.0, -1.0]
+    assert list(votes) == [0, 0, 50]  # the rollout policy would increment too
+
+
+def test_the_lookahead_planner_decides_as_a_pure_function_of_the_transcript():
+    """The default planner: the same transcript and seed give the same decisions and the same state, and each
+    decision reports its rollouts (three per belief sample)."""
+    teacher = make_teacher("pomcp-robust", {"particles": 300, "lookahead_samples": 100})
+    assert teacher.config.planner == "lookahead"
+    first, state = _run(teacher, 4, BLOCKS, seed=11)
+    again, state_again = _run(make_teacher("pomcp-robust", {"particles": 300, "lookahead_samples": 100}), 4,
+                              BLOCKS, seed=11)
+    assert [d.level for d in first] == [d.level for d in again] and state == state_again
+    assert all(d.estimate["simulations"] == 300 for d in first)
+    assert all(set(d.estimate["values"]) == {"decrement", "stay", "increment"} for d in first)
+    assert first[-1].level > 1  # eight good blocks: it has moved the student up

@@ -1,7 +1,9 @@
 """POMCP over the thesis learner, compiled with numba (thesis 3.4 and B.3; reference 3.5).
 
-Two kernels, both pure functions of their arrays and a seed (and ``search_settled``, ``search`` run until its
-root decision is settled):
+The search kernels and the learner they simulate, pure functions of their arrays and a seed (``search``, and
+``search_settled``, ``search`` run until its root decision is settled); the filter that updates the belief
+between decisions is ``belief_kernels``, the lookahead planner ``lookahead_kernels``, both over this module's
+learner:
 
 ``search``
     Monte-Carlo tree search from a particle belief (Silver & Veness 2010, the
@@ -15,12 +17,7 @@ root decision is settled):
     probability there exceeds ``exp(log_threshold)``. Returns are backed up as
     incremental means of the discounted return on each action node.
 
-``belief_update``
-    One particle-filter step on a real block: each particle is jittered (eps),
-    propagated through the block *conditioned on the observed outcomes* and
-    weighted by the exact probability of that transcript; then resampled.
-
-Both simulate the learner the same way as ``learner_model`` (expected SARSA,
+The kernels simulate the learner the same way as ``learner_model`` (expected SARSA,
 gamma = 1, no update on a halt), with the per-level success probabilities
 ``p[i] = sigma(q[i] + eps + off[i])`` cached and refreshed only where an update
 changed ``q[i]``. An episode draws one uniform ``u`` and halts at the first step
@@ -31,12 +28,15 @@ The tree lives in flat arrays allocated once per decision (node ``h`` owns actio
 ``3h .. 3h + 2``; ``child[3h + a, o]`` is the node reached by observation
 ``o``), and a simulation allocates nothing. Randomness is a SplitMix64 stream
 whose state is one ``uint64`` the caller seeds, so results do not depend on
-numba's global generator or on the thread that runs them; both kernels release
+numba's global generator or on the thread that runs them; the kernels release
 the GIL, so decisions for different students can run on different threads.
 Every kernel compiles with ``error_model="numpy"``: a division by zero gives
 inf or nan instead of a Python exception, so the compiled loops carry no
 zero checks (no divisor here can be zero; the results are bit-identical and
 about 9% faster at N = 10).
+
+numba's on-disk cache (``cache=True``) keys a kernel on its own file only: after editing a function here that
+another module's kernel inlines, delete ``__pycache__`` here before timing or testing that kernel.
 
 Departures from the reference implementation (all deliberate, all in the
 teacher's docstring too):
@@ -323,110 +323,3 @@ def settled(a_visits, a_value, left):
     top = max(v0, v1, v2)
     second = v0 + v1 + v2 - top - min(v0, v1, v2)
     return top - second > left
-
-
-# -- belief update ----------------------------------------------------------------
-@njit(cache=True, nogil=True, error_model="numpy")
-def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter, lr_lo, lr_hi, reward, st,
-                  out_q, out_eps, out_lr, out_lapse):
-    """One filter step for a block of ``outcomes`` observed at ``level``; writes the new belief to ``out_*``.
-
-    Each particle's eps is jittered (thesis B.3 reinvigoration, before the block as
-    the reference's root jitter is), then each episode is simulated conditioned on
-    its observed outcome: the halting uniform is drawn from ``[0, S)`` for a success
-    and from ``[S, 1)`` for a failure, ``S`` being the particle's success
-    probability before the episode, and the particle's log-weight gains ``log S``
-    or ``log(1 - S)``. The propagated particles are resampled systematically by
-    weight. Returns ``(ess, degenerate)``: the effective sample size as a fraction
-    of the particles, and 1 when every weight was zero (then all particles are
-    kept with equal weight).
-
-    Two extensions, each off at 0 (then no random number is drawn for it, so the
-    thesis model keeps its stream exactly): ``lr_jitter`` rejuvenates the learning
-    rate too (``lr * exp(N(0, lr_jitter))``, reflected into ``[lr_lo, lr_hi]``), and a
-    particle's ``lapse`` rate makes a success ``(1 - lapse) S`` likely and a failure
-    ``lapse + (1 - lapse)(1 - S)``; a failure is then a lapse (nothing learned) with
-    probability ``lapse / (lapse + (1 - lapse)(1 - S))``.
-    """
-    m, n_max = bq.shape
-    t = outcomes.shape[0]
-    prop_q = np.empty((m, n_max))
-    prop_eps = np.empty(m)
-    prop_lr = np.empty(m)
-    logw = np.empty(m)
-    q = np.empty(n_max)
-    p = np.empty(n_max)
-    for j in range(m):
-        eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
-        lr = np.float64(blr[j])
-        if lr_jitter > 0.0:
-            lr = _reflect(lr * math.exp(lr_jitter * _normal(st)), lr_lo, lr_hi)
-        lapse = np.float64(blapse[j])
-        for i in range(n_max):
-            q[i] = bq[j, i]
-        for i in range(level):
-            p[i] = _sigmoid(q[i] + eps + off[i])
-        ll = 0.0
-        for e in range(t):
-            s = 1.0
-            for i in range(level):
-                s *= p[i]
-            u = _uniform(st)
-            if outcomes[e] != 0:
-                ll += math.log(s * (1.0 - lapse)) if s > 0.0 and lapse < 1.0 else -math.inf
-                u = u * s
-            else:
-                fail = lapse + (1.0 - lapse) * (1.0 - s)
-                ll += math.log(fail) if fail > 0.0 else -math.inf
-                if lapse > 0.0 and _uniform(st) * fail < lapse:
-                    continue  # a lapse: the learner took nothing from this episode
-                u = s + u * (1.0 - s)
-            _episode(q, p, eps, off, lr, level, reward, u)
-        for i in range(n_max):
-            prop_q[j, i] = q[i]
-        prop_eps[j] = eps
-        prop_lr[j] = lr
-        logw[j] = ll
-
-    top = -math.inf
-    for j in range(m):
-        top = max(top, logw[j])
-    degenerate = 0
-    w = np.empty(m)
-    if top == -math.inf:
-        degenerate = 1
-        w[:] = 1.0
-    else:
-        for j in range(m):
-            w[j] = math.exp(logw[j] - top)
-    total, total_sq = 0.0, 0.0
-    for j in range(m):
-        total += w[j]
-        total_sq += w[j] * w[j]
-    ess = total * total / total_sq / m
-
-    # Systematic resampling: one uniform offset, m evenly spaced positions.
-    u0 = _uniform(st)
-    cum = w[0]
-    k = 0
-    for j in range(m):
-        target = (u0 + j) / m * total
-        while cum <= target and k < m - 1:
-            k += 1
-            cum += w[k]
-        for i in range(n_max):
-            out_q[j, i] = prop_q[k, i]
-        out_eps[j] = prop_eps[k]
-        out_lr[j] = prop_lr[k]
-        out_lapse[j] = blapse[k]
-    return ess, degenerate
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _reflect(x, lo, hi):
-    """``x`` folded back into ``[lo, hi]`` (a jittered parameter stays inside its prior's support)."""
-    width = hi - lo
-    if width <= 0.0:
-        return lo
-    y = (x - lo) % (2.0 * width)
-    return lo + (y if y <= width else 2.0 * width - y)

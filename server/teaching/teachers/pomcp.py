@@ -74,6 +74,7 @@ from pydantic import Field, SerializationInfo, model_serializer, model_validator
 
 from .. import learner_model as lm
 from .. import priors, rng
+from ..planning import belief_kernels
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState, StateFormatError
 from .base import Teacher, TeacherConfig
@@ -143,6 +144,11 @@ class PomcpConfig(TeacherConfig):
         """The flat prior's range of each parameter a ``prior`` may cover."""
         return {"eps": self.eps_prior, "lr": self.lr_prior}
 
+    def simulation_budget(self) -> tuple[str, int]:
+        """(the parameter that sets them, the simulations one decision runs at most): what a server's compute
+        budget per decision (``max_simulations``) is checked against."""
+        return "simulations", self.simulations
+
     def fit_refusal(self) -> str | None:
         """Why no prior can be fit on students taught with this config (a cohort's), or None: the fit divides
         each student's belief by the flat prior of ``prior_bounds``, so a flat prior that is not that refuses."""
@@ -209,6 +215,10 @@ class PomcpTeacher(Teacher):
         particles as they are, eps jittered by ``eps_jitter`` and the rate never (the thesis's filter)."""
         return state["eps"][i], state["lr"][i], self.config.eps_jitter, 0.0
 
+    def _forget(self, episodes: int) -> float:
+        """Probability that a particle forgets before a block of ``episodes`` (``belief_update``); 0 for POMCP."""
+        return 0.0
+
     def _update_belief(self, state: BatchState, i: int, level: int, row: np.ndarray, key: int
                        ) -> tuple[dict[str, np.ndarray], float, int]:
         """Belief after the block ``row`` at ``level``: ({field: particles}, ess, degenerate)."""
@@ -217,8 +227,8 @@ class PomcpTeacher(Teacher):
         out = {"q": np.empty_like(q), "eps": np.empty_like(state["eps"][i]), "lr": np.empty_like(state["lr"][i]),
                "lapse": np.empty_like(lapse)}
         lo, hi = self.config.lr_prior
-        ess, degenerate = kernels.belief_update(q, eps, lr, lapse, self._eps_offset(state, i), level, row,
-                                                eps_jitter, lr_jitter, lo, hi,
+        ess, degenerate = belief_kernels.belief_update(q, eps, lr, lapse, self._eps_offset(state, i), level, row,
+                                                eps_jitter, lr_jitter, lo, hi, self._forget(len(row)),
                                                 self.config.reward, np.array([key], dtype=np.uint64),
                                                 out["q"], out["eps"], out["lr"], out["lapse"])
         return {k: out[k] for k in self.belief_fields}, ess, degenerate

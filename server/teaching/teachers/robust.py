@@ -58,7 +58,34 @@ the thesis figures are too):
   rates run 0.02-0.5) is taken for a fast one for its first blocks, and the
   search moves it up too early and then waits for it. Half the log-uniform
   prior lies below 0.1.
-* **A search that stops when its decision is settled** (``stop_early``).
+* **A lookahead planner in place of the tree** (``planner="lookahead"``, the
+  default; ``"tree"`` is POMCP's search with the two items below). Each root
+  action is scored by the blocks the simulated student then needs to reach the
+  goal when every later block follows the rollout policy (toward the first
+  unmastered level), averaged over ``lookahead_samples`` = 500 belief samples
+  (``planning.lookahead_kernels``): one policy-improvement step over that rule
+  (Bertsekas's rollout algorithm) instead of a tree. Each sample runs the three
+  actions from the same particle and the same random stream (common random
+  numbers), so the particle, which dominates a return's variance, cancels out
+  of the differences the decision rests on; and the return is the blocks to
+  the goal (capped at the horizon), what the benchmarks count, where the tree
+  maximises the discounted reward. With the true student in place of the
+  belief, this planner trains the Figure 3.7 grid in 1.05x the oracle's
+  interactions (the oracle is POMCP's tree on the true state); over the belief
+  it trained the grid and the zoo in fewer trials than the tree at the same
+  CPU per decision (docs/benchmarks.md, "ninth session"). Where it is weak: a
+  hard student on a short curriculum (N = 3, eps = -2), where the tree, which
+  plans several moves ahead, does better on the true state.
+* **Forgetting in the filter** (``forget_rate`` = 0.02 per block of
+  ``episodes``): before each real block a particle forgets with that
+  probability, every ``q`` scaled by one ``U(0, 1)`` factor. The model has no
+  forgetting otherwise, so after a long break (the zoo's ``long-break``) every
+  particle still knew the task and read the student's failures as lapses and a
+  falling eps; the planner kept it on the last level for the rest of the run.
+  The outcomes now keep the particles that forgot when the student has, and
+  drop them when it has not (the Figure 3.7 grid trained in as many
+  interactions with it as without).
+* **A search that stops when its decision is settled** (``stop_early``; the tree).
   After ``min_simulations`` and every ``check_every`` simulations the search
   stops if no simulation has reached the reward yet (the decision is then the
   rollout policy's vote) or if the most visited root action leads every
@@ -69,8 +96,9 @@ the thesis figures are too):
   ``search_settled``, continues one random stream across the chunks). A
   config stored before these two existed is read back without them
   (``ADDED_LATER``: no early stop, a uniform rate prior), so its student
-  decides as it did.
-* **A budget of 1500 simulations** (``simulations``; POMCP's is 5000, thesis
+  decides as it did; one stored before the lookahead planner and the filter's
+  forgetting plans with the tree and never forgets.
+* **A budget of 1500 simulations** (``simulations``, the tree; POMCP's is 5000, thesis
   B.3), checked for a settled decision every 50 (``check_every``). With the
   count observation the tree has fewer nodes to estimate: on the Figure 3.7
   cells at N = 3 and 5, 2000 simulations trained in as few interactions as
@@ -92,9 +120,10 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .. import rng
+from ..planning import lookahead_kernels
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
-from .pomcp import PomcpConfig, PomcpTeacher
+from .pomcp import PomcpConfig, PomcpTeacher, _depth
 
 _BLOCK_ALPHA = 0.3  # weight of the newest block length in its average
 _MAX_BLOCK = 8
@@ -117,6 +146,14 @@ class RobustPomcpConfig(PomcpConfig):
     lapse_prior: tuple[float, float] = Field((0.0, 0.3), description="uniform prior on the lapse rate (low, high)")
     lapse_zero: float = Field(0.0, ge=0.0, lt=1.0, description="prior probability that the student never lapses "
                               "(lapse = 0); the rest of the flat lapse prior is U(lapse_prior)")
+    forget_rate: float = Field(0.02, ge=0.0, le=0.5, description="probability per block of `episodes` that a "
+                               "particle forgets (every q scaled by one U(0, 1) factor) before the block")
+    planner: Literal["lookahead", "tree"] = Field(
+        "lookahead", description="lookahead: each root action scored by the rollout policy's blocks to the goal "
+        "over lookahead_samples belief samples with common random numbers; tree: POMCP's search (simulations, "
+        "stop_early)")
+    lookahead_samples: int = Field(500, ge=1, le=300_000, description="belief samples per decision of the "
+                                   "lookahead planner (three rollouts each, one per root action)")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
@@ -132,7 +169,9 @@ class RobustPomcpConfig(PomcpConfig):
     # A pomcp-robust student stored before the early stop and the log-uniform rate prior ran every simulation
     # and drew its rates uniformly (its stored lr_prior is (0, 1)).
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
-    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0}
+    # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
+                                             "planner": "tree", "forget_rate": 0.0}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -143,6 +182,11 @@ class RobustPomcpConfig(PomcpConfig):
             raise ValueError(f"lr_prior: a log-uniform prior needs a low above 0, got {self.lr_prior[0]}; "
                              "set a low such as 0.01 or lr_prior_scale='uniform'")
         return self
+
+    def simulation_budget(self) -> tuple[str, int]:
+        if self.planner == "lookahead":
+            return "lookahead_samples", 3 * self.lookahead_samples
+        return super().simulation_budget()
 
     def fit_refusal(self) -> str | None:
         if self.lapse_zero > 0.0:
@@ -192,6 +236,9 @@ class RobustPomcpTeacher(PomcpTeacher):
         log_lr_s, lr_j = _shrunk(log_lr, h, cfg.lr_jitter * scale)
         return eps_s.astype(np.float32), np.exp(log_lr_s).astype(np.float32), eps_j, lr_j
 
+    def _forget(self, episodes: int) -> float:
+        return 1.0 - (1.0 - self.config.forget_rate) ** (episodes / self.config.episodes)
+
     def _root_jitter(self, eps: np.ndarray) -> float:
         cfg = self.config
         return max(cfg.shrink_h * float(np.std(eps)), cfg.eps_jitter_floor)
@@ -211,6 +258,22 @@ class RobustPomcpTeacher(PomcpTeacher):
         lapse = fields["lapse"].astype(np.float64)
         estimate["lapse_mean"] = lapse.mean(axis=1)
         return next_level, estimate, fields
+
+    def _search(self, q, eps, lr, lapse, off, level, n_goal, key, t0, episodes):
+        cfg = self.config
+        if cfg.planner == "tree":
+            return super()._search(q, eps, lr, lapse, off, level, n_goal, key, t0, episodes)
+        totals, votes = np.zeros(3), np.zeros(3, dtype=np.int64)
+        n_max = q.shape[1]
+        lookahead_kernels.lookahead(cfg.lookahead_samples, level, n_goal, q, eps, lr, lapse, off,
+                                    self._root_jitter(eps), episodes, cfg.reward, math.exp(cfg.log_threshold),
+                                    _depth(self._gamma(episodes), cfg.horizon_threshold), totals, votes,
+                                    np.empty(n_max), np.empty(n_max), np.array([key], dtype=np.uint64))
+        values = totals / cfg.lookahead_samples  # minus the mean blocks to the goal
+        rollouts = 3 * cfg.lookahead_samples
+        if values.max() == values.min():  # no action changes a return: the rollout policy's vote
+            return values, rollouts, True, int(np.argmax(votes))
+        return values, rollouts, False, int(np.argmax(values))
 
     def _simulate(self, args, counters, a_visits, a_value, t0):
         cfg = self.config
