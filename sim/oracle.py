@@ -78,11 +78,11 @@ class OracleTeacher(PomcpTeacher):
         return new
 
     def _eps_offset(self, state, i):
-        return state["eps_offset"][i].astype(np.float64)
+        return state["eps_offset"][i][None, :].astype(np.float64)  # its one particle's
 
     def _update_belief(self, state, i, level, row, key):
         if state["truth"][i]:
-            return {k: state[k][i] for k in self.belief_fields}, 1.0, 0
+            return {k: state[k][i] for k in self._belief_fields()}, 1.0, 0
         return super()._update_belief(state, i, level, row, key)
 
     def _step(self, state, est, outcomes):

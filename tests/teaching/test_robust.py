@@ -219,7 +219,6 @@ def test_the_lapse_prior_puts_lapse_zero_of_its_mass_at_no_lapse():
     assert (without["lapse"] > 0.0).all() and without["lapse"].max() <= 0.3
 
 
-
 def test_the_filter_forgets_when_the_outcomes_say_the_student_has():
     """A student that knew the task (every q 5, eps -1.5) fails five blocks in a row at level 3, as after a long
     break: without forgetting the failures teach the belief nothing about q (a halt updates nothing); with a
@@ -233,10 +232,10 @@ def test_the_filter_forgets_when_the_outcomes_say_the_student_has():
         q = np.full((m, n), 5.0, dtype=np.float32)
         eps, lr, lapse = (np.full(m, v, dtype=np.float32) for v in (-1.5, 0.1, 0.0))
         for k in range(5):
-            out = (np.empty_like(q), np.empty_like(eps), np.empty_like(lr), np.empty_like(lapse))
-            belief_kernels.belief_update(q, eps, lr, lapse, np.zeros(n), 3, np.zeros(3, dtype=np.int8), 0.0, 0.0,
-                                         0.01, 1.0, forget, 10.0, np.array([k + 1], dtype=np.uint64), *out)
-            q, eps, lr, lapse = out
+            out = (np.empty_like(q), np.empty_like(eps), np.empty_like(lr), np.empty_like(lapse), np.empty_like(q))
+            belief_kernels.belief_update(q, eps, lr, lapse, np.zeros((m, n)), 3, np.zeros(3, dtype=np.int8), 0.0,
+                                         0.0, 0.0, 0.01, 1.0, forget, 10.0, np.array([k + 1], dtype=np.uint64), *out)
+            q, eps, lr, lapse, _ = out
         means[forget] = q.mean(axis=0)
     assert np.all(means[0.0] > 4.8), means  # still "knows": only the steps passed before each halt moved
     assert np.all(means[0.05] < 1.5), means  # seeded; 0.4-0.55 at this seed
@@ -251,7 +250,7 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
     n = 3
     q = np.full((1, n), 9.0)
     totals, votes = np.zeros(3), np.zeros(3, dtype=np.int64)
-    lookahead_kernels.lookahead(50, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1), np.zeros(n), 0.0, 3,
+    lookahead_kernels.lookahead(50, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1), np.zeros((1, n)), 0.0, 3,
                                 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 90, totals, votes, np.empty(n), np.empty(n),
                                 np.array([3], dtype=np.uint64))
     assert list(totals / 50) == [-3.0, -2.0, -1.0]

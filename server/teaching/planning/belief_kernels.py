@@ -17,8 +17,8 @@ from .pomcp_kernels import _episode, _normal, _sigmoid, _uniform
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter, lr_lo, lr_hi, forget, reward, st,
-                  out_q, out_eps, out_lr, out_lapse):
+def belief_update(bq, beps, blr, blapse, boff, level, outcomes, jitter, lr_jitter, off_jitter, lr_lo, lr_hi, forget,
+                  reward, st, out_q, out_eps, out_lr, out_lapse, out_off):
     """One filter step for a block of ``outcomes`` observed at ``level``; writes the new belief to ``out_*``.
 
     Each particle's eps is jittered (thesis B.3 reinvigoration, before the block as
@@ -31,7 +31,9 @@ def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter
     of the particles, and 1 when every weight was zero (then all particles are
     kept with equal weight).
 
-    Three extensions, each off at 0 (then no random number is drawn for it, so the
+    ``boff[j]`` is particle ``j``'s per-level eps offset (the step ``i`` of an
+    episode succeeds with ``sigma(q[i] + eps + off[i])``; zeros for the thesis
+    learner). Four extensions, each off at 0 (then no random number is drawn for it, so the
     thesis model keeps its stream exactly): ``lr_jitter`` rejuvenates the learning
     rate too (``lr * exp(N(0, lr_jitter))``, reflected into ``[lr_lo, lr_hi]``); a
     particle's ``lapse`` rate makes a success ``(1 - lapse) S`` likely and a failure
@@ -39,16 +41,19 @@ def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter
     probability ``lapse / (lapse + (1 - lapse)(1 - S))``; and with probability
     ``forget`` a particle forgets before the block: every ``q`` is scaled by one
     ``U(0, 1)`` factor (a jump the filter keeps only where the outcomes call for it,
-    e.g. after a long break).
+    e.g. after a long break); ``off_jitter`` rejuvenates the offsets of levels 2 and
+    up (``N(0, off_jitter)`` each; level 1's stays 0, so eps remains its bias).
     """
     m, n_max = bq.shape
     t = outcomes.shape[0]
     prop_q = np.empty((m, n_max))
     prop_eps = np.empty(m)
     prop_lr = np.empty(m)
+    prop_off = np.empty((m, n_max))
     logw = np.empty(m)
     q = np.empty(n_max)
     p = np.empty(n_max)
+    off = np.empty(n_max)
     for j in range(m):
         eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
         lr = np.float64(blr[j])
@@ -57,6 +62,10 @@ def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter
         lapse = np.float64(blapse[j])
         for i in range(n_max):
             q[i] = bq[j, i]
+            off[i] = boff[j, i]
+        if off_jitter > 0.0:
+            for i in range(1, n_max):
+                off[i] += off_jitter * _normal(st)
         if forget > 0.0 and _uniform(st) < forget:
             kept = _uniform(st)
             for i in range(n_max):
@@ -83,6 +92,8 @@ def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter
             prop_q[j, i] = q[i]
         prop_eps[j] = eps
         prop_lr[j] = lr
+        for i in range(n_max):
+            prop_off[j, i] = off[i]
         logw[j] = ll
 
     top = -math.inf
@@ -116,6 +127,8 @@ def belief_update(bq, beps, blr, blapse, off, level, outcomes, jitter, lr_jitter
         out_eps[j] = prop_eps[k]
         out_lr[j] = prop_lr[k]
         out_lapse[j] = blapse[k]
+        for i in range(n_max):
+            out_off[j, i] = prop_off[k, i]
     return ess, degenerate
 
 

@@ -36,18 +36,19 @@ def lookahead(n_samples, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
         lr = np.float64(blr[j])
         lapse = np.float64(blapse[j])
         seed = _next_u64(st)
+        offj = off[j]
         for i in range(n_goal):
-            p[i] = _sigmoid(bq[j, i] + eps + off[i])
+            p[i] = _sigmoid(bq[j, i] + eps + offj[i])
         votes[_toward(root_level, _first_unmastered(p, n_goal, threshold), n_goal)] += 1
         for a in range(3):
             for i in range(n_goal):
                 q[i] = bq[j, i]
-                p[i] = _sigmoid(q[i] + eps + off[i])
+                p[i] = _sigmoid(q[i] + eps + offj[i])
             stream[0] = seed
             level = min(max(root_level + a - 1, 1), n_goal)
             blocks = max_depth
             for depth in range(max_depth):
-                _block(q, p, eps, off, lr, level, episodes, reward, lapse, stream)
+                _block(q, p, eps, offj, lr, level, episodes, reward, lapse, stream)
                 fu = _first_unmastered(p, n_goal, threshold)
                 if level == n_goal and fu > n_goal:
                     blocks = depth + 1

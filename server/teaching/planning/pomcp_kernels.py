@@ -225,8 +225,9 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episo
     ``counters[0]`` is the number of nodes in use (the root is node 0) and
     ``counters[1]`` the simulations run so far; a call with ``counters[0] == 0``
     creates the root, so the tree arrays may come uninitialised. When the tree is
-    full, simulations still run but expand nothing. ``q``, ``p`` (length >=
-    n_goal), ``path_a`` and ``path_r`` (length >= max_depth) are scratch.
+    full, simulations still run but expand nothing. ``off[j]`` is particle ``j``'s
+    per-level eps offset (a row of zeros for the thesis learner). ``q``, ``p``
+    (length >= n_goal), ``path_a`` and ``path_r`` (length >= max_depth) are scratch.
     """
     m = bq.shape[0]
     capacity = h_visits.shape[0]
@@ -238,9 +239,10 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episo
         eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
         lr = np.float64(blr[j])
         lapse = np.float64(blapse[j])
+        offj = off[j]
         for i in range(n_goal):
             q[i] = bq[j, i]
-            p[i] = _sigmoid(q[i] + eps + off[i])
+            p[i] = _sigmoid(q[i] + eps + offj[i])
         level = root_level
         fu = _first_unmastered(p, n_goal, threshold)
         votes[_toward(level, fu, n_goal)] += 1
@@ -250,7 +252,7 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episo
             a = _ucb(h, a_visits, a_value, h_visits, explore)
             node = 3 * h + a
             level = min(max(level + a - 1, 1), n_goal)
-            bits = _block(q, p, eps, off, lr, level, episodes, reward, lapse, st)
+            bits = _block(q, p, eps, offj, lr, level, episodes, reward, lapse, st)
             fu = _first_unmastered(p, n_goal, threshold)
             depth += 1
             path_a[n_path] = node
@@ -274,7 +276,7 @@ def search(n_sims, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episo
                     child[node, o] = c
                     _clear_node(c, a_visits, a_value, h_visits, child)
                     h_visits[c] = 1
-                tail = _rollout(level, depth, fu, n_goal, q, p, eps, off, lr, episodes, reward, threshold,
+                tail = _rollout(level, depth, fu, n_goal, q, p, eps, offj, lr, episodes, reward, threshold,
                                 gamma, max_depth, lapse, st)
                 break
             h = c

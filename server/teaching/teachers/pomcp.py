@@ -67,7 +67,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from pydantic import Field, SerializationInfo, model_serializer, model_validator
@@ -159,6 +159,18 @@ class PomcpConfig(TeacherConfig):
         return _depth(self.gamma, self.horizon_threshold)
 
 
+class Rejuvenated(NamedTuple):
+    """What a filter step starts from: each particle's eps, learning rate and per-level eps offsets, and the
+    sd of the jitter each gets (``belief_kernels.belief_update``)."""
+
+    eps: np.ndarray
+    lr: np.ndarray
+    off: np.ndarray
+    eps_jitter: float
+    lr_jitter: float = 0.0
+    off_jitter: float = 0.0
+
+
 def _depth(gamma: float, threshold: float) -> int:
     """Blocks a simulation goes: while ``gamma**depth`` exceeds ``threshold``."""
     d = 0
@@ -195,11 +207,13 @@ class PomcpTeacher(Teacher):
                 for j, name in enumerate(cfg.prior_params)}
 
     def _eps_offset(self, state: BatchState, i: int) -> np.ndarray:
-        """Per-level eps added to every particle's eps; zero for POMCP (the oracle sets it)."""
-        return np.zeros(state["q"].shape[2])
+        """Per-particle, per-level eps offsets ``(particles, levels)`` added to each particle's eps; zeros for
+        POMCP (the oracle sets its one particle's)."""
+        return np.zeros(state["q"].shape[1:])
 
-    #: The per-particle arrays of the belief, as state fields.
-    belief_fields: ClassVar[tuple[str, ...]] = ("q", "eps", "lr")
+    def _belief_fields(self) -> tuple[str, ...]:
+        """The per-particle arrays of the belief, as state fields."""
+        return ("q", "eps", "lr")
 
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
         """Per-particle lapse rates; zero for POMCP (its learner never lapses)."""
@@ -209,11 +223,10 @@ class PomcpTeacher(Teacher):
         """sd of the eps jitter of the search's root samples (thesis B.3: ``eps_jitter``)."""
         return self.config.eps_jitter
 
-    def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """(eps, lr, eps jitter sd, log learning rate jitter sd) the filter step starts from: for POMCP the
-        particles as they are, eps jittered by ``eps_jitter`` and the rate never (the thesis's filter)."""
-        return state["eps"][i], state["lr"][i], self.config.eps_jitter, 0.0
+    def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray) -> Rejuvenated:
+        """The particles the filter step starts from, and the sd of each one's jitter: for POMCP the particles
+        as they are, eps jittered by ``eps_jitter``, the rate and the offsets never (the thesis's filter)."""
+        return Rejuvenated(state["eps"][i], state["lr"][i], self._eps_offset(state, i), self.config.eps_jitter)
 
     def _forget(self, episodes: int) -> float:
         """Probability that a particle forgets before a block of ``episodes`` (``belief_update``); 0 for POMCP."""
@@ -223,15 +236,15 @@ class PomcpTeacher(Teacher):
                        ) -> tuple[dict[str, np.ndarray], float, int]:
         """Belief after the block ``row`` at ``level``: ({field: particles}, ess, degenerate)."""
         q, lapse = state["q"][i], self._lapse(state, i)
-        eps, lr, eps_jitter, lr_jitter = self._rejuvenated(state, i, row)
+        r = self._rejuvenated(state, i, row)
         out = {"q": np.empty_like(q), "eps": np.empty_like(state["eps"][i]), "lr": np.empty_like(state["lr"][i]),
-               "lapse": np.empty_like(lapse)}
+               "lapse": np.empty_like(lapse), "off": np.empty(r.off.shape, dtype=np.float32)}
         lo, hi = self.config.lr_prior
-        ess, degenerate = belief_kernels.belief_update(q, eps, lr, lapse, self._eps_offset(state, i), level, row,
-                                                eps_jitter, lr_jitter, lo, hi, self._forget(len(row)),
-                                                self.config.reward, np.array([key], dtype=np.uint64),
-                                                out["q"], out["eps"], out["lr"], out["lapse"])
-        return {k: out[k] for k in self.belief_fields}, ess, degenerate
+        ess, degenerate = belief_kernels.belief_update(
+            q, r.eps, r.lr, lapse, r.off, level, row, r.eps_jitter, r.lr_jitter, r.off_jitter, lo, hi,
+            self._forget(len(row)), self.config.reward, np.array([key], dtype=np.uint64),
+            out["q"], out["eps"], out["lr"], out["lapse"], out["off"])
+        return {k: out[k] for k in self._belief_fields()}, ess, degenerate
 
     def _take_late(self, state: BatchState, level: int, outcomes: np.ndarray) -> BatchState:
         """Late outcomes (the engine's rule 5): the belief updated as for a block run at ``level``, the level
@@ -240,7 +253,7 @@ class PomcpTeacher(Teacher):
         belief, _, degenerate = self._update_belief(state, 0, level, np.ascontiguousarray(outcomes, dtype=np.int8),
                                                     key)
         new = dict(state)
-        for k in self.belief_fields:
+        for k in self._belief_fields():
             new[k] = state[k].copy()
             new[k][0] = belief[k]
         new["degenerate"] = state["degenerate"] + degenerate
@@ -253,7 +266,7 @@ class PomcpTeacher(Teacher):
             raise StateFormatError(f"{self.name} belief format {fmt!r} is not {BELIEF_FORMAT}")
         b = len(state["level"])
         outcomes = np.ascontiguousarray(outcomes, dtype=np.int8)
-        new = {k: np.empty_like(state[k]) for k in self.belief_fields}
+        new = {k: np.empty_like(state[k]) for k in self._belief_fields()}
         degenerate = state["degenerate"].copy()
         next_level = np.empty(b, dtype=np.int64)
         names = ("success", "eps_mean", "eps_sd", "lr_mean", "ess", "value_decrement", "value_stay",
@@ -269,16 +282,15 @@ class PomcpTeacher(Teacher):
                 log.warning("%s: every particle gave the observed block probability 0; kept them unweighted",
                             self.name)
             degenerate[i] += degen
-            for k in self.belief_fields:
+            for k in self._belief_fields():
                 new[k][i] = belief[k]
             q, eps, lr = belief["q"], belief["eps"], belief["lr"]
+            off = belief["off"] if "off" in belief else self._eps_offset(state, i)
             values, sims, fallback, action = self._search(
-                q, eps, lr, belief["lapse"] if "lapse" in belief else self._lapse(state, i),
-                self._eps_offset(state, i), level,
+                q, eps, lr, belief["lapse"] if "lapse" in belief else self._lapse(state, i), off, level,
                 n_goal, int(rng.key(seed, rng.STREAM_PLANNER, step, 1)), t0, self._episodes(state, i, outcomes))
             next_level[i] = min(max(level + action - 1, 1), n_goal)
-            s = lm.success_prob(q.astype(np.float64), eps.astype(np.float64)[:, None]
-                                + self._eps_offset(state, i)[None, :], level)
+            s = lm.success_prob(q.astype(np.float64), eps.astype(np.float64)[:, None] + off, level)
             e64 = eps.astype(np.float64)
             estimate["success"][i] = s.mean()
             estimate["eps_mean"][i], estimate["eps_sd"][i] = e64.mean(), e64.std()

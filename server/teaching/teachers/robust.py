@@ -123,7 +123,7 @@ from .. import rng
 from ..planning import lookahead_kernels
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
-from .pomcp import PomcpConfig, PomcpTeacher, _depth
+from .pomcp import PomcpConfig, PomcpTeacher, Rejuvenated, _depth
 
 _BLOCK_ALPHA = 0.3  # weight of the newest block length in its average
 _MAX_BLOCK = 8
@@ -148,6 +148,8 @@ class RobustPomcpConfig(PomcpConfig):
                               "(lapse = 0); the rest of the flat lapse prior is U(lapse_prior)")
     forget_rate: float = Field(0.02, ge=0.0, le=0.5, description="probability per block of `episodes` that a "
                                "particle forgets (every q scaled by one U(0, 1) factor) before the block")
+    level_eps_sd: float = Field(0.5, ge=0.0, le=3.0, description="prior sd of each level's eps offset from "
+                                "level 1's (levels 2 and up, N(0, sd) each; 0: one eps for every level)")
     planner: Literal["lookahead", "tree"] = Field(
         "lookahead", description="lookahead: each root action scored by the rollout policy's blocks to the goal "
         "over lookahead_samples belief samples with common random numbers; tree: POMCP's search (simulations, "
@@ -171,7 +173,7 @@ class RobustPomcpConfig(PomcpConfig):
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
-                                             "planner": "tree", "forget_rate": 0.0}
+                                             "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -205,11 +207,15 @@ class RobustPomcpTeacher(PomcpTeacher):
     name = "pomcp-robust"
     Config = RobustPomcpConfig
     config: RobustPomcpConfig
-    belief_fields: ClassVar[tuple[str, ...]] = ("q", "eps", "lr", "lapse")
 
     def _init(self, n_levels, seeds):
         state = super()._init(n_levels, seeds)  # eps, lr and lapse: prior_params
         state["block"] = np.full(len(n_levels), float(self.config.episodes))
+        sd = self.config.level_eps_sd
+        if sd > 0.0:  # levels 2 and up: N(0, sd) each, by a key of its own (the other draws are unchanged)
+            off = sd * rng.normal(rng.key(seeds, rng.STREAM_PLANNER, -6), state["q"].shape[1:])
+            off[..., 0] = 0.0
+            state["off"] = off.astype(np.float32)
         return state
 
     def _initial_belief(self, seeds: np.ndarray) -> dict[str, np.ndarray]:
@@ -226,15 +232,24 @@ class RobustPomcpTeacher(PomcpTeacher):
     def _lapse(self, state: BatchState, i: int) -> np.ndarray:
         return state["lapse"][i]
 
-    def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    def _belief_fields(self) -> tuple[str, ...]:
+        return ("q", "eps", "lr", "lapse", "off") if self.config.level_eps_sd > 0.0 else ("q", "eps", "lr", "lapse")
+
+    def _eps_offset(self, state: BatchState, i: int) -> np.ndarray:
+        return state["off"][i] if "off" in state else super()._eps_offset(state, i)
+
+    def _rejuvenated(self, state: BatchState, i: int, row: np.ndarray) -> Rejuvenated:
         cfg = self.config
         scale = math.sqrt(len(row) / cfg.episodes)
         h = min(cfg.shrink_h * scale, 0.9)
         eps_s, eps_j = _shrunk(state["eps"][i].astype(np.float64), h, cfg.eps_jitter_floor * scale)
         log_lr = np.log(np.maximum(state["lr"][i].astype(np.float64), 1e-6))
         log_lr_s, lr_j = _shrunk(log_lr, h, cfg.lr_jitter * scale)
-        return eps_s.astype(np.float32), np.exp(log_lr_s).astype(np.float32), eps_j, lr_j
+        off, off_j = self._eps_offset(state, i), 0.0
+        if "off" in state:  # each level's offset shrunk toward its mean, jittered by h times their mean sd
+            off, off_j = _shrunk(off.astype(np.float64), h, cfg.eps_jitter_floor * scale)
+            off = off.astype(np.float32)
+        return Rejuvenated(eps_s.astype(np.float32), np.exp(log_lr_s).astype(np.float32), off, eps_j, lr_j, off_j)
 
     def _forget(self, episodes: int) -> float:
         return 1.0 - (1.0 - self.config.forget_rate) ** (episodes / self.config.episodes)
@@ -287,10 +302,11 @@ class RobustPomcpTeacher(PomcpTeacher):
 
 
 def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
-    """Liu-West: ``x`` shrunk toward its mean by ``sqrt(1 - h^2)``, and the jitter sd (``h sd``, at least
-    ``floor``) that restores its variance."""
+    """Liu-West: ``x`` (particles first) shrunk toward its mean by ``sqrt(1 - h^2)``, and the jitter sd (``h sd``,
+    at least ``floor``) that restores its variance; for a particle's vector (``(particles, levels)``) the mean is
+    each column's and the sd their mean."""
     if h <= 0.0:
         return x, floor
     a = math.sqrt(1.0 - h * h)
-    mean, sd = float(x.mean()), float(x.std())
+    mean, sd = x.mean(axis=0), float(x.std(axis=0).mean())
     return a * x + (1.0 - a) * mean, max(h * sd, floor)
