@@ -269,3 +269,19 @@ def test_the_lookahead_planner_decides_as_a_pure_function_of_the_transcript():
     assert all(d.estimate["simulations"] == 300 for d in first)
     assert all(set(d.estimate["values"]) == {"decrement", "stay", "increment"} for d in first)
     assert first[-1].level > 1  # eight good blocks: it has moved the student up
+
+
+def test_a_graduated_student_that_has_lost_the_task_is_taught_again():
+    """Graduated after two good blocks on 2 levels, the student then fails every trial (it forgot, say over a
+    long break): once the belief's success on the final level falls below relearn_below (0.5) the hold ends
+    and the teacher moves it down; with relearn_below null it is held on the final level for good (seeded)."""
+    runs = {}
+    for below in (0.5, None):
+        teacher = make_teacher("pomcp-robust", {"particles": 300, "lookahead_samples": 100, "relearn_below": below})
+        decisions, _ = _run(teacher, 2, [[1, 1, 1]] * 3 + [[0, 0, 0]] * 30, seed=5)
+        assert decisions[1].graduated, [d.action for d in decisions[:3]]
+        runs[below] = decisions[3:]
+    released = next(i for i, d in enumerate(runs[0.5]) if not d.graduated)
+    assert runs[0.5][released].level == 1 and runs[0.5][released].estimate["success"] < 0.5
+    assert all(d.level == 2 and d.graduated for d in runs[None])
+    assert build_teacher(stored_config(_STORED_DC4FCC6)).config.relearn_below is None  # stored: held as it was

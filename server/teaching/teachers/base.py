@@ -35,7 +35,10 @@ student is held on the final level (the teacher keeps estimating but no longer
 moves it; e.g. the reference Adaptive tree would otherwise walk a saturated
 student back down, reading ``ds == 0`` at an EMA of exactly 1.0 as worsening).
 An override ends the hold: the teacher takes over from the trainer's level
-and may graduate the student again.
+and may graduate the student again. So does the teacher's own model, for a
+teacher that has one (``_unlearned``): when it judges the student has lost
+the final level (it forgot, say, over a long break), the hold ends and the
+student is taught again.
 """
 
 from __future__ import annotations
@@ -131,6 +134,11 @@ class Teacher(ABC):
         None: by the estimator, or else the EMA of outcomes (see the module docstring)."""
         return None
 
+    def _unlearned(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
+        """Whether a graduated student has lost the final level, by the teacher's own model (which then ends the
+        hold); None: never (the hold lasts until an override)."""
+        return None
+
     def check(self, curriculum: DiscreteCurriculum | ContinuousCurriculum, decide_every: int) -> None:
         """Refuse (``ValueError``, naming the parameter) a config that cannot run on ``curriculum`` with blocks of
         ``decide_every``: a constraint between the teacher's parameters and the rest of the student's config."""
@@ -201,8 +209,12 @@ class Teacher(ABC):
             for x in outcomes.T.astype(np.float64):
                 final_avg = np.where(on_final, (1 - d) * x + d * final_avg, final_avg)
             final_mastered = final_avg > self.config.graduate_tau
-        graduate_now = on_final & final_mastered & ~state["graduated"]
-        next_level = np.where(graduate_now | state["graduated"], n, next_level)
+        held = state["graduated"]
+        unlearned = self._unlearned(state, estimate)
+        if unlearned is not None:
+            held = held & ~unlearned
+        graduate_now = on_final & final_mastered & ~held
+        next_level = np.where(graduate_now | held, n, next_level)
         action = np.sign(next_level - level).astype(np.int8) + 1
         action = np.where(graduate_now, GRADUATE, action).astype(np.int8)
 
@@ -211,7 +223,7 @@ class Teacher(ABC):
         if est is not None:
             new_state.update({_EST + k: v for k, v in est.items()})
         new_state.update({"level": next_level, "step": state["step"] + 1, "final_avg": final_avg,
-                          "graduated": state["graduated"] | graduate_now})
+                          "graduated": held | graduate_now})
         return BatchDecision(action=action, level=next_level, estimate=estimate), new_state
 
     def override_batch(self, state: BatchState, level) -> BatchState:

@@ -150,6 +150,9 @@ class RobustPomcpConfig(PomcpConfig):
                                "particle forgets (every q scaled by one U(0, 1) factor) before the block")
     level_eps_sd: float = Field(0.5, ge=0.0, le=3.0, description="prior sd of each level's eps offset from "
                                 "level 1's (levels 2 and up, N(0, sd) each; 0: one eps for every level)")
+    relearn_below: float | None = Field(0.5, gt=0.0, lt=1.0, description="a graduated student whose belief's "
+                                        "success on the final level (what it knows) falls below this is taught "
+                                        "again; null: held on the final level until an override")
     planner: Literal["lookahead", "tree"] = Field(
         "lookahead", description="lookahead: each root action scored by the rollout policy's blocks to the goal "
         "over lookahead_samples belief samples with common random numbers; tree: POMCP's search (simulations, "
@@ -173,7 +176,8 @@ class RobustPomcpConfig(PomcpConfig):
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
-                                             "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0}
+                                             "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0,
+                                             "relearn_below": None}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -299,6 +303,10 @@ class RobustPomcpTeacher(PomcpTeacher):
 
     def _mastered(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
         return estimate["success"] > self.config.graduate_tau
+
+    def _unlearned(self, state: BatchState, estimate: dict[str, np.ndarray]) -> np.ndarray | None:
+        below = self.config.relearn_below
+        return None if below is None else estimate["success"] < below
 
 
 def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
