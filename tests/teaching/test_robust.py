@@ -249,22 +249,47 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
 
     n = 3
     q = np.full((1, n), 9.0)
-    totals, votes = np.zeros(3), np.zeros(3, dtype=np.int64)
-    lookahead_kernels.lookahead(50, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1), np.zeros((1, n)), 0.0, 3,
-                                10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 90, totals, votes, np.empty(n), np.empty(n),
-                                np.array([3], dtype=np.uint64))
-    assert list(totals / 50) == [-3.0, -2.0, -1.0]
+    totals, pairs, votes = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64)
+    ran = lookahead_kernels.lookahead(50, 50, 10, 2.0, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1),
+                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 90, totals,
+                                      pairs, votes, np.empty(n), np.empty(n), np.array([3], dtype=np.uint64))
+    assert ran == 50 and list(totals / 50) == [-3.0, -2.0, -1.0]
     assert list(votes) == [0, 0, 50]  # the rollout policy would increment too
+    assert list(pairs[:, 0] / 50) == [-1.0, -2.0, -1.0]  # paired differences 0-1, 0-2, 1-2
+
+
+def test_the_lookahead_stops_once_its_decision_is_settled():
+    """``settled``: the best action must lead each other by more than z standard errors of the paired
+    difference; a clear decision stops at lookahead_min_samples, and a stopped lookahead is exactly the one
+    that ran that many samples (the rule reads the returns alone)."""
+    from server.teaching.planning import lookahead_kernels
+
+    totals = np.array([-50.0, -30.0, -20.0])  # 10 samples: mean returns -5, -3, -2 (action 2 best)
+    pairs = np.array([[-20.0, 40.0], [-30.0, 100.0], [-10.0, 20.0]])  # paired differences: sd 0, 1, 1
+    settled = lookahead_kernels.settled
+    assert settled(totals, pairs, 10, 2.0)  # 2 leads 0 by 3 and 1 by 1, standard errors 0.32
+    noisy = np.array([[-20.0, 40.0], [-30.0, 100.0], [-10.0, 4000.0]])  # 1 against 2: sd 20, standard error 6.3
+    assert not settled(totals, noisy, 10, 2.0)  # a lead of 1 is noise
+    assert settled(totals, noisy, 10, 0.15)  # ... at 0.15 standard errors it is not
+    assert not settled(np.zeros(3), np.zeros((3, 2)), 10, 2.0)  # every return the same: no lead at all
+    params = {"particles": 300, "lookahead_samples": 2000, "lookahead_min_samples": 100, "check_every": 50}
+    decisions, _ = _run(make_teacher("pomcp-robust", params), 3, BLOCKS, seed=7)
+    samples = [int(d.estimate["simulations"]) // 3 for d in decisions]
+    assert min(samples) == 100 and all(s == 2000 or (s - 100) % 50 == 0 for s in samples), samples
+    k = samples.index(max(s for s in samples if s < 2000)) if any(100 < s < 2000 for s in samples) else 0
+    fixed, _ = _run(make_teacher("pomcp-robust", {**params, "lookahead_samples": samples[k], "stop_early": False}),
+                    3, BLOCKS[: k + 1], seed=7)
+    assert fixed[k].estimate["values"] == decisions[k].estimate["values"] and fixed[k].level == decisions[k].level
 
 
 def test_the_lookahead_planner_decides_as_a_pure_function_of_the_transcript():
     """The default planner: the same transcript and seed give the same decisions and the same state, and each
     decision reports its rollouts (three per belief sample)."""
-    teacher = make_teacher("pomcp-robust", {"particles": 300, "lookahead_samples": 100})
+    params = {"particles": 300, "lookahead_samples": 100, "stop_early": False}
+    teacher = make_teacher("pomcp-robust", params)
     assert teacher.config.planner == "lookahead"
     first, state = _run(teacher, 4, BLOCKS, seed=11)
-    again, state_again = _run(make_teacher("pomcp-robust", {"particles": 300, "lookahead_samples": 100}), 4,
-                              BLOCKS, seed=11)
+    again, state_again = _run(make_teacher("pomcp-robust", params), 4, BLOCKS, seed=11)
     assert [d.level for d in first] == [d.level for d in again] and state == state_again
     assert all(d.estimate["simulations"] == 300 for d in first)
     assert all(set(d.estimate["values"]) == {"decrement", "stay", "increment"} for d in first)

@@ -23,14 +23,20 @@ from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmo
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def lookahead(n_samples, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episodes, reward, threshold,
-              max_depth, totals, votes, q, p, st):
-    """Add each root action's ``n_samples`` returns to ``totals`` (length 3); ``votes[a]`` counts the samples
-    whose rollout policy would take ``a`` at the root (the decision when every return is the same). ``q`` and
-    ``p`` (length >= n_goal) are scratch; ``st`` is the stream's state."""
+def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
+              episodes, reward, threshold, max_depth, totals, pairs, votes, q, p, st):
+    """Add each root action's returns to ``totals`` (length 3), one per sample, until the decision is settled
+    (``settled``, checked after ``min_samples`` samples and then every ``every``) or ``max_samples`` ran; returns
+    the samples run. ``pairs`` (3 x 2) accumulates each pair of actions' paired differences (0-1, 0-2, 1-2) and
+    their squares; ``votes[a]`` counts the samples whose rollout policy would take ``a`` at the root (the
+    decision when every return is the same). ``q`` and ``p`` (length >= n_goal) are scratch; ``st`` is the
+    stream's state. A function of its arguments alone (never of the clock), so a replay stops where the
+    decision did."""
     m = bq.shape[0]
     stream = np.empty(1, dtype=np.uint64)
-    for _ in range(n_samples):
+    ret = np.zeros(3)
+    n = 0
+    while n < max_samples:
         j = min(int(_uniform(st) * m), m - 1)
         eps = beps[j] + jitter * _normal(st) if jitter > 0.0 else np.float64(beps[j])
         lr = np.float64(blr[j])
@@ -41,11 +47,14 @@ def lookahead(n_samples, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
             p[i] = _sigmoid(bq[j, i] + eps + offj[i])
         votes[_toward(root_level, _first_unmastered(p, n_goal, threshold), n_goal)] += 1
         for a in range(3):
+            level = min(max(root_level + a - 1, 1), n_goal)
+            if a > 0 and level == min(max(root_level + a - 2, 1), n_goal):
+                ret[a] = ret[a - 1]  # clipped to the previous action's level: the same rollout, the same stream
+                continue
             for i in range(n_goal):
                 q[i] = bq[j, i]
                 p[i] = _sigmoid(q[i] + eps + offj[i])
             stream[0] = seed
-            level = min(max(root_level + a - 1, 1), n_goal)
             blocks = max_depth
             for depth in range(max_depth):
                 _block(q, p, eps, offj, lr, level, episodes, reward, lapse, stream)
@@ -54,4 +63,34 @@ def lookahead(n_samples, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
                     blocks = depth + 1
                     break
                 level = min(max(level + _toward(level, fu, n_goal) - 1, 1), n_goal)
-            totals[a] -= blocks
+            ret[a] = -blocks
+        for a in range(3):
+            totals[a] += ret[a]
+        for k, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
+            d = ret[a] - ret[b]
+            pairs[k, 0] += d
+            pairs[k, 1] += d * d
+        n += 1
+        if n >= min_samples and (n - min_samples) % every == 0 and settled(totals, pairs, n, z):
+            break
+    return n
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def settled(totals, pairs, n, z):
+    """Whether more samples would hardly change the decision: the best action so far leads each other by more
+    than ``z`` standard errors of the paired difference of their returns (a mean of ``n`` samples that share a
+    particle and a stream), or that standard error is below ``tolerance`` blocks (the two are known to be that
+    close, so which is taken hardly matters). Never while every return so far was the same."""
+    best = 0
+    for a in range(1, 3):
+        if totals[a] > totals[best]:
+            best = a
+    for k, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
+        if a != best and b != best:
+            continue
+        mean = pairs[k, 0] / n if a == best else -pairs[k, 0] / n
+        var = max(pairs[k, 1] / n - mean * mean, 0.0)
+        if mean <= 0.0 or mean * mean * n <= z * z * var:
+            return False
+    return True

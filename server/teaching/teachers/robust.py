@@ -3,10 +3,11 @@
 POMCP (``pomcp``, thesis 3.4) plans for exactly one learner: expected SARSA
 with a static learning rate inferred once, never lapsing, decided on after
 blocks of three episodes. Real students lapse, learn at rates that drift, and
-are decided on after blocks of any length. ``pomcp-robust`` is the same
-search and particle filter (``planning.pomcp_kernels``) over a wider model,
-each departure from the thesis named here (``pomcp`` itself is unchanged, so
-the thesis figures are too):
+are decided on after blocks of any length. ``pomcp-robust`` is POMCP's
+particle filter (``planning.belief_kernels``) over a wider model, planning by
+default with a lookahead in place of POMCP's tree (``planning.pomcp_kernels``,
+still there as ``planner="tree"``), each departure from the thesis named here
+(``pomcp`` itself is unchanged, so the thesis figures are too):
 
 * **Lapses in the model.** Each particle has a lapse rate ``lapse`` (prior
   ``U(lapse_prior)`` = U(0, 0.3)): an episode fails with that probability
@@ -59,23 +60,36 @@ the thesis figures are too):
   search moves it up too early and then waits for it. Half the log-uniform
   prior lies below 0.1.
 * **A lookahead planner in place of the tree** (``planner="lookahead"``, the
-  default; ``"tree"`` is POMCP's search with the two items below). Each root
-  action is scored by the blocks the simulated student then needs to reach the
-  goal when every later block follows the rollout policy (toward the first
-  unmastered level), averaged over ``lookahead_samples`` = 500 belief samples
+  default; ``"tree"`` is POMCP's search with the two items after the next).
+  Each root action is scored by the blocks the simulated student then needs to
+  reach the goal when every later block follows the rollout policy (toward the
+  first unmastered level), averaged over belief samples
   (``planning.lookahead_kernels``): one policy-improvement step over that rule
   (Bertsekas's rollout algorithm) instead of a tree. Each sample runs the three
   actions from the same particle and the same random stream (common random
   numbers), so the particle, which dominates a return's variance, cancels out
-  of the differences the decision rests on; and the return is the blocks to
-  the goal (capped at the horizon), what the benchmarks count, where the tree
-  maximises the discounted reward. With the true student in place of the
-  belief, this planner trains the Figure 3.7 grid in 1.05x the oracle's
-  interactions (the oracle is POMCP's tree on the true state); over the belief
-  it trained the grid and the zoo in fewer trials than the tree at the same
-  CPU per decision (docs/benchmarks.md, "ninth session"). Where it is weak: a
-  hard student on a short curriculum (N = 3, eps = -2), where the tree, which
-  plans several moves ahead, does better on the true state.
+  of the differences the decision rests on; the return is the blocks to the
+  goal (capped at the horizon), what the benchmarks count, where the tree
+  maximises the discounted reward. Up to ``lookahead_samples`` = 500 samples;
+  after ``lookahead_min_samples`` = 100 and every ``check_every`` the
+  lookahead stops once the best action leads each other by more than
+  ``lookahead_z`` = 2 standard errors of their paired difference (a rule on
+  the returns alone, so a replay stops where the decision did). With the true
+  student in place of the belief this planner trains the Figure 3.7 grid in
+  1.05x the oracle's interactions (the oracle is POMCP's tree on the true
+  state; the rollout rule alone, 1.06x); over the belief it trains the grid and
+  the zoo in fewer trials than the tree at about the same CPU per decision
+  (docs/benchmarks.md, "ninth session"). Where it is weak: hard students
+  (eps = -2), where the tree, which plans several moves ahead, does better on
+  the true state, and a longer horizon did not help (the slowest particles'
+  returns then outweigh the rest).
+* **A bias per level** (``level_eps_sd`` = 0.5): each particle has an eps
+  offset per level, ``N(0, level_eps_sd)`` for levels 2 and up (0 for level 1,
+  so eps stays level 1's bias), rejuvenated like eps (Liu-West per level). One
+  eps for every level averaged a hard step with the easy ones, so the belief
+  thought the easy levels unmastered and sent a student with one hard step
+  back to them for the whole run (a zoo ``hetero`` student capped at 1500
+  trials, trained in 595 with the offsets).
 * **Forgetting in the filter** (``forget_rate`` = 0.02 per block of
   ``episodes``): before each real block a particle forgets with that
   probability, every ``q`` scaled by one ``U(0, 1)`` factor. The model has no
@@ -85,7 +99,13 @@ the thesis figures are too):
   The outcomes now keep the particles that forgot when the student has, and
   drop them when it has not (the Figure 3.7 grid trained in as many
   interactions with it as without).
-* **A search that stops when its decision is settled** (``stop_early``; the tree).
+* **Teaching again after graduation** (``relearn_below`` = 0.5): a graduated
+  student is held on the final level (``teachers.base``) until the belief's
+  success there falls below 0.5; then it is taught again. The zoo's
+  ``long-break`` student that graduated, then forgot over the break, was held
+  on level 5 for 1,400 trials.
+* **A search that stops when its decision is settled** (``stop_early``; the
+  tree's rule, and the lookahead's above).
   After ``min_simulations`` and every ``check_every`` simulations the search
   stops if no simulation has reached the reward yet (the decision is then the
   rollout policy's vote) or if the most visited root action leads every
@@ -96,8 +116,9 @@ the thesis figures are too):
   ``search_settled``, continues one random stream across the chunks). A
   config stored before these two existed is read back without them
   (``ADDED_LATER``: no early stop, a uniform rate prior), so its student
-  decides as it did; one stored before the lookahead planner and the filter's
-  forgetting plans with the tree and never forgets.
+  decides as it did; one stored before the lookahead planner, the filter's
+  forgetting, the per-level bias and the relearning plans with the tree, never
+  forgets, has one eps and is held once graduated.
 * **A budget of 1500 simulations** (``simulations``, the tree; POMCP's is 5000, thesis
   B.3), checked for a settled decision every 50 (``check_every``). With the
   count observation the tree has fewer nodes to estimate: on the Figure 3.7
@@ -158,7 +179,12 @@ class RobustPomcpConfig(PomcpConfig):
         "over lookahead_samples belief samples with common random numbers; tree: POMCP's search (simulations, "
         "stop_early)")
     lookahead_samples: int = Field(500, ge=1, le=300_000, description="belief samples per decision of the "
-                                   "lookahead planner (three rollouts each, one per root action)")
+                                   "lookahead planner at most (three rollouts each, one per root action)")
+    lookahead_min_samples: int = Field(100, ge=1, le=300_000, description="samples before the lookahead may stop: "
+                                       "then every check_every, once the best action leads each other by more "
+                                       "than lookahead_z standard errors of their paired difference")
+    lookahead_z: float = Field(2.0, gt=0.0, le=10.0, description="standard errors by which the lookahead's best "
+                               "action must lead for the search to stop early")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
@@ -282,14 +308,16 @@ class RobustPomcpTeacher(PomcpTeacher):
         cfg = self.config
         if cfg.planner == "tree":
             return super()._search(q, eps, lr, lapse, off, level, n_goal, key, t0, episodes)
-        totals, votes = np.zeros(3), np.zeros(3, dtype=np.int64)
+        totals, pairs, votes = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64)
         n_max = q.shape[1]
-        lookahead_kernels.lookahead(cfg.lookahead_samples, level, n_goal, q, eps, lr, lapse, off,
-                                    self._root_jitter(eps), episodes, cfg.reward, math.exp(cfg.log_threshold),
-                                    _depth(self._gamma(episodes), cfg.horizon_threshold), totals, votes,
-                                    np.empty(n_max), np.empty(n_max), np.array([key], dtype=np.uint64))
-        values = totals / cfg.lookahead_samples  # minus the mean blocks to the goal
-        rollouts = 3 * cfg.lookahead_samples
+        least = min(cfg.lookahead_min_samples, cfg.lookahead_samples) if cfg.stop_early else cfg.lookahead_samples
+        n = lookahead_kernels.lookahead(
+            cfg.lookahead_samples, least, cfg.check_every, cfg.lookahead_z, level, n_goal, q,
+            eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, math.exp(cfg.log_threshold),
+            _depth(self._gamma(episodes), cfg.horizon_threshold), totals, pairs, votes, np.empty(n_max),
+            np.empty(n_max), np.array([key], dtype=np.uint64))
+        values = totals / n  # minus the mean blocks to the goal
+        rollouts = 3 * n
         if values.max() == values.min():  # no action changes a return: the rollout policy's vote
             return values, rollouts, True, int(np.argmax(votes))
         return values, rollouts, False, int(np.argmax(values))
