@@ -44,10 +44,10 @@ USE_WHEN: dict[str, str] = {
     "pomcp": "discrete curricula up to about 10 levels where ~50 ms of CPU per decision is affordable (a rig, an "
              "RL run deciding every few seconds): 0.89x Adaptive's trials over the student zoo, never worse by "
              "2 standard errors",
-    "pomcp-robust": "as pomcp at about 0.35x its CPU (~21 ms p50 at N = 10), and for students decided on after "
-                    "every trial or after blocks of varying length, or that lapse: 0.87-0.88x Adaptive's trials "
-                    "over the student zoo (35 points, 6 repeats, two seed sets), least ahead with forgetting and "
-                    "long breaks; 1.27x the oracle on Figure 3.7 (pomcp 1.23x)",
+    "pomcp-robust": "as pomcp at about 0.36x its CPU (~23 ms p50 at N = 10), and for students decided on after "
+                    "every trial or after blocks of varying length, that lapse, forget, or have one hard level: "
+                    "0.81-0.84x Adaptive's trials over the student zoo (35 points, 6 repeats, two seed sets), least "
+                    "ahead on hard students (eps -3) and after long breaks; 1.23x the oracle on Figure 3.7",
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
     "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",
