@@ -310,3 +310,11 @@ def test_a_graduated_student_that_has_lost_the_task_is_taught_again():
     assert runs[0.5][released].level == 1 and runs[0.5][released].estimate["success"] < 0.5
     assert all(d.level == 2 and d.graduated for d in runs[None])
     assert build_teacher(stored_config(_STORED_DC4FCC6)).config.relearn_below is None  # stored: held as it was
+
+
+def test_a_time_budget_is_refused_for_the_lookahead_planner():
+    """The clock bounds the tree's search only; asked of the lookahead, it is refused with a reason rather than
+    ignored."""
+    with pytest.raises(ValidationError, match="time_budget_ms bounds the tree"):
+        make_teacher("pomcp-robust", {"time_budget_ms": 20})
+    assert make_teacher("pomcp-robust", {"time_budget_ms": 20, "planner": "tree"}).config.time_budget_ms == 20

@@ -210,6 +210,9 @@ class RobustPomcpConfig(PomcpConfig):
         lo, hi = self.lapse_prior
         if not 0.0 <= lo <= hi < 1.0:
             raise ValueError(f"lapse_prior: need 0 <= low <= high < 1, got ({lo}, {hi})")
+        if self.time_budget_ms is not None and self.planner != "tree":
+            raise ValueError("time_budget_ms bounds the tree's search only: the lookahead planner stops by "
+                             "lookahead_samples and its settled rule; set planner='tree' to bound by time")
         if self.lr_prior_scale == "log" and self.lr_prior[0] <= 0.0:
             raise ValueError(f"lr_prior: a log-uniform prior needs a low above 0, got {self.lr_prior[0]}; "
                              "set a low such as 0.01 or lr_prior_scale='uniform'")
