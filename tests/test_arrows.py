@@ -146,3 +146,14 @@ def test_the_checker_sees_imports(tmp_path, module, source, expected):
 ])
 def test_the_rules(module, imported, bad):
     assert (forbidden(module, imported) is not None) == bad
+
+
+MAX_LINES = 400  # issue 11: modules stay a few hundred lines
+
+
+def test_no_module_of_the_daemon_is_over_400_lines():
+    """``server`` is split by concern into modules of a few hundred lines; a module that grows past the bound
+    is split (as ``planning.pomcp_kernels`` was, its filter moving to ``planning.belief_kernels``)."""
+    long = {str(p.relative_to(ROOT)): n for p in sorted((ROOT / "server").rglob("*.py"))
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
+    assert not long, long
