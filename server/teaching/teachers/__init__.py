@@ -37,17 +37,18 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 #: Per curriculum kind, the teacher to start with: the one that trained the zoo's and the thesis figures'
 #: students in the fewest trials (docs/teachers.md has the numbers and when to choose another).
-RECOMMENDED: dict[str, str] = {"discrete": "pomcp", "continuous": "adaptive-cont"}
+RECOMMENDED: dict[str, str] = {"discrete": "pomcp-robust", "continuous": "adaptive-cont"}
 
 #: When to choose a teacher, in a sentence (``GET /v1/teachers``; docs/teachers.md).
 USE_WHEN: dict[str, str] = {
-    "pomcp": "discrete curricula up to about 10 levels where ~50 ms of CPU per decision is affordable (a rig, an "
-             "RL run deciding every few seconds): 0.89x Adaptive's trials over the student zoo, never worse by "
-             "2 standard errors",
-    "pomcp-robust": "as pomcp at about 0.36x its CPU (~23 ms p50 at N = 10), and for students decided on after "
-                    "every trial or after blocks of varying length, that lapse, forget, or have one hard level: "
-                    "0.81-0.84x Adaptive's trials over the student zoo (35 points, 6 repeats, two seed sets), least "
-                    "ahead on hard students (eps -3) and after long breaks; 1.23x the oracle on Figure 3.7",
+    "pomcp": "the thesis's planner, exactly (its figures' teacher): 0.86x Adaptive's trials over the student zoo, "
+             "never worse by 2 standard errors, at ~60 ms of CPU per decision at N = 10; pomcp-robust trains the "
+             "zoo in 0.94x its trials at a third of its CPU",
+    "pomcp-robust": "discrete curricula up to about 10 levels (the one to start with): ~23 ms of CPU per decision "
+                    "at N = 10, students decided on after every trial or after blocks of varying length, that "
+                    "lapse, forget, or have one hard level: 0.81-0.84x Adaptive's trials over the student zoo (35 "
+                    "points, 6 repeats, two seed sets), least ahead on hard students (eps -3) and after long "
+                    "breaks; 1.23x the oracle on Figure 3.7",
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
     "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",
