@@ -251,8 +251,8 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
     q = np.full((1, n), 9.0)
     totals, pairs, votes = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64)
     ran = lookahead_kernels.lookahead(50, 50, 10, 2.0, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1),
-                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 90, totals,
-                                      pairs, votes, np.empty(n), np.empty(n), np.array([3], dtype=np.uint64))
+                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, 90,
+                                      totals, pairs, votes, np.empty(n), np.empty(n), np.array([3], dtype=np.uint64))
     assert ran == 50 and list(totals / 50) == [-3.0, -2.0, -1.0]
     assert list(votes) == [0, 0, 50]  # the rollout policy would increment too
     assert list(pairs[:, 0] / 50) == [-1.0, -2.0, -1.0]  # paired differences 0-1, 0-2, 1-2
@@ -309,7 +309,8 @@ def test_a_graduated_student_that_has_lost_the_task_is_taught_again():
     released = next(i for i, d in enumerate(runs[0.5]) if not d.graduated)
     assert runs[0.5][released].level == 1 and runs[0.5][released].estimate["success"] < 0.5
     assert all(d.level == 2 and d.graduated for d in runs[None])
-    assert build_teacher(stored_config(_STORED_DC4FCC6)).config.relearn_below is None  # stored: held as it was
+    stored = build_teacher(stored_config(_STORED_DC4FCC6)).config
+    assert stored.relearn_below is None and stored.planner == "tree" and stored.lookahead_back is None
 
 
 def test_a_time_budget_is_refused_for_the_lookahead_planner():

@@ -24,14 +24,18 @@ from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmo
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
-              episodes, reward, threshold, max_depth, totals, pairs, votes, q, p, st):
+              episodes, reward, threshold, back, max_depth, totals, pairs, votes, q, p, st):
     """Add each root action's returns to ``totals`` (length 3), one per sample, until the decision is settled
     (``settled``, checked after ``min_samples`` samples and then every ``every``) or ``max_samples`` ran; returns
     the samples run. ``pairs`` (3 x 2) accumulates each pair of actions' paired differences (0-1, 0-2, 1-2) and
     their squares; ``votes[a]`` counts the samples whose rollout policy would take ``a`` at the root (the
     decision when every return is the same). ``q`` and ``p`` (length >= n_goal) are scratch; ``st`` is the
     stream's state. A function of its arguments alone (never of the clock), so a replay stops where the
-    decision did."""
+    decision did.
+
+    The rollouts follow the rollout rule of ``pomcp_kernels`` with one change when ``back < threshold``: a
+    simulated student the rule would move back stays where it is while every level below still succeeds with
+    more than ``back`` (short of mastered, not lost), so only a real loss sends it back."""
     m = bq.shape[0]
     stream = np.empty(1, dtype=np.uint64)
     ret = np.zeros(3)
@@ -62,7 +66,10 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
                 if level == n_goal and fu > n_goal:
                     blocks = depth + 1
                     break
-                level = min(max(level + _toward(level, fu, n_goal) - 1, 1), n_goal)
+                move = _toward(level, fu, n_goal)
+                if move == 0 and back < threshold and _first_unmastered(p, n_goal, back) >= level:
+                    move = 1  # the levels below are short of mastered, not lost: stay
+                level = min(max(level + move - 1, 1), n_goal)
             ret[a] = -blocks
         for a in range(3):
             totals[a] += ret[a]

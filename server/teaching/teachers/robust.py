@@ -70,11 +70,16 @@ still there as ``planner="tree"``), each departure from the thesis named here
   numbers), so the particle, which dominates a return's variance, cancels out
   of the differences the decision rests on; the return is the blocks to the
   goal (capped at the horizon), what the benchmarks count, where the tree
-  maximises the discounted reward. Up to ``lookahead_samples`` = 500 samples;
+  maximises the discounted reward. Up to ``lookahead_samples`` = 400 samples;
   after ``lookahead_min_samples`` = 100 and every ``check_every`` the
   lookahead stops once the best action leads each other by more than
   ``lookahead_z`` = 2 standard errors of their paired difference (a rule on
-  the returns alone, so a replay stops where the decision did). With the true
+  the returns alone, so a replay stops where the decision did). The rollouts
+  move a simulated student back only for a real loss (``lookahead_back`` =
+  0.8: while every level below still succeeds with more than 0.8 it stays,
+  where POMCP's rule goes back to the first level under 0.951): on the
+  Figure 3.7 grid, 1.23x the oracle without it and 1.12x with it, most of it
+  on the easy students (docs/benchmarks.md, "ninth session"). With the true
   student in place of the belief this planner trains the Figure 3.7 grid in
   1.05x the oracle's interactions (the oracle is POMCP's tree on the true
   state; the rollout rule alone, 1.06x); over the belief it trains the grid and
@@ -178,11 +183,15 @@ class RobustPomcpConfig(PomcpConfig):
         "lookahead", description="lookahead: each root action scored by the rollout policy's blocks to the goal "
         "over lookahead_samples belief samples with common random numbers; tree: POMCP's search (simulations, "
         "stop_early)")
-    lookahead_samples: int = Field(500, ge=1, le=300_000, description="belief samples per decision of the "
+    lookahead_samples: int = Field(400, ge=1, le=300_000, description="belief samples per decision of the "
                                    "lookahead planner at most (three rollouts each, one per root action)")
     lookahead_min_samples: int = Field(100, ge=1, le=300_000, description="samples before the lookahead may stop: "
                                        "then every check_every, once the best action leads each other by more "
                                        "than lookahead_z standard errors of their paired difference")
+    lookahead_back: float | None = Field(
+        0.8, gt=0.0, lt=1.0, description="the lookahead's rollout rule moves a simulated student back only to a "
+        "level whose success is below this (it stays while the levels below are short of mastered but above it); "
+        "null: back to the first unmastered level, POMCP's rule")
     lookahead_z: float = Field(2.0, gt=0.0, le=10.0, description="standard errors by which the lookahead's best "
                                "action must lead for the search to stop early")
     observation: Literal["transcript", "binned", "count"] = Field(
@@ -203,7 +212,7 @@ class RobustPomcpConfig(PomcpConfig):
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
                                              "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0,
-                                             "relearn_below": None}
+                                             "relearn_below": None, "lookahead_back": None}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -314,9 +323,11 @@ class RobustPomcpTeacher(PomcpTeacher):
         totals, pairs, votes = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64)
         n_max = q.shape[1]
         least = min(cfg.lookahead_min_samples, cfg.lookahead_samples) if cfg.stop_early else cfg.lookahead_samples
+        threshold = math.exp(cfg.log_threshold)
+        back = threshold if cfg.lookahead_back is None else min(cfg.lookahead_back, threshold)
         n = lookahead_kernels.lookahead(
             cfg.lookahead_samples, least, cfg.check_every, cfg.lookahead_z, level, n_goal, q,
-            eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, math.exp(cfg.log_threshold),
+            eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, threshold, back,
             _depth(self._gamma(episodes), cfg.horizon_threshold), totals, pairs, votes, np.empty(n_max),
             np.empty(n_max), np.array([key], dtype=np.uint64))
         values = totals / n  # minus the mean blocks to the goal
