@@ -78,12 +78,13 @@ still there as ``planner="tree"``), each departure from the thesis named here
   move a simulated student back only for a real loss (``lookahead_back`` =
   0.8: while every level below still succeeds with more than 0.8 it stays,
   where POMCP's rule goes back to the first level under 0.951): on the
-  Figure 3.7 grid, 1.23x the oracle without it and 1.12x with it, most of it
-  on the easy students (docs/benchmarks.md, "ninth session"). With the true
+  Figure 3.7 grid, 1.23x the oracle without it and 1.10x with it (at 400
+  samples), most of it on the easy students (docs/benchmarks.md, "ninth
+  session"). With the true
   student in place of the belief this planner trains the Figure 3.7 grid in
   1.05x the oracle's interactions (the oracle is POMCP's tree on the true
   state; the rollout rule alone, 1.06x); over the belief it trains the grid and
-  the zoo in fewer trials than the tree at about the same CPU per decision
+  the zoo in fewer trials than the tree at less CPU per decision
   (docs/benchmarks.md, "ninth session"). Where it is weak: hard students
   (eps = -2), where the tree, which plans several moves ahead, does better on
   the true state, and a longer horizon did not help (the slowest particles'
