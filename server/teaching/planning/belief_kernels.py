@@ -90,10 +90,9 @@ def belief_update(bq, beps, blr, blapse, boff, level, outcomes, jitter, lr_jitte
             _episode(q, p, eps, off, lr, level, reward, u)
         for i in range(n_max):
             prop_q[j, i] = q[i]
+            prop_off[j, i] = off[i]
         prop_eps[j] = eps
         prop_lr[j] = lr
-        for i in range(n_max):
-            prop_off[j, i] = off[i]
         logw[j] = ll
 
     top = -math.inf
@@ -124,11 +123,10 @@ def belief_update(bq, beps, blr, blapse, boff, level, outcomes, jitter, lr_jitte
             cum += w[k]
         for i in range(n_max):
             out_q[j, i] = prop_q[k, i]
+            out_off[j, i] = prop_off[k, i]
         out_eps[j] = prop_eps[k]
         out_lr[j] = prop_lr[k]
         out_lapse[j] = blapse[k]
-        for i in range(n_max):
-            out_off[j, i] = prop_off[k, i]
     return ess, degenerate
 
 
