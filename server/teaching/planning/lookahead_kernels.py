@@ -87,8 +87,7 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
 def settled(totals, pairs, n, z):
     """Whether more samples would hardly change the decision: the best action so far leads each other by more
     than ``z`` standard errors of the paired difference of their returns (a mean of ``n`` samples that share a
-    particle and a stream), or that standard error is below ``tolerance`` blocks (the two are known to be that
-    close, so which is taken hardly matters). Never while every return so far was the same."""
+    particle and a stream). Never while every return so far was the same (no lead is then above 0)."""
     best = 0
     for a in range(1, 3):
         if totals[a] > totals[best]:
