@@ -161,11 +161,11 @@ _DECIDED_BEFORE = [(2, 1500, 6.688109449), (3, 1500, 8.267748401), (4, 1500, 9.0
 _STATE_BEFORE = "7d06e9786335791904ffed49bbc45201adfdc5d5be61e2231c8967ee17c84c10"
 
 
-def _decided_over_blocks(teacher) -> tuple[list[tuple[int, int, float]], str]:
-    """The stored student (curriculum of 4, seed 11) taught over ``_BLOCKS``: (level, simulations run, value of
-    staying) per decision, and the sha256 of the final state's JSON."""
-    state, decided = teacher.init(4, 11), []
-    for block in _BLOCKS:
+def _decided_over_blocks(teacher, levels: int = 4, blocks=None) -> tuple[list[tuple[int, int, float]], str]:
+    """The stored student (a curriculum of ``levels``, seed 11) taught over ``blocks`` (``_BLOCKS``): (level,
+    simulations run, value of staying) per decision, and the sha256 of the final state's JSON."""
+    state, decided = teacher.init(levels, 11), []
+    for block in _BLOCKS if blocks is None else blocks:
         d, state = teacher.step(state, block)
         decided.append((d.level, d.estimate["simulations"], round(d.estimate["values"]["stay"], 9)))
     return decided, hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()
@@ -205,6 +205,39 @@ def test_a_student_stored_before_the_lapse_prior_mass_at_zero_decides_as_it_did(
     teacher = build_teacher(stored_config(_STORED_DC4FCC6))
     assert teacher.config.lapse_zero == 0.0
     assert _decided_over_blocks(teacher) == (_DECIDED_DC4FCC6, _STATE_DC4FCC6)
+
+
+# A pomcp-robust student's config as teachd resolved and stored it in the ninth session (commit 023badb: the
+# lookahead planner, its back step, forgetting, per-level bias; no lookahead_min_reach), 10 levels, and what that
+# version decided for it over blocks of a student that fails nearly everything.
+_STORED_023BADB = {
+    "curriculum": {"kind": "discrete", "levels": 10}, "seed": 11, "decide_every": 3, "count_omission": False,
+    "count_abort": False, "estimator": None,
+    "teacher": {"name": "pomcp-robust", "params": {
+        "graduate_tau": 0.95, "simulations": 1500, "time_budget_ms": None, "gamma": 0.95, "explore": 1.0,
+        "horizon_threshold": 0.01, "particles": 200, "eps_jitter": 0.5, "observation": "count", "bins": 10,
+        "eps_prior": [-5.0, 5.0], "lr_prior": [0.01, 1.0], "episodes": 3, "reward": 10.0, "log_threshold": -0.05,
+        "shrink_h": 0.15, "eps_jitter_floor": 0.05, "lr_jitter": 0.05, "lr_prior_scale": "log",
+        "lapse_prior": [0.0, 0.3], "lapse_zero": 0.0, "forget_rate": 0.02, "level_eps_sd": 0.5,
+        "relearn_below": 0.5, "planner": "lookahead", "lookahead_samples": 400, "lookahead_min_samples": 100,
+        "lookahead_back": 0.8, "lookahead_z": 2.0, "min_simulations": 500, "stop_early": True, "check_every": 50}}}
+_FAILING = [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 1], [0, 0, 0], [0, 0, 0], [0, 1, 0]]
+_DECIDED_023BADB = [(1, 1200, -85.6525), (2, 1200, -89.3825), (1, 1200, -89.53), (2, 1200, -89.34),
+                    (2, 1200, -82.335), (1, 1200, -85.0625), (1, 1200, -87.3625), (1, 1200, -87.9825)]
+_STATE_023BADB = "91a426fc8dcea6b5890ebe6a6b398a234f0bcf8b392dfe0449b11c7a867dc851"
+
+
+def test_a_student_stored_before_lookahead_min_reach_decides_as_it_did():
+    """A config stored before ``lookahead_min_reach`` reads it back 0 (the returns decide whenever they differ,
+    ties by POMCP's rule): the same decisions and state as at 023badb. Today's default decides otherwise on this
+    failing student, never moving it up (the optimistic few particles moved it to level 2 three times)."""
+    stored = build_teacher(stored_config(_STORED_023BADB))
+    assert stored.config.lookahead_min_reach == 0.0
+    assert _decided_over_blocks(stored, 10, _FAILING) == (_DECIDED_023BADB, _STATE_023BADB)
+    today_teacher = make_teacher("pomcp-robust", _STORED_023BADB["teacher"]["params"])  # no ADDED_LATER: today's
+    assert today_teacher.config.lookahead_min_reach == 0.2
+    today, _ = _decided_over_blocks(today_teacher, 10, _FAILING)
+    assert [level for level, _, _ in today] == [1] * 8
 
 
 def test_the_lapse_prior_puts_lapse_zero_of_its_mass_at_no_lapse():
@@ -249,13 +282,47 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
 
     n = 3
     q = np.full((1, n), 9.0)
-    totals, pairs, votes = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64)
+    totals, pairs, votes, reached = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(1, np.int64)
     ran = lookahead_kernels.lookahead(50, 50, 10, 2.0, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1),
-                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, 90,
-                                      totals, pairs, votes, np.empty(n), np.empty(n), np.array([3], dtype=np.uint64))
+                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, 0.8, 90,
+                                      totals, pairs, votes, reached, np.empty(n), np.empty(n),
+                                      np.array([3], dtype=np.uint64))
     assert ran == 50 and list(totals / 50) == [-3.0, -2.0, -1.0]
     assert list(votes) == [0, 0, 50]  # the rollout policy would increment too
     assert list(pairs[:, 0] / 50) == [-1.0, -2.0, -1.0]  # paired differences 0-1, 0-2, 1-2
+    assert reached[0] == 50
+
+
+def _lookahead_far_from_the_goal(vote_back: float):
+    """A belief at level 3 of 10 where 5 particles in 100 know every level (q 9, eps 3) and the rest know only
+    levels 1-2 well enough (q 3.2, eps -0.5: success 0.88 on level 2, under 0.951 but over 0.8) and nothing
+    beyond, with eps -0.5 so slow that no rollout of theirs reaches level 10 within 90 blocks."""
+    from server.teaching.planning import lookahead_kernels
+
+    m, n = 100, 10
+    q = np.zeros((m, n))
+    q[:, :2] = 3.2
+    eps = np.full(m, -0.5)
+    q[:5], eps[:5] = 9.0, 3.0
+    totals, pairs, votes, reached = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(1, np.int64)
+    ran = lookahead_kernels.lookahead(400, 400, 50, 2.0, 3, n, q, eps, np.full(m, 0.01), np.zeros(m),
+                                      np.zeros((m, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, vote_back,
+                                      90, totals, pairs, votes, reached, np.empty(n), np.empty(n),
+                                      np.array([5], dtype=np.uint64))
+    return ran, totals / ran, votes, reached[0]
+
+
+def test_far_from_the_goal_the_rollout_policy_votes_rather_than_the_few_particles_that_reach_it():
+    """Only the 5% of the belief that knows everything reaches the goal within the horizon, so the returns
+    favour moving up; the samples that reach it are counted (``reached``), and with ``lookahead_min_reach`` above
+    their share the teacher takes the rollout policy's vote instead: with its back step (level 2 is short of
+    mastered, not lost) that is to stay, where POMCP's rule (no back step) would go back."""
+    ran, values, votes, reached = _lookahead_far_from_the_goal(vote_back=0.8)
+    assert ran == 400 and 0.02 < reached / ran < 0.09  # 5 particles of 100: a share of 0.05, drawn 400 times
+    assert int(np.argmax(values)) == 2  # the returns alone: increment
+    assert votes[1] == 400 - votes[2] and votes[1] > 0.9 * ran  # stay, but for the particles that know all
+    _, _, plain, _ = _lookahead_far_from_the_goal(vote_back=np.exp(lm.TRAINED_LOG_SUCCESS))
+    assert plain[0] > 0.9 * ran  # POMCP's rule: back to level 2, the first under 0.951
 
 
 def test_the_lookahead_stops_once_its_decision_is_settled():

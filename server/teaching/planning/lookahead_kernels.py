@@ -24,14 +24,16 @@ from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmo
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
-              episodes, reward, threshold, back, max_depth, totals, pairs, votes, q, p, st):
+              episodes, reward, threshold, back, vote_back, max_depth, totals, pairs, votes, reached, q, p, st):
     """Add each root action's returns to ``totals`` (length 3), one per sample, until the decision is settled
     (``settled``, checked after ``min_samples`` samples and then every ``every``) or ``max_samples`` ran; returns
     the samples run. ``pairs`` (3 x 2) accumulates each pair of actions' paired differences (0-1, 0-2, 1-2) and
     their squares; ``votes[a]`` counts the samples whose rollout policy would take ``a`` at the root (the
-    decision when every return is the same). ``q`` and ``p`` (length >= n_goal) are scratch; ``st`` is the
-    stream's state. A function of its arguments alone (never of the clock), so a replay stops where the
-    decision did.
+    decision when every return is the same, or when few samples reach the goal), with the back step at
+    ``vote_back`` (``threshold``: none, POMCP's rule); ``reached[0]`` counts the samples in which at least one
+    action's rollout reached the goal within ``max_depth`` blocks. ``q`` and ``p`` (length >= n_goal) are
+    scratch; ``st`` is the stream's state. A function of its arguments alone (never of the clock), so a replay
+    stops where the decision did.
 
     The rollouts follow the rollout rule of ``pomcp_kernels`` with one change when ``back < threshold``: a
     simulated student the rule would move back stays where it is while every level below still succeeds with
@@ -49,7 +51,10 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
         offj = off[j]
         for i in range(n_goal):
             p[i] = _sigmoid(bq[j, i] + eps + offj[i])
-        votes[_toward(root_level, _first_unmastered(p, n_goal, threshold), n_goal)] += 1
+        vote = _toward(root_level, _first_unmastered(p, n_goal, threshold), n_goal)
+        if vote == 0 and vote_back < threshold and _first_unmastered(p, n_goal, vote_back) >= root_level:
+            vote = 1
+        votes[vote] += 1
         for a in range(3):
             level = min(max(root_level + a - 1, 1), n_goal)
             if a > 0 and level == min(max(root_level + a - 2, 1), n_goal):
@@ -71,6 +76,8 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
                     move = 1  # the levels below are short of mastered, not lost: stay
                 level = min(max(level + move - 1, 1), n_goal)
             ret[a] = -blocks
+        if ret[0] > -max_depth or ret[1] > -max_depth or ret[2] > -max_depth:
+            reached[0] += 1
         for a in range(3):
             totals[a] += ret[a]
         for k, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):

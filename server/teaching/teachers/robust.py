@@ -89,6 +89,17 @@ still there as ``planner="tree"``), each departure from the thesis named here
   (eps = -2), where the tree, which plans several moves ahead, does better on
   the true state, and a longer horizon did not help (the slowest particles'
   returns then outweigh the rest).
+* **Returns decide only where enough of the belief reaches the goal**
+  (``lookahead_min_reach`` = 0.2): when fewer than that share of the samples
+  reach the goal within the horizon under any action, the decision is the
+  rollout policy's vote over the samples (with its back step), as when every
+  return is the same. A sample whose three rollouts all stop at the horizon
+  adds nothing to the paired differences, so far from the goal (a hard
+  student, a long curriculum) the few optimistic particles that do reach it
+  chose for the whole belief and moved a failing student up. On 40 repeats
+  of the Figure 3.7 cells at eps = -2 on seeds the grid does not use, N = 10
+  trained in 200 blocks against 244 (the oracle: 202) and N = 5 in 70
+  against 76 (the oracle: 68) (docs/benchmarks.md, "tenth session").
 * **A bias per level** (``level_eps_sd`` = 0.5): each particle has an eps
   offset per level, ``N(0, level_eps_sd)`` for levels 2 and up (0 for level 1,
   so eps stays level 1's bias), rejuvenated like eps (Liu-West per level). One
@@ -195,6 +206,10 @@ class RobustPomcpConfig(PomcpConfig):
         "null: back to the first unmastered level, POMCP's rule")
     lookahead_z: float = Field(2.0, gt=0.0, le=10.0, description="standard errors by which the lookahead's best "
                                "action must lead for the search to stop early")
+    lookahead_min_reach: float = Field(
+        0.2, ge=0.0, lt=1.0, description="least share of the lookahead's samples that must reach the goal within the "
+        "horizon (under some action) for their returns to decide; below it the rollout policy's vote decides "
+        "(0: only when every return is the same, by POMCP's rule)")
     observation: Literal["transcript", "binned", "count"] = Field(
         "count", description="observation model in the search tree: the count of successes in the block "
         "(default), the raw block transcript, or the binned logit")
@@ -211,9 +226,11 @@ class RobustPomcpConfig(PomcpConfig):
     # and drew its rates uniformly (its stored lr_prior is (0, 1)).
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
+    # One stored before lookahead_min_reach let the returns decide whenever they differed, ties by POMCP's rule.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
                                              "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0,
-                                             "relearn_below": None, "lookahead_back": None}
+                                             "relearn_below": None, "lookahead_back": None,
+                                             "lookahead_min_reach": 0.0}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -321,19 +338,23 @@ class RobustPomcpTeacher(PomcpTeacher):
         cfg = self.config
         if cfg.planner == "tree":
             return super()._search(q, eps, lr, lapse, off, level, n_goal, key, t0, episodes)
-        totals, pairs, votes = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64)
+        totals, pairs = np.zeros(3), np.zeros((3, 2))
+        votes, reached = np.zeros(3, dtype=np.int64), np.zeros(1, dtype=np.int64)
         n_max = q.shape[1]
         least = min(cfg.lookahead_min_samples, cfg.lookahead_samples) if cfg.stop_early else cfg.lookahead_samples
         threshold = math.exp(cfg.log_threshold)
         back = threshold if cfg.lookahead_back is None else min(cfg.lookahead_back, threshold)
+        min_reach = cfg.lookahead_min_reach
         n = lookahead_kernels.lookahead(
             cfg.lookahead_samples, least, cfg.check_every, cfg.lookahead_z, level, n_goal, q,
             eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, threshold, back,
-            _depth(self._gamma(episodes), cfg.horizon_threshold), totals, pairs, votes, np.empty(n_max),
-            np.empty(n_max), np.array([key], dtype=np.uint64))
+            back if min_reach > 0.0 else threshold, _depth(self._gamma(episodes), cfg.horizon_threshold), totals,
+            pairs, votes, reached, np.empty(n_max), np.empty(n_max), np.array([key], dtype=np.uint64))
         values = totals / n  # minus the mean blocks to the goal
         rollouts = 3 * n
-        if values.max() == values.min():  # no action changes a return: the rollout policy's vote
+        # No action changes a return, or too few samples reach the goal for their returns to speak for the
+        # belief: the rollout policy's vote.
+        if values.max() == values.min() or reached[0] < min_reach * n:
             return values, rollouts, True, int(np.argmax(votes))
         return values, rollouts, False, int(np.argmax(values))
 
