@@ -35,9 +35,7 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
     scratch; ``st`` is the stream's state. A function of its arguments alone (never of the clock), so a replay
     stops where the decision did.
 
-    The rollouts follow the rollout rule of ``pomcp_kernels`` with one change when ``back < threshold``: a
-    simulated student the rule would move back stays where it is while every level below still succeeds with
-    more than ``back`` (short of mastered, not lost), so only a real loss sends it back."""
+    The rollouts follow ``_policy``: the rollout rule of ``pomcp_kernels`` with its back step at ``back``."""
     m = bq.shape[0]
     stream = np.empty(1, dtype=np.uint64)
     ret = np.zeros(3)
@@ -51,10 +49,7 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
         offj = off[j]
         for i in range(n_goal):
             p[i] = _sigmoid(bq[j, i] + eps + offj[i])
-        vote = _toward(root_level, _first_unmastered(p, n_goal, threshold), n_goal)
-        if vote == 0 and vote_back < threshold and _first_unmastered(p, n_goal, vote_back) >= root_level:
-            vote = 1
-        votes[vote] += 1
+        votes[_policy(root_level, _first_unmastered(p, n_goal, threshold), p, n_goal, threshold, vote_back)] += 1
         for a in range(3):
             level = min(max(root_level + a - 1, 1), n_goal)
             if a > 0 and level == min(max(root_level + a - 2, 1), n_goal):
@@ -71,10 +66,7 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
                 if level == n_goal and fu > n_goal:
                     blocks = depth + 1
                     break
-                move = _toward(level, fu, n_goal)
-                if move == 0 and back < threshold and _first_unmastered(p, n_goal, back) >= level:
-                    move = 1  # the levels below are short of mastered, not lost: stay
-                level = min(max(level + move - 1, 1), n_goal)
+                level = min(max(level + _policy(level, fu, p, n_goal, threshold, back) - 1, 1), n_goal)
             ret[a] = -blocks
         if ret[0] > -max_depth or ret[1] > -max_depth or ret[2] > -max_depth:
             reached[0] += 1
@@ -88,6 +80,18 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
         if n >= min_samples and (n - min_samples) % every == 0 and settled(totals, pairs, n, z):
             break
     return n
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _policy(level, first_unmastered, p, n_goal, threshold, back):
+    """The rollout policy's action at ``level`` (0 decrement, 1 stay, 2 increment): toward the first unmastered
+    level (``pomcp_kernels._toward``), with one change when ``back < threshold``: a simulated student the rule
+    would move back stays where it is while every level below still succeeds with more than ``back`` (short of
+    mastered, not lost), so only a real loss sends it back."""
+    move = _toward(level, first_unmastered, n_goal)
+    if move == 0 and back < threshold and _first_unmastered(p, n_goal, back) >= level:
+        return 1
+    return move
 
 
 @njit(cache=True, inline="always", error_model="numpy")
