@@ -85,10 +85,11 @@ still there as ``planner="tree"``), each departure from the thesis named here
   1.05x the oracle's interactions (the oracle is POMCP's tree on the true
   state; the rollout rule alone, 1.06x); over the belief it trains the grid and
   the zoo in fewer trials than the tree at less CPU per decision
-  (docs/benchmarks.md, "ninth session"). Where it is weak: hard students
-  (eps = -2), where the tree, which plans several moves ahead, does better on
-  the true state, and a longer horizon did not help (the slowest particles'
-  returns then outweigh the rest).
+  (docs/benchmarks.md, "ninth session"). Where it is weak: on the true state,
+  hard students (eps = -2) at N = 5 and 10 (1.10x the oracle, whose tree plans
+  several moves ahead); over the belief, easy students at N = 10 (about
+  1.15x: blocks of successes read as a high eps, so it moves them up early and
+  then waits on the last level). A longer horizon did not help.
 * **Returns decide only where enough of the belief reaches the goal**
   (``lookahead_min_reach`` = 0.2): when fewer than that share of the samples
   reach the goal within the horizon under any action, the decision is the
