@@ -29,9 +29,8 @@ def _section(text: str, start: str, stop: str) -> str:
 def _grid(name: str) -> str:
     """The tables of ``results/<name>.txt`` through its ``wall_s = ...`` line (the value included)."""
     text = (RESULTS / f"{name}.txt").read_text()
-    grid = _section(text, "**N =", "wall_s")
-    end = text.index("\n", text.index(grid) + len(grid))
-    return text[text.index(grid):end].strip()
+    i = text.index("**N =")
+    return text[i:text.index("\n", text.index("wall_s", i))].strip()
 
 
 def _agreement(name: str) -> str:
