@@ -346,6 +346,8 @@ class RobustPomcpTeacher(PomcpTeacher):
         threshold = math.exp(cfg.log_threshold)
         back = threshold if cfg.lookahead_back is None else min(cfg.lookahead_back, threshold)
         min_reach = cfg.lookahead_min_reach
+        # The vote takes the rollouts' back step since lookahead_min_reach (which made it decide more than ties); a
+        # config stored before (min_reach 0) keeps POMCP's rule for its ties, so its decisions are unchanged.
         n = lookahead_kernels.lookahead(
             cfg.lookahead_samples, least, cfg.check_every, cfg.lookahead_z, level, n_goal, q,
             eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, threshold, back,
