@@ -50,6 +50,10 @@ def _sequence(args, in_process) -> int:
 
 def _grid_via_http(args, teachers) -> dict | None:
     """The grid, each run a student of the daemon at ``--via-http``; None (exit 2) when it cannot be."""
+    if args.base_seed != [0]:
+        print("teachd bench sequence --via-http: runs the bench's usual seeds (--base-seed 0) only",
+              file=sys.stderr)
+        return None
     if args.sigma is not None or "oracle" in teachers:
         print("teachd bench sequence --via-http: the daemon teaches from transcripts alone; drop --sigma and "
               "the oracle teacher", file=sys.stderr)

@@ -68,6 +68,7 @@ class Run:
     teacher_params: dict[str, Any] | None = None
     lag_blocks: int = 0  # the student trains at the assignment answered this many posts earlier
     count_late: bool = False
+    base_seed: int = 0  # the seed set (``run_seed``)
 
     def config(self) -> dict[str, Any]:
         """The student's PUT, as ``AsyncTeachdClient.put_student`` keywords."""
@@ -99,7 +100,7 @@ def grid_runs(teachers, levels, eps_values, repeats: int, cap_factor: int = 100,
                 runs.append(Run(teacher=name, n=int(n), eps=float(eps_values[ie]), i_eps=ie, repeat=r,
                                 seed=seed, cap=cap if cap is not None else cap_factor * int(n),
                                 student_id=f"{prefix}.{name}.N{n}.e{ie}.r{r}", teacher_params=teacher_params,
-                                lag_blocks=lag_blocks, count_late=count_late))
+                                lag_blocks=lag_blocks, count_late=count_late, base_seed=base_seed))
     return runs
 
 
@@ -183,6 +184,7 @@ def cells(results: list[RunResult]) -> list[CellResult]:
         cell = out.setdefault(k, CellResult(teacher=r.run.teacher, N=r.run.n, eps=r.run.eps))
         cell.interactions.append(r.interactions)
         cell.capped.append(r.capped)
+        cell.base_seeds.append(r.run.base_seed)
     return list(out.values())
 
 

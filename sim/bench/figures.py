@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from ..cli_args import comma_list
 from . import reference, report
-from .sequence import run_teacher
+from .sequence import run_teacher, shared_runs
 
 FIG_3_7_TEACHERS = ["adaptive", "incremental", "incremental-beta", "matiisen-online", "matiisen-naive",
                     "matiisen-window", "matiisen-sampling", "random", "final"]
@@ -26,31 +26,40 @@ FIG_5_3_TITLE = "Continuous sequence task (thesis Figure 5.3)"
 
 
 def _one(args):
-    name, levels, eps, repeats, cap_factor, cap, sigma = args
+    name, levels, eps, repeats, cap_factor, cap, sigma, base_seed = args
     t0 = time.perf_counter()
-    cells = run_teacher(name, levels, eps, repeats, cap_factor=cap_factor, cap=cap, sigma=sigma)
-    return name, [c.as_dict() for c in cells], time.perf_counter() - t0
+    cells = run_teacher(name, levels, eps, repeats, cap_factor=cap_factor, cap=cap, sigma=sigma, base_seed=base_seed)
+    return name, base_seed, [c.as_dict() for c in cells], time.perf_counter() - t0
 
 
-def run_grid(teachers, levels, eps, repeats, cap_factor=100, cap=None, sigma=None, workers=2, progress=True):
-    """Every teacher over the grid, teachers spread over a process pool. Returns the JSON document."""
+def run_grid(teachers, levels, eps, repeats, cap_factor=100, cap=None, sigma=None, workers=2, progress=True,
+             base_seeds=(0,)):
+    """Every teacher over the grid once per seed set (``base_seeds``), the runs spread over a process pool.
+    Returns the JSON document: a cell per (teacher, N, eps) holding its runs of every seed set, in the order of
+    ``base_seeds`` (each run's set in the cell's ``base_seeds``)."""
     t0 = time.perf_counter()
-    jobs = [(t, levels, eps, repeats, cap_factor, cap, sigma) for t in teachers]
-    by_teacher, per_teacher_s = {}, {}
-    bar = tqdm(total=len(jobs), desc="teachers", unit="teacher", file=sys.stderr, disable=not progress)
+    jobs = [(t, levels, eps, repeats, cap_factor, cap, sigma, b) for t in teachers for b in base_seeds]
+    done, per_teacher_s = {}, dict.fromkeys(teachers, 0.0)
+    bar = tqdm(total=len(jobs), desc="teachers", unit="grid", file=sys.stderr, disable=not progress)
     if workers > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             # Slow teachers first so the pool stays busy to the end.
-            for name, cells, secs in pool.map(_one, sorted(jobs, key=_cost, reverse=True)):
-                by_teacher[name], per_teacher_s[name] = cells, secs
+            for name, base, cells, secs in pool.map(_one, sorted(jobs, key=_cost, reverse=True)):
+                done[name, base], per_teacher_s[name] = cells, per_teacher_s[name] + secs
                 bar.update()
     else:
         for job in jobs:
-            name, cells, secs = _one(job)
-            by_teacher[name], per_teacher_s[name] = cells, secs
+            name, base, cells, secs = _one(job)
+            done[name, base], per_teacher_s[name] = cells, per_teacher_s[name] + secs
             bar.update()
     bar.close()
-    results = [c for t in teachers for c in by_teacher[t]]
+    results = []
+    for t in teachers:
+        for parts in zip(*(done[t, b] for b in base_seeds), strict=True):  # one cell, each seed set's part
+            cell = dict(parts[0])
+            for key in ("interactions", "capped", "base_seeds"):
+                cell[key] = [x for part in parts for x in part[key]]
+            results.append(cell)
     return {"wall_s": time.perf_counter() - t0, "teacher_s": per_teacher_s, "results": results}
 
 
@@ -66,17 +75,27 @@ def run_figure(args, default_teachers, title, grid=None) -> int:
     ``clients.bench`` passes one for ``teachd bench sequence --via-http``.
     """
     teachers = args.teachers or default_teachers
+    shared = shared_runs(args.base_seed, args.repeats)
+    if shared is not None:
+        print(f"--base-seed: the seed sets {shared[0]} and {shared[1]} share runs (a cell's runs are --repeats "
+              f"consecutive seeds from its base); give bases at least {args.repeats} apart, such as 0,100,200",
+              file=sys.stderr)
+        return 2
     if grid is not None:
         doc = grid(args, teachers)
         if doc is None:
             return 2
     else:
         doc = run_grid(teachers, args.levels, args.eps, args.repeats, cap_factor=args.cap_factor,
-                       cap=args.cap, sigma=args.sigma, workers=args.workers, progress=not args.quiet)
+                       cap=args.cap, sigma=args.sigma, workers=args.workers, progress=not args.quiet,
+                       base_seeds=args.base_seed)
     doc["config"] = {"teachers": teachers, "levels": args.levels, "eps": args.eps, "repeats": args.repeats,
-                     "cap": args.cap or f"{args.cap_factor}*N", "sigma": args.sigma}
+                     "cap": args.cap or f"{args.cap_factor}*N", "sigma": args.sigma, "base_seeds": args.base_seed}
     print(report.table(doc["results"]))
     print(f"wall_s = {doc['wall_s']:.2f}")
+    against = report.against_oracle(doc["results"])
+    if against:
+        print("\n" + against)
     if args.compare_reference:
         text, ok = reference.compare(doc["results"])
         print("\nAgreement with the reference re-run (spec 7.3):\n" + text)
@@ -98,6 +117,10 @@ def _add_common(p, levels, eps, cap):
     p.add_argument("--sigma", type=float, default=None,
                    help="heterogeneous eps: one per step from N(eps, sigma)")
     p.add_argument("--workers", type=int, default=2, help="processes")
+    p.add_argument("--base-seed", type=comma_list(int), default=[0],
+                   help="seed sets: run r of cell (N, i-th eps) has seed base + 100000 N + 1000 i + r; several "
+                   "bases (0,100,200) run the grid once on each, and beside the oracle say each set's ratio to it "
+                   "and the pooled one")
     p.add_argument("--out", help="write the results as JSON here")
     p.add_argument("--plot", help="write a bar chart (PNG) here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -35,6 +35,33 @@ def table(results: list[dict]) -> str:
     return "\n".join(out)
 
 
+def against_oracle(results: list[dict]) -> str:
+    """Markdown: each teacher's mean interactions over the oracle's on the same students (the same seeds), per
+    seed set and pooled over them: the geometric mean of the cells' ratios and the worst cell (the Figure 3.7
+    targets of ``pomcp-robust``). Empty when the oracle did not run."""
+    oracle = {(r["N"], r["eps"]): r for r in results if r["teacher"] == "oracle"}
+    if not oracle:
+        return ""
+    bases = list(dict.fromkeys(b for r in results for b in r.get("base_seeds", [0] * len(r["interactions"]))))
+    sets = [(str(b), (b,)) for b in bases] + ([(f"pooled ({len(bases)} sets)", tuple(bases))] if len(bases) > 1
+                                              else [])
+    out = ["| teacher | seed set | × oracle (geometric mean over cells) | worst cell |", "|---|---|---|---|"]
+    for t in dict.fromkeys(r["teacher"] for r in results if r["teacher"] != "oracle"):
+        cells = [(r, oracle[r["N"], r["eps"]]) for r in results if r["teacher"] == t and (r["N"], r["eps"]) in oracle]
+        for label, chosen in sets:
+            ratios = [(_mean_of(r, chosen) / _mean_of(o, chosen), r["N"], r["eps"]) for r, o in cells]
+            worst = max(ratios)
+            geo = math.exp(sum(math.log(x) for x, _, _ in ratios) / len(ratios))
+            out.append(f"| {t} | {label} | {geo:.3f} ({len(ratios)} cells) | {worst[0]:.2f} (N = {worst[1]}, "
+                       f"ε = {worst[2]:g}) |")
+    return "Against the oracle on the same students (mean interactions over the oracle's):\n\n" + "\n".join(out)
+
+
+def _mean_of(cell: dict, bases: tuple) -> float:
+    seeds = cell.get("base_seeds", [0] * len(cell["interactions"]))
+    return float(np.mean([x for x, b in zip(cell["interactions"], seeds, strict=True) if b in bases]))
+
+
 def write_json(path: str | Path, doc: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -34,14 +34,26 @@ class CellResult:
     eps: float
     interactions: list[int] = field(default_factory=list)
     capped: list[bool] = field(default_factory=list)
+    base_seeds: list[int] = field(default_factory=list)  # each run's seed set (``run_seed``'s base_seed)
 
     def as_dict(self) -> dict:
         return {"teacher": self.teacher, "N": self.N, "eps": self.eps, "interactions": self.interactions,
-                "capped": self.capped}
+                "capped": self.capped, "base_seeds": self.base_seeds}
 
 
 def run_seed(n: int, i_eps: int, repeat: int, base_seed: int = 0) -> int:
     return base_seed + 100_000 * n + 1_000 * i_eps + repeat
+
+
+def shared_runs(base_seeds, repeats: int) -> tuple[int, int] | None:
+    """Two seed sets (base seeds) of ``repeats`` runs a cell that share runs, or None. A set's runs in a cell
+    are ``repeats`` consecutive seeds from its base (``run_seed``), so two sets are independent only when their
+    bases are at least ``repeats`` apart (0, 100, 200, ... for up to 100 repeats)."""
+    bases = sorted(base_seeds)
+    for a, b in itertools.pairwise(bases):
+        if b - a < repeats:
+            return a, b
+    return None
 
 
 def run_teacher(name: str, levels, eps_values, repeats: int, cap_factor: int = 100, cap: int | None = None,
@@ -104,5 +116,6 @@ def run_teacher(name: str, levels, eps_values, repeats: int, cap_factor: int = 1
             if rn == n and rie == ie:
                 cell.interactions.append(int(result_n[i]))
                 cell.capped.append(bool(result_capped[i]))
+                cell.base_seeds.append(base_seed)
         results.append(cell)
     return results
