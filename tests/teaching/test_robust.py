@@ -284,7 +284,7 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
     q = np.full((1, n), 9.0)
     totals, pairs, votes, reached = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(1, np.int64)
     ran = lookahead_kernels.lookahead(50, 50, 10, 2.0, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1),
-                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, 0.8, 90,
+                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, 0.8, 0.0, 90,
                                       totals, pairs, votes, reached, np.empty(n), np.empty(n),
                                       np.array([3], dtype=np.uint64))
     assert ran == 50 and list(totals / 50) == [-3.0, -2.0, -1.0]
@@ -293,7 +293,7 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
     assert reached[0] == 50
 
 
-def _lookahead_far_from_the_goal(vote_back: float):
+def _lookahead_far_from_the_goal(vote_back: float, stay: float = 0.0):
     """A belief at level 3 of 10 where 5 particles in 100 know every level (q 9, eps 3) and the rest know only
     levels 1-2 well enough (q 3.2, eps -0.5: success 0.88 on level 2, under 0.951 but over 0.8) and nothing
     beyond, with eps -0.5 so slow that no rollout of theirs reaches level 10 within 90 blocks."""
@@ -307,7 +307,7 @@ def _lookahead_far_from_the_goal(vote_back: float):
     totals, pairs, votes, reached = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(1, np.int64)
     ran = lookahead_kernels.lookahead(400, 400, 50, 2.0, 3, n, q, eps, np.full(m, 0.01), np.zeros(m),
                                       np.zeros((m, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, vote_back,
-                                      90, totals, pairs, votes, reached, np.empty(n), np.empty(n),
+                                      stay, 90, totals, pairs, votes, reached, np.empty(n), np.empty(n),
                                       np.array([5], dtype=np.uint64))
     return ran, totals / ran, votes, reached[0]
 
@@ -323,6 +323,32 @@ def test_far_from_the_goal_the_rollout_policy_votes_rather_than_the_few_particle
     assert votes[1] == 400 - votes[2] and votes[1] > 0.9 * ran  # stay, but for the particles that know all
     _, _, plain, _ = _lookahead_far_from_the_goal(vote_back=np.exp(lm.TRAINED_LOG_SUCCESS))
     assert plain[0] > 0.9 * ran  # POMCP's rule: back to level 2, the first under 0.951
+    # With lookahead_stay_success: level 3 succeeds with 0.88 x sigmoid(-0.5) = 0.33 for most of the belief, so
+    # its failures there would erode level 2: back.
+    _, _, eroding, _ = _lookahead_far_from_the_goal(vote_back=0.8, stay=0.7)
+    assert eroding[0] > 0.9 * ran
+
+
+def test_the_rollout_rule_goes_back_to_a_slipping_level_only_when_failing_at_its_own():
+    """``_policy`` at level 3 of 4 (0 decrement, 1 stay, 2 increment), level 2 short of mastered (0.9 over two
+    steps) but above the back step's 0.8: it stays while it succeeds at level 3 with at least ``stay``, and goes
+    back when it fails there most of the time; a real loss below (level 2 under 0.8) sends it back whatever."""
+    from server.teaching.planning import lookahead_kernels, pomcp_kernels
+
+    threshold = float(np.exp(lm.TRAINED_LOG_SUCCESS))
+
+    def action(p, stay):
+        p = np.asarray(p, dtype=np.float64)
+        return lookahead_kernels._policy(3, pomcp_kernels._first_unmastered(p, 4, threshold), p, 4, threshold,
+                                         0.8, stay)
+
+    slipping = [0.99, 0.91, 0.9, 0.5]  # level 2: 0.90, level 3: 0.81
+    assert action(slipping, 0.7) == 1 and action(slipping, 0.0) == 1
+    failing = [0.99, 0.91, 0.3, 0.5]  # level 3: 0.27
+    assert action(failing, 0.7) == 0 and action(failing, 0.0) == 1
+    lost = [0.99, 0.7, 0.99, 0.5]  # level 2: 0.69, under 0.8
+    assert action(lost, 0.7) == 0 and action(lost, 0.0) == 0
+    assert action([0.999, 0.999, 0.999, 0.5], 0.7) == 2  # levels 1-3 mastered: up, toward level 4
 
 
 def test_the_lookahead_stops_once_its_decision_is_settled():

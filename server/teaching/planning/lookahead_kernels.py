@@ -24,7 +24,7 @@ from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmo
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
-              episodes, reward, threshold, back, vote_back, max_depth, totals, pairs, votes, reached, q, p, st):
+              episodes, reward, threshold, back, vote_back, stay, max_depth, totals, pairs, votes, reached, q, p, st):
     """Add each root action's returns to ``totals`` (length 3), one per sample, until the decision is settled
     (``settled``, checked after ``min_samples`` samples and then every ``every``) or ``max_samples`` ran; returns
     the samples run. ``pairs`` (3 x 2) accumulates each pair of actions' paired differences (0-1, 0-2, 1-2) and
@@ -35,7 +35,8 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
     scratch; ``st`` is the stream's state. A function of its arguments alone (never of the clock), so a replay
     stops where the decision did.
 
-    The rollouts follow ``_policy``: the rollout rule of ``pomcp_kernels`` with its back step at ``back``."""
+    The rollouts follow ``_policy``: the rollout rule of ``pomcp_kernels`` with its back step at ``back`` and
+    ``stay``."""
     m = bq.shape[0]
     stream = np.empty(1, dtype=np.uint64)
     ret = np.zeros(3)
@@ -49,7 +50,7 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
         offj = off[j]
         for i in range(n_goal):
             p[i] = _sigmoid(bq[j, i] + eps + offj[i])
-        votes[_policy(root_level, _first_unmastered(p, n_goal, threshold), p, n_goal, threshold, vote_back)] += 1
+        votes[_policy(root_level, _first_unmastered(p, n_goal, threshold), p, n_goal, threshold, vote_back, stay)] += 1
         for a in range(3):
             level = min(max(root_level + a - 1, 1), n_goal)
             if a > 0 and level == min(max(root_level + a - 2, 1), n_goal):
@@ -66,7 +67,7 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
                 if level == n_goal and fu > n_goal:
                     blocks = depth + 1
                     break
-                level = min(max(level + _policy(level, fu, p, n_goal, threshold, back) - 1, 1), n_goal)
+                level = min(max(level + _policy(level, fu, p, n_goal, threshold, back, stay) - 1, 1), n_goal)
             ret[a] = -blocks
         if ret[0] > -max_depth or ret[1] > -max_depth or ret[2] > -max_depth:
             reached[0] += 1
@@ -83,15 +84,27 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _policy(level, first_unmastered, p, n_goal, threshold, back):
+def _policy(level, first_unmastered, p, n_goal, threshold, back, stay):
     """The rollout policy's action at ``level`` (0 decrement, 1 stay, 2 increment): toward the first unmastered
     level (``pomcp_kernels._toward``), with one change when ``back < threshold``: a simulated student the rule
     would move back stays where it is while every level below still succeeds with more than ``back`` (short of
-    mastered, not lost), so only a real loss sends it back."""
+    mastered, not lost) and it succeeds with at least ``stay`` at its own level (0: whatever it does there), so
+    that it goes back for a real loss below, or when the failures at its own level would erode the levels
+    below (an extinction wave), not for a level below that only slips."""
     move = _toward(level, first_unmastered, n_goal)
-    if move == 0 and back < threshold and _first_unmastered(p, n_goal, back) >= level:
+    if move == 0 and back < threshold and _first_unmastered(p, n_goal, back) >= level and (
+            stay <= 0.0 or _success(p, level) >= stay):
         return 1
     return move
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _success(p, level):
+    """The success probability at ``level``: the product of its steps' ``p``."""
+    c = 1.0
+    for i in range(level):
+        c *= p[i]
+    return c
 
 
 @njit(cache=True, inline="always", error_model="numpy")

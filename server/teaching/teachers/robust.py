@@ -205,6 +205,10 @@ class RobustPomcpConfig(PomcpConfig):
         0.8, gt=0.0, lt=1.0, description="the lookahead's rollout rule moves a simulated student back only to a "
         "level whose success is below this (it stays while the levels below are short of mastered but above it); "
         "null: back to the first unmastered level, POMCP's rule")
+    lookahead_stay_success: float = Field(
+        0.7, ge=0.0, lt=1.0, description="with lookahead_back, the rollout rule keeps a simulated student whose level "
+        "below slips where it is only while it succeeds with at least this at its own level; below it, the student "
+        "goes back (its failures there would erode the levels below); 0: whatever its success")
     lookahead_z: float = Field(2.0, gt=0.0, le=10.0, description="standard errors by which the lookahead's best "
                                "action must lead for the search to stop early")
     lookahead_min_reach: float = Field(
@@ -228,10 +232,11 @@ class RobustPomcpConfig(PomcpConfig):
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
     # One stored before lookahead_min_reach let the returns decide whenever they differed, ties by POMCP's rule.
+    # One stored before lookahead_stay_success kept its rollouts' students in place whatever their own success.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
                                              "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0,
                                              "relearn_below": None, "lookahead_back": None,
-                                             "lookahead_min_reach": 0.0}
+                                             "lookahead_min_reach": 0.0, "lookahead_stay_success": 0.0}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -351,8 +356,9 @@ class RobustPomcpTeacher(PomcpTeacher):
         n = lookahead_kernels.lookahead(
             cfg.lookahead_samples, least, cfg.check_every, cfg.lookahead_z, level, n_goal, q,
             eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, threshold, back,
-            back if min_reach > 0.0 else threshold, _depth(self._gamma(episodes), cfg.horizon_threshold), totals,
-            pairs, votes, reached, np.empty(n_max), np.empty(n_max), np.array([key], dtype=np.uint64))
+            back if min_reach > 0.0 else threshold, cfg.lookahead_stay_success,
+            _depth(self._gamma(episodes), cfg.horizon_threshold), totals, pairs, votes, reached, np.empty(n_max),
+            np.empty(n_max), np.array([key], dtype=np.uint64))
         values = totals / n  # minus the mean blocks to the goal
         rollouts = 3 * n
         # No action changes a return, or too few samples reach the goal for their returns to speak for the
