@@ -44,11 +44,12 @@ USE_WHEN: dict[str, str] = {
     "pomcp": "the thesis's planner, exactly (its figures' teacher): 0.86x Adaptive's trials over the student zoo, "
              "never worse by 2 standard errors, 1.24x the oracle on Figure 3.7, at ~65 ms of CPU per decision at "
              "N = 10; pomcp-robust trains the zoo in 0.94x its trials at under a third of its CPU",
-    "pomcp-robust": "discrete curricula up to about 10 levels (the one to start with): ~17-21 ms of CPU per "
-                    "decision at N = 10, students decided on after every trial or after blocks of varying length, "
-                    "that lapse, forget, or have one hard level: 0.82-0.83x Adaptive's trials over the student zoo "
-                    "(35 points, 6 repeats, two seed sets), never capped where Adaptive trains; 1.10x the oracle on "
-                    "Figure 3.7",
+    "pomcp-robust": "discrete curricula up to about 10 levels (the one to start with): a quarter of POMCP's "
+                    "CPU per decision at N = 10 (24-30 ms on a slow VM where POMCP takes 96-118), students "
+                    "decided on after every trial or after blocks of varying length, that lapse, forget, or have "
+                    "one hard level: 0.81x Adaptive's trials over the student zoo (35 points, 6 repeats, two seed "
+                    "sets), never capped where Adaptive trains; 1.09x the oracle on Figure 3.7 (five seed sets "
+                    "pooled)",
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",
     "incremental": "a baseline: moves up on success, never back; extinction waves undo its progress",

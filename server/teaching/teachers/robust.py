@@ -88,8 +88,21 @@ still there as ``planner="tree"``), each departure from the thesis named here
   (docs/benchmarks.md, "ninth session"). Where it is weak: on the true state,
   hard students (eps = -2) at N = 5 and 10 (1.10x the oracle, whose tree plans
   several moves ahead); over the belief, easy students at N = 10 (about
-  1.15x: blocks of successes read as a high eps, so it moves them up early and
-  then waits on the last level). A longer horizon did not help.
+  1.16x: the lapse prior lets the belief read the student's few failures as
+  lapses of a learner that knows more, so it moves to the last level with the
+  one below at 0.95 where it believes 0.98, and then waits there; a prior with
+  less lapse makes the planner go back after single failures, which is slower
+  still). A longer horizon did not help.
+* **The rollouts go back when the student fails at its own level**
+  (``lookahead_stay_success`` = 0.7): the back step above keeps a simulated
+  student whose level below slips only while it also succeeds with at least
+  0.7 at its own level. A student failing most episodes at the top erodes the
+  level below with each failure (an extinction wave), and waiting for that
+  level to fall under 0.8 let the wave build; the oracle's tree alternates a
+  block up and a block back instead. On the Figure 3.7 grid pooled over five
+  seed sets, 1.097x the oracle -> 1.086x; the zoo 0.817x / 0.828x Adaptive ->
+  0.814x / 0.810x; and fewer, cheaper decisions (docs/benchmarks.md,
+  "eleventh session").
 * **Returns decide only where enough of the belief reaches the goal**
   (``lookahead_min_reach`` = 0.2): when fewer than that share of the samples
   reach the goal within the horizon under any action, the decision is the
