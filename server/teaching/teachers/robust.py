@@ -85,24 +85,17 @@ still there as ``planner="tree"``), each departure from the thesis named here
   1.05x the oracle's interactions (the oracle is POMCP's tree on the true
   state; the rollout rule alone, 1.06x); over the belief it trains the grid and
   the zoo in fewer trials than the tree at less CPU per decision
-  (docs/benchmarks.md, "ninth session"). Where it is weak: on the true state,
-  hard students (eps = -2) at N = 5 and 10 (1.10x the oracle, whose tree plans
-  several moves ahead); over the belief, easy students at N = 10 (about
-  1.16x: the lapse prior lets the belief read the student's few failures as
-  lapses of a learner that knows more, so it moves to the last level with the
-  one below at 0.95 where it believes 0.98, and then waits there; a prior with
-  less lapse makes the planner go back after single failures, which is slower
-  still). A longer horizon did not help.
+  (docs/benchmarks.md, "ninth session"). Weak: over the belief, easy students
+  at N = 10 (1.16x: the lapse prior reads their few failures as lapses of a
+  learner that knows more, so it moves to the last level early; less lapse
+  makes it go back after single failures, slower still).
 * **The rollouts go back when the student fails at its own level**
-  (``lookahead_stay_success`` = 0.7): the back step above keeps a simulated
-  student whose level below slips only while it also succeeds with at least
-  0.7 at its own level. A student failing most episodes at the top erodes the
-  level below with each failure (an extinction wave), and waiting for that
-  level to fall under 0.8 let the wave build; the oracle's tree alternates a
-  block up and a block back instead. On the Figure 3.7 grid pooled over five
-  seed sets, 1.097x the oracle -> 1.086x; the zoo 0.817x / 0.828x Adaptive ->
-  0.814x / 0.810x; and fewer, cheaper decisions (docs/benchmarks.md,
-  "eleventh session").
+  (``lookahead_stay_success`` = 0.7): the back step keeps a simulated student
+  whose level below slips only while it succeeds with at least 0.7 at its own
+  level; failing most episodes at the top erodes the level below (an
+  extinction wave), and the oracle's tree alternates a block up and a block
+  back. Grid pooled over five seed sets 1.097x the oracle -> 1.086x, zoo
+  0.817x / 0.828x Adaptive -> 0.814x / 0.810x (benchmarks.md, "eleventh").
 * **Returns decide only where enough of the belief reaches the goal**
   (``lookahead_min_reach`` = 0.2): when fewer than that share of the samples
   reach the goal within the horizon under any action, the decision is the
@@ -244,8 +237,8 @@ class RobustPomcpConfig(PomcpConfig):
     # and drew its rates uniformly (its stored lr_prior is (0, 1)).
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
-    # One stored before lookahead_min_reach let the returns decide whenever they differed, ties by POMCP's rule.
-    # One stored before lookahead_stay_success kept its rollouts' students in place whatever their own success.
+    # One stored before lookahead_min_reach let the returns decide whenever they differed, ties by POMCP's rule;
+    # one stored before lookahead_stay_success kept its rollouts' students in place whatever their success.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
                                              "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0,
                                              "relearn_below": None, "lookahead_back": None,
