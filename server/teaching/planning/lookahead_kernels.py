@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmoid, _toward, _uniform
+from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmoid, _success, _toward, _uniform
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -96,15 +96,6 @@ def _policy(level, first_unmastered, p, n_goal, threshold, back, stay):
             stay <= 0.0 or _success(p, level) >= stay):
         return 1
     return move
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _success(p, level):
-    """The success probability at ``level``: the product of its steps' ``p``."""
-    c = 1.0
-    for i in range(level):
-        c *= p[i]
-    return c
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -143,6 +143,15 @@ def _first_unmastered(p, n_goal, threshold):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _success(p, level):
+    """The success probability at ``level``: the product of its steps' ``p``."""
+    c = 1.0
+    for i in range(level):
+        c *= p[i]
+    return c
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _toward(level, first_unmastered, n_goal):
     """Rollout policy (reference ``_sample_inc_policy``): the action that moves toward the first unmastered level."""
     target = min(first_unmastered, n_goal)
@@ -156,9 +165,7 @@ def _toward(level, first_unmastered, n_goal):
 @njit(cache=True, inline="always", error_model="numpy")
 def _bin(p, level, bins):
     """Thesis eq. 3.6 observation: the success logit on ``level``, binned on [-2, 2] into ``bins + 1`` values."""
-    s = 1.0
-    for i in range(level):
-        s *= p[i]
+    s = _success(p, level)
     if s <= 0.0:
         return 0
     logit = math.log(s) - math.log(1.0 - s + 1e-8)
