@@ -42,7 +42,7 @@ def against_oracle(results: list[dict]) -> str:
     oracle = {(r["N"], r["eps"]): r for r in results if r["teacher"] == "oracle"}
     if not oracle:
         return ""
-    bases = list(dict.fromkeys(b for r in results for b in r.get("base_seeds", [0] * len(r["interactions"]))))
+    bases = list(dict.fromkeys(b for r in results for b in r["base_seeds"]))
     sets = [(str(b), (b,)) for b in bases] + ([(f"pooled ({len(bases)} sets)", tuple(bases))] if len(bases) > 1
                                               else [])
     out = ["| teacher | seed set | × oracle (geometric mean over cells) | worst cell |", "|---|---|---|---|"]
@@ -58,8 +58,7 @@ def against_oracle(results: list[dict]) -> str:
 
 
 def _mean_of(cell: dict, bases: tuple) -> float:
-    seeds = cell.get("base_seeds", [0] * len(cell["interactions"]))
-    return float(np.mean([x for x, b in zip(cell["interactions"], seeds, strict=True) if b in bases]))
+    return float(np.mean([x for x, b in zip(cell["interactions"], cell["base_seeds"], strict=True) if b in bases]))
 
 
 def write_json(path: str | Path, doc: dict) -> None:

@@ -67,7 +67,7 @@ def test_seed_sets_that_share_runs_are_refused(tmp_path, capsys):
 
 
 def test_the_ratio_to_the_oracle_is_a_geometric_mean_over_cells_with_the_worst_named():
-    cell = {"N": 3, "capped": [False, False]}
+    cell = {"N": 3, "capped": [False, False], "base_seeds": [0, 0]}
     results = [{**cell, "teacher": "t", "eps": 1.0, "interactions": [2, 4]},  # 3 over 2: 1.5
                {**cell, "teacher": "t", "eps": 2.0, "interactions": [2, 2]},  # 2 over 3
                {**cell, "teacher": "oracle", "eps": 1.0, "interactions": [2, 2]},
