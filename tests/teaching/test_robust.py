@@ -284,7 +284,8 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
     q = np.full((1, n), 9.0)
     totals, pairs, votes, reached = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(1, np.int64)
     ran = lookahead_kernels.lookahead(50, 50, 10, 2.0, 2, n, q, np.array([3.0]), np.array([0.1]), np.zeros(1),
-                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, 0.8, 0.0, 90,
+                                      np.zeros((1, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, 0.8, 0.0,
+                                      0.0, 90,
                                       totals, pairs, votes, reached, np.empty(n), np.empty(n),
                                       np.array([3], dtype=np.uint64))
     assert ran == 50 and list(totals / 50) == [-3.0, -2.0, -1.0]
@@ -293,7 +294,7 @@ def test_the_lookahead_planner_takes_the_action_that_reaches_the_goal_soonest():
     assert reached[0] == 50
 
 
-def _lookahead_far_from_the_goal(vote_back: float, stay: float = 0.0):
+def _lookahead_far_from_the_goal(vote_back: float, stay: float = 0.0, min_reach: float = 0.0, least: int = 400):
     """A belief at level 3 of 10 where 5 particles in 100 know every level (q 9, eps 3) and the rest know only
     levels 1-2 well enough (q 3.2, eps -0.5: success 0.88 on level 2, under 0.951 but over 0.8) and nothing
     beyond, with eps -0.5 so slow that no rollout of theirs reaches level 10 within 90 blocks."""
@@ -305,9 +306,9 @@ def _lookahead_far_from_the_goal(vote_back: float, stay: float = 0.0):
     eps = np.full(m, -0.5)
     q[:5], eps[:5] = 9.0, 3.0
     totals, pairs, votes, reached = np.zeros(3), np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(1, np.int64)
-    ran = lookahead_kernels.lookahead(400, 400, 50, 2.0, 3, n, q, eps, np.full(m, 0.01), np.zeros(m),
+    ran = lookahead_kernels.lookahead(400, least, 50, 2.0, 3, n, q, eps, np.full(m, 0.01), np.zeros(m),
                                       np.zeros((m, n)), 0.0, 3, 10.0, np.exp(lm.TRAINED_LOG_SUCCESS), 0.8, vote_back,
-                                      stay, 90, totals, pairs, votes, reached, np.empty(n), np.empty(n),
+                                      stay, min_reach, 90, totals, pairs, votes, reached, np.empty(n), np.empty(n),
                                       np.array([5], dtype=np.uint64))
     return ran, totals / ran, votes, reached[0]
 
@@ -327,6 +328,26 @@ def test_far_from_the_goal_the_rollout_policy_votes_rather_than_the_few_particle
     # its failures there would erode level 2: back.
     _, _, eroding, _ = _lookahead_far_from_the_goal(vote_back=0.8, stay=0.7)
     assert eroding[0] > 0.9 * ran
+
+
+def test_far_from_the_goal_the_lookahead_stops_once_the_vote_is_settled():
+    """``lookahead_vote_stop``: with 5% of the belief reaching the goal and a lookahead_min_reach of 0.2 the vote
+    decides, and a vote of over 90% for one action is settled at the first check (100 samples), where the
+    lookahead without the stop runs all 400 to count them; the vote leads the same way either way. Near the
+    boundary share, or with a split vote, it runs on."""
+    from server.teaching.planning import lookahead_kernels
+
+    ran, _, votes, reached = _lookahead_far_from_the_goal(vote_back=0.8, min_reach=0.2, least=100)
+    _, _, all_votes, _ = _lookahead_far_from_the_goal(vote_back=0.8, least=100)
+    assert ran == 100 and reached < 0.12 * ran  # under 0.2 by more than 2 standard errors (0.04 each)
+    assert int(np.argmax(votes)) == int(np.argmax(all_votes)) == 1 and votes[1] > 0.9 * ran
+    settled = lookahead_kernels.vote_settled
+    clear = np.array([0, 95, 5])
+    assert settled(clear, 5, 100, 2.0, 0.2)
+    assert not settled(clear, 13, 100, 2.0, 0.2)  # 0.13: within 2 standard errors of 0.2 (12 or fewer are not)
+    assert not settled(np.array([0, 60, 40]), 5, 100, 2.0, 0.2)  # a lead of 20: not above 2 sqrt(60 + 40)
+    assert settled(np.array([0, 61, 39]), 5, 100, 2.0, 0.2)  # a lead of 22 is
+    assert not settled(np.array([50, 0, 50]), 0, 100, 2.0, 0.2)  # a tie
 
 
 def test_the_rollout_rule_goes_back_to_a_slipping_level_only_when_failing_at_its_own():

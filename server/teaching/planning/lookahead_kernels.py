@@ -24,9 +24,11 @@ from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmo
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
-              episodes, reward, threshold, back, vote_back, stay, max_depth, totals, pairs, votes, reached, q, p, st):
+              episodes, reward, threshold, back, vote_back, stay, min_reach, max_depth, totals, pairs, votes, reached,
+              q, p, st):
     """Add each root action's returns to ``totals`` (length 3), one per sample, until the decision is settled
-    (``settled``, checked after ``min_samples`` samples and then every ``every``) or ``max_samples`` ran; returns
+    (``settled``, checked after ``min_samples`` samples and then every ``every``; or, with ``min_reach`` above 0,
+    ``vote_settled``: the vote will decide, and more samples would hardly change it) or ``max_samples`` ran; returns
     the samples run. ``pairs`` (3 x 2) accumulates each pair of actions' paired differences (0-1, 0-2, 1-2) and
     their squares; ``votes[a]`` counts the samples whose rollout policy would take ``a`` at the root (the
     decision when every return is the same, or when few samples reach the goal), with the back step at
@@ -78,7 +80,8 @@ def lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, 
             pairs[k, 0] += d
             pairs[k, 1] += d * d
         n += 1
-        if n >= min_samples and (n - min_samples) % every == 0 and settled(totals, pairs, n, z):
+        if n >= min_samples and (n - min_samples) % every == 0 and (
+                settled(totals, pairs, n, z) or (min_reach > 0.0 and vote_settled(votes, reached[0], n, z, min_reach))):
             break
     return n
 
@@ -96,6 +99,25 @@ def _policy(level, first_unmastered, p, n_goal, threshold, back, stay):
             stay <= 0.0 or _success(p, level) >= stay):
         return 1
     return move
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def vote_settled(votes, reached, n, z, min_reach):
+    """Whether the rollout policy's vote decides and more samples would hardly change it: the samples that
+    reach the goal are fewer than ``min_reach`` of ``n`` by more than ``z`` standard errors of that share (a
+    one-sided test at the boundary), and the leading vote leads the next by more than ``z`` standard errors of
+    their difference (``sqrt`` of their sum). Far from the goal, where few samples reach it, the returns do not
+    decide, and a sample that reaches nothing costs three rollouts to the horizon."""
+    if reached >= min_reach * n - z * (n * min_reach * (1.0 - min_reach)) ** 0.5:
+        return False
+    first, second = 0, 0
+    for a in range(3):
+        if votes[a] > first:
+            first, second = votes[a], first
+        elif votes[a] > second:
+            second = votes[a]
+    lead = first - second
+    return lead > 0 and lead * lead > z * z * (first + second)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -18,15 +18,11 @@ still there as ``planner="tree"``), each departure from the thesis named here
   N) and graduation are judged on what the learner knows, never on the raw
   success rate, so a lapsing student graduates when it knows the task.
   Optionally (``lapse_zero``, default 0: off) the flat lapse prior puts that
-  mass at no lapse at all and the rest on ``U(lapse_prior)`` (the lapse rate
-  is never rejuvenated, so each particle keeps its prior draw, resampled). On
-  the thesis student, who never lapses, a mass of 0.5-0.8 at zero keeps the
-  belief from reading its failures as the lapses of a stronger learner
-  (Figure 3.7 grid: 1.28x the oracle -> 1.24x at 0.5, 1.18x at 0.8), but the
-  zoo's lapsing students then train slower (up to 40% more trials at 0.8), so
-  it is off by default; a config stored before it existed reads back 0
-  (``ADDED_LATER``). A cohort refuses it (``fit_refusal``): its fit divides
-  each belief by the flat prior's density, which has no point mass.
+  mass at no lapse at all (the lapse rate is never rejuvenated: each particle
+  keeps its prior draw, resampled); it helped the thesis student under the
+  tree planner and slowed the zoo's lapsing students (up to 40% more trials
+  at 0.8). A cohort refuses it (``fit_refusal``): its fit divides each belief
+  by the flat prior's density, which has no point mass.
 * **Rejuvenation that keeps the spread (Liu & West 2001), of eps and of the
   learning rate.** POMCP adds N(0, 0.5) to every particle's eps at every
   decision and never touches the learning rate. The first inflates the
@@ -67,10 +63,9 @@ still there as ``planner="tree"``), each departure from the thesis named here
   (``planning.lookahead_kernels``): one policy-improvement step over that rule
   (Bertsekas's rollout algorithm) instead of a tree. Each sample runs the three
   actions from the same particle and the same random stream (common random
-  numbers), so the particle, which dominates a return's variance, cancels out
-  of the differences the decision rests on; the return is the blocks to the
-  goal (capped at the horizon), what the benchmarks count, where the tree
-  maximises the discounted reward. Up to ``lookahead_samples`` = 400 samples;
+  numbers), so the particle cancels out of the differences the decision rests
+  on; the return is the blocks to the goal (capped at the horizon), what the
+  benchmarks count, where the tree maximises the discounted reward. Up to ``lookahead_samples`` = 400 samples;
   after ``lookahead_min_samples`` = 100 and every ``check_every`` the
   lookahead stops once the best action leads each other by more than
   ``lookahead_z`` = 2 standard errors of their paired difference (a rule on
@@ -79,16 +74,14 @@ still there as ``planner="tree"``), each departure from the thesis named here
   0.8: while every level below still succeeds with more than 0.8 it stays,
   where POMCP's rule goes back to the first level under 0.951): on the
   Figure 3.7 grid, 1.23x the oracle without it and 1.10x with it (at 400
-  samples), most of it on the easy students (docs/benchmarks.md, "ninth
-  session"). With the true
+  samples; "ninth session"). With the true
   student in place of the belief this planner trains the Figure 3.7 grid in
   1.05x the oracle's interactions (the oracle is POMCP's tree on the true
   state; the rollout rule alone, 1.06x); over the belief it trains the grid and
   the zoo in fewer trials than the tree at less CPU per decision
-  (docs/benchmarks.md, "ninth session"). Weak: over the belief, easy students
-  at N = 10 (1.16x: the lapse prior reads their few failures as lapses of a
-  learner that knows more, so it moves to the last level early; less lapse
-  makes it go back after single failures, slower still).
+  (docs/benchmarks.md, "ninth session"). Weak: easy students at N = 10 (1.16x:
+  the lapse prior reads their few failures as lapses of a learner that knows
+  more; less lapse makes it go back after single failures, slower still).
 * **The rollouts go back when the student fails at its own level**
   (``lookahead_stay_success`` = 0.7): the back step keeps a simulated student
   whose level below slips only while it succeeds with at least 0.7 at its own
@@ -107,6 +100,12 @@ still there as ``planner="tree"``), each departure from the thesis named here
   of the Figure 3.7 cells at eps = -2 on seeds the grid does not use, N = 10
   trained in 200 blocks against 244 (the oracle: 202) and N = 5 in 70
   against 76 (the oracle: 68) (docs/benchmarks.md, "tenth session").
+  The lookahead then stops as soon as the vote is settled
+  (``lookahead_vote_stop``: fewer than that share reach the goal, and the
+  leading vote leads the next, each by ``lookahead_z`` standard errors), so
+  far from the goal it no longer runs 400 samples of rollouts to the horizon
+  to count them (N = 10, eps = -2: CPU per decision 0.68x, the same decisions
+  on the grid; benchmarks.md, "twelfth session").
 * **A bias per level** (``level_eps_sd`` = 0.5): each particle has an eps
   offset per level, ``N(0, level_eps_sd)`` for levels 2 and up (0 for level 1,
   so eps stays level 1's bias), rejuvenated like eps (Liu-West per level). One
@@ -143,14 +142,11 @@ still there as ``planner="tree"``), each departure from the thesis named here
   decides as it did; one stored before the lookahead planner, the filter's
   forgetting, the per-level bias and the relearning plans with the tree, never
   forgets, has one eps and is held once graduated.
-* **A budget of 1500 simulations** (``simulations``, the tree; POMCP's is 5000, thesis
-  B.3), checked for a settled decision every 50 (``check_every``). With the
-  count observation the tree has fewer nodes to estimate: on the Figure 3.7
-  cells at N = 3 and 5, 2000 simulations trained in as few interactions as
-  5000, and 1500 checked every 50 train the Figure 3.7 grid and the zoo in
-  as many as 2000 checked every 250 (the earlier defaults, which a config
-  stored with them keeps), at 0.8 of their CPU time per decision at N = 10
-  (docs/benchmarks.md, "eighth session").
+* **A budget of 1500 simulations** (``simulations``, the tree; POMCP's is 5000,
+  thesis B.3), checked for a settled decision every 50 (``check_every``): with
+  the count observation, as few interactions as 5000 at N = 3 and 5, and as
+  2000 checked every 250 (the earlier defaults, which a stored config keeps)
+  at 0.8 of the CPU (docs/benchmarks.md, "eighth session").
 * **Graduation by the belief**: the final level is mastered when the belief's
   mean success probability there (what the learner knows) exceeds
   ``graduate_tau``, not by an EMA of outcomes.
@@ -215,6 +211,9 @@ class RobustPomcpConfig(PomcpConfig):
         0.7, ge=0.0, lt=1.0, description="with lookahead_back, the rollout rule keeps a simulated student whose level "
         "below slips where it is only while it succeeds with at least this at its own level; below it, the student "
         "goes back (its failures there would erode the levels below); 0: whatever its success")
+    lookahead_vote_stop: bool = Field(
+        True, description="with stop_early and lookahead_min_reach, the lookahead also stops once few enough of its "
+        "samples reach the goal that the rollout policy's vote decides, and that vote is settled (lookahead_z)")
     lookahead_z: float = Field(2.0, gt=0.0, le=10.0, description="standard errors by which the lookahead's best "
                                "action must lead for the search to stop early")
     lookahead_min_reach: float = Field(
@@ -238,11 +237,13 @@ class RobustPomcpConfig(PomcpConfig):
     # One stored before the lapse prior's mass at zero drew every lapse rate from U(lapse_prior).
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
     # One stored before lookahead_min_reach let the returns decide whenever they differed, ties by POMCP's rule;
-    # one stored before lookahead_stay_success kept its rollouts' students in place whatever their success.
+    # one stored before lookahead_stay_success kept its rollouts' students in place whatever their success; one
+    # stored before lookahead_vote_stop ran every sample when the vote decided.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
                                              "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0,
                                              "relearn_below": None, "lookahead_back": None,
-                                             "lookahead_min_reach": 0.0, "lookahead_stay_success": 0.0}
+                                             "lookahead_min_reach": 0.0, "lookahead_stay_success": 0.0,
+                                             "lookahead_vote_stop": False}
 
     @model_validator(mode="after")
     def _check_lapse(self):
@@ -363,8 +364,8 @@ class RobustPomcpTeacher(PomcpTeacher):
             cfg.lookahead_samples, least, cfg.check_every, cfg.lookahead_z, level, n_goal, q,
             eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, threshold, back,
             back if min_reach > 0.0 else threshold, cfg.lookahead_stay_success,
-            _depth(self._gamma(episodes), cfg.horizon_threshold), totals, pairs, votes, reached, np.empty(n_max),
-            np.empty(n_max), np.array([key], dtype=np.uint64))
+            min_reach if cfg.lookahead_vote_stop else 0.0, _depth(self._gamma(episodes), cfg.horizon_threshold),
+            totals, pairs, votes, reached, np.empty(n_max), np.empty(n_max), np.array([key], dtype=np.uint64))
         values = totals / n  # minus the mean blocks to the goal
         rollouts = 3 * n
         # No action changes a return, or too few samples reach the goal for their returns to speak for the
