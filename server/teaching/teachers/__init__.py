@@ -44,8 +44,8 @@ USE_WHEN: dict[str, str] = {
     "pomcp": "the thesis's planner, exactly (its figures' teacher): 0.86x Adaptive's trials over the student zoo, "
              "never worse by 2 standard errors, 1.24x the oracle on Figure 3.7, at ~65 ms of CPU per decision at "
              "N = 10; pomcp-robust trains the zoo in 0.94x its trials at under a third of its CPU",
-    "pomcp-robust": "discrete curricula up to about 10 levels (the one to start with): a quarter of POMCP's "
-                    "CPU per decision at N = 10 (24-30 ms on a slow VM where POMCP takes 96-118), students "
+    "pomcp-robust": "discrete curricula up to about 10 levels (the one to start with): a fifth of POMCP's "
+                    "CPU per decision at N = 10 (21-22 ms p50 on a slow VM where POMCP takes 110), students "
                     "decided on after every trial or after blocks of varying length, that lapse, forget, or have "
                     "one hard level: 0.81x Adaptive's trials over the student zoo (35 points, 6 repeats, two seed "
                     "sets), never capped where Adaptive trains; 1.09x the oracle on Figure 3.7 (five seed sets "
