@@ -111,7 +111,7 @@ def test_belief_update_on_successes_is_the_learner_update():
     lr = np.full(m, 0.1, dtype=np.float32)
     out = (np.empty_like(q), np.empty_like(eps), np.empty_like(lr), np.empty_like(lr), np.empty_like(q))
     level = 4
-    belief_kernels.belief_update(q, eps, lr, np.zeros(m), np.zeros((m, n)), level, np.ones(3, dtype=np.int8), 0.0,
+    belief_kernels.belief_update(q, eps, lr, np.zeros(m), np.zeros((m, n)), n, level, np.ones(3, dtype=np.int8), 0.0,
                                  0.0, 0.0, 0.0, 1.0, 0.0, 10.0, np.array([1], dtype=np.uint64), *out)
     _, expect = lm.run_block(q.astype(np.float64), eps.astype(np.float64)[:, None], np.full(m, level),
                              np.zeros((m, 3, n)))

@@ -266,7 +266,7 @@ def test_the_filter_forgets_when_the_outcomes_say_the_student_has():
         eps, lr, lapse = (np.full(m, v, dtype=np.float32) for v in (-1.5, 0.1, 0.0))
         for k in range(5):
             out = (np.empty_like(q), np.empty_like(eps), np.empty_like(lr), np.empty_like(lapse), np.empty_like(q))
-            belief_kernels.belief_update(q, eps, lr, lapse, np.zeros((m, n)), 3, np.zeros(3, dtype=np.int8), 0.0,
+            belief_kernels.belief_update(q, eps, lr, lapse, np.zeros((m, n)), n, 3, np.zeros(3, dtype=np.int8), 0.0,
                                          0.0, 0.0, 0.01, 1.0, forget, 10.0, np.array([k + 1], dtype=np.uint64), *out)
             q, eps, lr, lapse, _ = out
         means[forget] = q.mean(axis=0)
@@ -433,3 +433,22 @@ def test_a_time_budget_is_refused_for_the_lookahead_planner():
     with pytest.raises(ValidationError, match="time_budget_ms bounds the tree"):
         make_teacher("pomcp-robust", {"time_budget_ms": 20})
     assert make_teacher("pomcp-robust", {"time_budget_ms": 20, "planner": "tree"}).config.time_budget_ms == 20
+
+
+def test_a_student_in_a_batch_padded_to_a_longer_curriculum_decides_as_it_does_alone():
+    """The benchmarks step students of several lengths in one batch, as wide as the longest; the daemon steps
+    each alone. The per-level offsets' jitter is drawn, and its width measured, over the student's own levels,
+    so a 3-level student beside a 10-level one gets the decisions and the belief it gets alone (before, the
+    padded levels' draws and spread moved both)."""
+    params = {"particles": 200, "lookahead_samples": 100}
+    teacher = make_teacher("pomcp-robust", params)
+    assert teacher.config.level_eps_sd > 0.0  # the offsets are on
+    alone = teacher.init_batch(np.array([3]), np.array([5]))
+    batch = teacher.init_batch(np.array([3, 10]), np.array([5, 6]))
+    for block in BLOCKS:
+        d_alone, alone = teacher.step_batch(alone, np.array([block], dtype=np.int8))
+        d_batch, batch = teacher.step_batch(batch, np.array([block, block], dtype=np.int8))
+        assert d_batch.level[0] == d_alone.level[0]
+        for k in ("q", "eps", "lr", "lapse", "off"):
+            np.testing.assert_array_equal(batch[k][0][..., :3], alone[k][0][..., :3], err_msg=k)
+    assert d_alone.level[0] > 1  # eight good blocks: it has moved up, so the comparison covered decisions

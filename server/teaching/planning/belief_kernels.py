@@ -17,8 +17,8 @@ from .pomcp_kernels import _episode, _normal, _sigmoid, _uniform
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def belief_update(bq, beps, blr, blapse, boff, level, outcomes, jitter, lr_jitter, off_jitter, lr_lo, lr_hi, forget,
-                  reward, st, out_q, out_eps, out_lr, out_lapse, out_off):
+def belief_update(bq, beps, blr, blapse, boff, n_levels, level, outcomes, jitter, lr_jitter, off_jitter, lr_lo, lr_hi,
+                  forget, reward, st, out_q, out_eps, out_lr, out_lapse, out_off):
     """One filter step for a block of ``outcomes`` observed at ``level``; writes the new belief to ``out_*``.
 
     Each particle's eps is jittered (thesis B.3 reinvigoration, before the block as
@@ -43,6 +43,10 @@ def belief_update(bq, beps, blr, blapse, boff, level, outcomes, jitter, lr_jitte
     ``U(0, 1)`` factor (a jump the filter keeps only where the outcomes call for it,
     e.g. after a long break); ``off_jitter`` rejuvenates the offsets of levels 2 and
     up (``N(0, off_jitter)`` each; level 1's stays 0, so eps remains its bias).
+
+    ``n_levels`` is the student's own curriculum length: the arrays may be wider (a batch padded to its longest
+    curriculum), and the offsets' jitter is drawn for the student's levels only, so that a student draws the same
+    numbers in a padded batch (the benchmarks) as alone (the daemon).
     """
     m, n_max = bq.shape
     t = outcomes.shape[0]
@@ -64,7 +68,7 @@ def belief_update(bq, beps, blr, blapse, boff, level, outcomes, jitter, lr_jitte
             q[i] = bq[j, i]
             off[i] = boff[j, i]
         if off_jitter > 0.0:
-            for i in range(1, n_max):
+            for i in range(1, n_levels):
                 off[i] += off_jitter * _normal(st)
         if forget > 0.0 and _uniform(st) < forget:
             kept = _uniform(st)

@@ -241,8 +241,8 @@ class PomcpTeacher(Teacher):
                "lapse": np.empty_like(lapse), "off": np.empty(r.off.shape, dtype=np.float32)}
         lo, hi = self.config.lr_prior
         ess, degenerate = belief_kernels.belief_update(
-            q, r.eps, r.lr, lapse, r.off, level, row, r.eps_jitter, r.lr_jitter, r.off_jitter, lo, hi,
-            self._forget(len(row)), self.config.reward, np.array([key], dtype=np.uint64),
+            q, r.eps, r.lr, lapse, r.off, int(state["levels"][i]), level, row, r.eps_jitter, r.lr_jitter,
+            r.off_jitter, lo, hi, self._forget(len(row)), self.config.reward, np.array([key], dtype=np.uint64),
             out["q"], out["eps"], out["lr"], out["lapse"], out["off"])
         return {k: out[k] for k in self._belief_fields()}, ess, degenerate
 

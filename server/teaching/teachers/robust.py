@@ -319,8 +319,8 @@ class RobustPomcpTeacher(PomcpTeacher):
         log_lr = np.log(np.maximum(state["lr"][i].astype(np.float64), 1e-6))
         log_lr_s, lr_j = _shrunk(log_lr, h, cfg.lr_jitter * scale)
         off, off_j = self._eps_offset(state, i), 0.0
-        if "off" in state:  # each level's offset shrunk toward its mean, jittered by h times their mean sd
-            off, off_j = _shrunk(off.astype(np.float64), h, cfg.eps_jitter_floor * scale)
+        if "off" in state:  # each level's offset shrunk toward its mean, jittered by h times their mean sd (own levels)
+            off, off_j = _shrunk(off.astype(np.float64), h, cfg.eps_jitter_floor * scale, int(state["levels"][i]))
             off = off.astype(np.float32)
         return Rejuvenated(eps_s.astype(np.float32), np.exp(log_lr_s).astype(np.float32), off, eps_j, lr_j, off_j)
 
@@ -389,12 +389,12 @@ class RobustPomcpTeacher(PomcpTeacher):
         return None if below is None else estimate["success"] < below
 
 
-def _shrunk(x: np.ndarray, h: float, floor: float) -> tuple[np.ndarray, float]:
+def _shrunk(x: np.ndarray, h: float, floor: float, levels: int | None = None) -> tuple[np.ndarray, float]:
     """Liu-West: ``x`` (particles first) shrunk toward its mean by ``sqrt(1 - h^2)``, and the jitter sd (``h sd``,
     at least ``floor``) that restores its variance; for a particle's vector (``(particles, levels)``) the mean is
-    each column's and the sd their mean."""
+    each column's and the sd their mean over the first ``levels`` columns."""
     if h <= 0.0:
         return x, floor
     a = math.sqrt(1.0 - h * h)
-    mean, sd = x.mean(axis=0), float(x.std(axis=0).mean())
+    mean, sd = x.mean(axis=0), float(np.atleast_1d(x.std(axis=0))[:levels].mean())
     return a * x + (1.0 - a) * mean, max(h * sd, floor)
