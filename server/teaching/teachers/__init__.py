@@ -48,7 +48,7 @@ USE_WHEN: dict[str, str] = {
                     "CPU per decision at N = 10 (21-22 ms p50 on a slow VM where POMCP takes 110), students "
                     "decided on after every trial or after blocks of varying length, that lapse, forget, or have "
                     "one hard level: 0.81x Adaptive's trials over the student zoo (35 points, 6 repeats, two seed "
-                    "sets), never capped where Adaptive trains; 1.09x the oracle on Figure 3.7 (five seed sets "
+                    "sets), never capped where Adaptive trains; 1.10x the oracle on Figure 3.7 (five seed sets "
                     "pooled)",
     "adaptive": "discrete curricula when decisions must be cheap (~0.2 ms: many students per core, decisions "
                 "every trial) or explainable: the thesis's interpretable tree, 1.36x the oracle on Figure 3.7",

@@ -87,8 +87,8 @@ still there as ``planner="tree"``), each departure from the thesis named here
   whose level below slips only while it succeeds with at least 0.7 at its own
   level; failing most episodes at the top erodes the level below (an
   extinction wave), and the oracle's tree alternates a block up and a block
-  back. Grid pooled over five seed sets 1.097x the oracle -> 1.086x, zoo
-  0.817x / 0.828x Adaptive -> 0.814x / 0.810x (benchmarks.md, "eleventh").
+  back. Zoo 0.817x / 0.828x Adaptive -> 0.814x / 0.810x; the grid, five seed
+  sets pooled: 1.100x the oracle (benchmarks.md, "eleventh", "twelfth").
 * **Returns decide only where enough of the belief reaches the goal**
   (``lookahead_min_reach`` = 0.2): when fewer than that share of the samples
   reach the goal within the horizon under any action, the decision is the
