@@ -104,8 +104,8 @@ still there as ``planner="tree"``), each departure from the thesis named here
   (``lookahead_vote_stop``: fewer than that share reach the goal, and the
   leading vote leads the next, each by ``lookahead_z`` standard errors), so
   far from the goal it no longer runs 400 samples of rollouts to the horizon
-  to count them (N = 10, eps = -2: CPU per decision 0.68x, the same decisions
-  on the grid; benchmarks.md, "twelfth session").
+  to count them (N = 10, eps = -2: p50 21-22 ms against 25-32, the same
+  decisions on the grid; benchmarks.md, "twelfth session").
 * **A bias per level** (``level_eps_sd`` = 0.5): each particle has an eps
   offset per level, ``N(0, level_eps_sd)`` for levels 2 and up (0 for level 1,
   so eps stays level 1's bias), rejuvenated like eps (Liu-West per level). One
