@@ -10,7 +10,8 @@ clock. Everything a student is lives in two values the caller keeps:
   counters. Created by ``Engine.start`` and replaced, never mutated.
 
 The records it takes and returns (trials, verdicts, decisions, overrides) are in
-``records``; the grid arithmetic of levels and difficulties is in ``curriculum``.
+``records``; the grid arithmetic of levels and difficulties is in ``curriculum``;
+the walk over a run of trials, with rule 7, is ``judging.Walk``.
 
 Rules, in the order the engine applies them to each trial:
 
@@ -59,6 +60,15 @@ Rules, in the order the engine applies them to each trial:
    points again. A batch of repeats only applies nothing and so decides
    nothing, as a retry must.
 
+7. **A trial's own assignment.** A trial may say which assignment it ran
+   under (``TrialObservation.assignment_seq``: the ``seq`` the client was
+   answered). It is judged against that assignment, not the one in force on
+   arrival; run under an earlier one, its outcome is evidence about the level
+   it ran at for the teacher's next step; and a decision no trial has run
+   under yet is provisional: trials run under the assignment before it reopen
+   it, and the teacher decides again over the grown block (``judging``). A
+   trial without the field is judged by rules 1 and 5, as it always was.
+
 Determinism: a decision is a pure function of (config, transcript), where the
 transcript is the stored trials in order with the overrides and block ends at
 their positions (a block end given by position or flagged on the trial at that
@@ -85,6 +95,7 @@ from .config import (
     resolve_config,
 )
 from .curriculum import Purpose
+from .judging import Walk
 from .records import (
     BLOCK_END,
     DECISION_ACTIONS,
@@ -140,117 +151,89 @@ class Engine:
         level = Teacher.level(tstate)
         decision = DecisionRecord(seq=0, action="init", level=level, previous_level=level, estimate={},
                                   graduated=False, trial_count=0, **self._difficulty(level))
-        return decision, _state(tstate, [], decision, late=self._late_kept([]))
+        return decision, _state(tstate, [], decision, late=[] if self.config.count_late else None)
 
     def observe(self, state: dict[str, Any], trials: Iterable[TrialObservation], block_end: bool = False
                 ) -> Observed:
-        """Apply trials in order (rules 1-3 and 5 of the module docstring, and rule 6 after each trial flagged
+        """Apply trials in order (rules 1-3, 5 and 7 of the module docstring, and rule 6 after each trial flagged
         ``block_end``); ``block_end``: rule 6 after the last trial, when at least one was applied."""
         self._check(state)
-        tstate, pending = state["teacher"], list(state["pending"])
-        late = list(state.get("late", ()))
-        level, seq, count = state["level"], state["seq"], state["trial_count"]
-        last = assignment_of(state)
-        late_level = self._late_level(last)
-        verdicts: list[Verdict] = []
-        decisions: list[DecisionRecord] = []
+        walk = self._walk(state)
         for trial in trials:
-            count += 1
-            verdict = self._verdict(trial, level)
-            if (verdict == "off_level" and trial.level == late_level and trial.outcome in self._counts
-                    and len(late) < self.config.decide_every):
-                verdict = "late" if self._counts[trial.outcome] is not None else "not_counted"
-                if verdict == "late":
-                    late.append(self._counts[trial.outcome])
-            verdicts.append(Verdict(level, verdict))
-            full = False
-            if verdict == "counted":
-                pending.append(self._counts[trial.outcome])
-                full = len(pending) >= self.config.decide_every
-            if full or (trial.block_end and pending):  # rule 3, else rule 6
-                last, tstate = self._decide(tstate, pending, level, seq, count, None if full else BLOCK_END,
-                                            (late_level, late))
-                decisions.append(last)
-                seq, level, pending, late = last.seq, last.level, [], []
-                late_level = self._late_level(last)
-        new_state = _state(tstate, pending, last, trial_count=count, late=self._late_kept(late))
-        if block_end and verdicts:
-            decision, new_state = self.end_block(new_state)
-            if decision is not None:
-                decisions.append(decision)
-        return Observed(verdicts=verdicts, decisions=decisions, state=new_state)
+            walk.trial(trial)
+        walk.finish()
+        if block_end and walk.verdicts and walk.pending:
+            walk.step(BLOCK_END)
+        return Observed(verdicts=walk.verdicts, decisions=walk.decisions, state=self._state_of(walk),
+                        reopened=walk.reopened)
 
-    def _late_level(self, last: DecisionRecord) -> int | None:
-        """Rule 5: the level whose late outcomes count now (None: none do)."""
-        if self.config.count_late and last.action in ("increment", "decrement"):
-            return last.previous_level
-        return None
-
-    def _late_kept(self, late: list[int]) -> list[int] | None:
-        """The state's ``late`` field: only for configs that count late outcomes, so the states of every
-        other config stay byte for byte what they were before rule 5 existed."""
-        return late if self.config.count_late else None
-
-    def _verdict(self, trial: TrialObservation, level: int) -> str:
-        """Rules 1 and 2: ``off_level``, ``not_counted`` or ``counted`` (``voided`` for a trial a correction took
-        out); ValueError for an unknown outcome."""
-        if trial.voided:
-            return "voided"
-        if trial.level != level:
-            return "off_level"
-        if trial.outcome not in self._counts:
-            raise ValueError(f"unknown outcome {trial.outcome!r}; one of {', '.join(OUTCOMES)}")
-        return "not_counted" if self._counts[trial.outcome] is None else "counted"
+    def _walk(self, state: dict[str, Any]) -> Walk:
+        return Walk(state, self._counts, self.config.decide_every, self.config.count_late,
+                    self.teacher.takes_late(), self._decide, self._fold)
 
     def end_block(self, state: dict[str, Any]) -> tuple[DecisionRecord | None, dict[str, Any]]:
         """Rule 6: decide now on the counted outcomes pending; (None, state) when there are none."""
         self._check(state)
         if not state["pending"]:
             return None, state
-        count = state["trial_count"]
-        late = (self._late_level(assignment_of(state)), state.get("late", []))
-        last, tstate = self._decide(state["teacher"], state["pending"], state["level"], state["seq"], count,
-                                    BLOCK_END, late)
-        return last, _state(tstate, [], last, trial_count=count, late=self._late_kept([]))
+        walk = self._walk(state)
+        walk.step(BLOCK_END)
+        return walk.decisions[0], self._state_of(walk)
 
     def _decide(self, tstate: dict[str, Any], pending: list[int], level: int, seq: int, count: int,
-                reason: str | None = None, late: tuple[int | None, list[int]] = (None, [])
-                ) -> tuple[DecisionRecord, dict[str, Any]]:
+                reason: str | None, late: list[tuple[int, list[int]]]) -> tuple[DecisionRecord, dict[str, Any]]:
         """One teacher step over ``pending``, as decision ``seq + 1`` after ``count`` trials; the late
-        outcomes (rule 5: their level, the outcomes) go in first."""
-        late_level, late_outcomes = late
-        decision, tstate = self.teacher.step(
-            tstate, pending, late=(late_level, late_outcomes) if late_level is not None and late_outcomes else None)
+        outcomes (rules 5 and 7: runs of (level, outcomes)) go in first."""
+        decision, tstate = self.teacher.step(tstate, pending, late=late or None)
         return DecisionRecord(seq=seq + 1, action=decision.action, level=decision.level, previous_level=level,
                               estimate=_json_safe(decision.estimate), graduated=decision.graduated,
                               trial_count=count, reason=reason, **self._difficulty(decision.level, decision)), tstate
 
+    def _fold(self, tstate: dict[str, Any], late: list[tuple[int, list[int]]], key: int) -> dict[str, Any]:
+        """Rule 7's evidence at its cap, taken in without a step."""
+        return self.teacher.take_late(tstate, late, key)
+
     def override(self, state: dict[str, Any], level: int, reason: str | None = None
                  ) -> tuple[DecisionRecord, dict[str, Any]]:
-        """Rule 4: set the level; the teacher continues from it; pending (and late) outcomes are dropped."""
+        """Rule 4: set the level; the teacher continues from it; pending (and late) outcomes are dropped, the
+        evidence of earlier assignments (rule 7) is kept for the next step."""
         self._check(state)
         size = self.config.curriculum.size
         if not 1 <= level <= size:
             raise ValueError(f"level {level} is outside the curriculum's levels 1..{size}")
-        tstate = self.teacher.override(state["teacher"], level)
+        walk = self._walk(state)
+        walk.tstate = self.teacher.override(state["teacher"], level)
         decision = DecisionRecord(seq=state["seq"] + 1, action="override", level=level,
                                   previous_level=state["level"], estimate={}, graduated=state["graduated"],
                                   trial_count=state["trial_count"], reason=reason,
                                   **self._difficulty(level, None, state["last"].get("increment")))
-        return decision, _state(tstate, [], decision, trial_count=state["trial_count"], late=self._late_kept([]))
+        walk.overridden(decision)
+        return decision, self._state_of(walk)
+
+    def _state_of(self, walk: Walk) -> dict[str, Any]:
+        state = _state(walk.tstate, walk.pending, walk.last, trial_count=walk.count,
+                       late=walk.late if self.config.count_late else None)
+        state.update(walk.fields())
+        return state
 
     def replay(self, trials: Sequence[TrialObservation], overrides: Sequence[Override] = (),
-               block_ends: Sequence[int] = ()) -> tuple[list[DecisionRecord], list[Verdict], dict[str, Any]]:
-        """Run a whole transcript from ``start``: every decision (0 first), every verdict, the final state.
+               block_ends: Sequence[int] = (), settles: Sequence[int] = ()
+               ) -> tuple[list[DecisionRecord], list[Verdict], dict[str, Any]]:
+        """Run a whole transcript from ``start``: every decision in force (0 first), every verdict, the final
+        state.
 
         ``block_ends``: the trial counts after which a block end decided (rule 6; the ``trial_count`` of the
         decisions whose reason is ``BLOCK_END``). A trial flagged ``block_end`` at such a position is the same
-        block end: given either way, or both, the decisions are the same.
+        block end: given either way, or both, the decisions are the same. ``settles``: the trial counts at which
+        a decision was made that later trials reopened (rule 7: the ``trial_count`` of the decisions so
+        superseded), where an answer told a client of it: the walk decides there too, so the trials judged
+        against that version are judged the same.
         """
         first, state = self.start()
         decisions, verdicts = [first], []
         pending_overrides = sorted(overrides, key=lambda o: o.trial_count)
-        ends = sorted(set(block_ends))
+        ends = sorted(set(block_ends) | set(settles))
+        block = set(block_ends)
         i = j = 0
         position = 0
         while True:
@@ -263,14 +246,18 @@ class Engine:
                 break
             while j < len(ends) and ends[j] <= position:
                 j += 1
-            # Feed trials up to the next override or block end in one call: same result as one by one.
+            # Feed trials up to the next override, block end or settle in one call: the same result as one by one
+            # (rule 7 decides once a block can no longer grow; ``judging``).
             stop = len(trials)
             if i < len(pending_overrides):
                 stop = min(stop, pending_overrides[i].trial_count)
             if j < len(ends):
                 stop = min(stop, ends[j])
             stop = max(stop, position + 1)
-            result = self.observe(state, trials[position:stop], block_end=j < len(ends) and ends[j] == stop)
+            result = self.observe(state, trials[position:stop], block_end=j < len(ends) and ends[j] == stop
+                                  and stop in block)
+            if result.reopened is not None:  # rule 7: its earlier version is superseded
+                decisions = [d for d in decisions if d.seq < result.reopened]
             decisions.extend(result.decisions)
             verdicts.extend(result.verdicts)
             state = result.state

@@ -31,10 +31,10 @@ Outcome = Literal["success", "failure", "omission", "abort"]
 OUTCOMES: tuple[str, ...] = ("success", "failure", "omission", "abort")
 #: Every action a decision may carry: the teacher's four, plus the engine's own.
 DECISION_ACTIONS: tuple[str, ...] = ("init", "increment", "stay", "decrement", "graduate", "override")
-#: How the engine judged a stored trial (``engine``'s rules 1, 2 and 5): counted in a block; run at a level
-#: other than the assignment; an outcome the config does not count; run at the level assigned one decision
-#: earlier and kept as evidence about that level (``count_late`` configs only); taken out of the count by a
-#: correction (``voided``: it stays in place).
+#: How the engine judged a stored trial (``engine``'s rules 1, 2, 5 and 7): counted in a block; run at a level
+#: other than its assignment; an outcome the config does not count; run under an earlier assignment and kept
+#: as evidence about the level it ran at (a trial that names its assignment, or ``count_late``); taken out of
+#: the count by a correction (``voided``: it stays in place).
 VERDICTS: tuple[str, ...] = ("counted", "off_level", "not_counted", "late", "voided")
 
 #: The one table of outcome words, for the API and the rig client alike: a word (ASCII, any case; spaces, hyphens
@@ -81,8 +81,8 @@ REASONS: dict[str | None, str | None] = {
                   "or post an override to move the student to level {level}"),
     "not_counted": ("{outcome}: recorded, not counted (the student's config has count_{outcome} false; a student "
                     "created with count_{outcome} true counts it as a failure)"),
-    "late": ("delivered level {level}, the level assigned one decision before level {assigned}: kept as "
-             "evidence about level {level} (count_late)"),
+    "late": ("delivered level {level} under an earlier assignment: kept as evidence about level {level}, "
+             "which the student practised"),
     "voided": "voided by a correction: kept in place, counts nothing",
     "duplicate": "trial_id already stored: acknowledged, not applied again",
     None: ("awaiting the teacher (decision_pending): GET .../assignment?wait=S waits for the decision, then "
@@ -114,6 +114,9 @@ class TrialObservation(NamedTuple):
     outcome: str
     block_end: bool = False
     voided: bool = False
+    #: The ``seq`` of the assignment the trial ran under, as the client says (``judging``: rule 7 of
+    #: ``engine``); None: judged against the assignment in force when it arrives.
+    assignment_seq: int | None = None
 
 
 @dataclass(frozen=True)
@@ -169,6 +172,9 @@ class Observed:
     verdicts: list[Verdict]
     decisions: list[DecisionRecord]
     state: dict[str, Any]
+    #: The seq of the stored decision these trials reopened (``judging``): the store supersedes it, and
+    #: ``decisions`` holds its new version. None: none.
+    reopened: int | None = None
 
 
 @dataclass(frozen=True)

@@ -11,11 +11,14 @@ explicit state that the caller keeps.
   (1 = success) observed on the assigned level, the decision, the new state.
 * ``override(state, level) -> state``: a trainer set the level; the teacher
   continues from there.
-* ``step(..., late=(level, outcomes))``: outcomes observed at another level
-  since the last step (the engine's late outcomes: a rig or env that had not
-  yet switched), taken in before the block (``_take_late``): by the
-  estimator's update at that level, or the teacher's own model. A teacher
-  with neither does not take them (``takes_late()`` False).
+* ``step(..., late=[(level, outcomes), ...])``: outcomes observed at other
+  levels since the last step (the engine's late outcomes: trials run under an
+  earlier assignment, by a rig or env that had not yet switched), taken in
+  before the block, run by run (``_take_late``): by the estimator's update at
+  that level, or the teacher's own model. ``take_late`` takes runs in without
+  a step. A teacher with neither does not take them (``takes_late()``
+  False). Each run has a key of its own (``late_key``, its index), so a
+  filter that draws never reuses a draw.
 
 Decisions are a pure function of (config, seed, transcript): randomness comes
 from ``rng`` keyed by (seed, step), never from a hidden generator, so a stored
@@ -58,8 +61,10 @@ from ..state import BatchState
 DECREMENT, STAY, INCREMENT, GRADUATE = 0, 1, 2, 3
 ACTIONS = ("decrement", "stay", "increment", "graduate")
 _EST = "est."
-#: The estimator's step key for late outcomes taken in before step ``t``'s block: ``LATE_STEP - t``.
+#: The estimator's step key for late outcomes taken in before step ``t``'s block: ``LATE_STEP - t`` (the first
+#: run of key 0); any other run (``late_key`` k, index i) draws under ``_late_step``, far below.
 LATE_STEP = -3
+_LATE_RUNS = -(1 << 40)
 
 
 class TeacherConfig(BaseModel):
@@ -154,17 +159,28 @@ class Teacher(ABC):
         with a default estimator always has one), or the teacher's own ``_take_late``."""
         return cls.default_estimator is not None or cls._take_late is not Teacher._take_late
 
-    def _take_late(self, state: BatchState, level: int, outcomes: np.ndarray) -> BatchState:
+    def _take_late(self, state: BatchState, level: int, outcomes: np.ndarray, run: tuple[int, int] = (0, 0)
+                   ) -> BatchState:
         """The batch-of-one state after ``outcomes`` (1 = success) observed at ``level``, before the next block:
-        the estimator's update at that level."""
+        the estimator's update at that level. ``run``: (late key, index) of the run, which keys its draws."""
         est = self.estimator_state(state)
         if self.estimator is None or est is None:
             raise ValueError(f"teacher {self.name!r} takes no late outcomes")
         # Keyed apart from the block's update at the same step (an estimator that draws, the particle filter,
         # must not reuse its draws): steps counted down from LATE_STEP, below the initial draws' -1 and -2.
-        est = self.estimator.update_batch(est, np.array([level]), outcomes[None, :],
-                                          LATE_STEP - state["step"])
+        est = self.estimator.update_batch(est, np.array([level]), outcomes[None, :], _late_step(state["step"], run))
         return {**state, **{_EST + k: v for k, v in est.items()}}
+
+    def _take_runs(self, batch: BatchState, late: Any, late_key: int) -> BatchState:
+        for i, (level, outcomes) in enumerate(_runs(late)):
+            if len(outcomes):
+                batch = self._take_late(batch, int(level), _outcome_row(outcomes), (late_key, i))
+        return batch
+
+    def take_late(self, state: dict[str, Any], late: Any, late_key: int) -> dict[str, Any]:
+        """``late`` runs (level, outcomes) taken in without a step, keyed ``late_key`` (the engine's cap on the
+        outcomes it holds for the next step)."""
+        return state_codec.to_json(self._take_runs(state_codec.from_json(state), late, late_key))
 
     # -- batched contract -------------------------------------------------------
     def init_batch(self, n_levels, seeds) -> BatchState:
@@ -247,14 +263,13 @@ class Teacher(ABC):
             raise TypeError(f"teacher {self.name!r} has no initial state for a {curriculum.kind} curriculum")
         return self.init_batch(np.array([curriculum.levels]), np.array([seed]))
 
-    def step(self, state: dict[str, Any], outcomes, late: tuple[int, Any] | None = None
-             ) -> tuple[Decision, dict[str, Any]]:
-        """One block of ``outcomes`` on the assigned level; ``late``: (level, outcomes) observed at another
-        level since the last step, taken in first (``_take_late``)."""
+    def step(self, state: dict[str, Any], outcomes, late: Any = None) -> tuple[Decision, dict[str, Any]]:
+        """One block of ``outcomes`` on the assigned level; ``late``: the runs (level, outcomes) observed at other
+        levels since the last step (or one such pair), taken in first (``_take_late``)."""
         row = _outcome_row(outcomes)
         batch = state_codec.from_json(state)
-        if late is not None and len(late[1]):
-            batch = self._take_late(batch, int(late[0]), _outcome_row(late[1]))
+        if late is not None:
+            batch = self._take_runs(batch, late, 0)
         decision, new_state = self.step_batch(batch, row[None, :])
         estimate = {k: _scalar(v[0]) for k, v in decision.estimate.items()}
         level = int(decision.level[0])
@@ -273,6 +288,22 @@ class Teacher(ABC):
     @staticmethod
     def level(state: dict[str, Any]) -> int:
         return int(state["fields"]["level"])
+
+
+def _runs(late: Any) -> list[tuple[int, Any]]:
+    """``late`` as a list of (level, outcomes) runs: one pair is one run."""
+    if isinstance(late, tuple) and len(late) == 2 and isinstance(late[0], (int, np.integer)):
+        return [late]
+    return list(late)
+
+
+def _late_step(step: np.ndarray, run: tuple[int, int]) -> np.ndarray:
+    """The estimator's step key of a late run: ``LATE_STEP - step`` for the first run of key 0 (as every rule-5
+    outcome has), else one of its own per (step, key, index)."""
+    key, index = run
+    if key == 0 and index == 0:
+        return LATE_STEP - step
+    return _LATE_RUNS - (step * 4096 + key) * 65536 - index
 
 
 def _outcome_row(outcomes) -> np.ndarray:

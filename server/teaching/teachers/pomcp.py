@@ -246,10 +246,13 @@ class PomcpTeacher(Teacher):
             out["q"], out["eps"], out["lr"], out["lapse"], out["off"])
         return {k: out[k] for k in self._belief_fields()}, ess, degenerate
 
-    def _take_late(self, state: BatchState, level: int, outcomes: np.ndarray) -> BatchState:
-        """Late outcomes (the engine's rule 5): the belief updated as for a block run at ``level``, the level
-        they ran at, with a key of its own (the block's filter step uses 0, the search 1)."""
-        key = int(rng.key(state["seed"][0], rng.STREAM_PLANNER, state["step"][0], 2))
+    def _take_late(self, state: BatchState, level: int, outcomes: np.ndarray, run: tuple[int, int] = (0, 0)
+                   ) -> BatchState:
+        """Late outcomes (the engine's rules 5 and 7): the belief updated as for a block run at ``level``, the
+        level they ran at, with a key of its own (the block's filter step uses 0, the search 1, the first late
+        run 2; any other run 2 and its (key, index))."""
+        counters = (2,) if run == (0, 0) else (2, *run)
+        key = int(rng.key(state["seed"][0], rng.STREAM_PLANNER, state["step"][0], *counters))
         belief, _, degenerate = self._update_belief(state, 0, level, np.ascontiguousarray(outcomes, dtype=np.int8),
                                                     key)
         new = dict(state)
