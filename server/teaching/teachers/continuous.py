@@ -6,11 +6,35 @@ teacher grows and shrinks; the assigned ``level`` is ``round(x)`` and the
 difficulty ``low + level * resolution``. The benchmark (Figure 5.3) uses
 ``resolution = 0.01``, an effective length ``N`` (``100 N`` steps), and a start
 and initial increment of one effective unit (100 steps), as the reference.
+
+Departure from the reference, in the Adaptive tree (``adaptive-cont``, both
+specifications): **a saturated estimate is not worsening**
+(``saturated_above`` = 0.95). The reference's tree tests ``ds > 0`` strictly,
+so ``ds == 0`` reads as worsening. After a long enough run of successes the
+EMA stops rising (at discount 0.8 it is pinned at 1 - 2e-16 in floating point
+after about 165 outcomes), so ``ds`` is exactly 0, and a student who never
+fails took the (s > 0.7, ds <= 0) leaf: decrement, every block, down to the
+bottom of the range. On a range of 100 grid steps (``high`` 1, ``resolution``
+0.01, ``increment`` 0.01), 400 successes in blocks of 3 ended at difficulty
+0.01: the first decrement came at the 55th block (165 successes), from 0.80.
+Here, on the s > 0.7 side, an estimate above ``saturated_above`` that did not
+fall (``ds >= 0``) takes the (s > 0.7, ds > 0) leaf instead. An estimate that
+cannot rise further cannot show improvement, and a level the estimate calls
+mastered (above 0.95, the default mastery and graduation threshold) is not too
+hard, which is what the tree's decrement answers (thesis 3.5: "if the student
+is ever worsening (Δs < 0), the current task must be too difficult"; B.4 puts
+the continuous tree's decrement on Δs < 0 too). The thesis leaves ``ds == 0``
+unassigned; above 0.95 an EMA meets it only when saturated (a steady pattern
+of outcomes with a failure in it settles below 0.95 at blocks of up to 8),
+which the reference's figures never reach (``teachd bench continuous`` gives
+the same numbers with and without the rule). A config stored before the
+parameter existed reads it back null, the reference's rule (``ADDED_LATER``),
+so its students decide and replay as they did.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal, cast
+from typing import Any, ClassVar, Literal, cast
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -23,6 +47,8 @@ from .base import Teacher, TeacherConfig
 from .incremental import IncrementalConfig
 
 StepChange = Literal["keep", "shrink", "grow"]
+#: The leaf code recorded when a saturated estimate took the (s > a, ds > b) leaf (``saturated_above``).
+SATURATED = -2
 
 
 class ContinuousTeacher(Teacher):
@@ -103,6 +129,14 @@ class AdaptiveContinuousConfig(TeacherConfig):
         description="move and increment change for (s<=a, ds<=b), (s<=a, ds>b), (s>a, ds<=b), (s>a, ds>b)")
     shrink_factor: float = Field(REFERENCE_TREE["shrink_factor"], gt=0.0, lt=1.0)
     grow_factor: float = Field(REFERENCE_TREE["grow_factor"], gt=1.0, le=100.0)
+    saturated_above: float | None = Field(
+        0.95, gt=0.0, lt=1.0, description="on the s > splits[0] side, an estimate above this that did not fall "
+        "(ds >= 0) reads as improving, the (s > a, ds > b) leaf: a saturated estimate (an EMA pinned at 1 after a "
+        "run of successes) cannot rise, and the reference's strict ds > 0 read its ds == 0 as worsening and walked "
+        "a student who never failed down the range; null: the reference's rule")
+
+    #: A config stored before ``saturated_above`` took the reference's rule: ds == 0 is worsening.
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"saturated_above": None}
 
 
 class AdaptiveContinuousTeacher(ContinuousTeacher):
@@ -119,6 +153,10 @@ class AdaptiveContinuousTeacher(ContinuousTeacher):
     decrements; (s > 0.7, ds > 0) increments. Thesis B.4 instead puts the
     shrink (to 60%) on (s > 0.7, ds < 0) and the grow (by 50%) on (s > 0.7,
     ds > 0); it is the preset ``adaptive-cont-thesis`` (``THESIS_TREE``).
+
+    Either way a saturated estimate (above ``saturated_above``, not falling)
+    takes the (s > 0.7, ds > 0) leaf, not the decrement (the module docstring's
+    departure); its decision's branch says so.
     """
 
     name = "adaptive-cont"
@@ -135,14 +173,23 @@ class AdaptiveContinuousTeacher(ContinuousTeacher):
         cfg = self.config
         s = self.estimator.success(est)
         ds, leaf = tree_leaf(s, state["last_s"], cfg.splits)
+        saturated = np.zeros(leaf.shape, dtype=bool)
+        if cfg.saturated_above is not None:  # the departure: a saturated, steady estimate is not worsening
+            saturated = (leaf == 2) & (s > cfg.saturated_above) & (ds >= 0.0)
+            leaf = np.where(saturated, 3, leaf)
         moves = np.array([MOVES[lf.move] for lf in cfg.leaves], dtype=np.float64)
         factors = np.array([{"keep": 1.0, "shrink": cfg.shrink_factor, "grow": cfg.grow_factor}[lf.step]
                             for lf in cfg.leaves])
         n = state["levels"].astype(np.float64)
         inc = np.minimum(state["inc"] * factors[leaf], n)
         x = np.clip(state["x"] + moves[leaf] * inc, 1.0, n)
-        estimate = {"success": s, "delta": ds, "leaf": leaf.astype(np.float64)}
+        estimate = {"success": s, "delta": ds, "leaf": np.where(saturated, SATURATED, leaf).astype(np.float64)}
         return self._level(x, state["levels"]), estimate, {"x": x, "inc": inc, "last_s": s.astype(np.float64)}
 
     def describe(self, estimate):
+        if int(estimate["leaf"]) == SATURATED:
+            estimate.pop("leaf")
+            estimate["branch"] = (f"s > {self.config.splits[0]:g}, s > {self.config.saturated_above:g} and "
+                                  "ds >= 0: saturated, read as ds > 0")
+            return estimate
         return describe_branch(estimate, self.config.splits)
