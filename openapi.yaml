@@ -2642,14 +2642,15 @@ components:
             type: string
           - type: 'null'
           default: null
-          description: 'a void recomputed it away (listed only with ?superseded=true); null: the decision stands'
+          description: 'a void recomputed it away, or trials run under the assignment before it reopened it before any trial
+            ran under it (its new version has the same seq); listed only with ?superseded=true; null: the decision stands'
           title: Superseded At
         superseded_by:
           anyOf:
           - type: string
           - type: 'null'
           default: null
-          description: the trial_id of the voided trial whose correction superseded it
+          description: the trial_id of the voided trial whose correction superseded it (null for a reopened decision)
           title: Superseded By
         recomputed_by:
           anyOf:
@@ -3650,15 +3651,16 @@ components:
             - voided
           - type: 'null'
           title: Verdict
-          description: 'counted; off_level (run at a level other than the assignment); not_counted (an omission or abort the
-            config does not count); late (count_late: run at the level assigned one decision earlier, kept as evidence about
-            that level); voided (a correction took it out of the count); null while the trial awaits the teacher'
+          description: 'counted; off_level (run at a level other than its assignment); not_counted (an omission or abort the
+            config does not count); late (run under an earlier assignment, by its assignment_seq or count_late: kept as evidence
+            about the level it ran at); voided (a correction took it out of the count); null while the trial awaits the teacher'
         assigned_level:
           anyOf:
           - type: integer
           - type: 'null'
           title: Assigned Level
-          description: the assignment in force when the trial was applied (null while it awaits the teacher)
+          description: 'the assignment''s level the trial was judged against: the one in force when it was applied, or, for
+            a trial that gave its assignment_seq, that assignment''s (null while it awaits the teacher)'
         reason:
           anyOf:
           - type: string
@@ -3714,6 +3716,12 @@ components:
           - type: string
           - type: 'null'
           title: Voided By
+        assignment_seq:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Assignment Seq
+          description: 'the seq of the assignment the client said it ran the trial under (null: it did not say)'
       type: object
       required:
       - seq
@@ -3917,6 +3925,17 @@ components:
           default: null
           description: free JSON object (stimulus, reward, ...), stored verbatim
           title: Params
+        assignment_seq:
+          anyOf:
+          - maximum: 2147483647
+            minimum: 0
+            type: integer
+          - type: 'null'
+          default: null
+          description: 'the seq of the assignment the trial ran under (every answer that carries an assignment has it): the
+            trial is judged against that assignment, not the one in force when it arrives, and a trial run under an earlier
+            one is evidence about the level it ran at (verdict late). Omitted: judged against the assignment in force on arrival'
+          title: Assignment Seq
       required:
       - trial_id
       - outcome
@@ -3992,10 +4011,10 @@ components:
             - duplicate
             type: string
           - type: 'null'
-          description: 'counted; off_level (run at a level other than the assignment: recorded, not counted); not_counted
-            (an omission or abort the config does not count); late (count_late: run at the level assigned one decision earlier,
-            kept as evidence about that level); duplicate (the id was stored already: acknowledged, not applied); null while
-            the trial awaits the teacher (decision_pending)'
+          description: 'counted; off_level (run at a level other than its assignment: recorded, not counted); not_counted
+            (an omission or abort the config does not count); late (run under an earlier assignment, by its assignment_seq
+            or count_late: kept as evidence about the level it ran at); duplicate (the id was stored already: acknowledged,
+            not applied); null while the trial awaits the teacher (decision_pending)'
           title: Verdict
         level:
           description: the grid level it ran at

@@ -28,6 +28,7 @@ from ..store import FinishedStudent
 from ..teaching import priors, rng
 from ..teaching.config import stored_config
 from ..teaching.engine import BLOCK_END, DecisionRecord, Engine, Override, TrialObservation, build_teacher
+from .replay import reopened_at
 
 #: Fewer finished students than this and no prior is fit (one student's posterior is not a population).
 MIN_STUDENTS = 2
@@ -88,12 +89,13 @@ def state_at_finish(engine: Engine, trials: Sequence[Any], stored: Sequence[Deci
     every replay: the state the live teacher had there."""
     at, seq = student.trials, student.decision_seq
     before = (lambda d: d.seq < seq) if student.how == "graduated" and seq is not None else (lambda d: True)
-    observations = [TrialObservation(t.level, t.outcome, voided=t.voided_at is not None) for t in trials[:at]]
+    observations = [TrialObservation(t.level, t.outcome, voided=t.voided_at is not None,
+                                     assignment_seq=t.assignment_seq) for t in trials[:at]]
     overrides = [Override(d.trial_count, d.level, d.reason) for d in stored
                  if d.action == "override" and d.superseded_at is None and d.trial_count <= at and before(d)]
     ends = {d.trial_count for d in stored if d.action != "override" and d.reason == BLOCK_END and d.trial_count <= at}
     ends.update(t.seq for t in trials[:at] if t.block_end)
-    decisions, _, state = engine.replay(observations, overrides, sorted(ends))
+    decisions, _, state = engine.replay(observations, overrides, sorted(ends), reopened_at(stored, at))
     if student.how == "graduated" and seq is not None and (decisions[-1].seq, decisions[-1].action) != (
             seq, "graduate"):
         raise RuntimeError(f"student {student.student_id!r}: its transcript to trial {at} replays to decision "

@@ -51,14 +51,22 @@ class Replay(ServiceCore):
         """The engine's replay of a stored transcript (``Store.transcript``), with trial ``void`` (a seq) taken
         out of the count as well as those voided already; in the compute pool when it is long."""
         engine = await self.engines.get(sha, pk)
-        observations = [TrialObservation(t.level, t.outcome, voided=t.voided_at is not None or t.seq == void)
-                        for t in trials]
+        observations = [TrialObservation(t.level, t.outcome, voided=t.voided_at is not None or t.seq == void,
+                                         assignment_seq=t.assignment_seq) for t in trials]
         overrides = [Override(d.trial_count, d.level, d.reason) for d in stored
                      if d.action == "override" and d.superseded_at is None]
         block_ends = {d.trial_count for d in stored if d.action != "override" and d.reason == BLOCK_END}
         block_ends.update(t.seq for t in trials if t.block_end)
         return await self.engines.run(tenant_id, engine, sha, len(trials), Engine.replay, observations, overrides,
-                                      sorted(block_ends))
+                                      sorted(block_ends), reopened_at(stored))
+
+
+def reopened_at(stored: Sequence[DecisionRecord], at: int | None = None) -> list[int]:
+    """Where the engine decided what later trials reopened (rule 7: the trial counts of the decisions superseded
+    that way, their ``superseded_by`` null; a void's names its trial), up to trial ``at``: ``Engine.replay``'s
+    ``settles``."""
+    return sorted({d.trial_count for d in stored if d.superseded_at is not None and d.superseded_by is None
+                   and (at is None or d.trial_count <= at)})
 
 
 def compare(stored: Sequence[DecisionRecord], replayed: Sequence[DecisionRecord], trials: Sequence[Any],

@@ -49,7 +49,7 @@ class Hint:
 
 def step_of(observed: Observed) -> Step:
     return Step(verdicts=[(v.verdict, v.assigned_level) for v in observed.verdicts],
-                decisions=list(observed.decisions), state=observed.state)
+                decisions=list(observed.decisions), state=observed.state, reopened=observed.reopened)
 
 
 def judge(engine: Engine, state: dict[str, Any] | str, observations: list[TrialObservation]) -> Step:
@@ -121,7 +121,8 @@ class Settler:
                 hint = None
                 trials = await self.store.read_async(self.store.backlog, pk, head.judged, CHUNK)
                 engine = await self.engines.get(head.config_sha256, pk)
-                observations = [TrialObservation(t.level, t.outcome, block_end=t.block_end) for t in trials]
+                observations = [TrialObservation(t.level, t.outcome, block_end=t.block_end,
+                                                 assignment_seq=t.assignment_seq) for t in trials]
                 work = self.engines.run(tenant_id, engine, head.config_sha256, len(observations), judge,
                                         head.state, observations)
             step = await work

@@ -61,7 +61,8 @@ SELECT s.id, s.config_sha256, s.archived_at, st.version, st.state, st.trial_coun
 TRIAL_FIELDS = (("seq", "int"), ("trial_id", "text"), ("body_sha256", "text"), ("level", "int"),
                 ("difficulty", "float8"), ("outcome", "text"), ("verdict", "text"), ("assigned_level", "int"),
                 ("block_end", "bool"), ("started_at", "timestamptz"), ("ended_at", "timestamptz"),
-                ("response_time_s", "float8"), ("rig_id", "text"), ("params", "json"), ("session_id", "text"))
+                ("response_time_s", "float8"), ("rig_id", "text"), ("params", "json"), ("session_id", "text"),
+                ("assignment_seq", "int"))
 DECISION_FIELDS = (("seq", "int"), ("action", "text"), ("level", "int"), ("previous_level", "int"),
                    ("estimate", "json"), ("graduated", "bool"), ("trial_count", "int"), ("reason", "text"),
                    ("difficulty", "float8"), ("increment", "float8"))
@@ -93,10 +94,21 @@ WITH s AS (
 SELECT count(*) FROM s
 """
 
+#: ``APPEND_COMMIT`` for a step that reopened a stored decision (the engine's rule 7): the stored version of
+#: decision ``%(reopened)s`` is superseded in the same statement, as the new one is inserted (the UPDATE sees
+#: the statement's snapshot, which holds the old row only).
+APPEND_COMMIT_REOPENING = APPEND_COMMIT.replace("""
+SELECT count(*) FROM s""", """, r AS (
+  UPDATE decisions SET superseded_at = %(at)s
+   WHERE student_pk = (SELECT student_pk FROM s) AND seq = %(reopened)s AND superseded_at IS NULL
+)
+SELECT count(*) FROM s""")
+
 
 def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[tuple[NewTrial, str]],
                          block_end: bool, verdicts: Sequence[tuple[str, int]], decisions: Sequence[DecisionRecord],
-                         state: dict[str, Any], state_text: str, at: datetime) -> dict[str, Any]:
+                         state: dict[str, Any], state_text: str, at: datetime, reopened: int | None = None
+                         ) -> dict[str, Any]:
     """``APPEND_COMMIT``'s parameters. The rows travel as one JSON document each (arrays in ``TRIAL_FIELDS`` /
     ``DECISION_FIELDS`` order), made by the C encoder in one call: psycopg adapts a list parameter element by
     element in Python, which cost more than the rest of a 1000-trial post. Free-form JSON values (a trial's
@@ -107,7 +119,7 @@ def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[
     rows = [(appended + i + 1, t.trial_id, digest, t.level, t.difficulty, t.outcome, verdict, assigned,
              block_end and i == last, t.started_at and t.started_at.isoformat(),
              t.ended_at and t.ended_at.isoformat(), t.response_time_s, t.rig_id,
-             "null" if t.params is None else json.dumps(t.params), t.session_id)
+             "null" if t.params is None else json.dumps(t.params), t.session_id, t.assignment_seq)
             for i, ((t, digest), (verdict, assigned)) in enumerate(zip(trials, verdicts, strict=True))]
     made = [(d.seq, d.action, d.level, d.previous_level, json.dumps(d.estimate), d.graduated, d.trial_count,
              d.reason, d.difficulty, d.increment) for d in decisions]
@@ -115,7 +127,7 @@ def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[
         "pk": pk, "expected": version, "expected_appended": appended, "version": version + 1,
         "state": state_text, "level": state["level"], "decision_seq": state["seq"],
         "trial_count": state["trial_count"], "appended": appended + len(trials), "graduated": state["graduated"],
-        "at": at, "trials": _ENCODE(rows), "decisions": _ENCODE(made),
+        "at": at, "trials": _ENCODE(rows), "decisions": _ENCODE(made), "reopened": reopened,
     }
 
 

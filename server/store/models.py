@@ -225,6 +225,8 @@ class Trial(Base):
     assigned_level: Mapped[int | None] = mapped_column(Integer)
     #: The client marked a block end after this trial (the engine's rule 5).
     block_end: Mapped[bool] = mapped_column(Boolean, server_default=false())
+    #: The seq of the assignment the client ran the trial under (the engine's rule 7); null: it did not say.
+    assignment_seq: Mapped[int | None] = mapped_column(Integer)
     started_at: Mapped[datetime | None]
     ended_at: Mapped[datetime | None]
     response_time_s: Mapped[float | None] = mapped_column(Float)

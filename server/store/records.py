@@ -89,6 +89,8 @@ class NewTrial:
     params: dict[str, Any] | None = None
     difficulty: float | None = None
     session_id: str | None = None
+    #: The seq of the assignment the trial ran under (the engine's rule 7); None: judged against the one in force.
+    assignment_seq: int | None = None
 
     @classmethod
     def of_fields(cls, values: dict[str, Any]) -> NewTrial:
@@ -103,13 +105,15 @@ class NewTrial:
         """Hash of everything the client sent: the same id with another body is a conflict.
 
         It is ``sha256_of`` the body ``{"trial_id", "level", "outcome", "started_at", "ended_at" (ISO 8601),
-        "response_time_s", "rig_id", "params"}``, plus ``difficulty`` and ``session_id`` only when given (so a
-        body without them hashes as it always has). The canonical text is written here field by field, in
-        sorted key order, instead of by ``canonical_json`` on that dict: every trial of a post is hashed, and
+        "response_time_s", "rig_id", "params"}``, plus ``assignment_seq``, ``difficulty`` and ``session_id`` only
+        when given (so a body without them hashes as it always has). The canonical text is written here field by
+        field, in sorted key order, instead of by ``canonical_json`` on that dict: every trial of a post is hashed, and
         ``json.dumps`` with its options cost twice the rest of the hash (``tests/store/test_contract.py`` checks
         the two texts agree).
         """
-        head = "{" if self.difficulty is None else '{"difficulty":' + _canonical(self.difficulty) + ","
+        head = "{" if self.assignment_seq is None else '{"assignment_seq":' + _canonical(self.assignment_seq) + ","
+        if self.difficulty is not None:
+            head += '"difficulty":' + _canonical(self.difficulty) + ","
         tail = "" if self.session_id is None else ',"session_id":' + _canonical(self.session_id)
         text = (f'{head}"ended_at":{_canonical(_iso(self.ended_at))},"level":{_canonical(self.level)},'
                 f'"outcome":{_canonical(self.outcome)},"params":{_canonical(self.params)},'
@@ -235,6 +239,7 @@ class PendingTrial:
     level: int
     outcome: str
     block_end: bool
+    assignment_seq: int | None
 
 
 @dataclass(frozen=True)
@@ -255,6 +260,9 @@ class Step:
     verdicts: list[tuple[str, int]]  # (verdict, assigned level)
     decisions: list[DecisionRecord]
     state: dict[str, Any]
+    #: The seq of the stored decision these trials reopened (the engine's rule 7): superseded as the new version
+    #: of it is stored. None: none.
+    reopened: int | None = None
 
     @cached_property
     def state_text(self) -> str:
@@ -282,6 +290,8 @@ class TrialRecord:
     voided_at: datetime | None = None
     void_reason: str | None = None
     voided_by: str | None = None
+    #: The seq of the assignment the client ran it under (None: it did not say).
+    assignment_seq: int | None = None
 
 
 @dataclass(frozen=True)
@@ -322,6 +332,7 @@ class ExportedTrial:
     voided_at: datetime | None = None
     void_reason: str | None = None
     voided_by: str | None = None
+    assignment_seq: int | None = None  # the seq of the assignment the client ran it under (None: not said)
 
 
 @dataclass(frozen=True)

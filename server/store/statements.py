@@ -25,7 +25,7 @@ DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.esti
 CURRENT = D.c.superseded_at.is_(None)
 TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.session_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict,
                  T.c.assigned_level, T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params,
-                 T.c.received_at, T.c.voided_at, T.c.void_reason, T.c.voided_by]
+                 T.c.received_at, T.c.voided_at, T.c.void_reason, T.c.voided_by, T.c.assignment_seq]
 #: Columns a correction sets later: never in an insert (they start null).
 _LATER = {"id", "voided_at", "void_reason", "voided_by", "superseded_at", "superseded_by", "recomputed_by"}
 SNAPSHOT_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "graduated", "updated_at")
@@ -79,7 +79,7 @@ def _known_trials(dialect: str):
 
 _SELECT_KNOWN_TRIAL = select(T.c.trial_id, T.c.body_sha256).where(T.c.student_pk == bindparam("pk"),
                                                                   T.c.trial_id == bindparam("trial_id"))
-SELECT_BACKLOG = (select(T.c.seq, T.c.level, T.c.outcome, T.c.block_end)
+SELECT_BACKLOG = (select(T.c.seq, T.c.level, T.c.outcome, T.c.block_end, T.c.assignment_seq)
                   .where(T.c.student_pk == bindparam("pk"), T.c.seq > bindparam("after"))
                   .order_by(T.c.seq).limit(bindparam("limit")))
 #: A snapshot write that succeeds only from the version it was computed on; with ``appended``, also only on
@@ -88,6 +88,9 @@ _UPDATE_SNAPSHOT = update(ST).where(ST.c.student_pk == bindparam("pk"), ST.c.ver
 _UPDATE_SNAPSHOT_APPENDING = _UPDATE_SNAPSHOT.where(ST.c.appended == bindparam("expected_appended"))
 _UPDATE_VERDICT = update(T).where(T.c.student_pk == bindparam("pk"), T.c.seq == bindparam("at"))
 _BUMP_APPENDED = update(ST).where(ST.c.student_pk == bindparam("pk"))
+#: A decision reopened by trials run under the assignment before it (the engine's rule 7): its new version is
+#: stored beside it. ``superseded_by`` stays null (a void's names the voided trial).
+_SUPERSEDE_REOPENED = update(D).where(D.c.student_pk == bindparam("pk"), D.c.seq == bindparam("seq"), CURRENT)
 
 
 def insert_ignore(dialect: str, table):
@@ -110,3 +113,4 @@ class Statements:
         self.known_trials = Prepared(_known_trials(dialect.name), dialect)
         self.update_verdict = Prepared(_UPDATE_VERDICT, dialect, ["verdict", "assigned_level"])
         self.bump_appended = Prepared(_BUMP_APPENDED, dialect, ["appended"])
+        self.supersede_reopened = Prepared(_SUPERSEDE_REOPENED, dialect, ["superseded_at"])

@@ -97,9 +97,11 @@ class Transcript(StoreCore):
                 return await self.write_async(self.append_commit_tx(head, trials, block_end, step))
             at = now()
             params = direct.append_commit_params(head.pk, head.version, head.appended, trials, block_end,
-                                                 step.verdicts, step.decisions, step.state, step.state_text, at)
+                                                 step.verdicts, step.decisions, step.state, step.state_text, at,
+                                                 step.reopened)
+            statement = direct.APPEND_COMMIT if step.reopened is None else direct.APPEND_COMMIT_REOPENING
             with self.guard():
-                found = await self.pg.fetchone(direct.APPEND_COMMIT, params, writes=True)
+                found = await self.pg.fetchone(statement, params, writes=True)
             return at if found is not None and found[0] else None
         except self.db.dbapi.IntegrityError:
             raise AlreadyStored("a trial id of the batch is stored already") from None
@@ -114,7 +116,7 @@ class Transcript(StoreCore):
             if not self._write_snapshot(conn, head, step, at, appended):
                 return None
             self.sql.insert_trial.executemany(conn, _trial_rows(head, trials, block_end, step.verdicts, at))
-            self._insert_decisions(conn, head.pk, step.decisions, at)
+            self._insert_decisions(conn, head.pk, step, at)
             return at
         return tx
 
@@ -154,7 +156,7 @@ class Transcript(StoreCore):
                 self.sql.update_verdict.executemany(conn, [
                     {"pk": head.pk, "at": head.judged + i + 1, "verdict": v, "assigned_level": level}
                     for i, (v, level) in enumerate(step.verdicts)])
-            self._insert_decisions(conn, head.pk, step.decisions, at, request_id)
+            self._insert_decisions(conn, head.pk, step, at, request_id)
             return at
         return tx
 
@@ -173,10 +175,13 @@ class Transcript(StoreCore):
         cursor.close()
         return written
 
-    def _insert_decisions(self, conn: Connection, pk: int, decisions: Sequence[DecisionRecord],
-                          at: datetime, request_id: str | None = None) -> None:
-        if decisions:
-            self.sql.insert_decision.executemany(conn, [decision_row(pk, d, at, request_id) for d in decisions])
+    def _insert_decisions(self, conn: Connection, pk: int, step: Step, at: datetime,
+                          request_id: str | None = None) -> None:
+        """The step's decisions; the version of one it reopened (the engine's rule 7) superseded first."""
+        if step.reopened is not None:
+            self.sql.supersede_reopened.execute(conn, {"pk": pk, "seq": step.reopened, "superseded_at": at}).close()
+        if step.decisions:
+            self.sql.insert_decision.executemany(conn, [decision_row(pk, d, at, request_id) for d in step.decisions])
 
     # -- reads ------------------------------------------------------------------------------
     def request_applied(self, pk: int, request_id: str) -> bool:
@@ -253,11 +258,12 @@ class Transcript(StoreCore):
         return pages()
 
     def transcript(self, pk: int, judged: int) -> tuple[list[Any], list[DecisionRecord]]:
-        """The first ``judged`` trials (seq, level, outcome, verdict, assigned_level, block_end, voided_at) and
-        every decision, superseded ones too (by seq, each seq's superseded ones first), for replay."""
+        """The first ``judged`` trials (seq, level, outcome, verdict, assigned_level, block_end, voided_at,
+        assignment_seq) and every decision, superseded ones too (by seq, each seq's superseded ones first), for
+        replay."""
         with self.guard(), self.db.read() as conn:
             trials = conn.execute(select(T.c.seq, T.c.level, T.c.outcome, T.c.verdict, T.c.assigned_level,
-                                         T.c.block_end, T.c.voided_at)
+                                         T.c.block_end, T.c.voided_at, T.c.assignment_seq)
                                   .where(T.c.student_pk == pk, T.c.seq <= judged).order_by(T.c.seq)).all()
             stored = conn.execute(select(*DECISION_COLUMNS).where(D.c.student_pk == pk).order_by(D.c.seq, D.c.id)
                                   ).all()
@@ -289,7 +295,8 @@ def _trial_rows(head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: b
     return [{"student_pk": head.pk, "seq": head.appended + i + 1, "trial_id": t.trial_id, "body_sha256": digest,
              "session_id": t.session_id, "level": t.level, "difficulty": t.difficulty, "outcome": t.outcome,
              "verdict": verdicts[i][0] if verdicts else None, "assigned_level": verdicts[i][1] if verdicts else None,
-             "block_end": block_end and i == last, "started_at": t.started_at, "ended_at": t.ended_at,
+             "block_end": block_end and i == last, "assignment_seq": t.assignment_seq,
+             "started_at": t.started_at, "ended_at": t.ended_at,
              "response_time_s": t.response_time_s, "rig_id": t.rig_id, "params": t.params, "received_at": at}
             for i, (t, digest) in enumerate(trials)]
 

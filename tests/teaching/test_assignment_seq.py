@@ -142,7 +142,7 @@ def test_an_override_is_never_reopened_and_the_backlog_of_the_assignment_before_
     result = e.observe(state, [t(1, 0)] * 4)
     assert result.reopened is None and result.decisions == [] and result.state["level"] == 4
     assert [v.verdict for v in result.verdicts] == ["late"] * 4
-    decisions, verdicts, replayed = e.replay([t(1, 0)] * 3 + [t(1, 0)] * 4, [Override(3, 4, "trainer")])
+    _, verdicts, replayed = e.replay([t(1, 0)] * 3 + [t(1, 0)] * 4, [Override(3, 4, "trainer")])
     assert replayed == result.state and [v.verdict for v in verdicts][-4:] == ["late"] * 4
 
 

@@ -63,10 +63,12 @@ class DecisionPublic(BaseModel):
     difficulty: float | None = None
     increment: float | None = None
     created_at: datetime
-    superseded_at: datetime | None = Field(None, description="a void recomputed it away (listed only with "
-                                           "?superseded=true); null: the decision stands")
+    superseded_at: datetime | None = Field(None, description="a void recomputed it away, or trials run under "
+                                           "the assignment before it reopened it before any trial ran under it "
+                                           "(its new version has the same seq); listed only with "
+                                           "?superseded=true; null: the decision stands")
     superseded_by: str | None = Field(None, description="the trial_id of the voided trial whose correction "
-                                      "superseded it")
+                                      "superseded it (null for a reopened decision)")
     recomputed_by: str | None = Field(None, description="the trial_id of the voided trial whose correction made "
                                       "it (null: made as the trials came)")
 

@@ -74,6 +74,11 @@ class TrialCreate(BaseModel):
     response_time_s: float | None = Field(None, ge=0.0, le=1e7, allow_inf_nan=False)
     rig_id: Text | None = Field(None, min_length=1, max_length=128)
     params: JsonObject | None = Field(None, description="free JSON object (stimulus, reward, ...), stored verbatim")
+    assignment_seq: Annotated[int, Field(ge=0, le=2**31 - 1), WHOLE] | None = Field(
+        None, description="the seq of the assignment the trial ran under (every answer that "
+        "carries an assignment has it): the trial is judged against that assignment, not the one in force when it "
+        "arrives, and a trial run under an earlier one is evidence about the level it ran at (verdict late). "
+        "Omitted: judged against the assignment in force on arrival")
 
     @model_validator(mode="after")
     def _level_or_difficulty(self) -> TrialCreate:
@@ -120,11 +125,11 @@ class TrialAnswer(TypedDict):
 
     trial_id: str
     seq: Annotated[int | None, Field(description="its position in the transcript (null for a duplicate)")]
-    verdict: Annotated[PostedVerdict | None, Field(description="counted; off_level (run at a level other than the "
+    verdict: Annotated[PostedVerdict | None, Field(description="counted; off_level (run at a level other than its "
                        "assignment: recorded, not counted); not_counted (an omission or abort the config does not "
-                       "count); late (count_late: run at the level assigned one decision earlier, kept as evidence "
-                       "about that level); duplicate (the id was stored already: acknowledged, not applied); null "
-                       "while the trial awaits the teacher (decision_pending)")]
+                       "count); late (run under an earlier assignment, by its assignment_seq or count_late: kept as "
+                       "evidence about the level it ran at); duplicate (the id was stored already: acknowledged, "
+                       "not applied); null while the trial awaits the teacher (decision_pending)")]
     level: Annotated[int, Field(description="the grid level it ran at")]
     assigned_level: Annotated[int | None, Field(description="the assignment it met (null: a duplicate, or "
                                                 "pending)")]
@@ -180,13 +185,14 @@ class TrialPublic(BaseModel):
     level: int = Field(..., description="the grid level the trial ran at (from difficulty when only that was sent)")
     difficulty: float | None = Field(None, description="continuous curricula: the difficulty as reported")
     outcome: Outcome
-    verdict: Verdict | None = Field(..., description="counted; off_level (run at a level other than the "
+    verdict: Verdict | None = Field(..., description="counted; off_level (run at a level other than its "
                                     "assignment); not_counted (an omission or abort the config does not count); "
-                                    "late (count_late: run at the level assigned one decision earlier, kept as "
-                                    "evidence about that level); voided (a correction took it out of the count); "
-                                    "null while the trial awaits the teacher")
-    assigned_level: int | None = Field(..., description="the assignment in force when the trial was applied "
-                                       "(null while it awaits the teacher)")
+                                    "late (run under an earlier assignment, by its assignment_seq or count_late: "
+                                    "kept as evidence about the level it ran at); voided (a correction took it out "
+                                    "of the count); null while the trial awaits the teacher")
+    assigned_level: int | None = Field(..., description="the assignment's level the trial was judged against: "
+                                       "the one in force when it was applied, or, for a trial that gave its "
+                                       "assignment_seq, that assignment's (null while it awaits the teacher)")
     reason: str | None = Field(None, description="why it did not count, in words (null when it counted)")
     started_at: datetime | None
     ended_at: datetime | None
@@ -198,6 +204,8 @@ class TrialPublic(BaseModel):
                                        "null: it stands")
     void_reason: str | None = None
     voided_by: str | None = None
+    assignment_seq: int | None = Field(None, description="the seq of the assignment the client said it ran the "
+                                       "trial under (null: it did not say)")
 
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
@@ -206,7 +214,8 @@ class TrialPublic(BaseModel):
                    reason=verdict_reason(t.verdict, t.level, t.assigned_level, t.outcome),
                    started_at=t.started_at, ended_at=t.ended_at,
                    response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at,
-                   voided_at=t.voided_at, void_reason=t.void_reason, voided_by=t.voided_by)
+                   voided_at=t.voided_at, void_reason=t.void_reason, voided_by=t.voided_by,
+                   assignment_seq=t.assignment_seq)
 
 
 class TrialList(BaseModel):
