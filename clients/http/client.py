@@ -6,6 +6,14 @@ differ only in how they send and sleep. Retries (connection errors, timeouts,
 before the first attempt, so a retry of a request that did reach the daemon is
 acknowledged as a duplicate, never applied twice.
 
+Each trial says which assignment it ran under (``assignment_seq``), so the
+daemon judges it against that one, not the one in force when it arrives (a
+rig offline for a session, a rollout posted at once, an env that switches a
+few episodes late). A trial that does not say is given, by the client, the
+newest assignment it was answered for that student at the trial's level (or
+difficulty): the one a client that runs what it is told was running
+(``Assignments``). A trial at a level none of them named is sent without it.
+
 What became of each trial: ``TrialsPosted.trials`` (a verdict and, for a trial
 not counted, the reason in words; filled in once a pending decision came).
 Each off-level trial is logged as a warning (``logging``, logger
@@ -71,6 +79,45 @@ class _Call:
     params: dict[str, Any] | None = None
     #: Statuses handed to ``parse`` as they are (no retry, no error).
     accept: tuple[int, ...] = ()
+    #: The student whose assignment the answer carries, to remember (``Assignments``).
+    student_id: str | None = None
+
+
+class Assignments:
+    """The assignments a client was answered, per student: the newest ``KEEP`` (seq, level, difficulty)."""
+
+    KEEP = 16
+
+    def __init__(self) -> None:
+        self._seen: dict[str, list[tuple[int, int, float | None]]] = {}
+
+    def saw(self, student_id: str, assignment: Assignment) -> None:
+        seen = self._seen.setdefault(student_id, [])
+        entry = (assignment.seq, assignment.level, assignment.difficulty)
+        if entry not in seen:
+            seen.append(entry)
+            seen.sort(key=lambda e: e[0])
+            del seen[:-self.KEEP]
+
+    def seq_for(self, student_id: str, level: int | None, difficulty: float | None) -> int | None:
+        """The newest assignment seen that named this level (or difficulty); None: none did."""
+        for seq, lv, diff in reversed(self._seen.get(student_id, ())):
+            if (level is not None and level == lv) or (level is None and difficulty is not None
+                                                          and diff is not None and abs(difficulty - diff) < 1e-9):
+                return seq
+        return None
+
+    def filled(self, student_id: str, trials: Iterable[TrialLike]) -> list[dict[str, Any]]:
+        """The trials as sent: each with its ``assignment_seq``, given or found here."""
+        out = []
+        for trial in trials:
+            doc = _trial_json(trial)
+            if doc.get("assignment_seq") is None:
+                seq = self.seq_for(student_id, doc.get("level"), doc.get("difficulty"))
+                if seq is not None:
+                    doc["assignment_seq"] = seq
+            out.append(doc)
+        return out
 
 
 def _json(r: httpx.Response) -> Any:
@@ -148,11 +195,13 @@ class _Requests:
                 "decide_every": decide_every, "count_omission": count_omission, "count_abort": count_abort,
                 "count_late": count_late, "applies": applies, "seed": seed})
             body.update(cohort=cohort, metadata=metadata or {})
-        return _Call("PUT", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()), json=body)
+        return _Call("PUT", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()), json=body,
+                     student_id=student_id)
 
     @staticmethod
     def get_student(student_id: str) -> _Call:
-        return _Call("GET", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()))
+        return _Call("GET", f"/v1/students/{student_id}", lambda r: Student.from_json(r.json()),
+                     student_id=student_id)
 
     @staticmethod
     def list_students(after: str | None = None, limit: int = 100, archived: bool = False) -> _Call:
@@ -178,18 +227,18 @@ class _Requests:
                      lambda r: Voided.from_json(r.json()), json=body)
 
     @staticmethod
-    def post_trials(student_id: str, trials: Iterable[TrialLike], block_end: bool = False) -> _Call:
-        body: dict[str, Any] = {"trials": [_trial_json(t) for t in trials]}
+    def post_trials(student_id: str, trials: list[dict[str, Any]], block_end: bool = False) -> _Call:
+        body: dict[str, Any] = {"trials": trials}
         if block_end:
             body["block_end"] = True
         return _Call("POST", f"/v1/students/{student_id}/trials", lambda r: TrialsPosted.from_json(r.json()),
-                     json=body)
+                     json=body, student_id=student_id)
 
     @staticmethod
     def get_assignment(student_id: str, wait_s: float = 0.0) -> _Call:
         params = {"wait": f"{wait_s:g}"} if wait_s > 0 else None
         return _Call("GET", f"/v1/students/{student_id}/assignment", lambda r: Assignment.from_json(r.json()),
-                     params=params)
+                     params=params, student_id=student_id)
 
     @staticmethod
     def override(student_id: str, level: int | None, reason: str, override_id: str | None = None,
@@ -200,12 +249,12 @@ class _Requests:
         if difficulty is not None:
             body["difficulty"] = difficulty
         return _Call("POST", f"/v1/students/{student_id}/override", lambda r: Assignment.from_json(r.json()),
-                     json=body)
+                     json=body, student_id=student_id)
 
     @staticmethod
     def end_block(student_id: str, block_end_id: str | None = None) -> _Call:
         return _Call("POST", f"/v1/students/{student_id}/block-end", lambda r: Assignment.from_json(r.json()),
-                     json={"block_end_id": block_end_id or uuid.uuid4().hex})
+                     json={"block_end_id": block_end_id or uuid.uuid4().hex}, student_id=student_id)
 
     @staticmethod
     def list_trials(student_id: str, after: int = 0, limit: int = 100) -> _Call:
@@ -321,6 +370,8 @@ class _Base:
         self._headers = {"Authorization": f"Bearer {key}"} if key else {}
         self._timeout = timeout_s
         self._refused: dict[str, int] = {}  # per student: trials in a row that taught the teacher nothing
+        #: The assignments this client was answered, which fill in the trials' ``assignment_seq``.
+        self.assignments = Assignments()
 
     def _tally(self, student_id: str, refused: int, counted: bool, last: str, posted: TrialsPosted | None
                ) -> None:
@@ -361,7 +412,12 @@ class _Base:
             return call.parse(r)
         if r.status_code >= 400:
             _raise_for(r)
-        return call.parse(r)
+        answer = call.parse(r)
+        if call.student_id is not None:
+            assignment = answer if isinstance(answer, Assignment) else getattr(answer, "assignment", None)
+            if isinstance(assignment, Assignment):
+                self.assignments.saw(call.student_id, assignment)
+        return answer
 
     def _give_up(self, call: _Call, last: Exception | httpx.Response) -> Exception:
         if isinstance(last, httpx.Response):
@@ -452,7 +508,7 @@ class TeachdClient(_Base):
         ``block_end``: they end a block, so the teacher decides now on what is pending.
         ``wait_pending_s``: when the server answers before its decision (``decision_pending``), wait up to
         this long for the new assignment (0: return at once)."""
-        call = _Requests.post_trials(student_id, trials, block_end)
+        call = _Requests.post_trials(student_id, self.assignments.filled(student_id, trials), block_end)
         try:
             first = self._run(call)
         except Conflict as exc:
@@ -635,7 +691,7 @@ class AsyncTeachdClient(_Base):
     async def post_trials(self, student_id: str, trials: Iterable[TrialLike], *, block_end: bool = False,
                           wait_pending_s: float = DEFAULT_WAIT_PENDING_S) -> TrialsPosted:
         """``TeachdClient.post_trials``, awaited."""
-        call = _Requests.post_trials(student_id, trials, block_end)
+        call = _Requests.post_trials(student_id, self.assignments.filled(student_id, trials), block_end)
         try:
             first = await self._run(call)
         except Conflict as exc:

@@ -40,6 +40,9 @@ class Trial:
     params: dict[str, Any] | None = None
     difficulty: float | None = None
     session_id: str | None = None
+    #: The seq of the assignment the trial ran under; None: the client fills it in from the assignments it was
+    #: answered (``TeachdClient``), or the daemon judges the trial against the one in force.
+    assignment_seq: int | None = None
 
     def to_json(self) -> dict[str, Any]:
         doc: dict[str, Any] = {"trial_id": self.trial_id, "outcome": self.outcome}
@@ -49,7 +52,7 @@ class Trial:
             value = getattr(self, name)
             if value is not None:
                 doc[name] = value.isoformat() if isinstance(value, datetime) else value
-        for name in ("response_time_s", "rig_id", "params", "difficulty", "session_id"):
+        for name in ("response_time_s", "rig_id", "params", "difficulty", "session_id", "assignment_seq"):
             value = getattr(self, name)
             if value is not None:
                 doc[name] = value

@@ -67,6 +67,13 @@ CREATE TABLE IF NOT EXISTS subjects (
     assignment TEXT,              -- the last assignment the daemon returned (JSON)
     updated_at REAL
 );
+CREATE TABLE IF NOT EXISTS assignments (   -- the newest assignments the daemon returned, per subject
+    subject_id TEXT NOT NULL,
+    seq INTEGER NOT NULL,
+    level INTEGER NOT NULL,
+    difficulty REAL,
+    PRIMARY KEY (subject_id, seq, level)
+);
 CREATE TABLE IF NOT EXISTS sources (
     key TEXT PRIMARY KEY,
     inode INTEGER,
@@ -172,18 +179,21 @@ class Spool:
         conflicts: list[Refusal] = []
         with self._tx() as db:
             for t in trials:
-                body = _dump(t.body)
                 row = db.execute("SELECT body FROM outbox WHERE subject_id = ? AND trial_id = ?",
                                  (t.subject_id, t.trial_id)).fetchone()
                 if row is None:
                     db.execute("INSERT INTO outbox (subject_id, trial_id, body, recorded_at) "
-                               "VALUES (?, ?, ?, ?)", (t.subject_id, t.trial_id, body, now))
+                               "VALUES (?, ?, ?, ?)", (t.subject_id, t.trial_id, _dump(_stamped(db, t)), now))
                     added += 1
-                elif row[0] == body:
+                    continue
+                stored = json.loads(row[0])
+                if "assignment_seq" not in t.body:  # the spool's stamp is not the record's: compare without it
+                    stored.pop("assignment_seq", None)
+                if _dump(stored) == _dump(t.body):
                     known += 1
                 else:
                     conflicts.append(Refusal(
-                        text=body, subject_id=t.subject_id, trial_id=t.trial_id,
+                        text=_dump(t.body), subject_id=t.subject_id, trial_id=t.trial_id,
                         error=f"trial id {t.trial_id!r} of {t.subject_id!r} was already recorded with other "
                         "fields: a session id and trial index must name one trial; give each session its own "
                         "id"))
@@ -263,6 +273,12 @@ class Spool:
         db.execute("INSERT INTO subjects (subject_id, assignment, updated_at) VALUES (?, ?, ?) "
                    "ON CONFLICT (subject_id) DO UPDATE SET assignment = excluded.assignment, "
                    "updated_at = excluded.updated_at", (subject_id, _dump(assignment), now))
+        if assignment.get("seq") is not None and assignment.get("level") is not None:
+            db.execute("INSERT OR IGNORE INTO assignments VALUES (?, ?, ?, ?)",
+                       (subject_id, assignment["seq"], assignment["level"], assignment.get("difficulty")))
+            db.execute("DELETE FROM assignments WHERE subject_id = ? AND seq < (SELECT MIN(seq) FROM (SELECT seq "
+                       "FROM assignments WHERE subject_id = ? ORDER BY seq DESC LIMIT ?))",
+                       (subject_id, subject_id, KEEP_ASSIGNMENTS))
 
     def assignment(self, subject_id: str) -> dict[str, Any] | None:
         """The last assignment the daemon returned for the subject (None: never heard from it)."""
@@ -293,6 +309,28 @@ class Spool:
             cur = db.execute("DELETE FROM outbox WHERE delivered_at IS NOT NULL AND delivered_at < ?",
                              (time.time() - older_than_s,))
             return cur.rowcount
+
+
+#: How many of a subject's newest assignments the spool keeps, to say which one each trial ran under.
+KEEP_ASSIGNMENTS = 16
+
+
+def _stamped(db: sqlite3.Connection, trial: RigTrial) -> dict[str, Any]:
+    """The trial's body with the ``assignment_seq`` it ran under: given by the rig, or the newest assignment the
+    daemon returned for the subject at the trial's level (or difficulty), as it stood when the trial was
+    recorded; the body as it is when none matches (the daemon then judges it against the assignment in force)."""
+    body = trial.body
+    if body.get("assignment_seq") is not None:
+        return body
+    if body.get("level") is not None:
+        row = db.execute("SELECT seq FROM assignments WHERE subject_id = ? AND level = ? ORDER BY seq DESC "
+                         "LIMIT 1", (trial.subject_id, body["level"])).fetchone()
+    elif body.get("difficulty") is not None:
+        row = db.execute("SELECT seq FROM assignments WHERE subject_id = ? AND abs(difficulty - ?) < 1e-9 "
+                         "ORDER BY seq DESC LIMIT 1", (trial.subject_id, body["difficulty"])).fetchone()
+    else:
+        row = None
+    return body if row is None else {**body, "assignment_seq": row[0]}
 
 
 def _dump(value: Any) -> str:

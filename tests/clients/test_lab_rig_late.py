@@ -1,5 +1,8 @@
-"""A rig a trial behind, through ``teachd rig``'s ``SubjectConfig(count_late=True)``, against a real daemon: the
-trial run at the level the teacher just left comes back ``late`` (kept as evidence), not ``off_level``."""
+"""A rig a trial behind, through ``teachd rig``'s ``SubjectConfig(count_late=True)``, against a real daemon. The
+rig's trials say which assignment they ran under (the client fills ``assignment_seq`` in): a trial run at the
+level the teacher just left, before any trial ran under the new assignment, joins its own assignment's block
+(the decision is made again over it); once the rig has run the new level, one more at the old level is ``late``
+(kept as evidence), never ``off_level``."""
 
 from __future__ import annotations
 
@@ -24,9 +27,15 @@ def test_a_rig_one_trial_behind_has_its_trial_kept_as_late(tmp_path):
             a = rig.report({"subject_id": subject, "session_id": "s1", "trial_index": i, "outcome": "success",
                             "level": level})
         assert a.level == level + 1
-        rig.report({"subject_id": subject, "session_id": "s1", "trial_index": 3, "outcome": "success",
-                    "level": level})  # the rig had not switched yet
+        a = rig.report({"subject_id": subject, "session_id": "s1", "trial_index": 3, "outcome": "success",
+                        "level": level})  # the rig had not switched yet
+        assert a.level == level + 1 and a.seq == 1  # decided again, over four trials
+        rig.report({"subject_id": subject, "session_id": "s1", "trial_index": 4, "outcome": "success",
+                    "level": level + 1})
+        rig.report({"subject_id": subject, "session_id": "s1", "trial_index": 5, "outcome": "success",
+                    "level": level})  # an old level again, after the new one ran
         with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {server.key}"}) as http:
             trials = http.get(f"/v1/students/{subject}/trials").json()["items"]
-    assert [t["verdict"] for t in trials] == ["counted"] * 3 + ["late"]
+    assert [t["verdict"] for t in trials] == ["counted"] * 5 + ["late"]
+    assert [t["assignment_seq"] for t in trials] == [0, 0, 0, 0, 1, 0]
     assert "kept as evidence" in trials[-1]["reason"]

@@ -110,6 +110,7 @@ def test_rig_client_survives_a_daemon_crash_and_its_own(tmp_path):
                 _wait("every trial stored", lambda: client.get_student(SUBJECT).trial_count >= written, 60)
                 student = client.get_student(SUBJECT)
                 stored_decisions = list(client.iter_decisions(SUBJECT))
+                history = client.list_decisions(SUBJECT, limit=1000, superseded=True).items
             _wait("the rig's last answer", lambda: _last_after(answers) == _last_id(trials_file), 30)
         finally:
             _stop(animal)
@@ -117,6 +118,7 @@ def test_rig_client_survives_a_daemon_crash_and_its_own(tmp_path):
         db_path = server.db_url.removeprefix("sqlite:///")
         with sqlite3.connect(db_path) as db:
             rows = db.execute("SELECT trial_id FROM trials").fetchall()
+            stored = db.execute("SELECT trial_id, level, outcome, assignment_seq FROM trials ORDER BY seq").fetchall()
 
     assert written == TRIALS and written_during_outage > 20  # the animal went on while the daemon was down
     records = [parse_record(json.loads(line)) for line in trials_file.read_text().splitlines()]
@@ -124,22 +126,29 @@ def test_rig_client_survives_a_daemon_crash_and_its_own(tmp_path):
     assert len(rows) == written and sorted(r[0] for r in rows) == sorted(ids)  # exactly once, each of them
     assert student.trial_count == written
 
-    # The in-process replay of the transcript, in the order the animal wrote it.
+    # The in-process replay of the transcript, in the order the animal wrote it, each trial under the assignment
+    # the rig said it ran under; where a decision was reopened (the backlog of the outage), where each earlier
+    # version was made.
+    assert [r[0] for r in stored] == ids and all(r[3] is not None for r in stored)
     config = resolve_config(StudentConfig(curriculum=student.curriculum, teacher=student.teacher,
                                           estimator=student.estimator, decide_every=student.decide_every,
                                           count_omission=student.count_omission,
                                           count_abort=student.count_abort, seed=student.seed))
-    decisions, verdicts, _ = Engine(config).replay([TrialObservation(r.level, r.outcome) for r in records])
+    settles = sorted({d.trial_count for d in history if d.superseded_at is not None})
+    decisions, verdicts, _ = Engine(config).replay(
+        [TrialObservation(level, outcome, assignment_seq=seq) for _, level, outcome, seq in stored], settles=settles)
     assert ([(d.seq, d.level, d.action) for d in stored_decisions]
             == [(d.seq, d.level, d.action) for d in decisions])
-    assert any(v.verdict != "counted" for v in verdicts)  # omissions and late-level trials were really there
+    assert any(v.verdict != "counted" for v in verdicts)  # omissions and earlier levels' trials were really there
+    assert sum(v.verdict == "off_level" for v in verdicts) <= len(verdicts) // 100  # every outcome counts
 
     received = [json.loads(line) for line in answers.read_text().splitlines()]
     position = {tid: k + 1 for k, tid in enumerate(ids)}
     assert len(received) > 20
+    told = sorted(history, key=lambda d: (d.trial_count, d.created_at))  # every version a client was told
     for a in received:
         after = 0 if a["after_trial"] is None else position[a["after_trial"]]
-        expected = [d for d in decisions if d.trial_count <= after][-1]
+        expected = [d for d in told if d.trial_count <= after][-1]
         assert (a["level"], a["seq"]) == (expected.level, expected.seq), a
     log = (tmp_path / "rig.log").read_text()
     assert "daemon unreachable" in log and "resuming" in log  # it spooled, and the restarted client went on
