@@ -145,8 +145,9 @@ def test_the_matlab_quickstart_sends_what_the_api_takes(server):
         assignment = reply.json()["assignment"]
         for trial in range(1, 31):
             outcome, rt = ("success", "0.412") if trial % 5 else ("omission", "null")
-            # What sprintf(trialFormat, subject, session, currentTrial, level, outcome, started, ended, rt, ...) makes.
-            body = template % ("bpod-mouse", "20260105-100000", trial, assignment["level"], outcome,
+            # What sprintf(trialFormat, subject, session, currentTrial, level, seq, outcome, started, ended, rt, ...)
+            # makes.
+            body = template % ("bpod-mouse", "20260105-100000", trial, assignment["level"], assignment["seq"], outcome,
                                "2026-01-05T10:00:00.125+01:00", "2026-01-05T10:00:04.250+01:00", rt, "bpod-1")
             TrialBatch.model_validate_json(body)
             reply = http.post("/v1/students/bpod-mouse/trials", content=body)
