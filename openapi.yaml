@@ -3934,7 +3934,9 @@ components:
           default: null
           description: 'the seq of the assignment the trial ran under (every answer that carries an assignment has it): the
             trial is judged against that assignment, not the one in force when it arrives, and a trial run under an earlier
-            one is evidence about the level it ran at (verdict late). Omitted: judged against the assignment in force on arrival'
+            one is evidence about the level it ran at (verdict late). Omitted: judged against the assignment in force on arrival.
+            Not part of the trial''s identity: a repeat of the trial_id with another assignment_seq is a duplicate, and the
+            stored one stands'
           title: Assignment Seq
       required:
       - trial_id

@@ -105,15 +105,15 @@ class NewTrial:
         """Hash of everything the client sent: the same id with another body is a conflict.
 
         It is ``sha256_of`` the body ``{"trial_id", "level", "outcome", "started_at", "ended_at" (ISO 8601),
-        "response_time_s", "rig_id", "params"}``, plus ``assignment_seq``, ``difficulty`` and ``session_id`` only
-        when given (so a body without them hashes as it always has). The canonical text is written here field by
-        field, in sorted key order, instead of by ``canonical_json`` on that dict: every trial of a post is hashed, and
+        "response_time_s", "rig_id", "params"}``, plus ``difficulty`` and ``session_id`` only when given (so a
+        body without them hashes as it always has). ``assignment_seq`` is not in it: it says how to judge the
+        trial, not which trial it is, and a client that resends a trial later may fill it in anew (the stored
+        one stands). The canonical text is written here field by field, in sorted key order, instead of by
+        ``canonical_json`` on that dict: every trial of a post is hashed, and
         ``json.dumps`` with its options cost twice the rest of the hash (``tests/store/test_contract.py`` checks
         the two texts agree).
         """
-        head = "{" if self.assignment_seq is None else '{"assignment_seq":' + _canonical(self.assignment_seq) + ","
-        if self.difficulty is not None:
-            head += '"difficulty":' + _canonical(self.difficulty) + ","
+        head = "{" if self.difficulty is None else '{"difficulty":' + _canonical(self.difficulty) + ","
         tail = "" if self.session_id is None else ',"session_id":' + _canonical(self.session_id)
         text = (f'{head}"ended_at":{_canonical(_iso(self.ended_at))},"level":{_canonical(self.level)},'
                 f'"outcome":{_canonical(self.outcome)},"params":{_canonical(self.params)},'

@@ -85,3 +85,13 @@ def test_a_level_its_assignment_never_named_is_off_level_with_the_reason(http):
     answer = post(http, student, [trial(first["level"] + 2, first["seq"]), trial(first["level"], first["seq"] + 9)])
     assert [t["verdict"] for t in answer["trials"]] == ["off_level", "off_level"]
     assert all("not counted" in t["reason"] for t in answer["trials"])
+
+
+def test_a_repeat_with_another_assignment_seq_is_a_duplicate_and_the_stored_one_stands(http):
+    student, first = create(http, {"name": "adaptive"})
+    sent = trial(first["level"], first["seq"])
+    post(http, student, [sent])
+    again = post(http, student, [{**sent, "assignment_seq": 7}])
+    assert again["duplicates"] == 1 and again["accepted"] == 0
+    stored = http.get(f"/v1/students/{student}/trials").json()["items"]
+    assert [t["assignment_seq"] for t in stored] == [first["seq"]]
