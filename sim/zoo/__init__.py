@@ -2,5 +2,8 @@
 
 ``families``: the learners and the named, parameterised families (``FAMILIES``);
 ``run``: one student taught by one teacher through the Engine, and the whole zoo
-over a process pool; ``cli``: ``teachd bench zoo``. See docs/zoo.md.
+over a process pool; ``clients``: the asynchronous clients a student can be
+taught behind (latency, batched posts, offline sessions, decisions pending), and
+``client_bench`` their runs beside their baselines; ``cli``: ``teachd bench
+zoo`` (``--clients``). See docs/zoo.md.
 """

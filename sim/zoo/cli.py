@@ -23,7 +23,10 @@ import numpy as np
 from sim.bench import report
 from sim.cli_args import comma_list
 
+from . import client_bench
+from .clients import parse_clients
 from .families import FAMILIES
+from .families import family as family_of
 from .run import DEFAULT_TEACHERS, LEVELS, ORACLE_SCOPES, run_zoo
 
 DEFAULT_REPEATS = 2
@@ -32,7 +35,7 @@ BASELINE = "adaptive"
 
 def point_label(family: str, params: dict) -> str:
     """``default`` or the parameters that differ from the family's defaults (``lr=0.02``)."""
-    diff = {k: v for k, v in params.items() if FAMILIES[family].defaults.get(k) != v}
+    diff = {k: v for k, v in params.items() if family_of(family).defaults.get(k) != v}
     return ", ".join(f"{k}={v}" for k, v in diff.items()) or "default"
 
 
@@ -95,9 +98,12 @@ def _assignment(s: str) -> tuple[str, object]:
 
 
 def _run(args) -> int:
+    if args.clients:
+        return _run_clients(args)
     families = list(FAMILIES) if args.families in (None, ["all"]) else args.families
     overrides = dict(args.set or [])
-    doc = run_zoo(args.teachers, families, args.repeats, points=args.points, levels=args.levels, cap=args.cap,
+    doc = run_zoo(args.teachers or list(DEFAULT_TEACHERS), families, args.repeats or DEFAULT_REPEATS,
+                  points=args.points or "ends", levels=args.levels, cap=args.cap,
                   base_seed=args.base_seed, teacher_params=json.loads(args.teacher_params or "{}"),
                   overrides=overrides, oracle=args.oracle, workers=args.workers,
                   progress=not args.quiet)
@@ -111,17 +117,42 @@ def _run(args) -> int:
     return 0
 
 
+def _run_clients(args) -> int:
+    families = (list(client_bench.DEFAULT_FAMILIES) if args.families is None
+                else list(FAMILIES) if args.families == ["all"] else args.families)
+    doc = client_bench.run_clients(
+        args.teachers or list(client_bench.DEFAULT_TEACHERS), parse_clients(args.clients), families,
+        args.repeats or client_bench.DEFAULT_REPEATS, points=args.points or "default", levels=args.levels,
+        cap=args.cap, base_seed=args.base_seed, teacher_params=json.loads(args.teacher_params or "{}"),
+        overrides=dict(args.set or []), workers=args.workers, progress=not args.quiet)
+    print(client_bench.table(doc["results"]))
+    print("\n" + client_bench.targets(doc["results"]))
+    print(f"\nwall_s = {doc['wall_s']:.1f}, cpu_s = {doc['cpu_s']:.1f} (all runs, {args.workers} workers; "
+          f"{doc['config']['repeats']} repeats)")
+    if args.out:
+        report.write_json(args.out, doc)
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("zoo", help="teachers against the student zoo: trials to proficiency per family")
-    p.add_argument("--teachers", type=comma_list(str), default=list(DEFAULT_TEACHERS),
-                   help="comma-separated teacher names")
+    p.add_argument("--teachers", type=comma_list(str), default=None,
+                   help=f"comma-separated teacher names (default {','.join(DEFAULT_TEACHERS)}; with --clients "
+                        f"{','.join(client_bench.DEFAULT_TEACHERS)})")
     p.add_argument("--families", type=comma_list(str), default=None,
-                   help=f"comma-separated, or all: {', '.join(FAMILIES)}")
-    p.add_argument("--points", choices=("default", "ends"), default="ends",
-                   help="each family at its default only, or also at both ends of each range")
+                   help=f"comma-separated, or all: {', '.join(FAMILIES)}; or thesis (the thesis learner, the "
+                        "default with --clients)")
+    p.add_argument("--clients", type=comma_list(str), default=None,
+                   help="asynchronous clients, each point tagged and untagged beside its lockstep baseline: "
+                        f"{', '.join(client_bench.DEFAULT_CLIENTS)} (their default points) or NAME:PARAM=V1/V2 "
+                        "(e.g. latency:k=2/6, offline:chunk=1/10/100); docs/zoo.md")
+    p.add_argument("--points", choices=("default", "ends"), default=None,
+                   help="each family at its default only, or also at both ends of each range (default ends; "
+                        "with --clients default)")
     p.add_argument("--set", type=_assignment, action="append", metavar="NAME=VALUE",
                    help="a family parameter for every point of the families that have it (repeatable)")
-    p.add_argument("--repeats", type=int, default=DEFAULT_REPEATS)
+    p.add_argument("--repeats", type=int, default=None,
+                   help=f"runs per cell (default {DEFAULT_REPEATS}; with --clients {client_bench.DEFAULT_REPEATS})")
     p.add_argument("--levels", type=int, default=LEVELS, help="curriculum length N")
     p.add_argument("--cap", type=int, default=None, help="trials per run at most (default 300 N)")
     p.add_argument("--teacher-params", help='JSON per teacher, e.g. \'{"pomcp": {"simulations": 2000}}\'')

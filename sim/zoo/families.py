@@ -288,3 +288,17 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("nonstationary", NonStationaryStudent, "a learning rate that changes during training",
            {**THESIS, "lr_after": 0.03, "change_after": 100}, {"lr_after": (0.02, 0.5)}, oracle_exact=False),
 )}
+
+#: The thesis learner itself, at the zoo's bias: the student behind the asynchronous clients (``sim.zoo.clients``)
+#: unless another family is named. Not in ``FAMILIES``, so the default zoo is what it was.
+THESIS_FAMILY = Family("thesis", ZooStudent, "the thesis learner at the zoo's bias", dict(THESIS))
+
+
+def family(name: str) -> Family:
+    """The family called ``name``: one of ``FAMILIES``, or ``thesis``."""
+    if name == THESIS_FAMILY.name:
+        return THESIS_FAMILY
+    try:
+        return FAMILIES[name]
+    except KeyError:
+        raise ValueError(f"unknown family {name!r}; known: {', '.join([*FAMILIES, THESIS_FAMILY.name])}") from None

@@ -36,13 +36,13 @@ from server.teaching.records import DecisionRecord, TrialObservation
 from server.teaching.teachers import PRESETS, TEACHERS, make_teacher
 from sim import oracle as _oracle  # noqa: F401  (registers the simulation-only "oracle" teacher)
 
-from .families import FAMILIES, Family
+from .families import Family, family
 
 LEVELS = 5  # the thesis grid's middle size; --levels 10 costs more than twice as much (docs/zoo.md)
 CAP_PER_LEVEL = 300  # trials: Figure 3.7's cap of 100 N blocks of 3
 DEFAULT_TEACHERS = ("incremental", "adaptive", "pomcp", "oracle")
 # Relative cost of a trial under each teacher, to start the slow runs first.
-_COST = {"pomcp": 50.0, "oracle": 50.0, "incremental-particle": 5.0}
+_COST = {"pomcp": 50.0, "oracle": 50.0, "pomcp-robust": 10.0, "incremental-particle": 5.0}
 
 
 @dataclass(frozen=True)
@@ -62,8 +62,10 @@ def needs_student_state(teacher: str) -> bool:
     return bool(getattr(cls, "needs_student_state", False))
 
 
-def engine_for(teacher: str, levels: int, student, seed: int, teacher_params: dict | None = None) -> Engine:
-    """The Engine that teaches ``student``: its config says how the client decides and counts."""
+def engine_for(teacher: str, levels: int, student, seed: int, teacher_params: dict | None = None,
+               decide_every: int | None = None) -> Engine:
+    """The Engine that teaches ``student``: its config says how the client decides and counts (``decide_every``:
+    the client's block size instead of the student's)."""
     simulation_only = needs_student_state(teacher)
     spec_name = "pomcp" if simulation_only else teacher
     params = dict(teacher_params or {})
@@ -71,7 +73,7 @@ def engine_for(teacher: str, levels: int, student, seed: int, teacher_params: di
         params = make_teacher(teacher, params).config.model_dump()
     config = resolve_config(StudentConfig(
         curriculum=DiscreteCurriculum(levels=levels), teacher=TeacherSpec(name=spec_name, params=params),
-        decide_every=student.decide_every, count_omission=student.count_omission,
+        decide_every=decide_every or student.decide_every, count_omission=student.count_omission,
         count_abort=student.count_abort, seed=seed))
     engine = Engine(config)
     if simulation_only:
@@ -81,9 +83,9 @@ def engine_for(teacher: str, levels: int, student, seed: int, teacher_params: di
 
 def run_one(run: Run) -> tuple[int, bool]:
     """``(trials to proficiency, capped)`` for one run."""
-    family = FAMILIES[run.family]
-    seed = family.seed(run.repeat, run.base_seed)
-    student = family.make(run.levels, seed, run.params)
+    fam = family(run.family)
+    seed = fam.seed(run.repeat, run.base_seed)
+    student = fam.make(run.levels, seed, run.params)
     taught = teach(engine_for(run.teacher, run.levels, student, seed, run.teacher_params), student, run.cap,
                    oracle=needs_student_state(run.teacher))
     return taught.trials, taught.capped
@@ -195,21 +197,7 @@ def run_zoo(teachers, families, repeats: int, points: str = "ends", levels: int 
     cells = plan(teachers, families, points, overrides, oracle)
     runs = [Run(t, f, p, r, levels, cap, base_seed, (teacher_params or {}).get(t))
             for t, f, p in cells for r in range(repeats)]
-    order = sorted(range(len(runs)), key=lambda i: -_COST.get(runs[i].teacher, 1.0))
-    outcomes: dict[int, tuple[int, bool, float]] = {}
-    done = 0
-    if workers > 1 and len(runs) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_timed, runs[i]): i for i in order}
-            for fut in as_completed(futures):
-                outcomes[futures[fut]] = fut.result()
-                done += 1
-                _progress(progress, done, len(runs), t0)
-    else:
-        for i in order:
-            outcomes[i] = _timed(runs[i])
-            done += 1
-            _progress(progress, done, len(runs), t0)
+    outcomes = execute(_timed, runs, [_COST.get(r.teacher, 1.0) for r in runs], workers, progress)
     results = []
     for t, f, p in cells:
         idx = [i for i, r in enumerate(runs) if (r.teacher, r.family, r.params) == (t, f, p)]
@@ -218,8 +206,26 @@ def run_zoo(teachers, families, repeats: int, points: str = "ends", levels: int 
     config = {"teachers": list(teachers), "families": list(families), "repeats": repeats, "points": points,
               "levels": levels, "cap": cap, "base_seed": base_seed, "teacher_params": teacher_params or {},
               "overrides": overrides or {}, "oracle": oracle, "workers": workers}
-    cpu_s = sum(o[2] for o in outcomes.values())
+    cpu_s = sum(o[2] for o in outcomes)
     return {"wall_s": time.perf_counter() - t0, "cpu_s": cpu_s, "config": config, "results": results}
+
+
+def execute(fn, runs: list, costs: list[float], workers: int = 2, progress: bool = True) -> list:
+    """``[fn(run) for run in runs]``, over ``workers`` processes, the costliest (by ``costs``) started first."""
+    t0 = time.perf_counter()
+    order = sorted(range(len(runs)), key=lambda i: -costs[i])
+    outcomes: dict[int, Any] = {}
+    if workers > 1 and len(runs) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(fn, runs[i]): i for i in order}
+            for fut in as_completed(futures):
+                outcomes[futures[fut]] = fut.result()
+                _progress(progress, len(outcomes), len(runs), t0)
+    else:
+        for i in order:
+            outcomes[i] = fn(runs[i])
+            _progress(progress, len(outcomes), len(runs), t0)
+    return [outcomes[i] for i in range(len(runs))]
 
 
 def _timed(run: Run) -> tuple[int, bool, float]:
@@ -229,10 +235,7 @@ def _timed(run: Run) -> tuple[int, bool, float]:
 
 
 def _family(name: str) -> Family:
-    try:
-        return FAMILIES[name]
-    except KeyError:
-        raise ValueError(f"unknown family {name!r}; known: {', '.join(FAMILIES)}") from None
+    return family(name)
 
 
 def _progress(on: bool, done: int, total: int, t0: float) -> None:
