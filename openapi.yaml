@@ -150,6 +150,64 @@ paths:
               schema: *id001
       security:
       - bearer: []
+  /v1/students/{student_id}/engine:
+    get:
+      tags:
+      - students
+      summary: Get Engine
+      description: 'The student''s config and engine state, for a client that runs the same engine itself while the daemon
+        is
+
+        unreachable (a rig''s local engine): decisions are a pure function of these and the trials that follow.'
+      operationId: get_engine
+      parameters:
+      - name: student_id
+        in: path
+        required: true
+        schema:
+          type: string
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._:@~+=-]{0,127}$
+          description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+            a letter or digit)'
+          title: Student Id
+        description: 'the client''s id of the student: 1-128 characters: letters, digits and . _ : @ ~ + = - (starting with
+          a letter or digit)'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/EngineSnapshot'
+        '422':
+          description: 'invalid input: the problem''s errors name each field'
+          content:
+            application/problem+json:
+              schema: *id001
+        '401':
+          description: no key, or an unknown or revoked one
+          content:
+            application/problem+json:
+              schema: *id001
+        '403':
+          description: 'the key''s scope does not allow this (code insufficient-scope): read < write < admin'
+          content:
+            application/problem+json:
+              schema: *id001
+        '404':
+          description: no such student (or cohort) for this key's tenant
+          content:
+            application/problem+json:
+              schema: *id001
+        '503':
+          description: 'database trouble, retry after Retry-After: code database-unavailable (busy, locked or unreachable:
+            nothing was written) or outcome-unknown (the connection failed during a write, which may be stored: retry with
+            the same trial ids)'
+          content:
+            application/problem+json:
+              schema: *id001
+      security:
+      - bearer: []
   /v1/students:
     get:
       tags:
@@ -2699,6 +2757,43 @@ components:
       - kind
       - levels
       title: DiscreteCurriculum
+    EngineSnapshot:
+      properties:
+        config:
+          additionalProperties: true
+          type: object
+          title: Config
+          description: 'the student''s resolved config, as stored (every parameter explicit): the engine the daemon runs for
+            it'
+        state:
+          additionalProperties: true
+          type: object
+          title: State
+          description: the engine state after the first trial_count trials (JSON, format-versioned; a planner's belief is
+            tens of kB)
+        trial_count:
+          type: integer
+          title: Trial Count
+          description: trials the state has judged
+        appended:
+          type: integer
+          title: Appended
+          description: trials stored; more than trial_count while a decision is pending
+        version:
+          type: integer
+          title: Version
+          description: 'the snapshot''s version: it moves with every write'
+      type: object
+      required:
+      - config
+      - state
+      - trial_count
+      - appended
+      - version
+      title: EngineSnapshot
+      description: 'What a client needs to run the student''s engine itself (``teachd rig --local-engine``, through an
+
+        outage): the stored config, the engine state after the judged trials, and how many those are.'
     EstimatorInfo:
       properties:
         name:
@@ -3722,6 +3817,11 @@ components:
           - type: 'null'
           title: Assignment Seq
           description: 'the seq of the assignment the client said it ran the trial under (null: it did not say)'
+        assignment_local:
+          type: boolean
+          title: Assignment Local
+          description: that assignment was decided by the client's own engine
+          default: false
       type: object
       required:
       - seq
@@ -3816,6 +3916,25 @@ components:
       - assignment
       title: VoidedPublic
       description: 'A void and what it did: the decisions after the trial, recomputed by replaying the corrected transcript.'
+    LocalDecision:
+      additionalProperties: false
+      description: A decision the client's own engine made (``teachd rig --local-engine``).
+      properties:
+        seq:
+          maximum: 2147483647
+          minimum: 1
+          title: Seq
+          type: integer
+        level:
+          maximum: 100000
+          minimum: 1
+          title: Level
+          type: integer
+      required:
+      - seq
+      - level
+      title: LocalDecision
+      type: object
     TrialCreate:
       additionalProperties: false
       anyOf:
@@ -3938,6 +4057,20 @@ components:
             Not part of the trial''s identity: a repeat of the trial_id with another assignment_seq is a duplicate, and the
             stored one stands'
           title: Assignment Seq
+        assignment_local:
+          default: false
+          description: 'assignment_seq names a decision the client''s own engine made (a rig that kept teaching while the
+            daemon was unreachable): where the daemon''s decision of that seq names another level, the trial is evidence about
+            the level it ran at (late), never off_level'
+          title: Assignment Local
+          type: boolean
+        local_decision:
+          anyOf:
+          - $ref: '#/components/schemas/LocalDecision'
+          - type: 'null'
+          default: null
+          description: 'the client''s own engine decided after this trial: the daemon''s decision here, when it is the same,
+            is recorded as made at the rig (reason "decided at the rig")'
       required:
       - trial_id
       - outcome

@@ -235,6 +235,10 @@ class _Requests:
                      json=body, student_id=student_id)
 
     @staticmethod
+    def get_engine(student_id: str) -> _Call:
+        return _Call("GET", f"/v1/students/{student_id}/engine", _json)
+
+    @staticmethod
     def get_assignment(student_id: str, wait_s: float = 0.0) -> _Call:
         params = {"wait": f"{wait_s:g}"} if wait_s > 0 else None
         return _Call("GET", f"/v1/students/{student_id}/assignment", lambda r: Assignment.from_json(r.json()),
@@ -527,6 +531,11 @@ class TeachdClient(_Base):
         """One trial; a continuous curriculum's may give ``level=None, difficulty=...``."""
         return self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
 
+    def get_engine(self, student_id: str) -> dict[str, Any]:
+        """The student's config and engine state (``config``, ``state``, ``trial_count``, ``appended``, ``version``):
+        what a client needs to run the same engine itself while the daemon is unreachable."""
+        return self._run(_Requests.get_engine(student_id))
+
     def get_assignment(self, student_id: str, wait_s: float = 0.0) -> Assignment:
         """The assignment; ``wait_s``: if a decision is pending, wait up to that long for it (server-side)."""
         return self._run(_Requests.get_assignment(student_id, wait_s))
@@ -709,6 +718,9 @@ class AsyncTeachdClient(_Base):
     async def post_trial(self, student_id: str, level: int | None, outcome: str,
                          **fields: Any) -> TrialsPosted:
         return await self.post_trials(student_id, [Trial(level=level, outcome=outcome, **fields)])
+
+    async def get_engine(self, student_id: str) -> dict[str, Any]:
+        return await self._run(_Requests.get_engine(student_id))
 
     async def get_assignment(self, student_id: str, wait_s: float = 0.0) -> Assignment:
         return await self._run(_Requests.get_assignment(student_id, wait_s))

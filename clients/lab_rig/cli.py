@@ -81,6 +81,10 @@ def register(sub) -> None:
     g.add_argument("--count-late", action="store_true",
                    help="keep a trial run at the level the teacher just left (the rig a trial behind) as evidence "
                    "about that level (verdict late) instead of off_level; teachers with an estimator or a belief")
+    g.add_argument("--local-engine", action="store_true",
+                   help="keep teaching while the daemon is unreachable: the rig runs the subject's engine itself "
+                   "from the daemon's last snapshot, and the daemon checks its decisions when it is back "
+                   "(docs/clients.md)")
     g.add_argument("--seed", type=int, default=None,
                    help="teacher seed for every new subject (default: derived from each subject's id)")
     g.add_argument("--subject", action="append", default=[],
@@ -177,7 +181,8 @@ def main(args: argparse.Namespace) -> int:
     from .daemon import make_client
     rig = Rig(make_client(args.url, args.key, timeout_s=args.timeout, max_refusals=args.max_off_level), spool,
               config, options=options,
-              sinks=_sinks(args), on_change_only=args.emit == "change", retry_max_s=args.retry_max)
+              sinks=_sinks(args), on_change_only=args.emit == "change", retry_max_s=args.retry_max,
+              local_engine=args.local_engine)
     stop = _Stop()
     try:
         return _loop(args, rig, options, stop)

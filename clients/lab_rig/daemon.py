@@ -54,9 +54,9 @@ class TooManyRefusals(RuntimeError):
 def make_client(url: str, key: str | None, timeout_s: float = 5.0, max_refusals: int | None = None
                 ) -> TeachdClient:
     """The rig's client. ``max_refusals`` (off by default): stop after that many off-level trials in a row.
-    Off, because a rig's spool delivers its backlog after an outage, and every trial of it ran at the level the
-    rig held while the daemon was away: a teacher that moved meanwhile judges them all ``off_level``, and that is
-    no mistake of the rig's (the summary counts them, the client logs each with its reason)."""
+    Off, because an off-level trial is a rig running a level its assignment never named, which the summary
+    counts and the client logs with its reason: an operator's matter, not a reason to stop a running rig. (A
+    backlog delivered after an outage is not off-level: every trial says the assignment it ran under.)"""
     return TeachdClient(url, key, timeout_s=timeout_s, retry=RIG_RETRY, max_refusals=max_refusals)
 
 
@@ -88,6 +88,10 @@ class Link:
     def get_student(self, student_id: str) -> dict[str, Any]:
         student = self._call(self.client.get_student, student_id)
         return {"assignment": _plain(student.assignment), "trial_count": student.trial_count}
+
+    def get_engine(self, student_id: str) -> dict[str, Any]:
+        """The student's config and engine state, for the rig's own engine (``local.LocalEngine``)."""
+        return self._call(self.client.get_engine, student_id)
 
     def post_trials(self, student_id: str, trials: list[dict[str, Any]]) -> dict[str, Any]:
         """The answer: assignment, accepted, duplicates, and ``not_counted`` (trial id -> (verdict, reason))."""

@@ -26,6 +26,11 @@ Embedded (pyControl, Bpod, Autopilot style)::
 A trial loop that must never wait on the network calls ``submit`` (spool
 only, milliseconds) and runs ``deliver`` from another thread.
 
+With ``local_engine`` the rig keeps teaching through an outage: its own copy
+of the subject's engine decides from the daemon's last snapshot, and the
+answer is that decision (``local``, still ``stale``); the daemon judges the
+backlog when it is back, and its word stands where it differs (``local``).
+
 Subjects are registered on first sight: ``PUT /v1/students/{id}`` with the
 configured ``SubjectConfig``. A subject that already exists with another
 config keeps its own (the daemon's config decides; a warning says so).
@@ -60,6 +65,7 @@ from typing import Any, Self
 
 from . import daemon
 from .daemon import Refused, TooManyRefusals, Unavailable
+from .local import LocalEngine
 from .records import RecordConflict, RecordOptions, RigTrial, parse_record
 from .sinks import RigAssignment, Sink
 from .spool import Pending, Spool
@@ -138,8 +144,11 @@ class Rig:
 
     def __init__(self, client: Any, spool: Spool, subject: SubjectConfig, *,
                  options: RecordOptions | None = None, sinks: Sequence[Sink] = (),
-                 batch_size: int = 200, on_change_only: bool = False, retry_max_s: float = 10.0):
+                 batch_size: int = 200, on_change_only: bool = False, retry_max_s: float = 10.0,
+                 local_engine: bool = False):
         self.link = daemon.Link(client)
+        #: The rig's own engine, teaching through outages (``local``); None: the last level stands meanwhile.
+        self.local = LocalEngine(spool) if local_engine else None
         self.spool, self.subject_config, self.options = spool, subject, options or RecordOptions()
         self.sinks = list(sinks)
         self.batch_size = max(1, min(batch_size, MAX_BATCH))
@@ -213,6 +222,7 @@ class Rig:
             if not force and time.monotonic() < self._retry_at:
                 result.unavailable = self._last_failure or "backing off"
                 result.backing_off = True
+                self._teach_locally(subjects)
                 return result
             targets = list(subjects) if subjects is not None else self.spool.subjects_pending()
             for subject_id in targets:
@@ -224,11 +234,23 @@ class Rig:
                     self._backoff = min(self.retry_max_s, max(0.25, 2 * self._backoff))
                     self._retry_at = time.monotonic() + self._backoff
                     result.retry_in_s = self._backoff
+                    self._teach_locally(subjects)
                     return result
             self._backoff, self._retry_at, self._last_failure = 0.0, 0.0, None
         return result
 
+    def _teach_locally(self, subjects: Iterable[str] | None) -> None:
+        """The daemon is away: with ``local_engine``, the rig's own engine judges what was spooled since, and a
+        decision it makes is the subject's assignment (emitted) until the daemon is back."""
+        if self.local is None:
+            return
+        for subject_id in list(subjects) if subjects is not None else self.spool.subjects_pending():
+            before = self.spool.assignment(subject_id)
+            if self.local.advance(subject_id) is not None and self.spool.assignment(subject_id) != before:
+                self._emit(self.current(subject_id))
+
     def _deliver_subject(self, subject_id: str, result: Delivery) -> None:
+        before = self.spool.assignment(subject_id)
         if not self.spool.registered(subject_id):
             self._register(subject_id)
         result.subjects.append(subject_id)
@@ -253,6 +275,11 @@ class Rig:
                 self._one_by_one(subject_id, batch, result)
                 continue
             self._acknowledged(subject_id, batch, doc, result)
+        if self.local is not None:  # everything delivered: the daemon's engine, for the next outage
+            after = self.spool.assignment(subject_id)
+            if after is not None:
+                self.local.reconciled(subject_id, before, after)
+            self.local.keep(subject_id, self.link.get_engine(subject_id))
 
     def _one_by_one(self, subject_id: str, batch: list[Pending], result: Delivery) -> None:
         """A refused batch: find the trials the daemon will never take, set them aside, send the rest.
@@ -319,7 +346,7 @@ class Rig:
                              estimate=dict(doc.get("estimate") or {}),
                              trial_count=doc.get("trial_count"), after_trial=after, stale=stale,
                              difficulty=doc.get("difficulty"), increment=doc.get("increment"),
-                             params=doc.get("params"), applies=doc.get("applies"))
+                             params=doc.get("params"), applies=doc.get("applies"), local=bool(doc.get("local")))
 
     def _emit(self, a: RigAssignment) -> None:
         if self.on_change_only and self._emitted.get(a.subject_id, object()) == a.level:

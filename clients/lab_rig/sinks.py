@@ -68,6 +68,8 @@ class RigAssignment:
     increment: float | None = None
     params: dict[str, Any] | None = None
     applies: str | None = None
+    #: Decided by the rig's own engine while the daemon was unreachable (``Rig(local_engine=True)``).
+    local: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

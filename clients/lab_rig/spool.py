@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
+from . import assignments
 from .records import RigTrial
 
 SCHEMA_VERSION = 1
@@ -73,6 +74,19 @@ CREATE TABLE IF NOT EXISTS assignments (   -- the newest assignments the daemon 
     level INTEGER NOT NULL,
     difficulty REAL,
     PRIMARY KEY (subject_id, seq, level)
+);
+CREATE TABLE IF NOT EXISTS local_assignments (   -- decisions the rig's own engine made (--local-engine)
+    subject_id TEXT NOT NULL,
+    seq INTEGER NOT NULL,
+    level INTEGER NOT NULL,
+    difficulty REAL,
+    PRIMARY KEY (subject_id, seq)
+);
+CREATE TABLE IF NOT EXISTS engines (   -- the subject's engine, for the rig to teach with through an outage
+    subject_id TEXT PRIMARY KEY,
+    config TEXT NOT NULL,
+    state TEXT NOT NULL,          -- after every trial recorded up to outbox row ``through`` (0: none of them)
+    through INTEGER NOT NULL
 );
 CREATE TABLE IF NOT EXISTS sources (
     key TEXT PRIMARY KEY,
@@ -182,8 +196,9 @@ class Spool:
                 row = db.execute("SELECT body FROM outbox WHERE subject_id = ? AND trial_id = ?",
                                  (t.subject_id, t.trial_id)).fetchone()
                 if row is None:
+                    body = _dump(assignments.stamped(db, t))
                     db.execute("INSERT INTO outbox (subject_id, trial_id, body, recorded_at) "
-                               "VALUES (?, ?, ?, ?)", (t.subject_id, t.trial_id, _dump(_stamped(db, t)), now))
+                               "VALUES (?, ?, ?, ?)", (t.subject_id, t.trial_id, body, now))
                     added += 1
                     continue
                 stored = json.loads(row[0])
@@ -269,16 +284,12 @@ class Spool:
 
     @staticmethod
     def _set_assignment(db: sqlite3.Connection, subject_id: str, assignment: dict[str, Any],
-                        now: float) -> None:
+                        now: float, remember: bool = True) -> None:
         db.execute("INSERT INTO subjects (subject_id, assignment, updated_at) VALUES (?, ?, ?) "
                    "ON CONFLICT (subject_id) DO UPDATE SET assignment = excluded.assignment, "
                    "updated_at = excluded.updated_at", (subject_id, _dump(assignment), now))
-        if assignment.get("seq") is not None and assignment.get("level") is not None:
-            db.execute("INSERT OR IGNORE INTO assignments VALUES (?, ?, ?, ?)",
-                       (subject_id, assignment["seq"], assignment["level"], assignment.get("difficulty")))
-            db.execute("DELETE FROM assignments WHERE subject_id = ? AND seq < (SELECT MIN(seq) FROM (SELECT seq "
-                       "FROM assignments WHERE subject_id = ? ORDER BY seq DESC LIMIT ?))",
-                       (subject_id, subject_id, KEEP_ASSIGNMENTS))
+        if remember:
+            assignments.remember(db, subject_id, assignment)
 
     def assignment(self, subject_id: str) -> dict[str, Any] | None:
         """The last assignment the daemon returned for the subject (None: never heard from it)."""
@@ -286,6 +297,50 @@ class Spool:
             row = self._db.execute("SELECT assignment FROM subjects WHERE subject_id = ?",
                                    (subject_id,)).fetchone()
         return json.loads(row[0]) if row and row[0] else None
+
+    # -- the rig's own engine (--local-engine) ---------------------------------------------
+    def engine(self, subject_id: str) -> tuple[dict[str, Any], dict[str, Any], int] | None:
+        """The subject's engine as last kept: (config, state, the outbox row it has judged through)."""
+        with self._lock:
+            row = self._db.execute("SELECT config, state, through FROM engines WHERE subject_id = ?",
+                                   (subject_id,)).fetchone()
+        return (json.loads(row[0]), json.loads(row[1]), row[2]) if row else None
+
+    def set_engine(self, subject_id: str, config: dict[str, Any], state: dict[str, Any]) -> None:
+        """The daemon's engine snapshot, judged through every trial delivered so far: the rig's own decisions, if
+        any, are over."""
+        with self._tx() as db:
+            # Every row before the subject's first undelivered one (or every row there is): row ids only grow.
+            through = db.execute("SELECT coalesce((SELECT min(id) FROM outbox WHERE subject_id = ? AND delivered_at "
+                                 "IS NULL), (SELECT coalesce(max(id), 0) + 1 FROM outbox)) - 1",
+                                 (subject_id,)).fetchone()[0]
+            db.execute("INSERT INTO engines VALUES (?, ?, ?, ?) ON CONFLICT (subject_id) DO UPDATE SET "
+                       "config = excluded.config, state = excluded.state, through = excluded.through",
+                       (subject_id, _dump(config), _dump(state), through))
+            db.execute("DELETE FROM local_assignments WHERE subject_id = ?", (subject_id,))
+
+    def recorded_after(self, subject_id: str, through: int) -> list[Pending]:
+        """The subject's trials recorded after outbox row ``through``, in order."""
+        with self._lock:
+            rows = self._db.execute("SELECT id, subject_id, trial_id, body FROM outbox WHERE subject_id = ? "
+                                    "AND id > ? ORDER BY id", (subject_id, through)).fetchall()
+        return [Pending(r[0], r[1], r[2], json.loads(r[3])) for r in rows]
+
+    def decided_locally(self, subject_id: str, item: Pending, state: dict[str, Any],
+                        decision: dict[str, Any] | None) -> None:
+        """The rig's engine judged ``item`` (its new state); ``decision``: it decided after it: the trial says so,
+        the trials recorded from now on run under it, and it is the subject's assignment until the daemon is back."""
+        with self._tx() as db:
+            db.execute("UPDATE engines SET state = ?, through = ? WHERE subject_id = ?",
+                       (_dump(state), item.id, subject_id))
+            if decision is None:
+                return
+            body = {**item.body, "local_decision": {"seq": decision["seq"], "level": decision["level"]}}
+            db.execute("UPDATE outbox SET body = ? WHERE id = ? AND delivered_at IS NULL", (_dump(body), item.id))
+            db.execute("INSERT OR REPLACE INTO local_assignments VALUES (?, ?, ?, ?)",
+                       (subject_id, decision["seq"], decision["level"], decision.get("difficulty")))
+            self._set_assignment(db, subject_id, {**decision, "local": True, "after_trial": item.trial_id},
+                                 time.time(), remember=False)
 
     # -- looking ----------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
@@ -309,28 +364,6 @@ class Spool:
             cur = db.execute("DELETE FROM outbox WHERE delivered_at IS NOT NULL AND delivered_at < ?",
                              (time.time() - older_than_s,))
             return cur.rowcount
-
-
-#: How many of a subject's newest assignments the spool keeps, to say which one each trial ran under.
-KEEP_ASSIGNMENTS = 16
-
-
-def _stamped(db: sqlite3.Connection, trial: RigTrial) -> dict[str, Any]:
-    """The trial's body with the ``assignment_seq`` it ran under: given by the rig, or the newest assignment the
-    daemon returned for the subject at the trial's level (or difficulty), as it stood when the trial was
-    recorded; the body as it is when none matches (the daemon then judges it against the assignment in force)."""
-    body = trial.body
-    if body.get("assignment_seq") is not None:
-        return body
-    if body.get("level") is not None:
-        row = db.execute("SELECT seq FROM assignments WHERE subject_id = ? AND level = ? ORDER BY seq DESC "
-                         "LIMIT 1", (trial.subject_id, body["level"])).fetchone()
-    elif body.get("difficulty") is not None:
-        row = db.execute("SELECT seq FROM assignments WHERE subject_id = ? AND abs(difficulty - ?) < 1e-9 "
-                         "ORDER BY seq DESC LIMIT 1", (trial.subject_id, body["difficulty"])).fetchone()
-    else:
-        row = None
-    return body if row is None else {**body, "assignment_seq": row[0]}
 
 
 def _dump(value: Any) -> str:

@@ -27,8 +27,8 @@ import numpy as np
 from ..store import FinishedStudent
 from ..teaching import priors, rng
 from ..teaching.config import stored_config
-from ..teaching.engine import BLOCK_END, DecisionRecord, Engine, Override, TrialObservation, build_teacher
-from .replay import reopened_at
+from ..teaching.engine import BLOCK_END, DecisionRecord, Engine, Override, build_teacher
+from .replay import reopened_at, stored_observation
 
 #: Fewer finished students than this and no prior is fit (one student's posterior is not a population).
 MIN_STUDENTS = 2
@@ -89,8 +89,7 @@ def state_at_finish(engine: Engine, trials: Sequence[Any], stored: Sequence[Deci
     every replay: the state the live teacher had there."""
     at, seq = student.trials, student.decision_seq
     before = (lambda d: d.seq < seq) if student.how == "graduated" and seq is not None else (lambda d: True)
-    observations = [TrialObservation(t.level, t.outcome, voided=t.voided_at is not None,
-                                     assignment_seq=t.assignment_seq) for t in trials[:at]]
+    observations = [stored_observation(t, voided=t.voided_at is not None) for t in trials[:at]]
     overrides = [Override(d.trial_count, d.level, d.reason) for d in stored
                  if d.action == "override" and d.superseded_at is None and d.trial_count <= at and before(d)]
     ends = {d.trial_count for d in stored if d.action != "override" and d.reason == BLOCK_END and d.trial_count <= at}

@@ -14,6 +14,7 @@ from typing import Any
 from ..store import Conflict, ReplayReport, Step
 from ..store.records import dump_state
 from ..teaching.engine import BLOCK_END, DecisionRecord, Engine, Override, TrialObservation, Verdict
+from ..teaching.records import local_decision
 from .base import ServiceCore
 
 _FIELDS = ("action", "level", "previous_level", "estimate", "graduated", "trial_count", "reason", "difficulty",
@@ -51,14 +52,20 @@ class Replay(ServiceCore):
         """The engine's replay of a stored transcript (``Store.transcript``), with trial ``void`` (a seq) taken
         out of the count as well as those voided already; in the compute pool when it is long."""
         engine = await self.engines.get(sha, pk)
-        observations = [TrialObservation(t.level, t.outcome, voided=t.voided_at is not None or t.seq == void,
-                                         assignment_seq=t.assignment_seq) for t in trials]
+        observations = [stored_observation(t, voided=t.voided_at is not None or t.seq == void) for t in trials]
         overrides = [Override(d.trial_count, d.level, d.reason) for d in stored
                      if d.action == "override" and d.superseded_at is None]
         block_ends = {d.trial_count for d in stored if d.action != "override" and d.reason == BLOCK_END}
         block_ends.update(t.seq for t in trials if t.block_end)
         return await self.engines.run(tenant_id, engine, sha, len(trials), Engine.replay, observations, overrides,
                                       sorted(block_ends), reopened_at(stored))
+
+
+def stored_observation(t: Any, voided: bool) -> TrialObservation:
+    """A trial of ``Store.transcript`` as the engine takes it."""
+    return TrialObservation(t.level, t.outcome, voided=voided, assignment_seq=t.assignment_seq,
+                            assignment_local=t.assignment_local,
+                            local_decision=local_decision(t.local_decision_seq, t.local_decision_level))
 
 
 def reopened_at(stored: Sequence[DecisionRecord], at: int | None = None) -> list[int]:

@@ -121,8 +121,7 @@ class Settler:
                 hint = None
                 trials = await self.store.read_async(self.store.backlog, pk, head.judged, CHUNK)
                 engine = await self.engines.get(head.config_sha256, pk)
-                observations = [TrialObservation(t.level, t.outcome, block_end=t.block_end,
-                                                 assignment_seq=t.assignment_seq) for t in trials]
+                observations = [t.observation() for t in trials]
                 work = self.engines.run(tenant_id, engine, head.config_sha256, len(observations), judge,
                                         head.state, observations)
             step = await work

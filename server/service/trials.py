@@ -243,7 +243,8 @@ def resolve_levels(engine: Engine, batch: list[tuple[NewTrial, str]]) -> list[tu
 
 
 def observations_of(trials: Sequence[tuple[NewTrial, str]], block_end: bool) -> list[TrialObservation]:
-    out = [TrialObservation(t.level, t.outcome, assignment_seq=t.assignment_seq)  # type: ignore[arg-type]
+    out = [TrialObservation(t.level, t.outcome, assignment_seq=t.assignment_seq,  # type: ignore[arg-type]
+                            assignment_local=t.assignment_local, local_decision=t.local_decision)
            for t, _ in trials]  # (levels resolved)
     if block_end and out:
         out[-1] = out[-1]._replace(block_end=True)

@@ -62,7 +62,8 @@ TRIAL_FIELDS = (("seq", "int"), ("trial_id", "text"), ("body_sha256", "text"), (
                 ("difficulty", "float8"), ("outcome", "text"), ("verdict", "text"), ("assigned_level", "int"),
                 ("block_end", "bool"), ("started_at", "timestamptz"), ("ended_at", "timestamptz"),
                 ("response_time_s", "float8"), ("rig_id", "text"), ("params", "json"), ("session_id", "text"),
-                ("assignment_seq", "int"))
+                ("assignment_seq", "int"), ("assignment_local", "bool"), ("local_decision_seq", "int"),
+                ("local_decision_level", "int"))
 DECISION_FIELDS = (("seq", "int"), ("action", "text"), ("level", "int"), ("previous_level", "int"),
                    ("estimate", "json"), ("graduated", "bool"), ("trial_count", "int"), ("reason", "text"),
                    ("difficulty", "float8"), ("increment", "float8"))
@@ -119,7 +120,8 @@ def append_commit_params(pk: int, version: int, appended: int, trials: Sequence[
     rows = [(appended + i + 1, t.trial_id, digest, t.level, t.difficulty, t.outcome, verdict, assigned,
              block_end and i == last, t.started_at and t.started_at.isoformat(),
              t.ended_at and t.ended_at.isoformat(), t.response_time_s, t.rig_id,
-             "null" if t.params is None else json.dumps(t.params), t.session_id, t.assignment_seq)
+             "null" if t.params is None else json.dumps(t.params), t.session_id, t.assignment_seq,
+             t.assignment_local, t.local_decision and t.local_decision[0], t.local_decision and t.local_decision[1])
             for i, ((t, digest), (verdict, assigned)) in enumerate(zip(trials, verdicts, strict=True))]
     made = [(d.seq, d.action, d.level, d.previous_level, json.dumps(d.estimate), d.graduated, d.trial_count,
              d.reason, d.difficulty, d.increment) for d in decisions]

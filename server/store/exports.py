@@ -150,4 +150,5 @@ class _Numbering:
                              verdict=r.verdict, assigned_level=r.assigned_level, started_at=r.started_at,
                              ended_at=r.ended_at, response_time_s=r.response_time_s, rig_id=r.rig_id,
                              params=r.params, received_at=r.received_at, voided_at=r.voided_at,
-                             void_reason=r.void_reason, voided_by=r.voided_by, assignment_seq=r.assignment_seq)
+                             void_reason=r.void_reason, voided_by=r.voided_by, assignment_seq=r.assignment_seq,
+                             assignment_local=r.assignment_local)

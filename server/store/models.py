@@ -227,6 +227,11 @@ class Trial(Base):
     block_end: Mapped[bool] = mapped_column(Boolean, server_default=false())
     #: The seq of the assignment the client ran the trial under (the engine's rule 7); null: it did not say.
     assignment_seq: Mapped[int | None] = mapped_column(Integer)
+    #: That assignment was decided by the client's own engine (a rig teaching through an outage).
+    assignment_local: Mapped[bool] = mapped_column(Boolean, server_default=false())
+    #: The client's own engine decided after this trial: that decision's seq and level (null: it did not).
+    local_decision_seq: Mapped[int | None] = mapped_column(Integer)
+    local_decision_level: Mapped[int | None] = mapped_column(Integer)
     started_at: Mapped[datetime | None]
     ended_at: Mapped[datetime | None]
     response_time_s: Mapped[float | None] = mapped_column(Float)

@@ -15,6 +15,7 @@ from functools import cached_property
 from typing import Any, Generic, TypeVar
 
 from ..teaching.engine import DecisionRecord
+from ..teaching.records import TrialObservation, local_decision
 
 T = TypeVar("T")
 
@@ -91,6 +92,10 @@ class NewTrial:
     session_id: str | None = None
     #: The seq of the assignment the trial ran under (the engine's rule 7); None: judged against the one in force.
     assignment_seq: int | None = None
+    #: The assignment was the client's own engine's; and the decision (seq, level) that engine made after this
+    #: trial (``judging``).
+    assignment_local: bool = False
+    local_decision: tuple[int, int] | None = None
 
     @classmethod
     def of_fields(cls, values: dict[str, Any]) -> NewTrial:
@@ -106,10 +111,10 @@ class NewTrial:
 
         It is ``sha256_of`` the body ``{"trial_id", "level", "outcome", "started_at", "ended_at" (ISO 8601),
         "response_time_s", "rig_id", "params"}``, plus ``difficulty`` and ``session_id`` only when given (so a
-        body without them hashes as it always has). ``assignment_seq`` is not in it: it says how to judge the
-        trial, not which trial it is, and a client that resends a trial later may fill it in anew (the stored
-        one stands). The canonical text is written here field by field, in sorted key order, instead of by
-        ``canonical_json`` on that dict: every trial of a post is hashed, and
+        body without them hashes as it always has). ``assignment_seq`` (and the local engine's fields) are not in
+        it: they say how to judge the trial, not which trial it is, and a client that resends a trial later may
+        fill them in anew (the stored ones stand). The canonical text is written here field by field, in sorted
+        key order, instead of by ``canonical_json`` on that dict: every trial of a post is hashed, and
         ``json.dumps`` with its options cost twice the rest of the hash (``tests/store/test_contract.py`` checks
         the two texts agree).
         """
@@ -240,6 +245,14 @@ class PendingTrial:
     outcome: str
     block_end: bool
     assignment_seq: int | None
+    assignment_local: bool
+    local_decision_seq: int | None
+    local_decision_level: int | None
+
+    def observation(self) -> TrialObservation:
+        return TrialObservation(self.level, self.outcome, block_end=self.block_end,
+                                assignment_seq=self.assignment_seq, assignment_local=self.assignment_local,
+                                local_decision=local_decision(self.local_decision_seq, self.local_decision_level))
 
 
 @dataclass(frozen=True)
@@ -290,8 +303,10 @@ class TrialRecord:
     voided_at: datetime | None = None
     void_reason: str | None = None
     voided_by: str | None = None
-    #: The seq of the assignment the client ran it under (None: it did not say).
+    #: The seq of the assignment the client ran it under (None: it did not say), and whether that assignment was
+    #: the client's own engine's.
     assignment_seq: int | None = None
+    assignment_local: bool = False
 
 
 @dataclass(frozen=True)
@@ -333,6 +348,7 @@ class ExportedTrial:
     void_reason: str | None = None
     voided_by: str | None = None
     assignment_seq: int | None = None  # the seq of the assignment the client ran it under (None: not said)
+    assignment_local: bool = False  # that assignment was the client's own engine's
 
 
 @dataclass(frozen=True)

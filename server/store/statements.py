@@ -25,7 +25,8 @@ DECISION_COLUMNS = [D.c.seq, D.c.action, D.c.level, D.c.previous_level, D.c.esti
 CURRENT = D.c.superseded_at.is_(None)
 TRIAL_COLUMNS = [T.c.seq, T.c.trial_id, T.c.session_id, T.c.level, T.c.difficulty, T.c.outcome, T.c.verdict,
                  T.c.assigned_level, T.c.started_at, T.c.ended_at, T.c.response_time_s, T.c.rig_id, T.c.params,
-                 T.c.received_at, T.c.voided_at, T.c.void_reason, T.c.voided_by, T.c.assignment_seq]
+                 T.c.received_at, T.c.voided_at, T.c.void_reason, T.c.voided_by, T.c.assignment_seq,
+                 T.c.assignment_local]
 #: Columns a correction sets later: never in an insert (they start null).
 _LATER = {"id", "voided_at", "void_reason", "voided_by", "superseded_at", "superseded_by", "recomputed_by"}
 SNAPSHOT_KEYS = ("version", "state", "level", "decision_seq", "trial_count", "graduated", "updated_at")
@@ -79,7 +80,8 @@ def _known_trials(dialect: str):
 
 _SELECT_KNOWN_TRIAL = select(T.c.trial_id, T.c.body_sha256).where(T.c.student_pk == bindparam("pk"),
                                                                   T.c.trial_id == bindparam("trial_id"))
-SELECT_BACKLOG = (select(T.c.seq, T.c.level, T.c.outcome, T.c.block_end, T.c.assignment_seq)
+SELECT_BACKLOG = (select(T.c.seq, T.c.level, T.c.outcome, T.c.block_end, T.c.assignment_seq, T.c.assignment_local,
+                         T.c.local_decision_seq, T.c.local_decision_level)
                   .where(T.c.student_pk == bindparam("pk"), T.c.seq > bindparam("after"))
                   .order_by(T.c.seq).limit(bindparam("limit")))
 #: A snapshot write that succeeds only from the version it was computed on; with ``appended``, also only on

@@ -263,7 +263,8 @@ class Transcript(StoreCore):
         replay."""
         with self.guard(), self.db.read() as conn:
             trials = conn.execute(select(T.c.seq, T.c.level, T.c.outcome, T.c.verdict, T.c.assigned_level,
-                                         T.c.block_end, T.c.voided_at, T.c.assignment_seq)
+                                         T.c.block_end, T.c.voided_at, T.c.assignment_seq, T.c.assignment_local,
+                                         T.c.local_decision_seq, T.c.local_decision_level)
                                   .where(T.c.student_pk == pk, T.c.seq <= judged).order_by(T.c.seq)).all()
             stored = conn.execute(select(*DECISION_COLUMNS).where(D.c.student_pk == pk).order_by(D.c.seq, D.c.id)
                                   ).all()
@@ -296,6 +297,9 @@ def _trial_rows(head: Head, trials: Sequence[tuple[NewTrial, str]], block_end: b
              "session_id": t.session_id, "level": t.level, "difficulty": t.difficulty, "outcome": t.outcome,
              "verdict": verdicts[i][0] if verdicts else None, "assigned_level": verdicts[i][1] if verdicts else None,
              "block_end": block_end and i == last, "assignment_seq": t.assignment_seq,
+             "assignment_local": t.assignment_local,
+             "local_decision_seq": t.local_decision and t.local_decision[0],
+             "local_decision_level": t.local_decision and t.local_decision[1],
              "started_at": t.started_at, "ended_at": t.ended_at,
              "response_time_s": t.response_time_s, "rig_id": t.rig_id, "params": t.params, "received_at": at}
             for i, (t, digest) in enumerate(trials)]

@@ -35,6 +35,17 @@ Tagged trials (rule 7 of ``engine``):
   (or an untagged trial, or an override, comes), and a block never grows past
   ``MAX_BLOCK`` outcomes.
 
+A client that kept teaching with its own engine while the daemon was
+unreachable (``teachd rig --local-engine``) marks the trials run under the
+decisions its engine made (``assignment_local``) and the trial after which
+each was made (``local_decision``: seq, level). The walk decides at that
+trial when a block is due there, and a decision that is the client's, seq
+and level, is recorded as made at the rig (reason ``DECIDED_LOCALLY``; the
+client ran it, so it is firm). Where the daemon decided otherwise (a
+trainer's override meanwhile, another state), its word stands: a local trial
+at a level the daemon's assignment of that seq does not name is evidence
+about the level it ran at (``late``), never ``off_level``.
+
 The names of recent decisions' levels (``named``: seq, level; a reopened
 decision names each of its levels) let a trial be judged against an
 assignment that is no longer in force. These fields appear in a state once it
@@ -44,10 +55,11 @@ has seen a tagged trial; an untagged student's state stays as it was.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 from .config import MAX_DECIDE_EVERY
-from .records import BLOCK_END, OUTCOMES, DecisionRecord, TrialObservation, Verdict
+from .records import BLOCK_END, DECIDED_LOCALLY, OUTCOMES, DecisionRecord, TrialObservation, Verdict
 
 #: The most outcomes a block grows to by reopening; past it the decision is firm.
 MAX_BLOCK = MAX_DECIDE_EVERY
@@ -102,6 +114,10 @@ class Walk:
             self._tagged(trial)
         if trial.block_end and (self.pending or self.due):  # rule 6 (a full block decides as it would anyway)
             self.step(None if self.due else BLOCK_END)
+        elif trial.local_decision is not None and self.due:
+            self.step(None)  # where the client's engine decided: the block grows no more (its next trial is not)
+        if trial.local_decision is not None:
+            self._decided_locally(trial.local_decision)
 
     def _untagged(self, trial: TrialObservation) -> None:
         """Rules 1, 2, 3 and 5 of ``engine``."""
@@ -130,6 +146,9 @@ class Walk:
             self._reopen()
             continues = True
         verdict = self._verdict(trial, self.level) if continues else self._earlier(trial)
+        if verdict == "off_level" and trial.assignment_local and k is not None and k >= 0:
+            # Run under the client's own decision, which the daemon did not make (its word stands): evidence.
+            verdict = "late" if self._counted(trial) else "not_counted"
         self.verdicts.append(Verdict(self._own_level(trial, verdict), verdict))
         if k == self.last.seq:
             self.provisional = None  # a trial run under the decision in force: it is firm
@@ -227,6 +246,19 @@ class Walk:
         self.late_level = self._late_level(decision)
         if self.tagged:
             self._name(decision)
+
+    def _decided_locally(self, claim: tuple[int, int]) -> None:
+        """The client's engine decided ``claim`` (seq, level) after this trial: the daemon's decision made here, if
+        it is that one, is recorded as made at the rig too."""
+        made = self.decisions[-1] if self.decisions else None
+        if (made is not None and made.trial_count == self.count and (made.seq, made.level) == claim
+                and made.reason is None):
+            marked = replace(made, reason=DECIDED_LOCALLY)
+            self.decisions[-1] = marked
+            if self.last is made:
+                self.last = marked
+            if self.provisional is not None:
+                self.provisional = None  # the client ran it: firm
 
     def _reopen(self) -> None:
         """Undo the provisional decision in force: back to its parent, its block open again and due."""

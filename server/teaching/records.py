@@ -26,6 +26,8 @@ from typing import Any, Literal, NamedTuple
 
 #: The ``reason`` of a decision taken at a block end that the client marked (rule 5 of ``engine``).
 BLOCK_END = "block end"
+#: The ``reason`` of a decision the client's own engine made too, while the daemon was unreachable (``judging``).
+DECIDED_LOCALLY = "decided at the rig"
 
 Outcome = Literal["success", "failure", "omission", "abort"]
 OUTCOMES: tuple[str, ...] = ("success", "failure", "omission", "abort")
@@ -62,6 +64,11 @@ def outcome_word(value: Any) -> str | None:
     if not isinstance(value, str) or not value.isascii():
         return None
     return OUTCOME_ALIASES.get(_SEPARATORS.sub("_", value.lower()))
+
+
+def local_decision(seq: int | None, level: int | None) -> tuple[int, int] | None:
+    """A trial's ``local_decision`` from its stored columns (None: none)."""
+    return None if seq is None or level is None else (seq, level)
 
 
 def accepted_outcomes() -> str:
@@ -117,6 +124,13 @@ class TrialObservation(NamedTuple):
     #: The ``seq`` of the assignment the trial ran under, as the client says (``judging``: rule 7 of
     #: ``engine``); None: judged against the assignment in force when it arrives.
     assignment_seq: int | None = None
+    #: That assignment was decided by the client's own engine, not given by the daemon (a rig teaching
+    #: through an outage): where the daemon's own decision with that seq names another level, the trial is
+    #: evidence about the level it ran at, never off-level.
+    assignment_local: bool = False
+    #: The client's own engine decided (seq, level) after this trial: the daemon's decision here, if it is the
+    #: same, is recorded as made at the rig (reason ``DECIDED_LOCALLY``).
+    local_decision: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -188,6 +202,7 @@ class Override:
 
 __all__ = [
     "BLOCK_END",
+    "DECIDED_LOCALLY",
     "DECISION_ACTIONS",
     "OUTCOMES",
     "OUTCOME_ALIASES",
@@ -200,6 +215,7 @@ __all__ = [
     "TrialObservation",
     "Verdict",
     "accepted_outcomes",
+    "local_decision",
     "outcome_word",
     "verdict_reason",
 ]

@@ -24,7 +24,8 @@ from .conftest import serve
 
 COLUMNS = ["student_id", "seq", "trial_id", "session_id", "trial_index", "level", "difficulty", "outcome",
            "verdict", "assigned_level", "started_at", "ended_at", "response_time_s", "rig_id", "params",
-           "received_at", "voided_at", "void_reason", "voided_by", "assignment_seq"]
+           "received_at", "voided_at", "void_reason", "voided_by", "assignment_seq",
+           "assignment_local"]
 PARAMS = {"stimulus": {"contrast": 0.25, "side": "L"}, "note": 'a, "quoted"\nnote', "list": [1, 2]}
 
 

@@ -20,7 +20,8 @@ def test_operation_ids_are_stable():
     doc = yaml.safe_load(OPENAPI.read_text())
     ids = sorted(op["operationId"] for item in doc["paths"].values() for op in item.values())
     assert ids == sorted(["put_student", "get_student", "list_students", "archive_student", "post_trials",
-                          "list_trials", "get_assignment", "post_override", "post_block_end", "list_decisions",
+                          "list_trials", "get_assignment", "get_engine", "post_override", "post_block_end",
+                          "list_decisions",
                           "list_teachers", "void_trial", "unarchive_student", "list_sessions", "export_trials",
                           "get_roster", "get_activity", "get_compare", "put_cohort", "get_cohort", "list_cohorts",
                           "archive_cohort", "unarchive_cohort", "get_cohort_prior", "fit_cohort_prior",

@@ -20,7 +20,7 @@ ROUTES = {
     ("PUT", S): "write", ("GET", S): "read", ("GET", "/v1/students"): "read", ("POST", f"{S}/archive"): "admin",
     ("POST", f"{S}/trials"): "write", ("POST", f"{S}/trials/{{trial_id}}/void"): "write",
     ("POST", f"{S}/unarchive"): "admin", ("GET", f"{S}/sessions"): "read", ("GET", "/v1/trials"): "read",
-    ("GET", f"{S}/trials"): "read", ("GET", f"{S}/assignment"): "read",
+    ("GET", f"{S}/trials"): "read", ("GET", f"{S}/assignment"): "read", ("GET", f"{S}/engine"): "read",
     ("POST", f"{S}/override"): "write", ("POST", f"{S}/block-end"): "write", ("GET", f"{S}/decisions"): "read",
     ("GET", "/v1/teachers"): "read", ("GET", "/v1/roster"): "read", ("GET", "/v1/activity"): "read",
     ("GET", "/v1/compare"): "read",

@@ -176,3 +176,47 @@ def test_every_teacher_judges_a_backlog_under_an_earlier_assignment_without_losi
     state = e.observe(state, [t(state["level"], state["seq"])]).state  # firm
     result = e.observe(state, [t(first, 0)] * 10)
     assert all(v.verdict == "late" for v in result.verdicts)
+
+
+def teach_locally(e: Engine, state, outcomes, base_seq: int):
+    """A rig's own engine from ``state`` (the daemon's, at decision ``base_seq``): one trial per call, each run at
+    the level in force; the trials as the rig posts them later (local flags, and the decision after each)."""
+    posted = []
+    for o in outcomes:
+        seq, level = state["seq"], state["level"]
+        result = e.observe(state, [TrialObservation(level, o, assignment_seq=seq)])
+        decided = result.decisions[-1] if result.decisions else None
+        posted.append(TrialObservation(level, o, assignment_seq=seq, assignment_local=seq > base_seq,
+                                       local_decision=(decided.seq, decided.level) if decided else None))
+        state = result.state
+    return posted, state
+
+
+def test_a_backlog_taught_by_the_rigs_own_engine_gets_the_same_decisions_marked_as_made_at_the_rig():
+    e = engine("adaptive", levels=6)
+    _, state = e.start()
+    state = e.observe(state, [t(1, 0)] * 3).state  # the daemon's decision 1, which the rig took offline
+    rnd = random.Random(4)
+    outcomes = [S if rnd.random() < 0.85 else F for _ in range(60)]
+    posted, local = teach_locally(e, state, outcomes, base_seq=state["seq"])
+    assert local["seq"] > state["seq"] + 2  # the rig's engine moved on by itself
+    for size in (60, 7):  # the backlog in one post, or in posts of 7
+        current, _, verdicts, daemon = feed(e, state, [posted[i:i + size] for i in range(0, 60, size)])
+        assert [(d.seq, d.level, d.action) for d in current] == [
+            (d.seq, d.level, d.action) for d in e.replay([t(1, 0)] * 3 + posted)[0][2:]]
+        assert all(d.reason == "decided at the rig" for d in current)
+        assert {v.verdict for v in verdicts} == {"counted"}
+        assert daemon["seq"] == local["seq"] and daemon["level"] == local["level"]
+
+
+def test_a_trainers_override_during_the_outage_stands_and_the_rigs_trials_are_evidence():
+    e = engine("adaptive", levels=6)
+    _, state = e.start()
+    state = e.observe(state, [t(1, 0)] * 3).state
+    rnd = random.Random(5)
+    posted, _ = teach_locally(e, state, [S if rnd.random() < 0.85 else F for _ in range(40)], state["seq"])
+    _, daemon = e.override(state, 5, "moved by hand")
+    result = e.observe(daemon, posted)
+    assert result.state["level"] == 5 and not any(d.reason == "decided at the rig" for d in result.decisions)
+    assert "off_level" not in {v.verdict for v in result.verdicts}
+    assert [v.verdict for v in result.verdicts].count("late") >= 30

@@ -1,7 +1,8 @@
-"""/v1/students: create or confirm, read, list, archive (POST .../archive) and unarchive."""
+"""/v1/students: create or confirm, read, list, archive (POST .../archive) and unarchive; the engine snapshot."""
 
 from __future__ import annotations
 
+import json
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
@@ -9,7 +10,7 @@ from fastapi import APIRouter, Query, Request, Response
 from ..deps import AdminDep, CallerDep, Limit, StudentId, WriterDep
 from ..responses import json_response
 from ..schemas.common import ID_PATTERN
-from ..schemas.students import StudentCreate, StudentList, StudentPublic
+from ..schemas.students import EngineSnapshot, StudentCreate, StudentList, StudentPublic
 
 router = APIRouter(prefix="/v1/students", tags=["students"])
 
@@ -34,6 +35,16 @@ async def put_student(student_id: StudentId, body: StudentCreate, caller: Writer
 def get_student(student_id: StudentId, caller: CallerDep) -> Response:
     """The student, its config (every default explicit) and its current assignment."""
     return json_response(StudentPublic.of(caller.store.get_student(caller.tenant_id, student_id)))
+
+
+@router.get("/{student_id}/engine", operation_id="get_engine", response_model=EngineSnapshot)
+async def get_engine(student_id: StudentId, caller: CallerDep) -> Response:
+    """The student's config and engine state, for a client that runs the same engine itself while the daemon is
+    unreachable (a rig's local engine): decisions are a pure function of these and the trials that follow."""
+    head = await caller.store.head(caller.tenant_id, student_id)
+    config = await caller.store.read_async(caller.store.student_config, head.pk)
+    return json_response(EngineSnapshot(config=config, state=json.loads(head.state), trial_count=head.judged,
+                                        appended=head.appended, version=head.version))
 
 
 @router.get("", operation_id="list_students", response_model=StudentList)

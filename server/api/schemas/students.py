@@ -154,3 +154,16 @@ class StudentList(BaseModel):
     items: list[StudentPublic]
     count: int = Field(..., description="students matching, in all")
     next_after: str | None = Field(None, description="pass as ?after= for the next page; null on the last page")
+
+
+class EngineSnapshot(BaseModel):
+    """What a client needs to run the student's engine itself (``teachd rig --local-engine``, through an
+    outage): the stored config, the engine state after the judged trials, and how many those are."""
+
+    config: dict[str, Any] = Field(..., description="the student's resolved config, as stored (every parameter "
+                                   "explicit): the engine the daemon runs for it")
+    state: dict[str, Any] = Field(..., description="the engine state after the first trial_count trials (JSON, "
+                                  "format-versioned; a planner's belief is tens of kB)")
+    trial_count: int = Field(..., description="trials the state has judged")
+    appended: int = Field(..., description="trials stored; more than trial_count while a decision is pending")
+    version: int = Field(..., description="the snapshot's version: it moves with every write")

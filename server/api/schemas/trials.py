@@ -49,6 +49,15 @@ OUTCOME_SCHEMA: dict[str, Any] = {
 OutcomeIn = Annotated[Outcome, BeforeValidator(_outcome), WithJsonSchema(OUTCOME_SCHEMA)]
 
 
+class LocalDecision(BaseModel):
+    """A decision the client's own engine made (``teachd rig --local-engine``)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    seq: Annotated[int, Field(ge=1, le=2**31 - 1), WHOLE]
+    level: Annotated[int, Field(ge=1, le=MAX_GRID_LEVEL), WHOLE]
+
+
 class TrialCreate(BaseModel):
     """One trial as the rig ran it. Put any other field the rig records under ``params``.
 
@@ -81,6 +90,14 @@ class TrialCreate(BaseModel):
         "Omitted: judged against the assignment in force on arrival. Not part of the trial's identity: a repeat of "
         "the trial_id with another assignment_seq is a duplicate, and the stored one stands")
 
+    assignment_local: bool = Field(False, description="assignment_seq names a decision the client's own engine "
+                                   "made (a rig that kept teaching while the daemon was unreachable): where the "
+                                   "daemon's decision of that seq names another level, the trial is evidence "
+                                   "about the level it ran at (late), never off_level")
+    local_decision: LocalDecision | None = Field(None, description="the client's own engine decided after this "
+                                                 "trial: the daemon's decision here, when it is the same, is "
+                                                 "recorded as made at the rig (reason \"decided at the rig\")")
+
     @model_validator(mode="after")
     def _level_or_difficulty(self) -> TrialCreate:
         if self.level is None and self.difficulty is None:
@@ -93,7 +110,10 @@ class TrialCreate(BaseModel):
         return self
 
     def record(self) -> NewTrial:
-        return NewTrial.of_fields(self.__dict__)  # the same fields (asserted below)
+        values = self.__dict__  # the same fields (asserted below)
+        if self.local_decision is not None:
+            values = {**values, "local_decision": (self.local_decision.seq, self.local_decision.level)}
+        return NewTrial.of_fields(values)
 
 
 assert TrialCreate.model_fields.keys() == {f.name for f in fields(NewTrial)}, "TrialCreate.record copies each field"
@@ -207,6 +227,7 @@ class TrialPublic(BaseModel):
     voided_by: str | None = None
     assignment_seq: int | None = Field(None, description="the seq of the assignment the client said it ran the "
                                        "trial under (null: it did not say)")
+    assignment_local: bool = Field(False, description="that assignment was decided by the client's own engine")
 
     @classmethod
     def of(cls, t: TrialRecord) -> TrialPublic:
@@ -216,7 +237,7 @@ class TrialPublic(BaseModel):
                    started_at=t.started_at, ended_at=t.ended_at,
                    response_time_s=t.response_time_s, rig_id=t.rig_id, params=t.params, received_at=t.received_at,
                    voided_at=t.voided_at, void_reason=t.void_reason, voided_by=t.voided_by,
-                   assignment_seq=t.assignment_seq)
+                   assignment_seq=t.assignment_seq, assignment_local=t.assignment_local)
 
 
 class TrialList(BaseModel):

@@ -1,7 +1,9 @@
-"""``trials.assignment_seq``: the seq of the assignment a client ran a trial under (the engine's rule 7).
+"""``trials.assignment_seq``: the seq of the assignment a client ran a trial under (the engine's rule 7);
+``assignment_local``: that assignment was decided by the client's own engine (a rig teaching through an outage);
+``local_decision_seq`` / ``local_decision_level``: the client's engine decided after this trial.
 
-Null for every trial stored before: those are judged against the assignment in force when they arrived, as
-they were, so their students replay unchanged.
+Null (false) for every trial stored before: those are judged against the assignment in force when they arrived,
+as they were, so their students replay unchanged.
 
 Revision ID: 0008
 Revises: 0007
@@ -20,8 +22,12 @@ depends_on = None
 def upgrade() -> None:
     with op.batch_alter_table("trials") as batch:
         batch.add_column(sa.Column("assignment_seq", sa.Integer()))
+        batch.add_column(sa.Column("assignment_local", sa.Boolean(), nullable=False, server_default=sa.false()))
+        batch.add_column(sa.Column("local_decision_seq", sa.Integer()))
+        batch.add_column(sa.Column("local_decision_level", sa.Integer()))
 
 
 def downgrade() -> None:
     with op.batch_alter_table("trials") as batch:
-        batch.drop_column("assignment_seq")
+        for column in ("local_decision_level", "local_decision_seq", "assignment_local", "assignment_seq"):
+            batch.drop_column(column)
