@@ -18,6 +18,7 @@ writer, teachers in the compute pool.
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import logging
 from contextlib import asynccontextmanager
@@ -72,6 +73,7 @@ async def lifespan(app: FastAPI):
                                    max_in_flight=settings.key_max_in_flight)
     service = app.state.service = TeachingService(store, service_options(settings))
     await service.recover()
+    sweeper = asyncio.ensure_future(service.sweep())
     # What exists now (modules, numba's and pydantic's machinery: ~150,000 objects) lives as long as the
     # process. Frozen, the collector never walks it again: a full collection took ~75 ms before, a pause of
     # every request in flight (the p99 at 64 clients, docs/benchmarks.md "Daemon load").
@@ -81,6 +83,7 @@ async def lifespan(app: FastAPI):
     try:
         yield
     finally:
+        sweeper.cancel()
         await service.close()
         if owns_store:
             store.close()

@@ -52,6 +52,7 @@ class Corrections(Replay):
         store = self.store
         for _ in range(VOID_ATTEMPTS):
             head = await store.head(tenant_id, student_id)
+            self.heads.saw(tenant_id, student_id, head.config_sha256)
             if head.archived:
                 raise Conflict(f"student {student_id!r} is archived: unarchive it (POST /v1/students/{student_id}"
                                "/unarchive) to correct its transcript", code="archived")

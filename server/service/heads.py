@@ -18,13 +18,29 @@ from typing import Any
 from ..store import Head, Step
 
 SIZE = 4096
+CONFIGS = 100_000  # config hashes kept (one short string each)
 
 
 class HeadCache:
     def __init__(self, size: int = SIZE):
         self.size = size
         self._heads: OrderedDict[tuple[int, str], tuple[Head, dict[str, Any]]] = OrderedDict()
+        #: Each student's config hash, kept when its head is dropped: a config never changes, and knowing it lets
+        #: an answer after a write be built without a read, which could fail and say nothing was written.
+        self._configs: OrderedDict[tuple[int, str], str] = OrderedDict()
         self._lock = Lock()
+
+    def saw(self, tenant_id: int, student_id: str, config_sha256: str) -> None:
+        with self._lock:
+            self._configs[(tenant_id, student_id)] = config_sha256
+            self._configs.move_to_end((tenant_id, student_id))
+            while len(self._configs) > CONFIGS:
+                self._configs.popitem(last=False)
+
+    def config_of(self, tenant_id: int, student_id: str) -> str | None:
+        """The student's config hash, if this process has read its head."""
+        with self._lock:
+            return self._configs.get((tenant_id, student_id))
 
     def get(self, tenant_id: int, student_id: str) -> tuple[Head, dict[str, Any]] | None:
         """(head, its engine state parsed), or None."""

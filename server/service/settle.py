@@ -10,8 +10,11 @@ come out exactly as a serial replay of the transcript gives them, however many
 workers race.
 
 One settle runs per student in a process (later callers await the running
-one). A settle may be given a *hint*: a computation already under way over
-exactly the trials that await (a post whose decision outran its wait budget);
+one). A settle that meets the database unavailable is tried again, backing
+off to ``RETRY_MAX_S``, until it is done; trials a process left unjudged (it
+stopped) are found by ``TeachingService.recover`` at start and by its sweep.
+A settle may be given a *hint*: a computation already under way over exactly
+the trials that await (a post whose decision outran its wait budget);
 it is used when the snapshot is still the one it started from, and dropped
 otherwise. Every stored result wakes whoever waits on the student
 (``changed``); waiters in other processes poll.
@@ -29,13 +32,16 @@ from dataclasses import dataclass
 from typing import Any
 
 from .. import metrics
-from ..store import Head, Step, Store
+from ..store import Head, Step, Store, Unavailable
 from ..teaching.engine import Engine, Observed, TrialObservation
 from .engines import Engines
 
 log = logging.getLogger(__name__)
 CHUNK = 2000  # trials judged per round, at most
 _POLL_S = 0.2
+#: A settle that met the database unavailable is tried again after RETRY_S, doubling to RETRY_MAX_S, until it
+#: is done: pending work resumes within about RETRY_MAX_S of the database's return, with no client's help.
+RETRY_S, RETRY_MAX_S = 0.25, 2.0
 
 
 @dataclass(frozen=True)
@@ -71,6 +77,7 @@ class Settler:
         self.on_graduated = on_graduated
         self._tasks: dict[int, asyncio.Task] = {}
         self._changed: dict[int, asyncio.Event] = {}
+        self._retries: dict[int, asyncio.TimerHandle] = {}  # settles that failed on the database, due again
 
     def settle(self, tenant_id: int, pk: int, hint: Hint | None = None) -> asyncio.Task:
         """The running settle of student ``pk``, started if none runs in this process."""
@@ -78,7 +85,7 @@ class Settler:
         if task is None or task.done():
             task = asyncio.ensure_future(self._run(tenant_id, pk, hint))
             self._tasks[pk] = task
-            task.add_done_callback(functools.partial(self._done, pk))
+            task.add_done_callback(functools.partial(self._done, tenant_id, pk, 0))
         return task
 
     def changed(self, pk: int) -> None:
@@ -97,17 +104,40 @@ class Settler:
             await asyncio.wait_for(event.wait(), min(timeout, _POLL_S))
 
     async def close(self) -> None:
+        for timer in self._retries.values():
+            timer.cancel()
+        self._retries.clear()
         tasks = [t for t in self._tasks.values() if not t.done()]
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
 
-    def _done(self, pk: int, task: asyncio.Task) -> None:
+    def _done(self, tenant_id: int, pk: int, failures: int, task: asyncio.Task) -> None:
         if self._tasks.get(pk) is task:
             del self._tasks[pk]
-        if not task.cancelled() and task.exception() is not None:
-            log.error("settling a student failed; its trials stay stored and await the teacher",
-                      exc_info=task.exception(), extra={"student_pk": pk})
+        if task.cancelled() or task.exception() is None:
+            return
+        exc = task.exception()
+        if isinstance(exc, Unavailable):  # the database went away: the work is found again when it is back
+            delay = min(RETRY_MAX_S, RETRY_S * 2 ** failures)
+            log.warning("settling a student met the database unavailable; trying again in %.1f s", delay,
+                        extra={"student_pk": pk, "error": str(exc)})
+            previous = self._retries.pop(pk, None)
+            if previous is not None:
+                previous.cancel()
+            self._retries[pk] = asyncio.get_running_loop().call_later(delay, self._retry, tenant_id, pk,
+                                                                       failures + 1)
+            return
+        log.error("settling a student failed; its trials stay stored and await the teacher", exc_info=exc,
+                  extra={"student_pk": pk})
+
+    def _retry(self, tenant_id: int, pk: int, failures: int) -> None:
+        self._retries.pop(pk, None)
+        if pk in self._tasks and not self._tasks[pk].done():
+            return  # someone started it again meanwhile
+        task = asyncio.ensure_future(self._run(tenant_id, pk, None))
+        self._tasks[pk] = task
+        task.add_done_callback(functools.partial(self._done, tenant_id, pk, failures))
 
     async def _run(self, tenant_id: int, pk: int, hint: Hint | None) -> Head:
         while True:

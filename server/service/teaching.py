@@ -56,6 +56,8 @@ from .settle import Settler, Step, count_decisions, graduates
 from .trials import ATTEMPTS, PostTrials
 
 log = logging.getLogger(__name__)
+#: How often each process looks for trials left awaiting the teacher, and how long they must have had no write.
+SWEEP_S, SWEEP_IDLE_S = 10.0, 30.0
 
 
 class TeachingService(PostTrials, Corrections, Cohorts):
@@ -71,14 +73,26 @@ class TeachingService(PostTrials, Corrections, Cohorts):
         self.heads = HeadCache()
         self._refits, self._refit_again, self._finishing = {}, set(), set()
 
+    async def sweep(self, every_s: float = SWEEP_S, idle_s: float = SWEEP_IDLE_S) -> None:
+        """Forever: every ``every_s``, settle the students whose trials have awaited the teacher with no write for
+        ``idle_s`` (a worker that stopped, on this host or another, left them): pending work is found again
+        without a client's help. Work this process started retries by itself (``Settler``)."""
+        while True:
+            await asyncio.sleep(every_s)
+            try:
+                await self.recover(idle_s)
+            except Unavailable as exc:
+                log.warning("sweeping for trials awaiting the teacher: %s", exc)
+
     async def close(self) -> None:
         await asyncio.gather(*self.cancel_refits(), return_exceptions=True)
         await self.settler.close()
         self.pool.close()
 
-    async def recover(self) -> int:
-        """Settle every student with trials awaiting the teacher (a process stopped before judging them)."""
-        unsettled = await self.store.read_async(self.store.unsettled)
+    async def recover(self, idle_s: float | None = None) -> int:
+        """Settle every student with trials awaiting the teacher (a process stopped before judging them); ``idle_s``:
+        only those whose head was last written longer ago than that."""
+        unsettled = await self.store.read_async(self.store.unsettled, idle_s)
         for tenant_id, pk in unsettled:
             self.settler.settle(tenant_id, pk)
         if unsettled:
@@ -171,6 +185,7 @@ class TeachingService(PostTrials, Corrections, Cohorts):
         assignment in force when the decision changes nothing (or its request id was applied)."""
         for _ in range(ATTEMPTS):
             head = await self.store.head(tenant_id, student_id)
+            self.heads.saw(tenant_id, student_id, head.config_sha256)
             if head.archived:
                 raise Conflict(f"student {student_id!r} is archived: it takes no {what}", code="archived")
             state = json.loads(head.state)
@@ -222,10 +237,11 @@ class TeachingService(PostTrials, Corrections, Cohorts):
 
     async def delivery(self, tenant_id: int, student_id: str) -> Delivery:
         """What a rig is told with the student's assignments: the levels' task parameters and when an assignment
-        applies. From its config, which never changes: read only when this process has neither the student's head
-        nor its engine at hand (as after a trial post it has)."""
-        cached = self.heads.get(tenant_id, student_id)
-        engine = self.engines.cached(cached[0].config_sha256) if cached is not None else None
+        applies. From its config, which never changes: read only when this process has never read the student's
+        head or no longer has its engine (after a trial post, an override or a block end it has both, so the
+        answer to a write needs no read after it)."""
+        sha = self.heads.config_of(tenant_id, student_id)
+        engine = self.engines.cached(sha) if sha is not None else None
         if engine is not None:
             return engine.delivery
         record = await self.store.read_async(self.store.get_student, tenant_id, student_id)

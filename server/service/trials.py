@@ -82,6 +82,7 @@ class PostTrials(ServiceCore):
                 head, state = cached
             else:
                 head = await self.store.head(tenant_id, student_id, ids)
+                self.heads.saw(tenant_id, student_id, head.config_sha256)
                 state = head.state  # parsed by the work (judge), off the event loop
             if head.archived:
                 raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")

@@ -114,5 +114,5 @@ class Statements:
         self.update_snapshot_appending = Prepared(_UPDATE_SNAPSHOT_APPENDING, dialect, (*SNAPSHOT_KEYS, "appended"))
         self.known_trials = Prepared(_known_trials(dialect.name), dialect)
         self.update_verdict = Prepared(_UPDATE_VERDICT, dialect, ["verdict", "assigned_level"])
-        self.bump_appended = Prepared(_BUMP_APPENDED, dialect, ["appended"])
+        self.bump_appended = Prepared(_BUMP_APPENDED, dialect, ["appended", "updated_at"])
         self.supersede_reopened = Prepared(_SUPERSEDE_REOPENED, dialect, ["superseded_at"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import logging
+from datetime import timedelta
 from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import Connection, Row, func, insert, select, update
@@ -152,12 +153,15 @@ class Students(StoreCore):
         with self.guard(), self.db.read() as conn:
             return [(r[0], r[1]) for r in conn.execute(q)]
 
-    def unsettled(self) -> list[tuple[int, int]]:
-        """(tenant id, student pk) of every student with trials awaiting the teacher."""
+    def unsettled(self, idle_s: float | None = None) -> list[tuple[int, int]]:
+        """(tenant id, student pk) of every student with trials awaiting the teacher; ``idle_s``: only those whose
+        snapshot was last written longer ago than that (work a stopped process left)."""
+        q = (select(S.c.tenant_id, S.c.id).join(ST, ST.c.student_pk == S.c.id)
+             .where(ST.c.trial_count < ST.c.appended))
+        if idle_s is not None:
+            q = q.where(ST.c.updated_at < now() - timedelta(seconds=idle_s))
         with self.guard(), self.db.read() as conn:
-            return [(r[0], r[1]) for r in conn.execute(
-                select(S.c.tenant_id, S.c.id).join(ST, ST.c.student_pk == S.c.id)
-                .where(ST.c.trial_count < ST.c.appended))]
+            return [(r[0], r[1]) for r in conn.execute(q)]
 
 
 def record(row: Row) -> StudentRecord:

@@ -139,7 +139,8 @@ class Transcript(StoreCore):
             if fresh:
                 at = now()
                 self.sql.insert_trial.executemany(conn, _trial_rows(head, fresh, block_end, None, at))
-                self.sql.bump_appended.execute(conn, {"pk": head.pk, "appended": head.appended + len(fresh)}).close()
+                self.sql.bump_appended.execute(conn, {"pk": head.pk, "appended": head.appended + len(fresh),
+                                                      "updated_at": at}).close()
             return Appended(first_seq=head.appended + 1, count=len(fresh), duplicates=len(trials) - len(fresh),
                             head=head)
         return tx

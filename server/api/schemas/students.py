@@ -146,7 +146,8 @@ class StudentPublic(BaseModel):
                    config_sha256=r.config_sha256, created_at=r.created_at, archived=r.archived_at is not None,
                    archived_at=r.archived_at, last_archived_at=r.last_archived_at, unarchived_at=r.unarchived_at,
                    trial_count=r.trial_count, version=r.version,
-                   assignment=AssignmentPublic.of(r.assignment, Delivery.of_config(c)), cohort=r.cohort_id,
+                   assignment=AssignmentPublic.of(r.assignment, Delivery.of_config(c), r.judged < r.trial_count),
+                   cohort=r.cohort_id,
                    prior_version=r.prior_version)
 
 
