@@ -24,9 +24,10 @@ def register(sub) -> None:
                         "`teachd serve` does.")
     c.add_argument("--tenant", required=True, help="tenant name: a key sees only its tenant's students")
     c.add_argument("--label", default=None, help="what the key is for (a rig, a trainer)")
-    c.add_argument("--scope", choices=SCOPES, default="admin",
+    c.add_argument("--scope", choices=SCOPES, default="write",
                    help="what the key may do: read (see students, the dashboard), write (also post trials, "
-                   "override), admin (also archive; the default, what keys could always do)")
+                   "override, create students; the default: what a rig or a trainer needs), admin (also archive "
+                   "and unarchive: give it explicitly, to the people who may)")
     add_db_option(c)
     add_create_option(c)
     c.set_defaults(func=keys_create)

@@ -35,6 +35,7 @@ from dataclasses import replace
 from typing import Any
 
 from ..store import Conflict, InvalidInput, Store, StudentRecord, Unavailable
+from ..store.core import archived
 from ..store.records import sha256_of
 from ..teaching.config import Delivery
 from ..teaching.engine import (
@@ -187,7 +188,7 @@ class TeachingService(PostTrials, Corrections, Cohorts):
             head = await self.store.head(tenant_id, student_id)
             self.heads.saw(tenant_id, student_id, head.config_sha256)
             if head.archived:
-                raise Conflict(f"student {student_id!r} is archived: it takes no {what}", code="archived")
+                raise archived(student_id, what)
             state = json.loads(head.state)
             if request_id is not None and await self.store.read_async(self.store.request_applied, head.pk,
                                                                         request_id):

@@ -31,6 +31,7 @@ from typing import Any, NamedTuple
 
 from .. import metrics
 from ..store import AlreadyStored, Conflict, Head, InvalidInput, NewTrial, Step, Unavailable, new_trials
+from ..store.core import archived
 from ..teaching.engine import DecisionRecord, Engine, StateError, TrialObservation, assignment_of
 from .base import ServiceCore
 from .settle import Hint, count_decisions, graduates, judge
@@ -85,7 +86,7 @@ class PostTrials(ServiceCore):
                 self.heads.saw(tenant_id, student_id, head.config_sha256)
                 state = head.state  # parsed by the work (judge), off the event loop
             if head.archived:
-                raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
+                raise archived(student_id, "more trials")
             engine = await self.engines.get(head.config_sha256, head.pk)
             resolved = resolve_levels(engine, batch)
             fresh = new_trials(resolved, head.known)

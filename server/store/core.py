@@ -8,7 +8,7 @@ from contextlib import contextmanager
 from typing import Any, TypeVar
 
 import anyio.to_thread
-from sqlalchemy import Connection, Row, select
+from sqlalchemy import Connection, Row, func, select
 from sqlalchemy.exc import DataError, DBAPIError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 
@@ -16,7 +16,7 @@ from . import migrate
 from .database import DEFAULT_OPTIONS, Database, DatabaseOptions, postgres_connect_args
 from .errors import Conflict, InvalidInput, NotFound, StoreError, Unavailable
 from .pgasync import AsyncStatements
-from .statements import COHORTS, SELECT_STUDENT, Statements
+from .statements import COHORTS, SELECT_STUDENT, S, Statements
 from .writer import Tx, writer_for
 
 log = logging.getLogger(__name__)
@@ -114,8 +114,24 @@ class StoreCore:
                 with_state: bool = False) -> Row:
         row = self.student_row(conn, tenant_id, student_id, lock, with_state)
         if row is None:
-            raise not_found(student_id)
+            raise self.missing(conn, tenant_id, student_id)
         return row
+
+    def missing(self, conn: Connection, tenant_id: int, student_id: str) -> NotFound:
+        """The refusal for a student the tenant does not have: one whose id differs only in case is named (a
+        typed id, ``m042`` for ``M042``, must not invite a second animal), else how to create it."""
+        near = conn.execute(select(S.c.student_id).where(S.c.tenant_id == tenant_id,
+                                                         func.lower(S.c.student_id) == student_id.lower())
+                            .order_by(S.c.student_id).limit(1)).scalar()
+        if near is not None:
+            return NotFound(f"no student {student_id!r}; did you mean {near!r}? (ids are case-sensitive) Else "
+                            f"create it with PUT /v1/students/{student_id}")
+        return not_found(student_id)
+
+    def missing_student(self, tenant_id: int, student_id: str) -> NotFound:
+        """``missing``, in a read of its own (for callers without a connection)."""
+        with self.guard(), self.db.read() as conn:
+            return self.missing(conn, tenant_id, student_id)
 
 
     # -- the cohort lookup of students and cohorts -------------------------------------------
@@ -138,3 +154,9 @@ class StoreCore:
 
 def not_found(student_id: str) -> NotFound:
     return NotFound(f"no student {student_id!r}: create it with PUT /v1/students/{student_id}")
+
+
+def archived(student_id: str, what: str) -> Conflict:
+    """The refusal of a write to an archived student, with the way out."""
+    return Conflict(f"student {student_id!r} is archived: it takes no {what}; unarchive it with POST "
+                    f"/v1/students/{student_id}/unarchive (an admin key) to go on", code="archived")

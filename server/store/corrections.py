@@ -20,8 +20,7 @@ from typing import TYPE_CHECKING
 from sqlalchemy import Connection, and_, insert, select, update
 
 from ..teaching.engine import BLOCK_END, DecisionRecord
-from .core import not_found
-from .errors import Conflict
+from .core import archived
 from .records import Head, Step, Voided
 from .statements import CURRENT, DECISION_COLUMNS, D, T
 from .tenants import now
@@ -81,11 +80,10 @@ class Corrections(Transcript):
         def tx(conn: Connection) -> Voided | None:
             row = self.sql.lock_head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
             if row is None:
-                raise not_found(student_id)
+                raise self.missing(conn, tenant_id, student_id)
             head = head_from_row(row, {})
             if head.archived:
-                raise Conflict(f"student {student_id!r} is archived: unarchive it (POST /v1/students/{student_id}"
-                               "/unarchive) to correct its transcript", code="archived")
+                raise archived(student_id, "corrections")
             if head.version != read.version and not _moved_by_trials_alone(conn, head.pk, read, basis):
                 return None
             at = now()

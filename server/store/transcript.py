@@ -29,7 +29,7 @@ from sqlalchemy.sql import ColumnElement, Select
 from .. import metrics
 from ..teaching.engine import DecisionRecord
 from . import direct
-from .core import StoreCore, not_found
+from .core import StoreCore, archived
 from .errors import AlreadyStored, Conflict, InvalidInput
 from .prepared import driver
 from .records import Appended, Head, NewTrial, Page, PendingTrial, Step, TrialRecord
@@ -65,7 +65,7 @@ class Transcript(StoreCore):
                 direct.SQLITE_HEAD, (json.dumps(list(trial_ids)), tenant_id, student_id)).fetchone())
             known = json.loads(found[7]) if found is not None else None
         if found is None:
-            raise not_found(student_id)
+            raise await self.read_async(self.missing_student, tenant_id, student_id)
         return head_from_row(found[:7], dict(known or ()))
 
     def head_of(self, pk: int) -> Head:
@@ -130,11 +130,11 @@ class Transcript(StoreCore):
             row = self.sql.lock_head.first(conn, {"tenant_id": tenant_id, "student_id": student_id})
             metrics.LOCK_WAIT_SECONDS.observe(time.perf_counter() - submitted)
             if row is None:
-                raise not_found(student_id)
+                raise self.missing(conn, tenant_id, student_id)
             known = self._known(conn, row[0], [t.trial_id for t, _ in trials])
             head = head_from_row(row, known)
             if head.archived:
-                raise Conflict(f"student {student_id!r} is archived: it takes no more trials", code="archived")
+                raise archived(student_id, "more trials")
             fresh = new_trials(trials, known)
             if fresh:
                 at = now()
