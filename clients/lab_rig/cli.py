@@ -19,6 +19,7 @@ import json
 import logging
 import os
 import signal
+import sqlite3
 import sys
 import time
 
@@ -164,13 +165,17 @@ def _sinks(args) -> list[Sink]:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.status:  # read only, without the spool's lock: works while a client delivers from it
+        try:
+            return _status(Spool(args.spool or default_spool_path(), read_only=True))
+        except (FileNotFoundError, sqlite3.Error) as exc:
+            print(f"teachd rig: {exc}", file=sys.stderr)
+            return 2
     try:
         spool = Spool(args.spool or default_spool_path())
     except SpoolLocked as exc:
         print(f"teachd rig: {exc}", file=sys.stderr)
         return 2
-    if args.status:
-        return _status(spool)
     config = _subject_config(args)
     if config.curriculum is None:
         spool.close()

@@ -139,8 +139,18 @@ class Recorded:
 class Spool:
     """See the module docstring. Thread-safe: one connection, one lock."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, read_only: bool = False):
+        """Open (and create) the spool, holding its lock: one client delivers from a spool. ``read_only``: look
+        at an existing spool without the lock, while its client runs (``teachd rig --status``); writes fail."""
         self.path = Path(path)
+        self._lock = threading.RLock()
+        if read_only:
+            if not self.path.exists():
+                raise FileNotFoundError(f"no spool at {self.path}")
+            self._lockfile = None
+            self._db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True,
+                                       check_same_thread=False, timeout=30)
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lockfile = open(str(self.path) + ".lock", "w")  # noqa: SIM115 (held while open)
         try:
@@ -149,7 +159,6 @@ class Spool:
             self._lockfile.close()
             raise SpoolLocked(f"spool {self.path} is in use by another teachd rig client: stop it, or give "
                               "this one its own --spool") from None
-        self._lock = threading.RLock()
         self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False, timeout=30)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")  # fsync the WAL on every commit
@@ -175,8 +184,9 @@ class Spool:
     def close(self) -> None:
         with self._lock:
             self._db.close()
-        fcntl.flock(self._lockfile, fcntl.LOCK_UN)
-        self._lockfile.close()
+        if self._lockfile is not None:
+            fcntl.flock(self._lockfile, fcntl.LOCK_UN)
+            self._lockfile.close()
 
     def __enter__(self) -> Self:
         return self

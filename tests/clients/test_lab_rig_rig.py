@@ -135,7 +135,8 @@ def test_cli_file_with_bad_lines_delivers_the_rest_and_writes_the_level_file(tmp
     assert fake.students["m1"]["order"] == ["d1:0", "d1:1", "d1:2"]
     assert (tmp_path / "level.txt").read_text().strip() == "1"
     assert capsys.readouterr().out.split() == ["1", "1"]  # one line per answer
-    assert teachd(["rig", "--status", "--spool", str(tmp_path / "s.sqlite")]) == 0
+    with Spool(tmp_path / "s.sqlite"):  # a client holds the spool: --status reads it all the same
+        assert teachd(["rig", "--status", "--spool", str(tmp_path / "s.sqlite")]) == 0
     status = capsys.readouterr().out
     assert "3 delivered, 2 refused" in status and "line 2" in status and "no outcome" in status
     assert teachd(args) == 0  # run again: resumes after the last line, sends nothing twice
