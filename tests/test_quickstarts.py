@@ -233,3 +233,36 @@ def test_the_autopilot_hook_graduates_when_teachd_moves_on(server, client, monke
     # The next step's hook: the same student (the same body again is a no-op), from level 2.
     step = module.TeachdGraduation(student_id="ap-mouse", step_level=2)
     assert step.level == 2 and not step.update({"correct": 0, "trial_num": 0, "session": 2})
+
+
+def test_the_pycontrol_class_starts_without_the_daemon_and_reports_once_it_answers(server, client, monkeypatch):
+    import time
+
+    monkeypatch.setenv("TEACHD_URL", "http://127.0.0.1:9")  # nothing listens: the daemon is down at the start
+    monkeypatch.setenv("TEACHD_KEY", server.key)
+    monkeypatch.setenv("TEACHD_SUBJECT", "pyc-down")
+    module = load("pycontrol.md", "pycontrol", monkeypatch, {"source": {}, "source.gui": {},
+                                                              "source.gui.api": {"Api": PyControlApi}})
+    api = module.Teachd()
+    api.run_start()  # does not raise: the task runs its own level
+    assert any("not reached at session start" in m for m in api.messages)
+    quiet = {"states": [], "events": [], "vars": [], "analog": [], "prints": []}
+    for i in range(3):
+        api.process_data_user({**quiet, "prints": [Print("trial level=1 outcome=success", 1000 * i)]})
+    module.TEACHD_URL = server.url  # the daemon is back
+    deadline = time.monotonic() + 60
+    while _trials(client, "pyc-down") < 3:
+        assert time.monotonic() < deadline, "the trials were not reported"
+        time.sleep(0.2)
+    api.run_stop()
+    assert [t.verdict for t in client.iter_trials("pyc-down")] == ["counted"] * 3
+
+
+def _trials(client, student_id: str) -> int:
+    """The student's trials stored (0 while it does not exist)."""
+    from clients.http.errors import NotFound
+
+    try:
+        return client.get_student(student_id).trial_count
+    except NotFound:
+        return 0
