@@ -20,7 +20,8 @@ distribution of those parameters over the students already taught: ``Prior``.
   weighted by ``1 / prior_i`` they sample its likelihood, summarised by a mean
   and a variance per parameter; extreme deconvolution (EM with each student's
   measurement variance added to the component's) fits the mixture's weights,
-  means and sds (each sd at least ``min_sd``).
+  means and sds (each sd at least ``min_sd``; on fewer than ``COVER_BELOW``
+  students, wide enough that each of them lies within its 5-95% range).
 """
 
 from __future__ import annotations
@@ -218,9 +219,37 @@ def fit_prior(samples: Sequence[np.ndarray], started_from: Sequence[Prior | None
             break
     w = np.maximum(w, 1e-9)
     w /= w.sum()
+    sd = np.sqrt(var)
+    if n < COVER_BELOW:
+        sd = _covering(sd, mu, r, np.array([s.mean(axis=0) for s in samples]))
     comps = tuple(PriorComponent(weight=float(w[c]), mean=tuple(map(float, mu[c])),
-                                 sd=tuple(map(float, np.sqrt(var[c])))) for c in range(k))
+                                 sd=tuple(map(float, sd[c]))) for c in range(k))
     return Prior(params=params, components=comps, broad=broad)
+
+
+#: A fit on fewer students than this holds every one of them within its 5-95% range (``COVER_Z`` sds).
+#: From this many on, the deconvolution is left as it is: a student's posterior mean carries its measurement
+#: noise as well as the population's spread, so of n students about n / 10 lie outside the population's own
+#: 5-95% range, and widening the prior to hold them all would fit the noise, not the line.
+COVER_BELOW, COVER_Z = 10, 1.6449
+
+
+def _covering(sd: np.ndarray, mu: np.ndarray, r: np.ndarray, posterior_means: np.ndarray) -> np.ndarray:
+    """The components' sds, widened where needed so that each student's posterior mean lies within the 5-95%
+    range of the component that claims it most (``r``: the students' responsibilities).
+
+    Why: with few students, or students whose beliefs are broad, the deconvolution can fit a component
+    narrower than the spread of the very students it was fit on (their measurement variances explain the
+    spread away), and a prior that puts a student it learned from in its far tail would start the next
+    student of that line with no particles near it. Widening is a shrinkage toward the flat prior, which
+    covers everything; with many students it changes nothing."""
+    sd = sd.copy()
+    owner = r.argmax(axis=1)
+    for c in range(len(sd)):
+        mine = posterior_means[owner == c]
+        if len(mine):
+            sd[c] = np.maximum(sd[c], np.abs(mine - mu[c]).max(axis=0) / COVER_Z)
+    return sd
 
 
 def likelihood_summary(samples: np.ndarray, started_from: Prior | None, bounds: Bounds, params: Sequence[str]

@@ -176,3 +176,29 @@ def test_the_flat_prior_is_a_density_in_free_coordinates_and_draws_as_it_says(bo
     lr = priors.draw(prior, bounds, rng.key(np.array([5], dtype=np.uint64)), 20_000)["lr"][0]
     median = np.sqrt(lo * hi) if log else (lo + hi) / 2
     assert abs(float(np.median(lr)) - median) < 0.03 * (hi - lo) + 0.01
+
+
+def _covers(prior: Prior, samples) -> bool:
+    """Every student's posterior mean within the 5-95% range of the fitted component, per parameter."""
+    (c,) = prior.components
+    mean, sd = np.array(c.mean), np.array(c.sd)
+    return all(np.all(np.abs(s.mean(axis=0) - mean) <= priors.COVER_Z * sd + 1e-9) for s in samples)
+
+
+def _broad_students(means, sds, seed):
+    """Students whose beliefs are broad (a few trials each), as the two graduated mice of a small lab."""
+    r = np.random.default_rng(seed)
+    return [np.column_stack([np.clip(m + s * r.standard_normal(400), -5, 5),
+                             priors.to_free("lr", np.clip(0.08 + 0.02 * r.standard_normal(400), 1e-3, 1))])
+            for m, s in zip(means, sds, strict=True)]
+
+
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_a_fit_on_a_few_students_never_puts_one_of_them_outside_its_range(n):
+    # The reported case: two mice with posterior eps means 0.31 (sd 2.12) and 2.15 (sd 1.62); then more.
+    means, sds = [0.31, 2.15, -1.0, 1.2, 0.6][:n], [2.12, 1.62, 1.0, 1.8, 0.7][:n]
+    for started in (None, Prior(params=PARAMS, components=(PriorComponent(weight=1.0, mean=(3.5, -2.4),
+                                                                           sd=(0.3, 0.3)),), broad=0.2)):
+        samples = _broad_students(means, sds, seed=n)
+        prior = fit_prior(samples, [started] * n, BOUNDS, PARAMS)
+        assert _covers(prior, samples), prior
