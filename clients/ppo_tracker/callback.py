@@ -5,9 +5,12 @@ At training start it applies the teacher's first level to every env. At each
 ``CurriculumWrapper`` puts them there), hands them to the ``OutcomePoster``
 with stable trial ids ``{run}.{segment}.{env}.{episode}`` (``run_id``: made
 fresh per callback unless given, time and random, so a re-run script never
-reuses the ids of an earlier run), and, when the
-poster holds a newer assignment, queues its level on all envs (they switch at
-their next reset). Nothing here waits on the network.
+reuses the ids of an earlier run) and the ``assignment_seq`` the env ran the
+episode under, and, when the poster holds a newer assignment, queues its level
+and seq on all envs (they switch at their next reset). A newer assignment is
+a new ``(seq, level)``: a new decision, or a decision the teacher reopened
+(it took in more episodes of the assignment before it) and made again under
+the same seq. Nothing here waits on the network.
 
 Departure from the reference: the reference asks its teacher for a new level
 every 3 x 1024 vector steps and evaluates the student on 20 deterministic
@@ -22,8 +25,11 @@ decision every 3 x 1024 vector steps: ``block_end_rollouts=3`` at
 ``n_steps=1024``). The mark's id is ``{run}.{segment}.rollout{n}``.
 
 ``stop_on_graduation``: end ``learn`` once the teacher graduates the student.
-A ``FatalLinkError`` the poster met (trial ids reused, many outcomes in a
-row not counted) is raised from the next step: training stops, with the fix.
+A ``FatalLinkError`` the poster met (a real error: the key or the student
+refused, trial ids reused, many episodes in a row at levels their assignments
+never named) is raised from the next step: training stops, with the fix. An
+outage or a slow decision never stops it (the poster keeps the outcomes and
+posts them when it can).
 ``trajectory`` records ``(num_timesteps, level, seq, decision)`` for every
 assignment applied.
 """
@@ -46,9 +52,10 @@ class TeacherCallback(BaseCallback):
     Give it to ``model.learn(callback=...)`` with training envs that are ``LevelQueue``s (each a
     ``CurriculumWrapper`` around a ``CurriculumEnv``). It reports every finished episode's
     ``CurriculumOutcome`` to ``poster`` (an ``OutcomePoster``: batched, off the training loop) with the trial
-    id ``{run_id}.{segment}.{env}.{episode}``, and queues the newest assigned level on every env (applied at
-    each env's next reset). ``block_end_rollouts``: every that many PPO rollouts, a block end (the teacher
-    decides on what is pending); ``stop_on_graduation``: end ``learn`` when the teacher graduates the student.
+    id ``{run_id}.{segment}.{env}.{episode}`` and the ``assignment_seq`` its env ran it under, and queues the
+    newest assignment's level and seq on every env (applied at each env's next reset).
+    ``block_end_rollouts``: every that many PPO rollouts, a block end (the teacher decides on what is
+    pending); ``stop_on_graduation``: end ``learn`` when the teacher graduates the student.
     ``trajectory``: ``(num_timesteps, level, seq, decision)`` per assignment applied.
     """
 
@@ -74,9 +81,8 @@ class TeacherCallback(BaseCallback):
         self._apply(a)
 
     def _apply(self, a: Assignment) -> None:
-        if a.level != self.level:
-            self.training_env.env_method(self.ENV_METHOD, a.level)
-        if a.seq != self.applied_seq:
+        if (a.seq, a.level) != (self.applied_seq, self.level):
+            self.training_env.env_method(self.ENV_METHOD, a.level, a.seq)
             self.trajectory.append((int(self.num_timesteps), a.level, a.seq, a.decision))
         self.level, self.applied_seq = a.level, a.seq
         self.logger.record("curriculum/level", a.level)
@@ -90,11 +96,14 @@ class TeacherCallback(BaseCallback):
             out: CurriculumOutcome | None = info.get("curriculum_outcome")
             if out is None:
                 continue
-            self.poster.submit({"trial_id": f"{self.run_id}.{self.segment}.{i}.{out['episode']}",
-                                "level": out["level"], "outcome": "success" if out["success"] else "failure"})
+            trial = {"trial_id": f"{self.run_id}.{self.segment}.{i}.{out['episode']}", "level": out["level"],
+                     "outcome": "success" if out["success"] else "failure"}
+            if out.get("assignment_seq") is not None:
+                trial["assignment_seq"] = out["assignment_seq"]
+            self.poster.submit(trial)
             self.outcomes_submitted += 1
         a = self.poster.latest
-        if a is not None and a.seq != self.applied_seq:
+        if a is not None and (a.seq, a.level) != (self.applied_seq, self.level):
             self._apply(a)
         return not (self.stop_on_graduation and a is not None and a.graduated)
 
@@ -105,4 +114,5 @@ class TeacherCallback(BaseCallback):
 
     def _on_training_end(self) -> None:
         if not self.poster.flush():
-            log.warning("some outcomes were not posted before training ended")
+            log.warning("%d outcomes not posted yet as training ends; the poster keeps them and goes on trying "
+                        "(OutcomePoster.close waits for them)", self.poster.queued)

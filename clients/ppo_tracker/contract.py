@@ -49,13 +49,17 @@ class CurriculumOutcome(TypedDict):
     level: int  # the level the episode ran at (which may be older than the one assigned since)
     success: bool
     episode: int  # the episode's number in its env, from 0: with the env's index, the trial's id
+    #: The ``seq`` of the assignment the env applied when the episode began (None: the env was not told), which
+    #: the teacher judges the episode against: its ``assignment_seq``.
+    assignment_seq: int | None
 
 
 class LevelQueue(Protocol):
     """A training env the callback steers (through ``VecEnv.env_method``): ``CurriculumWrapper`` is one."""
 
-    def queue_level(self, level: int) -> None:
-        """Run ``level`` from the env's next episode on."""
+    def queue_level(self, level: int, assignment_seq: int | None = None) -> None:
+        """Run ``level`` from the env's next episode on, under the assignment ``assignment_seq`` (the callback
+        calls it for every new assignment, a new level or not; the episodes begun after it report that seq)."""
         ...
 
 

@@ -117,7 +117,9 @@ def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
                         params=cfg.teacher_params or None)
     student_id = cfg.student_id or f"tracker-{cfg.world}-{cfg.teacher}-s{cfg.seed}"
     if cfg.url:
-        link = HttpLink(cfg.url, cfg.key, student_id, spec)
+        # A student that holds trials is refused unless this run resumes (an old run's student is not a new
+        # run's: its level, graduated maybe, would be taken for this one's).
+        link = HttpLink(cfg.url, cfg.key, student_id, spec, resume=resume)
     else:
         link = InProcessLink(spec)
         if resume and engine_path.exists():
@@ -129,6 +131,7 @@ def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
                       block_end_rollouts=cfg.block_end_rollouts)
     t_start = time.perf_counter()
     wall0 = doc["wall_s"]
+    seen = 0  # entries of the callback's trajectory already in doc["assignments"]
     try:
         while doc["timesteps_done"] < timesteps and not doc["success"]:
             tracker.learn(cfg.checkpoint_every)
@@ -144,9 +147,11 @@ def run(cfg: ExperimentConfig, resume: bool = False) -> dict:
                   "load_avg": round(os.getloadavg()[0], 2)}
             doc["checkpoints"].append(ck)
             doc["timesteps_done"], doc["wall_s"] = done, wall
-            doc["assignments"].extend({"timesteps": t, "level": lv, "seq": s, "decision": d}
-                                      for t, lv, s, d in tracker.callback.trajectory
-                                      if not doc["assignments"] or s > doc["assignments"][-1]["seq"])
+            for t, lv, s, d in tracker.callback.trajectory[seen:]:
+                last = doc["assignments"][-1] if doc["assignments"] else None
+                if last is None or (s, lv) != (last["seq"], last["level"]):  # a resumed run re-applies the last
+                    doc["assignments"].append({"timesteps": t, "level": lv, "seq": s, "decision": d})
+            seen = len(tracker.callback.trajectory)
             if a.level == cur.n_levels and ev >= cur.tau:
                 doc["success"] = True
                 doc["steps_to_success"], doc["timesteps_to_success"] = ck["checkpoint"], done

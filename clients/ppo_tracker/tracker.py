@@ -33,7 +33,7 @@ class Tracker:
         self.poster = OutcomePoster(link, **(poster_kwargs or {}))
         first = self.poster.start()
         self.venv = make_vec_env(world, n_envs, curriculum=curriculum, level=first.level, seed=seed, vec=vec,
-                                 env_kwargs=env_kwargs)
+                                 env_kwargs=env_kwargs, assignment_seq=first.seq)
         if model_path:
             from stable_baselines3 import PPO
 

@@ -45,17 +45,26 @@ def one_torch_thread():
 
 def test_wrapper_applies_a_queued_level_at_the_next_reset_only():
     cur = trail_curriculum(base=TrailParams(max_steps=3))
-    env = CurriculumWrapper(TrailEnv(), cur, level=2)
+    env = CurriculumWrapper(TrailEnv(), cur, level=2, assignment_seq=5)
     _, info = env.reset(seed=0)
     assert info["curriculum_level"] == 2 and env.unwrapped.params.length == 30
-    env.queue_level(4)
+    env.queue_level(4, 6)
     _, _, _, _, info = env.step(1)
     assert info["curriculum_level"] == 2 and env.unwrapped.params.length == 30  # not mid-episode
     env.step(1)
     _, _, _term, trunc, info = env.step(1)
-    assert trunc and info["curriculum_outcome"] == {"level": 2, "success": False, "episode": 0}
+    # The episode ran under the assignment applied when it began, though a newer one was queued meanwhile.
+    assert trunc and info["curriculum_outcome"] == {"level": 2, "success": False, "episode": 0, "assignment_seq": 5}
     _, info = env.reset()
     assert info["curriculum_level"] == 4 and env.unwrapped.params.length == 70
+    env.queue_level(4, 7)  # a new assignment at the same level: only the seq changes, at the next reset
+    for _ in range(3):
+        *_, info = env.step(1)
+    assert info["curriculum_outcome"] == {"level": 4, "success": False, "episode": 1, "assignment_seq": 6}
+    env.reset()
+    for _ in range(3):
+        *_, info = env.step(1)
+    assert info["curriculum_outcome"]["assignment_seq"] == 7
     with pytest.raises(ValueError):
         env.queue_level(9)
 
@@ -95,16 +104,19 @@ def test_in_process_link_follows_the_daemon_rules():
     assert first.seq == 0 and first.decision == "init"
     level = first.level
     # An episode run on another level is recorded but not counted; two counted ones make a decision.
-    a = link.post([{"trial_id": "x0", "level": level % 5 + 1, "outcome": "success"},
-                   {"trial_id": "x1", "level": level, "outcome": "success"}])
-    assert a.seq == 0
-    a = link.post([{"trial_id": "x2", "level": level, "outcome": "failure"}])
+    posted = link.post([{"trial_id": "x0", "level": level % 5 + 1, "outcome": "success"},
+                        {"trial_id": "x1", "level": level, "outcome": "success"}])
+    assert posted.assignment.seq == 0 and posted.verdicts == ("off_level", "counted")
+    a = link.post([{"trial_id": "x2", "level": level, "outcome": "failure"}]).assignment
     assert a.seq == 1 and len(link.trials) == 3
     again = link.post([{"trial_id": "x2", "level": level, "outcome": "failure"}])  # a retry: applied once
-    assert again == a and len(link.trials) == 3
+    assert again.assignment == a and again.verdicts == ("duplicate",) and len(link.trials) == 3
+    # Run under the assignment before the one in force: evidence about its level, not an error.
+    late = link.post([{"trial_id": "x3", "level": level, "outcome": "success", "assignment_seq": 0}])
+    assert late.verdicts == ("late",)
     restored = InProcessLink(_spec("random", decide_every=2))
     restored.restore(link.snapshot())
-    assert restored.open() == a
+    assert restored.open() == link.open()
 
 
 class _SlowLink(TeacherLink):
@@ -276,7 +288,7 @@ def test_a_continuous_teacher_drives_the_wrapper_through_the_grid():
     env.reset(seed=0)
     assert env.unwrapped.params.length == pytest.approx(10 + 80 * a.level * grid.resolution)
     for i in range(30):
-        a = link.post([{"trial_id": f"c{i}", "level": a.level, "outcome": "success"}])
+        a = link.post([{"trial_id": f"c{i}", "level": a.level, "outcome": "success"}]).assignment
     assert a.level > 1  # all successes: the continuous Incremental teacher moved up the grid
     env.queue_level(a.level)
     env.reset()
