@@ -9,11 +9,24 @@ particles are resampled.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .pomcp_kernels import _episode, _normal, _sigmoid, _uniform
+
+
+class Rejuvenated(NamedTuple):
+    """What a filter step starts from: each particle's eps, learning rate and per-level eps offsets, and the
+    sd of the jitter each gets (``belief_update``)."""
+
+    eps: np.ndarray
+    lr: np.ndarray
+    off: np.ndarray
+    eps_jitter: float
+    lr_jitter: float = 0.0
+    off_jitter: float = 0.0
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -11,7 +11,8 @@ which dominates a return's variance, cancels out of the differences the decision
 The return is minus the blocks to the goal (``T``), or minus ``max_depth`` when a rollout does not reach it
 within ``max_depth`` blocks: the quantity the Figure 3.7 benchmark and the zoo count, where POMCP's tree
 maximises ``R gamma^T``. A rollout runs the same learner as the tree's (``pomcp_kernels._block``: lapses
-included), so a decision is a pure function of its arrays and the seed.
+included), so a decision is a pure function of its arrays and the seed. ``plan`` is one decision: the
+lookahead from a fresh stream and the rule that reads its returns or its vote.
 """
 
 from __future__ import annotations
@@ -20,6 +21,25 @@ import numpy as np
 from numba import njit
 
 from .pomcp_kernels import _block, _first_unmastered, _next_u64, _normal, _sigmoid, _success, _toward, _uniform
+
+
+def plan(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, blr, blapse, off, jitter, episodes,
+         reward, threshold, back, vote_back, stay, min_reach, vote_stop, max_depth, key
+         ) -> tuple[int, np.ndarray, bool, int]:
+    """One decision: ``lookahead`` from a fresh stream keyed ``key`` (stopping on a settled vote only with
+    ``vote_stop``); returns (samples run, each action's value, decided by the vote, action). A value is minus
+    the mean blocks to the goal. The rollout policy's vote decides where no action changes a return, or where
+    fewer than ``min_reach`` of the samples reach the goal for their returns to speak for the belief."""
+    totals, pairs = np.zeros(3), np.zeros((3, 2))
+    votes, reached = np.zeros(3, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    n_max = bq.shape[1]
+    n = lookahead(max_samples, min_samples, every, z, root_level, n_goal, bq, beps, blr, blapse, off, jitter,
+                  episodes, reward, threshold, back, vote_back, stay, min_reach if vote_stop else 0.0, max_depth,
+                  totals, pairs, votes, reached, np.empty(n_max), np.empty(n_max), np.array([key], dtype=np.uint64))
+    values = totals / n
+    if values.max() == values.min() or reached[0] < min_reach * n:
+        return n, values, True, int(np.argmax(votes))
+    return n, values, False, int(np.argmax(values))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -67,7 +67,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import Any, ClassVar, Literal, NamedTuple
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, SerializationInfo, model_serializer, model_validator
@@ -76,6 +76,7 @@ from .. import learner_model as lm
 from .. import priors, rng
 from ..planning import belief_kernels
 from ..planning import pomcp_kernels as kernels
+from ..planning.belief_kernels import Rejuvenated
 from ..state import BatchState, StateFormatError
 from .base import Teacher, TeacherConfig
 
@@ -157,18 +158,6 @@ class PomcpConfig(TeacherConfig):
     @property
     def max_depth(self) -> int:
         return _depth(self.gamma, self.horizon_threshold)
-
-
-class Rejuvenated(NamedTuple):
-    """What a filter step starts from: each particle's eps, learning rate and per-level eps offsets, and the
-    sd of the jitter each gets (``belief_kernels.belief_update``)."""
-
-    eps: np.ndarray
-    lr: np.ndarray
-    off: np.ndarray
-    eps_jitter: float
-    lr_jitter: float = 0.0
-    off_jitter: float = 0.0
 
 
 def _depth(gamma: float, threshold: float) -> int:

@@ -351,28 +351,18 @@ class RobustPomcpTeacher(PomcpTeacher):
         cfg = self.config
         if cfg.planner == "tree":
             return super()._search(q, eps, lr, lapse, off, level, n_goal, key, t0, episodes)
-        totals, pairs = np.zeros(3), np.zeros((3, 2))
-        votes, reached = np.zeros(3, dtype=np.int64), np.zeros(1, dtype=np.int64)
-        n_max = q.shape[1]
         least = min(cfg.lookahead_min_samples, cfg.lookahead_samples) if cfg.stop_early else cfg.lookahead_samples
         threshold = math.exp(cfg.log_threshold)
         back = threshold if cfg.lookahead_back is None else min(cfg.lookahead_back, threshold)
         min_reach = cfg.lookahead_min_reach
         # The vote takes the rollouts' back step since lookahead_min_reach (which made it decide more than ties); a
         # config stored before (min_reach 0) keeps POMCP's rule for its ties, so its decisions are unchanged.
-        n = lookahead_kernels.lookahead(
+        n, values, by_vote, action = lookahead_kernels.plan(
             cfg.lookahead_samples, least, cfg.check_every, cfg.lookahead_z, level, n_goal, q,
             eps, lr, lapse, off, self._root_jitter(eps), episodes, cfg.reward, threshold, back,
-            back if min_reach > 0.0 else threshold, cfg.lookahead_stay_success,
-            min_reach if cfg.lookahead_vote_stop else 0.0, _depth(self._gamma(episodes), cfg.horizon_threshold),
-            totals, pairs, votes, reached, np.empty(n_max), np.empty(n_max), np.array([key], dtype=np.uint64))
-        values = totals / n  # minus the mean blocks to the goal
-        rollouts = 3 * n
-        # No action changes a return, or too few samples reach the goal for their returns to speak for the
-        # belief: the rollout policy's vote.
-        if values.max() == values.min() or reached[0] < min_reach * n:
-            return values, rollouts, True, int(np.argmax(votes))
-        return values, rollouts, False, int(np.argmax(values))
+            back if min_reach > 0.0 else threshold, cfg.lookahead_stay_success, min_reach, cfg.lookahead_vote_stop,
+            _depth(self._gamma(episodes), cfg.horizon_threshold), key)
+        return values, 3 * n, by_vote, action
 
     def _simulate(self, args, counters, a_visits, a_value, t0):
         cfg = self.config
