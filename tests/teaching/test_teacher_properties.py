@@ -30,10 +30,11 @@ Not every teacher is meant to do both; the tables below (``BOUNDS``, ``RISE_NEVE
 * The oracle (``sim.oracle``) plans over the simulated student's hidden state, which a transcript of outcomes
   does not give (``simulation_only``: the daemon refuses it), so it is not driven here.
 
-The discrete Adaptive tree reads ``ds == 0`` at a saturated EMA as worsening, as ``adaptive-cont`` did before
-``saturated_above``; on 2..10 levels a perfect student graduates before its EMA saturates (about 165
-outcomes), beyond about 22 levels in blocks of 8 (55 in blocks of 3, 160 in blocks of 1) it is walked back to
-level 1 (``test_discrete_adaptive_walks_a_saturated_student_down``, a strict xfail).
+Both Adaptive trees read a saturated EMA (``ds == 0`` above ``saturated_above``) as improving; before that
+parameter the reference's strict ``ds > 0`` read it as worsening. On 2..10 levels a perfect student graduates
+before its EMA saturates (about 165 outcomes); on longer curricula (beyond about 22 levels in blocks of 8, 55
+in blocks of 3, 160 in blocks of 1) the discrete tree walked it back to level 1, and a config stored before
+the parameter still does (the two tests at the end).
 
 Hypothesis runs derandomized, without its example database, so CI draws the same examples on every run.
 """
@@ -118,8 +119,7 @@ def _per_level(cur: Curriculum, t: Teacher, block: int) -> int:
 
 def _adaptive(cur: Curriculum, t: Teacher, block: int) -> int:
     # The tree: while the EMA is at most the split (0.8: 8 successes) and rising, stay; then, rising above it,
-    # one level up a block; then graduation on the final level. (On up to 10 levels the EMA never saturates on
-    # the way: at most 8 + 9 blocks of 8 outcomes, about half the ~165 it takes.)
+    # one level up a block, also once the EMA saturates (saturated_above); then graduation on the final level.
     return blocks(ema_outcomes(t.config.splits[0]), block) + (cur.levels - 1) + _grad(t, block)  # type: ignore
 
 
@@ -394,17 +394,48 @@ def test_an_adaptive_cont_student_stored_before_saturated_above_decides_as_it_di
     assert build_teacher(stored_config(thesis)).config.saturated_above is None
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="the discrete Adaptive tree reads ds == 0 at a saturated EMA as worsening (the "
-                          "reference's strict >), as adaptive-cont did before saturated_above")
-def test_discrete_adaptive_walks_a_saturated_student_down():
-    """25 levels in blocks of 8: the EMA saturates on level 22 (the 22nd block) and the tree walks a student who
-    never fails back to level 1. By the success property's bound it graduates on level 25 within 27 blocks (1
-    staying, 24 climbing, 2 on the final level)."""
-    t = make_teacher("adaptive")
-    state = t.init(25, 0)
-    for _ in range(_adaptive(DiscreteCurriculum(levels=25), t, 8)):  # 27
-        d, state = t.step(state, [1] * 8)
-        if d.graduated:
-            break
-    assert d.graduated and d.level == 25, d
+# A discrete adaptive student's config as teachd resolved and stored it before saturated_above (commit ead071f),
+# and what that version decided for it over 27 blocks of eight successes on 25 levels: up to level 22, where the
+# EMA saturated (ds == 0), then walked down; and the sha256 of the state after them.
+_STORED_EAD071F = {
+    "curriculum": {"kind": "discrete", "levels": 25},
+    "teacher": {"name": "adaptive", "params": {"graduate_tau": 0.95, "splits": [0.8, 0.0],
+                                               "leaves": ["decrement", "stay", "decrement", "increment"],
+                                               "band": None}},
+    "estimator": {"name": "ema", "params": {"discount": 0.8}}, "decide_every": 8, "count_omission": False,
+    "count_abort": False, "seed": 0}
+_LEVELS_EAD071F = [*range(2, 23), 21, 20, 19, 18, 17, 16]
+_STATE_EAD071F = "f5856db365338284253f9d428f63bfb0419a6953b3a75de73e27ff3a410ce78a"
+
+
+def _blocks_of(t: Teacher, cur: Curriculum, seed: int, outcome: int, block: int, n_blocks: int):
+    state, decided = t.init(cur, seed), []
+    for _ in range(n_blocks):
+        d, state = t.step(state, [outcome] * block)
+        decided.append(d)
+    return decided, hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()
+
+
+def test_discrete_adaptive_takes_a_saturated_student_to_the_top():
+    """25 levels in blocks of 8: the EMA saturates on level 22 (the 22nd block), is read as improving, and the
+    student goes on up and graduates on level 25 within the success property's bound (27 blocks: 1 staying, 24
+    climbing, 2 on the final level)."""
+    cfg = resolve_config(StudentConfig.model_validate({**_STORED_EAD071F, "teacher": {"name": "adaptive"}}))
+    assert cfg.teacher.params["saturated_above"] == 0.95  # resolved explicitly: a new student stores it
+    t = build_teacher(cfg)
+    decided, _ = _blocks_of(t, cfg.curriculum, 0, 1, 8, _adaptive(cfg.curriculum, t, 8))
+    assert all(d.action != "decrement" for d in decided)
+    assert decided[21].estimate["delta"] == 0.0 and decided[21].action == "increment"
+    assert decided[21].estimate["branch"] == "s > 0.8, s > 0.95 and ds >= 0: saturated, read as ds > 0"
+    assert decided[-1].graduated and decided[-1].level == 25
+
+
+def test_a_discrete_adaptive_student_stored_before_saturated_above_decides_as_it_did():
+    """A config stored before ``saturated_above`` reads it back null (ADDED_LATER), the reference's rule: the same
+    decisions and state as at ead071f, walk-down included."""
+    stored = stored_config(_STORED_EAD071F)
+    t = build_teacher(stored)
+    assert t.config.saturated_above is None
+    decided, state = _blocks_of(t, stored.curriculum, 0, 1, 8, 27)
+    assert ([d.level for d in decided], state) == (_LEVELS_EAD071F, _STATE_EAD071F)
+    assert decided[21].estimate["branch"] == "s > 0.8, ds <= 0"
