@@ -25,8 +25,9 @@ Not every teacher is meant to do both; the tables below (``BOUNDS``, ``RISE_NEVE
 * ``final`` starts on the final level: the success property holds as stated (graduation within the EMA's
   outcomes to 0.95), the failure property trivially.
 * The planners (``pomcp``, ``pomcp-robust``) are held to both properties, at their default budgets (a
-  decision on these students costs them 1-15 ms). On the failing student both are known not to hold yet
-  (``KNOWN_TO_RISE``: strict xfail, so the mark must go when they are fixed); that it never graduates holds.
+  decision on these students costs them 1-15 ms). The failing student holds by ``increment_min_success``: no
+  move up where the belief's success at the current level is below 0.5 (before it, the search's values,
+  carried by the belief's optimistic particles, moved such a student up: ``test_increment_floor``).
 * The oracle (``sim.oracle``) plans over the simulated student's hidden state, which a transcript of outcomes
   does not give (``simulation_only``: the daemon refuses it), so it is not driven here.
 
@@ -171,14 +172,6 @@ NO_SUCCESS_BOUND = {
                          "to level 1 for good (it never graduates with blocks under 4 outcomes)",
     "fixed": "follows its schedule, never graduates: test_fixed_follows_its_schedule_whatever_the_outcomes",
 }
-#: The planners move a student who fails everything above its start; strict xfail until that is fixed.
-KNOWN_TO_RISE = {
-    "pomcp": "the thesis planner, kept exact: where a few optimistic simulations reach the reward they choose for "
-             "the whole belief (N = 5, blocks of 8, seed 1: up to level 5 within 40 failing blocks)",
-    "pomcp-robust": "moves a failing student up a level early on or next to the goal (N = 2, blocks of 1, seed 0: "
-                    "to level 2 and back, again and again over 40 failing blocks; N = 5, blocks of 3, seeds 0 and "
-                    "1: level 2 after the first block)",
-}
 EXCLUDED = {"oracle": "plans over the simulated student's hidden state (simulation_only: the daemon refuses it)"}
 NAMES = sorted(n for n in [*TEACHERS, *PRESETS] if n not in EXCLUDED)
 
@@ -269,25 +262,25 @@ def _failing(name: str, levels: int, seed: int, block: int, resolution: float, i
             assert d.level <= start, f"block {step}: level {d.level} above the start {start} ({d.estimate})"
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=KNOWN_TO_RISE[n]))
-    if n in KNOWN_TO_RISE else n
-    for n in RISE_NEVER])
+@pytest.mark.parametrize("name", RISE_NEVER)
 def test_an_always_failing_student_never_rises_above_its_start(name):
     @_settings(name)
     @given(levels=levels_st, seed=seed_st, block=block_st, resolution=resolution_st,
            increment_steps=increment_steps_st, low=low_st)
-    @example(levels=5, seed=1, block=8, resolution=0.01, increment_steps=100, low=0.0)  # pomcp rises (see above)
-    @example(levels=2, seed=0, block=1, resolution=0.01, increment_steps=100, low=0.0)  # pomcp-robust rises
+    # Where the planners rose before increment_min_success: pomcp to level 5 within 40 blocks; pomcp-robust to
+    # level 2 and back again and again, and to level 2 after the first block.
+    @example(levels=5, seed=1, block=8, resolution=0.01, increment_steps=100, low=0.0)
+    @example(levels=2, seed=0, block=1, resolution=0.01, increment_steps=100, low=0.0)
+    @example(levels=5, seed=0, block=3, resolution=0.01, increment_steps=100, low=0.0)
     def check(levels, seed, block, resolution, increment_steps, low):
         _failing(name, levels, seed, block, resolution, increment_steps, low, rise=True)
 
     check()
 
 
-@pytest.mark.parametrize("name", sorted({*MOVE_ANYWAY, *KNOWN_TO_RISE}))
+@pytest.mark.parametrize("name", MOVE_ANYWAY)
 def test_an_always_failing_student_never_graduates(name):
-    """What holds where a failing student is moved above its start (by design, or a known defect)."""
+    """What holds where a failing student is moved above its start by design."""
     @_settings(name)
     @given(levels=levels_st, seed=seed_st, block=block_st)
     def check(levels, seed, block):

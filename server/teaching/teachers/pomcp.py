@@ -55,6 +55,21 @@ Departures from the thesis and the reference:
 * **No reward found.** When no simulation reached a reward (all root values
   0, the reference's "no values converged" exception) the teacher takes the
   rollout policy's action by majority over the root samples.
+* **No move up for a student the belief says fails at its level**
+  (``increment_min_success`` = 0.5): below that mean success at the current
+  level the teacher stays, or goes back where that is valued higher, whatever
+  the search's values. Those come from the simulations that reach the goal,
+  the belief's optimistic particles (a belief still wide after a few
+  failures, or kept wide by the eps jitter); the others add about the same to
+  every action. So they could favour moving up a student that had failed every
+  trial, and the thesis's rule took it up and back again and again. In the
+  learner (eq. 3.5) a harder level succeeds at most as often as this one and
+  its new step is reached only in the episodes that complete this one, so a
+  move up pays for a student that completes its level; the same search over
+  the true state (the benchmarks' oracle, which keeps the thesis's rule) all
+  but never moves up one that fails its level more often than not. The
+  estimate's ``increment_held`` says when the rule acted. A config stored
+  before the parameter reads it back null (``ADDED_LATER``): the thesis's rule.
 * **Budget.** ``time_budget_ms`` optionally stops the search early
   (whichever of it and ``simulations`` ends first). A decision stopped by
   the clock is not reproducible; with the simulation count binding it is.
@@ -78,7 +93,7 @@ from ..planning import belief_kernels
 from ..planning import pomcp_kernels as kernels
 from ..planning.belief_kernels import Rejuvenated
 from ..state import BatchState, StateFormatError
-from .base import Teacher, TeacherConfig
+from .base import DECREMENT, INCREMENT, STAY, Teacher, TeacherConfig
 
 log = logging.getLogger(__name__)
 
@@ -160,6 +175,19 @@ class PomcpConfig(TeacherConfig):
         return _depth(self.gamma, self.horizon_threshold)
 
 
+class PomcpTeacherConfig(PomcpConfig):
+    """The teacher's config: the model and search above (which the benchmarks' oracle plans with too, the thesis's
+    search exactly) and the rules a teacher of real students adds to them."""
+
+    increment_min_success: float | None = Field(
+        0.5, gt=0.0, lt=1.0, description="least mean success the belief gives the student at its current level for "
+        "the teacher to move it up; below it the teacher stays or goes back, whatever the search's values (a "
+        "harder level succeeds less often still); null: whatever the success (the thesis's rule)")
+
+    #: A config stored before ``increment_min_success`` took the search's action whatever the success.
+    ADDED_LATER: ClassVar[dict[str, Any]] = {"increment_min_success": None}
+
+
 def _depth(gamma: float, threshold: float) -> int:
     """Blocks a simulation goes: while ``gamma**depth`` exceeds ``threshold``."""
     d = 0
@@ -172,7 +200,7 @@ class PomcpTeacher(Teacher):
     """POMCP over a particle belief; see the module docstring for the model and the departures."""
 
     name = "pomcp"
-    Config = PomcpConfig
+    Config = PomcpTeacherConfig
     config: PomcpConfig
     default_estimator = None
     needs_student_state: ClassVar[bool] = False
@@ -261,8 +289,11 @@ class PomcpTeacher(Teacher):
         new = {k: np.empty_like(state[k]) for k in self._belief_fields()}
         degenerate = state["degenerate"].copy()
         next_level = np.empty(b, dtype=np.int64)
-        names = ("success", "eps_mean", "eps_sd", "lr_mean", "ess", "value_decrement", "value_stay",
-                 "value_increment", "simulations", "no_reward_found")
+        names: tuple[str, ...] = ("success", "eps_mean", "eps_sd", "lr_mean", "ess", "value_decrement", "value_stay",
+                                  "value_increment", "simulations", "no_reward_found")
+        floor = self._increment_floor()
+        if floor is not None:  # only where the rule is on, so a stored student's estimates are as they were
+            names = (*names, "increment_held")
         estimate = {k: np.zeros(b) for k in names}
         for i in range(b):
             t0 = time.perf_counter()
@@ -281,8 +312,11 @@ class PomcpTeacher(Teacher):
             values, sims, fallback, action = self._search(
                 q, eps, lr, belief["lapse"] if "lapse" in belief else self._lapse(state, i), off, level,
                 n_goal, int(rng.key(seed, rng.STREAM_PLANNER, step, 1)), t0, self._episodes(state, i, outcomes))
-            next_level[i] = min(max(level + action - 1, 1), n_goal)
             s = lm.success_prob(q.astype(np.float64), eps.astype(np.float64)[:, None] + off, level)
+            if floor is not None and action == INCREMENT and s.mean() < floor:  # the belief: it fails its level
+                action = STAY if values[STAY] >= values[DECREMENT] else DECREMENT
+                estimate["increment_held"][i] = 1.0
+            next_level[i] = min(max(level + action - 1, 1), n_goal)
             e64 = eps.astype(np.float64)
             estimate["success"][i] = s.mean()
             estimate["eps_mean"][i], estimate["eps_sd"][i] = e64.mean(), e64.std()
@@ -294,6 +328,12 @@ class PomcpTeacher(Teacher):
             estimate["no_reward_found"][i] = float(fallback)
         fields = {**new, "degenerate": degenerate}
         return next_level, estimate, fields
+
+    def _increment_floor(self) -> float | None:
+        """``increment_min_success``, or None where the config has no such rule (the oracle's: the thesis's
+        search, exactly)."""
+        cfg = self.config
+        return cfg.increment_min_success if isinstance(cfg, PomcpTeacherConfig) else None
 
     def _episodes(self, state: BatchState, i: int, outcomes: np.ndarray) -> int:
         """Episodes per simulated block: POMCP assumes ``episodes`` whatever the real blocks are."""
@@ -351,4 +391,6 @@ class PomcpTeacher(Teacher):
         out["values"] = {a: estimate[f"value_{a}"] for a in ("decrement", "stay", "increment")}
         out["simulations"] = int(out["simulations"])
         out["no_reward_found"] = bool(out["no_reward_found"])
+        if "increment_held" in out:
+            out["increment_held"] = bool(out["increment_held"])
         return out

@@ -147,6 +147,13 @@ still there as ``planner="tree"``), each departure from the thesis named here
   the count observation, as few interactions as 5000 at N = 3 and 5, and as
   2000 checked every 250 (the earlier defaults, which a stored config keeps)
   at 0.8 of the CPU (docs/benchmarks.md, "eighth session").
+* **No move up for a student the belief says fails at its level**
+  (``increment_min_success`` = 0.5, POMCP's departure: ``teachers.pomcp``),
+  on either planner. The lookahead's returns are capped at the horizon, so the
+  samples that never reach the goal score every action alike and the few that
+  do decided for the whole belief: a student that failed every trial was moved
+  up after its first block. The success read is what the learner knows, as
+  for graduation (a lapse is no evidence against the level).
 * **Graduation by the belief**: the final level is mastered when the belief's
   mean success probability there (what the learner knows) exceeds
   ``graduate_tau``, not by an EMA of outcomes.
@@ -164,13 +171,13 @@ from .. import rng
 from ..planning import lookahead_kernels
 from ..planning import pomcp_kernels as kernels
 from ..state import BatchState
-from .pomcp import PomcpConfig, PomcpTeacher, Rejuvenated, _depth
+from .pomcp import PomcpTeacher, PomcpTeacherConfig, Rejuvenated, _depth
 
 _BLOCK_ALPHA = 0.3  # weight of the newest block length in its average
 _MAX_BLOCK = 8
 
 
-class RobustPomcpConfig(PomcpConfig):
+class RobustPomcpConfig(PomcpTeacherConfig):
     simulations: int = Field(1500, ge=1, le=1_000_000,
                              description="simulations per decision at most (the search may stop earlier: "
                              "stop_early); POMCP's 5000 buy no fewer trials with the count observation")
@@ -238,12 +245,13 @@ class RobustPomcpConfig(PomcpConfig):
     # One stored before the lookahead planner and the filter's forgetting planned with the tree, never forgetting.
     # One stored before lookahead_min_reach let the returns decide whenever they differed, ties by POMCP's rule;
     # one stored before lookahead_stay_success kept its rollouts' students in place whatever their success; one
-    # stored before lookahead_vote_stop ran every sample when the vote decided.
+    # stored before lookahead_vote_stop ran every sample when the vote decided; one stored before
+    # increment_min_success (POMCP's) moved the student up whatever the belief's success at its level.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"stop_early": False, "lr_prior_scale": "uniform", "lapse_zero": 0.0,
                                              "planner": "tree", "forget_rate": 0.0, "level_eps_sd": 0.0,
                                              "relearn_below": None, "lookahead_back": None,
                                              "lookahead_min_reach": 0.0, "lookahead_stay_success": 0.0,
-                                             "lookahead_vote_stop": False}
+                                             "lookahead_vote_stop": False, "increment_min_success": None}
 
     @model_validator(mode="after")
     def _check_lapse(self):
