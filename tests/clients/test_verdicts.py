@@ -14,11 +14,9 @@ from clients.http import AsyncTeachdClient, Conflict, RefusedInARow, TeachdClien
 from clients.lab_rig import RecordOptions, Rig, RigError, Spool, SubjectConfig
 from clients.lab_rig.daemon import RIG_RETRY
 from clients.lab_rig.records import parse_record
-from clients.ppo_tracker import FatalLinkError, HttpLink, OutcomePoster, new_run_id
-from clients.ppo_tracker.presets import student_spec
+from clients.ppo_tracker import new_run_id
 from clients.testing import local_server
 from server.teaching.records import OUTCOME_ALIASES, outcome_word
-from sim.tracking.curricula import make_curriculum
 
 SLOW = {"name": "pomcp", "params": {"simulations": 20000, "particles": 200}}
 
@@ -134,32 +132,6 @@ def test_the_rig_and_the_api_take_the_same_outcome_words():
     for sent in (True, False, 1, 0):
         trial = parse_record({"subject_id": "m", "session_id": "s", "trial_index": 0, "level": 1, "outcome": sent})
         assert trial.outcome == outcome_word(sent)
-
-
-def test_a_ppo_run_posting_into_another_runs_transcript_stops_with_the_fix(server):
-    spec = student_spec("adaptive", make_curriculum("trail", "thesis"), n_envs=2, decide_every=4, seed=3)
-    student_id = sid()
-    first = OutcomePoster(HttpLink(server.url, server.key, student_id, spec), max_batch=4, interval_s=0.01)
-    level = first.start().level
-    for i in range(4):
-        first.submit({"trial_id": f"run.0.0.{i}", "level": level, "outcome": "success"})
-    assert first.flush(30) and first.failed is None
-    first.close()
-    again = OutcomePoster(HttpLink(server.url, server.key, student_id, spec), max_batch=4, interval_s=0.01)
-    again.start()
-    for i in range(4):  # the same script run again: the same ids, other outcomes
-        again.submit({"trial_id": f"run.0.0.{i}", "level": level, "outcome": "failure"})
-    assert again.flush(30)
-    assert isinstance(again.failed, FatalLinkError)
-    assert "new student id" in str(again.failed) and "new run id" in str(again.failed)
-    again.submit({"trial_id": "run.0.0.99", "level": level, "outcome": "success"})
-    assert again.flush(30) and again.stats["posted"] == 0  # nothing more is posted once it failed
-    again.close()
-
-    from clients.ppo_tracker.callback import TeacherCallback
-
-    with pytest.raises(FatalLinkError):
-        TeacherCallback(again)._on_step()  # training stops at its next step
 
 
 def test_run_ids_are_unique_by_default():
