@@ -155,11 +155,12 @@ def _run_teachd(args: Sequence[str], env: dict[str, str]) -> str:
 
 def _new_key(db_url: str, tenant: str, label: str | None, env: dict[str, str], scope: str | None = None,
              create: bool = False) -> str:
-    args = ["keys", "create", "--tenant", tenant, "--db", db_url, *(["--create"] if create else [])]
+    """A key made by ``teachd keys create``; ``admin`` unless ``scope`` says otherwise (a test drives every route:
+    the command's own default, ``write``, is for a rig's or a trainer's key)."""
+    args = ["keys", "create", "--tenant", tenant, "--db", db_url, *(["--create"] if create else []),
+            "--scope", scope or "admin"]
     if label:
         args += ["--label", label]
-    if scope:
-        args += ["--scope", scope]
     return _run_teachd(args, env).strip().splitlines()[-1]
 
 

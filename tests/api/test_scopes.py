@@ -103,8 +103,9 @@ def test_a_refused_write_writes_nothing(keyed):
     assert (after.trial_count, after.assignment.seq) == (before.trial_count, before.assignment.seq)
 
 
-def test_a_key_without_a_scope_is_admin(keyed):
-    """``teachd keys create`` without --scope (and every key from before scopes): what keys could always do."""
+def test_the_test_servers_own_key_is_admin(keyed):
+    """``local_server``'s key (``--scope admin``, as every key made before scopes): what keys could always do.
+    ``teachd keys create`` without ``--scope`` makes a write key (tests/api/test_refusals.py)."""
     with TeachdClient(keyed.url, keyed.key) as c:
         c.put_student("s-admin", 5, "adaptive")
         assert c.archive_student("s-admin").archived_at is not None
