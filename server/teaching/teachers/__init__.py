@@ -41,9 +41,10 @@ RECOMMENDED: dict[str, str] = {"discrete": "pomcp-robust", "continuous": "adapti
 
 #: When to choose a teacher, in a sentence (``GET /v1/teachers``; docs/teachers.md).
 USE_WHEN: dict[str, str] = {
-    "pomcp": "the thesis's planner, exactly (its figures' teacher): 0.86x Adaptive's trials over the student zoo, "
-             "never worse by 2 standard errors, 1.24x the oracle on Figure 3.7, at ~65 ms of CPU per decision at "
-             "N = 10; pomcp-robust trains the zoo in 0.94x its trials at under a third of its CPU",
+    "pomcp": "the thesis's planner (with increment_min_success null, exactly its figures' teacher): 0.86x "
+             "Adaptive's trials over the student zoo, never worse by 2 standard errors, 1.20x the oracle on "
+             "Figure 3.7, at ~65 ms of CPU per decision at N = 10; pomcp-robust trains the zoo in 0.94x its trials "
+             "at under a third of its CPU",
     "pomcp-robust": "discrete curricula up to about 10 levels (the one to start with): a fifth of POMCP's "
                     "CPU per decision at N = 10 (21-22 ms p50 on a slow VM where POMCP takes 110), students "
                     "decided on after every trial or after blocks of varying length, that lapse, forget, or have "
