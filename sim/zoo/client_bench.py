@@ -138,21 +138,39 @@ def _mean_se(x) -> str:
     return f"{x.mean():.0f} ± {se:.0f}"
 
 
-def log_ratio(num: list, den) -> tuple[float, float]:
-    """``mean_j log(mean(num_j) / mean(den))`` and its SE by the delta method over the paired repeats (the same
-    seeds in every column): the log of a geometric mean of ratios, or of one ratio."""
-    m = np.column_stack([np.asarray(x, float) for x in num] + [np.asarray(den, float)])
-    n, k = m.shape
+def log_ratio(pairs: list[tuple[Any, Any]]) -> tuple[float, float]:
+    """``mean_j log(mean(num_j) / mean(den_j))`` over ``pairs`` of (num, den) trial counts, and its SE by the delta
+    method over the paired repeats (the same seeds in every column; a column given twice, as a shared
+    denominator, is one column): the log of a geometric mean of ratios, or of one ratio."""
+    columns: list = []
+    index: dict[int, int] = {}
+
+    def col(x) -> int:
+        if id(x) not in index:
+            index[id(x)] = len(columns)
+            columns.append(np.asarray(x, float))
+        return index[id(x)]
+    ij = [(col(num), col(den)) for num, den in pairs]
+    m = np.column_stack(columns)
     means = m.mean(axis=0)
-    value = float(np.mean(np.log(means[:-1])) - np.log(means[-1]))
-    if n < 2:
+    value = float(np.mean([np.log(means[i]) - np.log(means[j]) for i, j in ij]))
+    if len(m) < 2:
         return value, 0.0
-    grad = np.concatenate([1.0 / ((k - 1) * means[:-1]), [-1.0 / means[-1]]])
-    return value, float(math.sqrt(max(grad @ np.cov(m, rowvar=False) @ grad, 0.0) / n))
+    grad = np.zeros(len(columns))
+    for i, j in ij:
+        grad[i] += 1.0 / (len(ij) * means[i])
+        grad[j] -= 1.0 / (len(ij) * means[j])
+    cov = np.atleast_2d(np.cov(m, rowvar=False))
+    return value, float(math.sqrt(max(grad @ cov @ grad, 0.0) / len(m)))
 
 
 def _ratio(num: list, den) -> tuple[float, float]:
-    v, se = log_ratio(num, den)
+    """The geometric mean of ``mean(x) / mean(den)`` over ``x`` in ``num`` (one ratio for one), ± its SE."""
+    return _geomean([(x, den) for x in num])
+
+
+def _geomean(pairs) -> tuple[float, float]:
+    v, se = log_ratio(pairs)
     return math.exp(v), math.exp(v) * se
 
 
@@ -251,9 +269,25 @@ def targets(results: list[dict]) -> str:
                 met = worst[0] <= target and (gm is None or gm[0] <= target)
                 text += f" (target ≤ {target:.2f}: {'met' if met else 'missed'})"
             parts.append(f"{name} ÷ {den}: {text}")
+            if name in ("latency", "pending"):
+                parts.append(f"{name} ÷ lockstep at cadence: {_cadence(entry, name, pts)}")
         if kept:
             low = min(kept)
             parts.append(f"least kept {low[0]:.1%} ({low[1]}; target ≥ {KEPT_TARGET:.0%}: "
                          f"{'met' if low[0] >= KEPT_TARGET else 'missed'})")
-        lines.append(f"{_family_label(fam, params)} · {teacher}: " + "; ".join(parts))
+        lines.append(f"{_family_label(fam, params)} · {teacher}:" + "".join(f"\n  {p}" for p in parts))
     return "\n".join(lines)
+
+
+def _cadence(entry: dict, name: str, pts: list[tuple[dict, dict]]) -> str:
+    """The geometric mean over the points of the tagged client ÷ lockstep at its cadence, and the worst point."""
+    pattern = client(name)
+    pairs = [(_label(cpd), runs[True], entry["lockstep"].get(pattern.cadence(pattern.params(**cpd),
+                                                                            entry["decide_every"])))
+             for cpd, runs in pts]
+    pairs = [p for p in pairs if p[2] is not None]
+    if not pairs:
+        return "—"
+    gm = _geomean([(t["trials"], b["trials"]) for _, t, b in pairs])
+    label, worst = max(((lab, _ratio([t["trials"]], b["trials"])) for lab, t, b in pairs), key=lambda x: x[1][0])
+    return f"geomean {_fmt(gm)}×, worst {label} {_fmt(worst)}×"

@@ -2,6 +2,7 @@
 decides as the lockstep client at its cadence where rule 7 says it must. Fixed seeds; short runs."""
 
 import json
+import math
 
 import pytest
 
@@ -138,4 +139,7 @@ def test_bench_zoo_clients_prints_the_tables_and_writes_the_documented_json(tmp_
         assert set(r) == {"teacher", "family", "params", "decide_every", "client", "client_params", "trials",
                           "capped", "kept", "counted"}
         assert len(r["trials"]) == 2 and all(k <= c for k, c in zip(r["kept"], r["counted"], strict=True))
-    assert client_bench.log_ratio([[2.0, 2.0]], [1.0, 1.0]) == pytest.approx((0.6931, 0.0), abs=1e-4)
+    assert client_bench.log_ratio([([2.0, 2.0], [1.0, 1.0])]) == pytest.approx((0.6931, 0.0), abs=1e-4)
+    den = [1.0, 3.0]
+    value, se = client_bench.log_ratio([([2.0, 6.0], den), ([4.0, 4.0], den), ([3.0, 1.0], [1.0, 1.0])])
+    assert value == pytest.approx((math.log(2) + math.log(2) + math.log(2)) / 3) and se > 0
