@@ -133,6 +133,8 @@ class TrialRecord:
     voided_at: datetime | None = None  # a void took it out of the count (verdict "voided")
     void_reason: str | None = None
     voided_by: str | None = None
+    assignment_seq: int | None = None  # the assignment the client said it ran under (None: it did not say)
+    assignment_local: bool = False  # that assignment was the client's own engine's
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> TrialRecord:

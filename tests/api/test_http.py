@@ -133,7 +133,8 @@ def test_non_json_values_are_refused(http):
 def test_exports_stream_every_row(client):
     s = sid()
     client.put_student(s, 4, "adaptive", decide_every=1)
-    client.post_trials(s, [Trial(trial_id=f"t{i}", level=1, outcome="success", params={"i": i}) for i in range(7)])
+    for i in range(7):  # one post each: a decision after each (trials posted together are one block)
+        client.post_trials(s, [Trial(trial_id=f"t{i}", level=1, outcome="success", params={"i": i})])
     lines = client.export(s, "trials", "jsonl").splitlines()
     assert [json.loads(x)["trial_id"] for x in lines] == [f"t{i}" for i in range(7)]
     rows = list(csv.DictReader(io.StringIO(client.export(s, "decisions", "csv"))))

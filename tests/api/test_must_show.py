@@ -82,15 +82,17 @@ def test_fifty_concurrent_clients_lose_no_trial_and_match_a_serial_replay(server
     with replaying(server.db_url) as (store, teaching):
         report = teaching.replay(store.find_student(sid)[0][0], sid)
         assert report.ok, report.mismatches[:5]
-    # ... and so does posting it again, one trial at a time, to a new student with the same config.
+    # ... and so does posting it again, one trial at a time (each under the assignment it was stored with), to a
+    # new student with the same config: the decisions in force do not depend on how the trials were posted.
     twin = new_id("serial")
     client.put_student(twin, **config)
     for t in stored:
-        client.post_trials(twin, [Trial(trial_id=t.trial_id, level=t.level, outcome=t.outcome)])
+        client.post_trials(twin, [Trial(trial_id=t.trial_id, level=t.level, outcome=t.outcome,
+                                        assignment_seq=t.assignment_seq)])
     crowd_decisions = [(d.action, d.level, d.estimate, d.trial_count) for d in client.iter_decisions(sid)]
     serial_decisions = [(d.action, d.level, d.estimate, d.trial_count) for d in client.iter_decisions(twin)]
     assert crowd_decisions == serial_decisions
-    assert len(crowd_decisions) == 401 and all(t.verdict == "counted" for t in stored)
+    assert len(crowd_decisions) > 1 and {t.verdict for t in stored} <= {"counted", "late"}
 
 
 def test_another_tenants_key_gets_404(server, client):
@@ -157,6 +159,11 @@ def test_many_worker_processes_on_postgresql_serialise_one_student():
         asyncio.run(crowd())
         with TeachdClient(server.url, server.key) as c:
             assert c.get_student(sid).trial_count == 120
+            stored = list(c.iter_trials(sid))
+            decisions = list(c.iter_decisions(sid))
+        # Each client says the assignment it last heard of: stale ones join their assignment's block or count as
+        # evidence, never off-level.
+        assert {t.verdict for t in stored} <= {"counted", "late"}
         with replaying(server.db_url) as (store, teaching):
             report = teaching.replay(store.find_student(sid)[0][0], sid)
-            assert report.ok and report.decisions == 121, report.mismatches[:5]
+            assert report.ok and report.decisions == len(decisions) > 1, report.mismatches[:5]
