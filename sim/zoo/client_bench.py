@@ -37,7 +37,7 @@ from .run import _COST, CAP_PER_LEVEL, LEVELS, execute, needs_student_state, pla
 DEFAULT_CLIENTS = ("latency", "batched", "offline", "pending")
 DEFAULT_TEACHERS = ("adaptive", "pomcp-robust")
 DEFAULT_FAMILIES = ("thesis",)
-DEFAULT_REPEATS = 20  # about 2 minutes on 2 cores for the default teachers and clients at N = 5
+DEFAULT_REPEATS = 20  # a few minutes for the default teachers and clients at N = 5 (docs/zoo.md, "Cost")
 KEPT_TARGET = 0.99
 TARGETS = {"latency": 1.05, "batched": 1.10, "offline": 0.85}
 
