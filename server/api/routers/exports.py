@@ -6,7 +6,11 @@ the encoder goes, a NaN, stored before teachd bounded such fields) is written as
 export never stops with half a body on a bad row.
 
 CSV is what pandas' ``read_csv`` and MATLAB's ``readtable`` read as it is: a header row, ISO 8601 times, an
-empty cell for null, a free-form JSON value (``params``) as one quoted JSON text cell. Parquet (with pyarrow
+empty cell for null, a free-form JSON value (``params``) as one quoted JSON text cell. It is also safe to open in
+a spreadsheet: a text cell that starts with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return, which Excel,
+LibreOffice and Google Sheets would run as a formula (``=HYPERLINK(...)`` in a session id a rig sent), is written
+with a single quote before it (``csv_text``; OWASP's advice), so it shows as the text it is. Only text: a number,
+a negative one too, is written as the number it is. Parquet (with pyarrow
 installed) writes a row group per page, the same columns typed, JSON values as JSON text.
 """
 
@@ -91,18 +95,31 @@ def _jsonl(row: dict[str, Any]) -> bytes:
             ).encode()
 
 
+#: What makes a spreadsheet read a cell as a formula (or, a tab or a carriage return first, lets one hide).
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_text(value: Any) -> Any:
+    """A CSV cell's value, spreadsheet-safe: text a spreadsheet would take for a formula gets a ``'`` before it;
+    anything else (numbers, negative ones too) is left as it is."""
+    return "'" + value if isinstance(value, str) and value.startswith(FORMULA_STARTS) else value
+
+
 def _csv(names: list[str]) -> Callable[[dict[str, Any]], bytes]:
     def encode(row: dict[str, Any]) -> bytes:
         cells = []
         for name in names:
             v = row[name]
             cells.append(json.dumps(v, separators=(",", ":"), allow_nan=False) if isinstance(v, (dict, list)) else
-                         "" if v is None else _plain(v))
+                         "" if v is None else csv_text(_plain(v)))
         return _csv_row(cells)
     return encode
 
 
 def _csv_row(cells: list[Any]) -> bytes:
+    """One row, ended by ``\n``. Written with a ``\r\n`` terminator, then given ``\n``: the writer quotes a cell
+    that holds a character of its terminator, so a carriage return in a cell stays inside its quotes (with ``\n``
+    alone, Python's writer leaves it bare, and readers take it for the end of the row)."""
     buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(cells)
-    return buf.getvalue().encode()
+    csv.writer(buf, lineterminator="\r\n").writerow(cells)
+    return (buf.getvalue()[:-2] + "\n").encode()
