@@ -83,7 +83,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -356,7 +356,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -433,7 +433,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -523,7 +523,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -724,7 +724,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -799,7 +799,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -938,7 +938,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -1138,7 +1138,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -1298,7 +1298,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -1383,7 +1383,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -1593,7 +1593,7 @@ paths:
             application/problem+json:
               schema: *id001
         '415':
-          description: 'the body is not sent as JSON: send it with Content-Type: application/json'
+          description: 'the body is not sent as UTF-8 JSON: send it with Content-Type: application/json'
           content:
             application/problem+json:
               schema: *id001
@@ -2096,7 +2096,7 @@ paths:
       tags:
       - health
       summary: Prometheus Metrics
-      description: Request counts and latencies, trials, decisions, engine and lock times.
+      description: Request counts and latencies, trials, decisions, engine and lock times (loopback, or TEACHD_METRICS_TOKEN).
       operationId: metrics
       responses:
         '200':
@@ -2107,6 +2107,11 @@ paths:
             text/plain:
               schema:
                 type: string
+        '403':
+          description: the client is not on loopback and sent no valid metrics token (code metrics-restricted)
+          content:
+            application/problem+json:
+              schema: *id001
 components:
   schemas:
     ActivityPublic:

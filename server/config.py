@@ -85,6 +85,8 @@ class Settings(BaseSettings):
     compute_processes: bool = Field(False, description="expensive teacher work (a planner's decisions) runs in a "
                                     "child process of each compute thread, sharing no GIL with request handling "
                                     "(costs a copy of the belief each way; on 2 cores the threads measured faster)")
+    metrics_token: str = Field("", description="/metrics answers clients on loopback; with this set, also any "
+                               "client that sends `Authorization: Bearer <this token>` (a Prometheus elsewhere)")
     threads: int = Field(40, ge=1, le=1024, description="threads for blocking work (database, teacher steps)")
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     access_log: bool = False

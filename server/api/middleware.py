@@ -4,8 +4,10 @@
   runs. The body (at most the limit) is read whole, within ``timeout_s``
   (slower: 408), and handed on in one piece. A body is JSON on every ``/v1``
   route: one sent as anything else (curl ``-d``'s form encoding, MATLAB
-  ``webwrite``'s, no Content-Type at all) gets 415 saying which header to send;
-  checked here, where the body is read, so no route can miss it. The
+  ``webwrite``'s, no Content-Type at all) gets 415 saying which header to send,
+  one in another charset than UTF-8 415 too, one with a key twice in an object
+  422 naming it (``bodies``); checked here, where the body is read, so no route
+  can miss it. The
   dashboard's forms (``/login``, ``/logout``, ``/students/.../override``) are
   urlencoded, as a browser sends them, and check their own CSRF token.
 * ``Stopping``: a request still running when a graceful stop gives up on it
@@ -27,6 +29,7 @@ import json
 import time
 
 from .. import metrics
+from .bodies import duplicate_key, foreign_charset
 from .connections import DRAIN
 from .problems import MEDIA_TYPE, problem
 
@@ -80,9 +83,10 @@ class BodyLimit:
             return None  # the client went away
         if isinstance(body, int):
             return await _too_large(scope, send, self._detail(body))
-        if body and not _is_json(media) and scope.get("path", "").startswith("/v1/"):
-            return await problem(415, "unsupported-media-type", _not_json(media), scope.get("path"))(
-                scope, receive, send)
+        if body and scope.get("path", "").startswith("/v1/"):
+            refusal = _refusal(media, body, scope.get("path"))
+            if refusal is not None:
+                return await refusal(scope, receive, send)
         return await self.app(scope, replay_body(body, receive), send)
 
     async def _read(self, receive) -> bytes | int | None:
@@ -111,6 +115,26 @@ def _is_json(media: bytes | None) -> bool:
         return False
     kind = media.split(b";", 1)[0].strip().lower()
     return kind == b"application/json" or (kind.startswith(b"application/") and kind.endswith(b"+json"))
+
+
+def _refusal(media: bytes | None, body: bytes, path: str | None):
+    """The answer to a ``/v1`` body that is not UTF-8 JSON with each key once per object (``bodies``); None
+    for one that may go on to its route."""
+    if media is None or not _is_json(media):
+        return problem(415, "unsupported-media-type", _not_json(media), path)
+    charset = foreign_charset(media)
+    if charset is not None:
+        return problem(415, "unsupported-media-type", f"the body must be JSON in UTF-8; this one came with "
+                       f"charset={charset}: encode it as UTF-8 and send Content-Type: application/json (or "
+                       "application/json; charset=utf-8); nothing was written", path)
+    duplicate = duplicate_key(body)
+    if duplicate is not None:
+        where, key = duplicate
+        loc = ["body", *where]
+        return problem(422, "invalid-input", f"{'.'.join(loc)}: duplicate key {key!r}: a key may appear once in "
+                       "an object (which of two would count is not for a parser to guess); nothing was written",
+                       path, errors=[{"loc": loc, "msg": f"duplicate key {key!r}", "type": "duplicate_key"}])
+    return None
 
 
 def _not_json(media: bytes | None) -> str:

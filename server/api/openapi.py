@@ -24,7 +24,7 @@ _DESCRIPTIONS = {
     "403": "the key's scope does not allow this (code insufficient-scope): read < write < admin",
     "404": "no such student (or cohort) for this key's tenant", "409": "contradicts what is stored",
     "413": "the body is too large",
-    "415": "the body is not sent as JSON: send it with Content-Type: application/json",
+    "415": "the body is not sent as UTF-8 JSON: send it with Content-Type: application/json",
     "422": "invalid input: the problem's errors name each field",
     "503": ("database trouble, retry after Retry-After: code database-unavailable (busy, locked or "
             "unreachable: nothing was written) or outcome-unknown (the connection failed during a write, which "

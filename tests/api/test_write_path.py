@@ -61,7 +61,8 @@ def daemon(request, tmp_path):
     settings = getattr(request, "param_settings", {})
     with database_url(request.param, tmp_path) as url:
         store, key, app = _start(url, settings)
-        with TestClient(app, raise_server_exceptions=False) as client:  # a bug is answered 500, as in production
+        # A bug is answered 500, as in production; the client is on loopback, as /metrics wants.
+        with TestClient(app, raise_server_exceptions=False, client=("127.0.0.1", 50000)) as client:
             yield Daemon(client, key, store, app)
         store.close()
 

@@ -1,8 +1,17 @@
-"""/livez, /readyz and /metrics: for process supervisors, load balancers and Prometheus (no key)."""
+"""/livez, /readyz and /metrics: for process supervisors, load balancers and Prometheus (no key).
+
+``/metrics`` tells how the host is used (routes, request rates, latencies, the tenants' load as a whole): it
+answers a client on loopback (an agent on the host, a scrape through an SSH tunnel), and anyone else only with
+``Authorization: Bearer <TEACHD_METRICS_TOKEN>`` when that setting is set. Behind a proxy the client is the one
+it forwards (uvicorn takes ``X-Forwarded-For`` from the trusted proxy), so the proxy's own address never
+counts as loopback for the internet's requests.
+"""
 
 from __future__ import annotations
 
 import asyncio
+import hmac
+import ipaddress
 
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
@@ -55,8 +64,33 @@ def _schema_check(state) -> asyncio.Future:
 
 @router.get("/metrics", operation_id="metrics",
             responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}},
-                             "description": "Prometheus text exposition"}})
-async def prometheus_metrics() -> Response:
-    """Request counts and latencies, trials, decisions, engine and lock times."""
+                             "description": "Prometheus text exposition"},
+                       403: {"model": Problem, "content": {MEDIA_TYPE: {}},
+                             "description": "the client is not on loopback and sent no valid metrics token "
+                             "(code metrics-restricted)"}})
+async def prometheus_metrics(request: Request) -> Response:
+    """Request counts and latencies, trials, decisions, engine and lock times (loopback, or TEACHD_METRICS_TOKEN)."""
+    if not _may_scrape(request):
+        raise ProblemError(403, "metrics-restricted", "/metrics answers clients on loopback only; to scrape "
+                           "from elsewhere set TEACHD_METRICS_TOKEN on the server and send "
+                           "`Authorization: Bearer <that token>`")
     body, content_type = metrics.render()
     return Response(body, media_type=content_type)
+
+
+def _may_scrape(request: Request) -> bool:
+    token = request.app.state.settings.metrics_token
+    if token:
+        scheme, _, sent = request.headers.get("authorization", "").partition(" ")
+        if scheme.lower() == "bearer" and hmac.compare_digest(sent.strip().encode(), token.encode()):
+            return True
+    return _is_loopback(request.client.host if request.client else None)
+
+
+def _is_loopback(host: str | None) -> bool:
+    try:
+        address = ipaddress.ip_address(host or "")
+    except ValueError:
+        return False
+    mapped = getattr(address, "ipv4_mapped", None)
+    return (mapped or address).is_loopback
