@@ -8,8 +8,8 @@ settles any student whose trials a stopped process left unjudged.
 The dashboard (``server.dashboard``: pages at ``/``, assets at ``/dashboard/static``) is
 mounted on the same app, behind the same stack.
 
-Every request goes through one middleware stack (``Metrics``, ``Stopping``,
-``HeadAsGet``, ``BodyLimit``, ``Authentication``) and one route; no
+Every request goes through one middleware stack (``Metrics``, ``SecurityHeaders``,
+``Stopping``, ``HeadAsGet``, ``BodyLimit``, ``Authentication``) and one route; no
 trailing-slash redirect (Starlette builds its Location from the Host header).
 Endpoints that only read are sync functions (the thread pool); the use cases
 are async and never block the event loop: the store's writes run on its
@@ -39,6 +39,7 @@ from .middleware import BodyLimit, HeadAsGet, Metrics, Stopping
 from .openapi import install_openapi
 from .routers import cohorts, corrections, decisions, health, roster, sessions, students, teachers, trials
 from .schemas.common import JsonLimits, set_json_limits
+from .security import SecurityHeaders
 
 log = logging.getLogger(__name__)
 
@@ -121,12 +122,14 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     from .. import dashboard  # the pages import the API's auth and schemas: imported once these exist
 
     dashboard.install(app)
-    # Outermost last: Metrics sees every answer, BodyLimit refuses a large or slow body before a key is looked up.
+    install_openapi(app)
+    docs_policies = install_docs(app)
+    # Outermost last: Metrics sees every answer, SecurityHeaders marks every one (a 503 of Stopping too),
+    # BodyLimit refuses a large or slow body before a key is looked up.
     app.add_middleware(Authentication, app_state=app.state)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     app.add_middleware(HeadAsGet)
     app.add_middleware(Stopping)
+    app.add_middleware(SecurityHeaders, policies=docs_policies)
     app.add_middleware(Metrics)
-    install_openapi(app)
-    install_docs(app)
     return app
