@@ -27,15 +27,15 @@ request without a valid key (401) before any route runs and hands the
 principal on in the request's scope (``principal_of``).
 
 A person signs in to the dashboard with a key (``server.dashboard``) and then
-holds a session cookie (``SESSION_COOKIE``: a token that names the key, says
-when it expires and is signed with the key's stored hash, ``store.keys``;
-HttpOnly, SameSite=Strict). The cookie stands for the key on the dashboard's
-pages and on the ``/v1`` reads (GET, HEAD) the pages make; a ``/v1`` request
-that changes something needs the ``Authorization`` header, so a page of
-another site can never make a signed-in browser change anything through the
-API (the dashboard's own forms carry a CSRF token). Sessions go through the
-same cache and revocation checks as keys. What a principal may do is its
-key's scope, checked per route (``deps.caller_of``).
+holds a session cookie (``SESSION_COOKIE``; HttpOnly, SameSite=Strict): every
+sign-in is a session of its own, which signing out ends (``sessions``). The
+cookie stands for the key on the dashboard's pages and on the ``/v1`` reads
+(GET, HEAD) the pages make; a ``/v1`` request that changes something needs the
+``Authorization`` header, so a page of another site can never make a
+signed-in browser change anything through the API (the dashboard's own forms
+carry a CSRF token bound to the session). Sessions go through the same cache
+and revocation checks as keys: a sign-out is a revocation. What a principal
+may do is its key's scope, checked per route (``deps.caller_of``).
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from ..store import Principal, Store, StoreError
 from .problems import problem, store_problem
+from .sessions import Sessions
 
 _CACHE_SIZE = 10_000
 _SCOPE_KEY = "teachd.principal"
@@ -67,6 +68,7 @@ class Authenticator:
         self.dev_principal = dev_principal
         self.revocation_check_s = revocation_check_s
         self.max_in_flight = max_in_flight
+        self.sessions = Sessions(store)
         # digest -> (principal, expiry, the revocation generation it was looked up under)
         self._cache: OrderedDict[bytes, tuple[Principal, float, int]] = OrderedDict()
         self._lock = Lock()
@@ -128,7 +130,7 @@ class Authenticator:
         slot = (id(asyncio.get_running_loop()), digest)
         lookup = self._lookups.get(slot)
         if lookup is None:  # cached and looked up apart: a session token is never taken for a key, nor a key for one
-            query = self.store.authenticate_session if session else self.store.authenticate
+            query = self.sessions.principal if session else self.store.authenticate
             lookup = self._lookups[slot] = asyncio.ensure_future(run_in_threadpool(query, key))
             lookup.add_done_callback(lambda _: self._lookups.pop(slot, None))
         found = await asyncio.shield(lookup)  # one waiter cancelled does not cancel the others' lookup
@@ -139,6 +141,11 @@ class Authenticator:
                 while len(self._cache) > _CACHE_SIZE:
                     self._cache.popitem(last=False)
         return found
+
+    def forget(self, token: str) -> None:
+        """Drop a session from this worker's cache at once (signed out; the other workers see the revocation)."""
+        with self._lock:
+            self._cache.pop(_digest(token, session=True), None)
 
     def enter(self, principal: Principal) -> bool:
         """Count a request of ``principal``'s key in flight; False (and not counted) when it has its fill."""
@@ -223,8 +230,9 @@ class Authentication:
             except StoreError as exc:
                 return await store_problem(exc, scope["path"])(scope, receive, send)
             if principal is None:
-                return await problem(401, "invalid-session", "the session expired or its key was revoked: sign "
-                                     "in again at /login", scope["path"], headers=_CHALLENGE)(scope, receive, send)
+                return await problem(401, "invalid-session", "the session expired, was signed out or its key was "
+                                     "revoked: sign in again at /login", scope["path"], headers=_CHALLENGE
+                                     )(scope, receive, send)
             return await self._admitted(auth, principal, scope, receive, send)
         if key is None:
             return await problem(401, "missing-key", "send `Authorization: Bearer <key>`; create a key with "

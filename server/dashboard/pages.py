@@ -5,8 +5,9 @@ the override form, the cohorts and a cohort's page. Not in the OpenAPI document 
 A page needs a signed-in person (a session cookie, ``api.auth``; ``--dev``
 needs none) and reads what its key's tenant owns, through the same store and
 service calls as the ``/v1`` routes. A form that changes something carries a
-CSRF token (a double-submitted random cookie, ``CSRF_COOKIE``) and must come
-from this origin; the override form also needs a key with the ``write`` scope.
+CSRF token bound to the session and must come from this origin (``forms``);
+the override form also needs a key with the ``write`` scope. Signing out ends
+the session on every worker (``api.sessions``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import secrets
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs, urlencode
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import RedirectResponse
@@ -25,7 +26,7 @@ from jinja2 import Environment, FileSystemLoader
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from ..api.auth import SESSION_COOKIE, signed_in
+from ..api.auth import SESSION_COOKIE, session_cookie, signed_in
 from ..api.schemas.assignment import OverrideCreate
 from ..service.cohorts import prior_versions
 from ..service.fitting import belief_of
@@ -33,31 +34,25 @@ from ..service.roster import FLAGS, SORTS, RosterQuery, compare, compare_cohorts
 from ..store import MAX_PAGE, Principal, StoreError
 from ..teaching.priors import flat_range
 from . import charts
+from .forms import CSRF_COOKIE, Refused, read_form, session_token
 
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(env=Environment(loader=FileSystemLoader(Path(__file__).parent / "templates"),
                                            autoescape=True))
 templates.env.globals.update(colour=charts.colour, grid_row=charts.grid_row)
-CSRF_COOKIE = "teachd_csrf"
 PAGE_SIZE = 50
-MAX_FORM_BYTES = 16_384
 #: The trials listed on a student's page (the exports have every one).
 LAST_TRIALS = 200
 
 
-class _Refused(Exception):
-    def __init__(self, status: int, message: str):
-        super().__init__(message)
-        self.status, self.message = status, message
-
-
 def _render(request: Request, name: str, principal: Principal | None, status: int = 200, **context: Any
             ) -> Response:
-    csrf = request.cookies.get(CSRF_COOKIE) or secrets.token_urlsafe(24)
+    bound = session_token(request)
+    csrf = bound or request.cookies.get(CSRF_COOKIE) or secrets.token_urlsafe(24)
     response = templates.TemplateResponse(request, name, {"principal": principal, "csrf": csrf,
                                                           "dev": request.app.state.auth.dev, **context},
                                           status_code=status)
-    if request.cookies.get(CSRF_COOKIE) != csrf:
+    if bound is None and request.cookies.get(CSRF_COOKIE) != csrf:
         response.set_cookie(CSRF_COOKIE, csrf, httponly=True, samesite="strict", secure=_https(request), path="/")
     response.headers["Cache-Control"] = "no-store"
     return response
@@ -75,23 +70,6 @@ def _who(request: Request) -> Principal | Response:
     return principal
 
 
-async def _form(request: Request) -> dict[str, str]:
-    """An urlencoded form of this origin with its CSRF token; ``_Refused`` otherwise."""
-    origin = request.headers.get("origin")
-    # The host only, not the scheme: behind a proxy that ends TLS the app sees http for a page the browser
-    # loaded over https.
-    if origin is not None and origin.partition("://")[2] != request.headers.get("host"):
-        raise _Refused(403, f"a form from another origin ({origin}) is refused")
-    body = await request.body()
-    if len(body) > MAX_FORM_BYTES:
-        raise _Refused(413, "the form is too large")
-    form = {k: v[0] for k, v in parse_qs(body.decode("utf-8", "replace"), keep_blank_values=True).items()}
-    token = request.cookies.get(CSRF_COOKIE)
-    if not token or not secrets.compare_digest(form.get("csrf", ""), token):
-        raise _Refused(403, "the form's CSRF token is missing or stale: reload the page and send it again")
-    return form
-
-
 def _safe_next(target: str | None) -> str:
     return target if target and target.startswith("/") and not target.startswith("//") else "/"
 
@@ -106,12 +84,12 @@ def login_page(request: Request, next: str = "/") -> Response:
 @router.post("/login")
 async def login(request: Request) -> Response:
     try:
-        form = await _form(request)
-    except _Refused as exc:
+        form = await read_form(request)
+    except Refused as exc:
         return _render(request, "login.html", None, exc.status, error=exc.message, next="/")
     settings = request.app.state.settings
     try:
-        opened = await run_in_threadpool(request.app.state.store.open_session, form.get("key", "").strip(),
+        opened = await run_in_threadpool(request.app.state.auth.sessions.open, form.get("key", "").strip(),
                                          settings.session_s)
     except StoreError as exc:
         return _render(request, "login.html", None, 503, error=str(exc), next=_safe_next(form.get("next")))
@@ -128,9 +106,17 @@ async def login(request: Request) -> Response:
 @router.post("/logout")
 async def logout(request: Request) -> Response:
     try:
-        await _form(request)
-    except _Refused as exc:
+        await read_form(request)
+    except Refused as exc:
         return _render(request, "error.html", signed_in(request.scope), exc.status, message=exc.message)
+    token = session_cookie(request.scope)
+    if token is not None and not request.app.state.auth.dev:
+        auth = request.app.state.auth
+        try:
+            await run_in_threadpool(auth.sessions.close, token)
+        except StoreError as exc:  # the session is not ended: say so rather than pretend
+            return _render(request, "error.html", signed_in(request.scope), 503, message=str(exc))
+        auth.forget(token)
     response = RedirectResponse("/login", status_code=303)
     response.delete_cookie(SESSION_COOKIE, path="/")
     return response
@@ -234,12 +220,12 @@ async def override(request: Request, student_id: str) -> Response:
     if who is None:
         return RedirectResponse("/login", status_code=303)
     try:
-        form = await _form(request)
+        form = await read_form(request)
         if not who.allows("write"):
-            raise _Refused(403, f"this key's scope is {who.scope!r}: an override needs a key made with "
+            raise Refused(403, f"this key's scope is {who.scope!r}: an override needs a key made with "
                            "`teachd keys create --scope write`")
         body = _override_body(form, who)
-    except _Refused as exc:
+    except Refused as exc:
         return _render(request, "error.html", who, exc.status, message=exc.message)
     try:
         await request.app.state.service.override(who.tenant_id, student_id, body.level, body.reason,
@@ -254,7 +240,7 @@ def _override_body(form: dict[str, str], who: Principal) -> OverrideCreate:
     """The form as the API's override body (the same checks), the reason saying who and why."""
     person, why = form.get("who", "").strip(), form.get("reason", "").strip()
     if not person or not why:
-        raise _Refused(422, "say who you are and why you override")
+        raise Refused(422, "say who you are and why you override")
     body: dict[str, Any] = {"reason": f"{person}: {why} (key {who.key_id or 'dev'})",
                             "override_id": form.get("override_id") or None}
     for name, kind in (("level", int), ("difficulty", float)):
@@ -262,11 +248,11 @@ def _override_body(form: dict[str, str], who: Principal) -> OverrideCreate:
             try:
                 body[name] = kind(form[name])
             except ValueError:
-                raise _Refused(422, f"{name}: {form[name]!r} is not a number") from None
+                raise Refused(422, f"{name}: {form[name]!r} is not a number") from None
     try:
         return OverrideCreate.model_validate_json(json.dumps(body))
     except ValidationError as exc:
-        raise _Refused(422, "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise Refused(422, "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
                        ) from None
 
 
