@@ -101,6 +101,14 @@ def describe_branch(estimate: dict, splits, band=None, saturated_above: float | 
     return estimate
 
 
+def saturated_above_field(walked: str) -> Any:
+    """The ``saturated_above`` parameter of both Adaptive trees (discrete and continuous): one rule, one text."""
+    return Field(0.95, gt=0.0, lt=1.0, description="on the s > splits[0] side, an estimate above this that did not "
+                 "fall (ds >= 0) reads as improving, the (s > a, ds > b) leaf: a saturated estimate (an EMA pinned "
+                 "at 1 after a run of successes) cannot rise, and the reference's strict ds > 0 read its ds == 0 as "
+                 f"worsening and walked a student who never failed down {walked}; null: the reference's rule")
+
+
 class AdaptiveConfig(TeacherConfig):
     splits: tuple[float, float] = Field((0.8, 0.0), description="thresholds on s and on ds")
     leaves: tuple[Leaf, Leaf, Leaf, Leaf] = Field(
@@ -109,11 +117,7 @@ class AdaptiveConfig(TeacherConfig):
     band: tuple[float, float] | None = Field(
         None, description="[low, high] around the split on s where the teacher stays, whatever ds (a dead band; "
         "low <= splits[0] <= high); null: none")
-    saturated_above: float | None = Field(
-        0.95, gt=0.0, lt=1.0, description="on the s > splits[0] side, an estimate above this that did not fall "
-        "(ds >= 0) reads as improving, the (s > a, ds > b) leaf: a saturated estimate (an EMA pinned at 1 after a "
-        "run of successes) cannot rise, and the reference's strict ds > 0 read its ds == 0 as worsening and walked "
-        "a student who never failed down the levels; null: the reference's rule")
+    saturated_above: float | None = saturated_above_field("the levels")
 
     #: A config stored before ``saturated_above`` took the reference's rule: ds == 0 is worsening.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"saturated_above": None}

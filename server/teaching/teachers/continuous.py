@@ -41,7 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..curriculum import ContinuousCurriculum
 from ..estimators import Estimator
-from .adaptive import MOVES, describe_branch, tree_leaf
+from .adaptive import MOVES, describe_branch, saturated_above_field, tree_leaf
 from .adaptive import Leaf as Move
 from .base import Teacher, TeacherConfig
 from .incremental import IncrementalConfig
@@ -129,11 +129,7 @@ class AdaptiveContinuousConfig(TeacherConfig):
         description="move and increment change for (s<=a, ds<=b), (s<=a, ds>b), (s>a, ds<=b), (s>a, ds>b)")
     shrink_factor: float = Field(REFERENCE_TREE["shrink_factor"], gt=0.0, lt=1.0)
     grow_factor: float = Field(REFERENCE_TREE["grow_factor"], gt=1.0, le=100.0)
-    saturated_above: float | None = Field(
-        0.95, gt=0.0, lt=1.0, description="on the s > splits[0] side, an estimate above this that did not fall "
-        "(ds >= 0) reads as improving, the (s > a, ds > b) leaf: a saturated estimate (an EMA pinned at 1 after a "
-        "run of successes) cannot rise, and the reference's strict ds > 0 read its ds == 0 as worsening and walked "
-        "a student who never failed down the range; null: the reference's rule")
+    saturated_above: float | None = saturated_above_field("the range")
 
     #: A config stored before ``saturated_above`` took the reference's rule: ds == 0 is worsening.
     ADDED_LATER: ClassVar[dict[str, Any]] = {"saturated_above": None}
